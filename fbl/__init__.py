@@ -1,0 +1,15 @@
+"""fbl: feedback-linearization control of multirotor UAVs.
+
+Implements and extends Martini et al., "Correction to the Euler Lagrange
+Multirotor Model with Euler Angles Generalized Coordinates", J. Intell. Robot.
+Syst. 110:1 (2024).  The literature E-L attitude model J_R eta_ddot + C eta_dot
+= M (eq. 12) is not Newton-Euler; the corrected model (c-E-L, eq. 32) has the
+generalized torque W^T M.
+"""
+
+from fbl.errors import FblError, ParameterError, SingularAttitudeError
+from fbl.vehicle import Vehicle, load_vehicle, preset
+
+__version__ = "0.1.0"
+
+__all__ = ["FblError", "ParameterError", "SingularAttitudeError", "Vehicle", "load_vehicle", "preset", "__version__"]

@@ -1,0 +1,1 @@
+"""Subcommands of the ``fbl`` command line, one module each."""

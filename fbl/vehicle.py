@@ -1,0 +1,388 @@
+"""The multirotor parameter object: the single source of truth for every model.
+
+A :class:`Vehicle` holds mass, inertia, gravity, rotor layout and rotor
+coefficients.  The analytic models, the controller's compensation and the
+MuJoCo plant (generated from it) all read the same object, so they cannot
+drift apart.
+
+Frames follow the paper: world z up, gravity ``-g e3``; body x forward, y left,
+z up; each rotor's thrust ``k_f w^2`` acts along ``+z_body``.  A rotor with
+``direction = +1`` spins about ``+z_body``; its drag torque on the airframe is
+``-k_m w^2`` about ``z_body`` (and ``-1`` the reverse).
+
+The wrench map (rotor speeds squared -> thrust and torque) is linear,
+``[T, M1, M2, M3]^T = A w^2`` with the 4 x n allocation matrix ``A``; its
+inverse (exact for n = 4, the minimum-norm pseudo-inverse for n > 4) gives the
+rotor speeds for a commanded wrench.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fbl.errors import ParameterError, check_finite, check_positive
+
+__all__ = ["Vehicle", "preset", "PRESETS", "load_vehicle"]
+
+#: Relative tolerance used when validating inertia symmetry.
+_SYM_RTOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Vehicle:
+    """Rigid multirotor parameters (SI units).
+
+    Parameters
+    ----------
+    name : str
+        Label carried into every result file.
+    mass : float
+        Total mass m [kg], > 0.
+    inertia : array_like, shape (3, 3)
+        Body-frame inertia J about the centre of mass [kg m^2]: symmetric,
+        positive definite, principal moments obeying the triangle inequality.
+    rotor_positions : array_like, shape (n, 3)
+        Rotor hub positions from the centre of mass, body frame [m]; n >= 4.
+    rotor_directions : array_like of {+1, -1}, shape (n,)
+        Spin direction about ``+z_body``.
+    k_f : float
+        Thrust coefficient [N s^2]: thrust ``k_f w^2``.
+    k_m : float
+        Drag-torque coefficient [N m s^2]: drag torque ``k_m w^2``.
+    rotor_inertia : float
+        Each rotor's inertia about its spin axis J_r [kg m^2], >= 0.
+    gravity : float
+        g [m/s^2], > 0.
+    notes : str
+        Free text: where the numbers come from (assumed values say so).
+    hover_speed_documented : float or None
+        The hover speed [rad/s] the preset documents, checked by the tests.
+    """
+
+    name: str
+    mass: float
+    inertia: np.ndarray
+    rotor_positions: np.ndarray
+    rotor_directions: np.ndarray
+    k_f: float
+    k_m: float
+    rotor_inertia: float = 0.0
+    gravity: float = 9.81
+    notes: str = ""
+    hover_speed_documented: float | None = None
+    _allocation: np.ndarray = field(init=False, repr=False)
+    _allocation_pinv: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ParameterError("name", self.name, "a non-empty string")
+        mass = float(check_positive("mass", self.mass))
+        gravity = float(check_positive("gravity", self.gravity))
+        k_f = float(check_positive("k_f", self.k_f))
+        k_m = float(check_positive("k_m", self.k_m, allow_zero=True))
+        j_r = float(check_positive("rotor_inertia", self.rotor_inertia, allow_zero=True))
+        inertia = _validate_inertia(self.inertia)
+        pos = check_finite("rotor_positions", self.rotor_positions)
+        if pos.ndim != 2 or pos.shape[1] != 3:
+            raise ParameterError("rotor_positions", self.rotor_positions, "an (n, 3) array of metres")
+        if pos.shape[0] < 4:
+            raise ParameterError("rotor count", pos.shape[0], "at least 4 rotors")
+        dirs = check_finite("rotor_directions", self.rotor_directions)
+        if dirs.shape != (pos.shape[0],) or not np.all(np.isin(dirs, (-1.0, 1.0))):
+            raise ParameterError(
+                "rotor_directions", self.rotor_directions, f"{pos.shape[0]} entries, each +1 or -1"
+            )
+        for name, value in (("mass", mass), ("gravity", gravity), ("k_f", k_f), ("k_m", k_m),
+                            ("rotor_inertia", j_r)):
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "inertia", inertia)
+        object.__setattr__(self, "rotor_positions", pos)
+        object.__setattr__(self, "rotor_directions", dirs)
+        A = np.vstack([
+            np.full(pos.shape[0], k_f),
+            k_f * pos[:, 1],
+            -k_f * pos[:, 0],
+            -k_m * dirs,
+        ])
+        sv = np.linalg.svd(A, compute_uv=False)
+        if sv[-1] <= 1e-9 * sv[0]:
+            raise ParameterError(
+                "rotor layout", pos.tolist(), "a layout whose allocation matrix has rank 4",
+                f"singular values {sv.tolist()}: thrust, roll, pitch and yaw torque are not independent",
+            )
+        A.setflags(write=False)
+        pinv = np.linalg.pinv(A)
+        pinv.setflags(write=False)
+        object.__setattr__(self, "_allocation", A)
+        object.__setattr__(self, "_allocation_pinv", pinv)
+        for arr in (inertia, pos, dirs):
+            arr.setflags(write=False)
+
+    # ------------------------------------------------------------------ maps
+    @property
+    def n_rotors(self) -> int:
+        """Number of rotors n."""
+        return int(self.rotor_positions.shape[0])
+
+    @property
+    def allocation(self) -> np.ndarray:
+        """The 4 x n matrix A with ``[T, M]^T = A w^2``."""
+        return self._allocation
+
+    @property
+    def weight(self) -> float:
+        """m g [N]."""
+        return self.mass * self.gravity
+
+    def wrench(self, rotor_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Total thrust T [N] and body torque M [N m] from rotor speeds w [rad/s].
+
+        ``rotor_speeds`` has shape (B, n); returns T of shape (B,) and M of shape (B, 3).
+        """
+        w = np.asarray(rotor_speeds, dtype=float)
+        tm = (w * w) @ self._allocation.T
+        return tm[..., 0], tm[..., 1:]
+
+    def rotor_momentum(self, rotor_speeds: np.ndarray) -> np.ndarray:
+        """Total rotor angular momentum in the body frame ``h_r = J_r sum_i d_i w_i e3`` [N m s], shape (B, 3)."""
+        w = np.asarray(rotor_speeds, dtype=float)
+        h = np.zeros(w.shape[:-1] + (3,))
+        h[..., 2] = self.rotor_inertia * (w @ self.rotor_directions)
+        return h
+
+    def rotor_speeds_squared(self, thrust: np.ndarray, torque: np.ndarray) -> np.ndarray:
+        """Unclipped ``w^2`` [rad^2/s^2] realising thrust T (B,) and torque M (B, 3) (may be negative)."""
+        tm = np.concatenate([np.asarray(thrust, float)[..., None], np.asarray(torque, float)], axis=-1)
+        return tm @ self._allocation_pinv.T
+
+    def rotor_speeds(self, thrust: np.ndarray, torque: np.ndarray) -> np.ndarray:
+        """Rotor speeds w [rad/s] realising thrust (B,) and torque (B, 3); negative ``w^2`` is clipped to 0."""
+        return np.sqrt(np.maximum(self.rotor_speeds_squared(thrust, torque), 0.0))
+
+    def hover_speeds(self) -> np.ndarray:
+        """Rotor speeds [rad/s], shape (n,), that give T = m g and M = 0."""
+        return self.rotor_speeds(np.array([self.weight]), np.zeros((1, 3)))[0]
+
+    def arm_lengths(self) -> np.ndarray:
+        """Distance of each rotor hub from the z_body axis [m], shape (n,)."""
+        return np.hypot(self.rotor_positions[:, 0], self.rotor_positions[:, 1])
+
+    # ----------------------------------------------------------------- TOML
+    def to_toml(self) -> str:
+        """The vehicle in the package's TOML form (see ``fbl vehicle NAME``)."""
+        J = self.inertia
+        lines = [
+            f'name = "{self.name}"',
+            f"mass = {_num(self.mass)}                  # kg",
+            f"gravity = {_num(self.gravity)}             # m/s^2",
+            "inertia = [" + ", ".join("[" + ", ".join(_num(v) for v in row) + "]" for row in J)
+            + "]  # kg m^2, body frame, about the centre of mass",
+            f"k_f = {_num(self.k_f)}             # N s^2: each rotor's thrust is k_f w^2 along +z_body",
+            f"k_m = {_num(self.k_m)}             # N m s^2: each rotor's drag torque is k_m w^2",
+            f"rotor_inertia = {_num(self.rotor_inertia)}        # kg m^2, about the spin axis",
+        ]
+        if self.hover_speed_documented is not None:
+            lines.append(f"hover_speed = {_num(self.hover_speed_documented)}  # rad/s, documented hover speed")
+        if self.notes:
+            lines.append("notes = " + _toml_string(self.notes))
+        for p, d in zip(self.rotor_positions, self.rotor_directions, strict=True):
+            lines += [
+                "[[rotor]]",
+                "position = [" + ", ".join(_num(v) for v in p) + "]   # m, from the centre of mass, body frame",
+                f"direction = {int(d)}               # +1: spins about +z_body (drag torque -k_m w^2 about z_body)",
+            ]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_toml(cls, text: str, *, source: str = "<string>") -> Vehicle:
+        """Parse the TOML form; errors name the source, the line (where TOML gives it) and the field."""
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"{source}", "<TOML>", "valid TOML", str(exc)) from exc
+        return cls.from_dict(data, source=source)
+
+    @classmethod
+    def from_dict(cls, data: dict, *, source: str = "<dict>") -> Vehicle:
+        """Build a vehicle from the dictionary form of the TOML file."""
+        known = {"name", "mass", "gravity", "inertia", "k_f", "k_m", "rotor_inertia", "rotor",
+                 "notes", "hover_speed"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ParameterError(f"{source}: field {unknown[0]}", data[unknown[0]],
+                                 "one of " + ", ".join(sorted(known)))
+        for key in ("name", "mass", "inertia", "k_f", "k_m", "rotor"):
+            if key not in data:
+                raise ParameterError(f"{source}: field {key}", "<missing>", "present")
+        rotors = data["rotor"]
+        if not isinstance(rotors, list) or not all(isinstance(r, dict) for r in rotors):
+            raise ParameterError(f"{source}: field rotor", rotors, "an array of [[rotor]] tables")
+        for i, r in enumerate(rotors):
+            for key in ("position", "direction"):
+                if key not in r:
+                    raise ParameterError(f"{source}: rotor[{i}].{key}", "<missing>", "present")
+        try:
+            positions = np.array([r["position"] for r in rotors], dtype=float)
+            directions = np.array([r["direction"] for r in rotors], dtype=float)
+            inertia = np.array(data["inertia"], dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"{source}: rotor/inertia", "<array>", "numeric arrays", str(exc)) from exc
+        try:
+            return cls(
+                name=str(data["name"]),
+                mass=data["mass"],
+                gravity=data.get("gravity", 9.81),
+                inertia=inertia,
+                rotor_positions=positions,
+                rotor_directions=directions,
+                k_f=data["k_f"],
+                k_m=data["k_m"],
+                rotor_inertia=data.get("rotor_inertia", 0.0),
+                notes=str(data.get("notes", "")),
+                hover_speed_documented=data.get("hover_speed"),
+            )
+        except ParameterError as exc:
+            raise ParameterError(f"{source}: {exc.name}", exc.value, exc.valid) from exc
+
+    def replace(self, **changes: object) -> Vehicle:
+        """A copy with some fields changed (validated again)."""
+        fields = dict(
+            name=self.name, mass=self.mass, inertia=np.array(self.inertia),
+            rotor_positions=np.array(self.rotor_positions), rotor_directions=np.array(self.rotor_directions),
+            k_f=self.k_f, k_m=self.k_m, rotor_inertia=self.rotor_inertia, gravity=self.gravity,
+            notes=self.notes, hover_speed_documented=self.hover_speed_documented,
+        )
+        fields.update(changes)
+        return Vehicle(**fields)  # type: ignore[arg-type]
+
+    def as_dict(self) -> dict:
+        """Plain-data form (JSON-friendly), as stored in result files."""
+        return {
+            "name": self.name, "mass": self.mass, "gravity": self.gravity,
+            "inertia": self.inertia.tolist(), "k_f": self.k_f, "k_m": self.k_m,
+            "rotor_inertia": self.rotor_inertia,
+            "rotor": [{"position": p.tolist(), "direction": int(d)}
+                      for p, d in zip(self.rotor_positions, self.rotor_directions, strict=True)],
+        }
+
+
+def _num(v: float) -> str:
+    v = float(v)
+    return "0" if v == 0 else repr(v)
+
+
+def _toml_string(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+
+
+def _validate_inertia(inertia: object) -> np.ndarray:
+    J = check_finite("inertia", inertia)
+    if J.shape != (3, 3):
+        raise ParameterError("inertia", inertia, "a 3x3 matrix [kg m^2]")
+    scale = np.max(np.abs(J))
+    if scale == 0 or not np.allclose(J, J.T, rtol=0, atol=_SYM_RTOL * scale):
+        raise ParameterError("inertia", J.tolist(), "a symmetric matrix (J = J^T)")
+    J = 0.5 * (J + J.T)
+    ev = np.linalg.eigvalsh(J)
+    if ev[0] <= 0:
+        raise ParameterError("inertia", J.tolist(), "positive definite (all principal moments > 0)",
+                             f"principal moments {ev.tolist()}")
+    tol = 1e-12 * ev[-1]
+    if ev[0] + ev[1] < ev[2] - tol:
+        raise ParameterError("inertia", J.tolist(),
+                             "principal moments obeying the triangle inequality I1 + I2 >= I3",
+                             f"principal moments {ev.tolist()}")
+    return J
+
+
+# --------------------------------------------------------------------- presets
+_PAPER_NOTE = (
+    "ASSUMED, not from the paper (which publishes no vehicle): m = 1.2 kg, arm 0.225 m, "
+    "Ixx = Iyy = 0.0131, Izz = 0.0234 kg m^2 and k_m/k_f = 0.0237 m from a later paper of the same group "
+    "as re-implemented by a third party; k_f chosen so hover is 476.05 rad/s, matching the paper's input; "
+    "rotor inertia 6e-5 kg m^2 is a plausible 10-inch-propeller value."
+)
+_PAPER_HOVER = 476.05
+_PAPER_MASS = 1.2
+_PAPER_KF = _PAPER_MASS * 9.81 / (4 * _PAPER_HOVER**2)
+
+
+def _ring(n: int, arm: float, phase: float, first_direction: int) -> tuple[np.ndarray, np.ndarray]:
+    ang = phase + 2 * np.pi * np.arange(n) / n
+    pos = np.round(np.stack([arm * np.cos(ang), arm * np.sin(ang), np.zeros(n)], axis=1), 12)
+    dirs = first_direction * (-1.0) ** np.arange(n)
+    return pos, dirs
+
+
+def _paper(layout: str) -> Vehicle:
+    # '+': rotors on +x, +y, -x, -y; 'x': front-right, front-left, rear-left, rear-right.
+    pos, dirs = _ring(4, 0.225, 0.0 if layout == "+" else -np.pi / 4, 1)
+    return Vehicle(
+        name="paper" if layout == "+" else "paper-x",
+        mass=_PAPER_MASS,
+        inertia=np.diag([0.0131, 0.0131, 0.0234]),
+        rotor_positions=pos,
+        rotor_directions=dirs,
+        k_f=_PAPER_KF,
+        k_m=0.0237 * _PAPER_KF,
+        rotor_inertia=6e-5,
+        gravity=9.81,
+        notes=_PAPER_NOTE + f" Layout: {'plus' if layout == '+' else 'X'}.",
+        hover_speed_documented=_PAPER_HOVER,
+    )
+
+
+def _hexa() -> Vehicle:
+    hover = 520.0
+    mass = 2.0
+    k_f = mass * 9.81 / (6 * hover**2)
+    pos, dirs = _ring(6, 0.275, 0.0, 1)
+    return Vehicle(
+        name="hexa", mass=mass, inertia=np.diag([0.030, 0.030, 0.055]),
+        rotor_positions=pos, rotor_directions=dirs, k_f=k_f, k_m=0.02 * k_f, rotor_inertia=8e-5,
+        notes="ASSUMED generic 2 kg hexacopter (arm 0.275 m, alternating spin), k_f set for hover at 520 rad/s.",
+        hover_speed_documented=hover,
+    )
+
+
+def _crazyflie() -> Vehicle:
+    mass = 0.027
+    k_f = 2.25e-8
+    pos, dirs = _ring(4, 0.046, -np.pi / 4, 1)
+    return Vehicle(
+        name="crazyflie", mass=mass, inertia=np.diag([1.4e-5, 1.4e-5, 2.17e-5]),
+        rotor_positions=pos, rotor_directions=dirs, k_f=k_f, k_m=7.8e-10, rotor_inertia=3e-9,
+        notes="ASSUMED Crazyflie-2-class nano quad (X layout, 46 mm arm); values of the order published "
+              "for the Crazyflie 2.x (mass 27 g, k_f 2.25e-8 N s^2, k_m 7.8e-10 N m s^2).",
+        hover_speed_documented=float(np.sqrt(mass * 9.81 / (4 * k_f))),
+    )
+
+
+PRESETS = {"paper": lambda: _paper("+"), "paper-x": lambda: _paper("x"), "hexa": _hexa, "crazyflie": _crazyflie}
+"""Preset factories by name."""
+
+
+def preset(name: str) -> Vehicle:
+    """One of the preset vehicles: ``paper`` (plus layout), ``paper-x``, ``hexa``, ``crazyflie``."""
+    if name not in PRESETS:
+        raise ParameterError("vehicle", name, "a preset name (" + ", ".join(PRESETS) + ") or a .toml file")
+    return PRESETS[name]()
+
+
+def load_vehicle(spec: str | Path | Vehicle) -> Vehicle:
+    """A vehicle from a preset name, a TOML file path, or a :class:`Vehicle` (returned as is)."""
+    if isinstance(spec, Vehicle):
+        return spec
+    text = str(spec)
+    if text in PRESETS:
+        return preset(text)
+    path = Path(text)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ParameterError("vehicle", text, "a preset name (" + ", ".join(PRESETS) + ") or an existing .toml file")
+        return Vehicle.from_toml(path.read_text(), source=str(path))
+    return preset(text)

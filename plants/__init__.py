@@ -1,0 +1,1 @@
+"""plants package of fbl."""

@@ -1,0 +1,52 @@
+"""The plant contract shared by the analytic and MuJoCo plants.
+
+A plant is a batch of B vehicles.  It is stepped by the closed loop with
+rotor speeds held constant over each control period (zero-order hold) and is
+observed in the generalized state ``q = [p, p_dot, eta, eta_dot]`` (B, 12):
+inertial position [m] and velocity [m/s], Euler angles of the plant's
+sequence [rad] and their rates [rad/s].
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from fbl.vehicle import Vehicle
+
+__all__ = ["Plant"]
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """What the closed loop needs from a plant.
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+        The parameters the plant was built from (the single source of truth).
+    sequence : str
+        Euler sequence of the observed eta.
+    batch_size : int
+        Number of vehicles B.
+    time : float
+        Simulated time [s] since :meth:`reset`.
+    """
+
+    vehicle: Vehicle
+    sequence: str
+    batch_size: int
+    time: float
+
+    def reset(self, q0: np.ndarray) -> None:
+        """Set every vehicle's generalized state (B, 12) and the time to 0.
+
+        Rotors start at the hover speed of the vehicle unless the plant says otherwise.
+        """
+
+    def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
+        """Advance by ``dt`` [s] holding ``rotor_speeds`` (B, n) [rad/s] constant."""
+
+    def observe(self) -> np.ndarray:
+        """The generalized state q (B, 12)."""

@@ -85,6 +85,9 @@ class Vehicle:
         k_f = float(check_positive("k_f", self.k_f))
         k_m = float(check_positive("k_m", self.k_m, allow_zero=True))
         j_r = float(check_positive("rotor_inertia", self.rotor_inertia, allow_zero=True))
+        if self.hover_speed_documented is not None:
+            hover = float(check_positive("hover_speed", self.hover_speed_documented))
+            object.__setattr__(self, "hover_speed_documented", hover)
         inertia = _validate_inertia(self.inertia)
         pos = check_finite("rotor_positions", self.rotor_positions)
         if pos.ndim != 2 or pos.shape[1] != 3:
@@ -176,7 +179,7 @@ class Vehicle:
         """The vehicle in the package's TOML form (see ``fbl vehicle NAME``)."""
         J = self.inertia
         lines = [
-            f'name = "{self.name}"',
+            "name = " + _toml_string(self.name),
             f"mass = {_num(self.mass)}                  # kg",
             f"gravity = {_num(self.gravity)}             # m/s^2",
             "inertia = [" + ", ".join("[" + ", ".join(_num(v) for v in row) + "]" for row in J)
@@ -225,6 +228,9 @@ class Vehicle:
             for key in ("position", "direction"):
                 if key not in r:
                     raise ParameterError(f"{source}: rotor[{i}].{key}", "<missing>", "present")
+            extra = sorted(set(r) - {"position", "direction"})
+            if extra:
+                raise ParameterError(f"{source}: rotor[{i}].{extra[0]}", r[extra[0]], "one of direction, position")
         try:
             positions = np.array([r["position"] for r in rotors], dtype=float)
             directions = np.array([r["direction"] for r in rotors], dtype=float)

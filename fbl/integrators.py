@@ -1,9 +1,10 @@
-"""Fixed-step explicit integrators and an adaptive cross-check.
+"""Fixed-step explicit Runge-Kutta integrators and an adaptive cross-check.
 
-``f(t, x)`` returns dx/dt for a batch ``x`` of shape (B, n); inputs that are
-functions of time are evaluated inside ``f`` at each stage time, so a
-rotor-speed input ``u(t)`` is seen by every stage exactly as Simulink's
-fixed-step solvers see it.
+Each method is its Butcher tableau, written once (``TABLEAUS``) and used by
+both the generic step :func:`rk_step` (any ``f(t, x)``, batch-first) and the
+numba kernel :func:`_model_step_k` that integrates one vehicle's model inside
+the plants and the fused closed loop.  Inputs that are functions of time are
+evaluated inside ``f`` at each stage time, as Simulink's fixed-step solvers do.
 
 * ``euler``: explicit Euler, order 1.
 * ``ode3``: Bogacki-Shampine, order 3 (Simulink's default fixed-step solver,
@@ -15,48 +16,91 @@ fixed-step solvers see it.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
+from numba import njit
 
 from fbl.errors import check_choice, check_positive
+from fbl.models import _rhs_k
 
-__all__ = ["INTEGRATORS", "ORDER", "step", "euler_step", "ode3_step", "rk4_step", "solve_ivp_reference"]
+__all__ = ["INTEGRATORS", "ORDER", "TABLEAUS", "METHOD_ID", "rk_step", "step", "euler_step", "ode3_step",
+           "rk4_step", "solve_ivp_reference"]
 
 Rhs = Callable[[float, np.ndarray], np.ndarray]
 
 
-def euler_step(f: Rhs, t: float, x: np.ndarray, h: float) -> np.ndarray:
-    """One explicit Euler step."""
-    return x + h * f(t, x)
+def _tableau(A: list[list[float]], b: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    A_ = np.zeros((4, 4))
+    for i, row in enumerate(A):
+        A_[i, : len(row)] = row
+    b_ = np.zeros(4)
+    b_[: len(b)] = b
+    return A_, b_, A_.sum(axis=1)
 
 
-def ode3_step(f: Rhs, t: float, x: np.ndarray, h: float) -> np.ndarray:
-    """One Bogacki-Shampine step (the third-order solution; no error control)."""
-    k1 = f(t, x)
-    k2 = f(t + 0.5 * h, x + 0.5 * h * k1)
-    k3 = f(t + 0.75 * h, x + 0.75 * h * k2)
-    return x + h * ((2.0 / 9.0) * k1 + (1.0 / 3.0) * k2 + (4.0 / 9.0) * k3)
-
-
-def rk4_step(f: Rhs, t: float, x: np.ndarray, h: float) -> np.ndarray:
-    """One classical fourth-order Runge-Kutta step."""
-    k1 = f(t, x)
-    k2 = f(t + 0.5 * h, x + 0.5 * h * k1)
-    k3 = f(t + 0.5 * h, x + 0.5 * h * k2)
-    k4 = f(t + h, x + h * k3)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-_STEPS = {"euler": euler_step, "ode3": ode3_step, "rk4": rk4_step}
-INTEGRATORS = tuple(_STEPS)
+#: name -> (A (4x4, strictly lower), b (4,), c (4,)); unused stages have zero weight.
+TABLEAUS = {
+    "euler": _tableau([[]], [1.0]),
+    "ode3": _tableau([[], [0.5], [0.0, 0.75]], [2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0]),
+    "rk4": _tableau([[], [0.5], [0.0, 0.5], [0.0, 0.0, 1.0]], [1 / 6, 1 / 3, 1 / 3, 1 / 6]),
+}
+STAGES = {"euler": 1, "ode3": 3, "rk4": 4}
+INTEGRATORS = tuple(TABLEAUS)
+METHOD_ID = {name: i for i, name in enumerate(INTEGRATORS)}
 ORDER = {"euler": 1, "ode3": 3, "rk4": 4}
 """Global order of accuracy of each fixed-step method."""
 
+_A_ALL = np.stack([TABLEAUS[n][0] for n in INTEGRATORS])
+_B_ALL = np.stack([TABLEAUS[n][1] for n in INTEGRATORS])
+_S_ALL = np.array([STAGES[n] for n in INTEGRATORS], dtype=np.int64)
+
+
+def rk_step(f: Rhs, t: float, x: np.ndarray, h: float, method: str = "rk4") -> np.ndarray:
+    """One explicit Runge-Kutta step of ``method`` for ``dx/dt = f(t, x)``."""
+    A, b, c = TABLEAUS[method]
+    k: list[np.ndarray] = []
+    for i in range(STAGES[method]):
+        xi = x
+        for j in range(i):
+            if A[i, j] != 0.0:
+                xi = xi + (h * A[i, j]) * k[j]
+        k.append(f(t + c[i] * h, xi))
+    out = x
+    for i, ki in enumerate(k):
+        out = out + (h * b[i]) * ki
+    return out
+
+
+euler_step = partial(rk_step, method="euler")
+ode3_step = partial(rk_step, method="ode3")
+rk4_step = partial(rk_step, method="rk4")
+
 
 def step(method: str) -> Callable[[Rhs, float, np.ndarray, float], np.ndarray]:
-    """The one-step function of the fixed-step method called ``method``."""
+    """The one-step function ``(f, t, x, h) -> x_next`` of the fixed-step method called ``method``."""
     check_choice("integrator", method, INTEGRATORS)
-    return _STEPS[method]
+    return partial(rk_step, method=method)
+
+
+@njit(cache=True)
+def _model_step_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, mass: float, g: float,
+                  J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    """One step of integrator ``method`` (index into INTEGRATORS) for one vehicle with held rotor speeds w."""
+    At = _A_ALL[method]
+    bt = _B_ALL[method]
+    ns = _S_ALL[method]
+    k = np.zeros((4, x.shape[0]))
+    for i in range(ns):
+        xi = x.copy()
+        for j in range(i):
+            if At[i, j] != 0.0:
+                xi += (h * At[i, j]) * k[j]
+        k[i] = _rhs_k(model, xi, w, mass, g, J, A, j_r, dirs, ax)
+    out = x.copy()
+    for i in range(ns):
+        out += (h * bt[i]) * k[i]
+    return out
 
 
 def solve_ivp_reference(f: Rhs, x0: np.ndarray, t_eval: np.ndarray, rtol: float = 1e-10,

@@ -10,14 +10,15 @@
 ``L = 1/2 omega^T J omega`` as ``dJ_R/dt eta_dot - 1/2 d(eta_dot^T J_R eta_dot)/d eta``
 (eq. 14 with the printed J_R read as its time derivative).
 
-The rotor gyroscopic torque ``tau_g = -omega x h_r`` (h_r the rotors' angular
-momentum, body frame) enters every model: added to M in N-E and E-L, and
-premultiplied by W^T together with M in c-E-L, as the paper says in 4.2.
-Position dynamics (eqs. 5, 7) are the same in all three.
+The rotor gyroscopic torque ``tau_g = -omega x h_r`` (``h_r = J_r sum_i d_i w_i e3``,
+the rotors' angular momentum relative to the airframe, body frame) enters every
+model: added to M in N-E and E-L, and premultiplied by W^T together with M in
+c-E-L, as the paper says in 4.2.  Position dynamics (eqs. 5, 7) are the same in all three.
 
-All right-hand sides are batch-first: ``x`` (B, 12), rotor speeds (B, n).
-They never raise on a singular attitude (a batched run must not die because
-one member did); the simulation loop checks ``det W`` and stops that member.
+Each right-hand side is one numba kernel on one vehicle (``_rhs_k``), shared
+by the batch wrappers here, the analytic plant and the fused closed loop.  They
+never raise on a singular attitude (a batched run must not die because one
+member did); the simulation loop checks ``det W`` and stops that member.
 """
 
 from __future__ import annotations
@@ -25,13 +26,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from fbl import kinematics as kin
-from fbl.errors import check_choice
+from fbl.errors import ParameterError, check_choice
+from fbl.kinematics import _cross_k, _rotation_k, _solve3_k, _W_dot_k, _W_k
 from fbl.vehicle import Vehicle
 
 __all__ = [
     "MODELS",
+    "MODEL_ID",
     "rotated_inertia",
     "coriolis",
     "coriolis_closed_form",
@@ -45,15 +49,129 @@ __all__ = [
 ]
 
 MODELS = ("ne", "el", "cel")
-E3 = np.array([0.0, 0.0, 1.0])
+MODEL_ID = {"ne": 0, "el": 1, "cel": 2}
+"""Integer codes of the models inside the kernels."""
 
 
-def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    return np.einsum("...ij,...j->...i", A, x)
+# ----------------------------------------------------------------- kernels
+@njit(cache=True)
+def _coriolis_k(Wm: np.ndarray, eta_dot: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """C eta_dot from the Lagrangian, for W = Wm (eq. 14 with dJ_R/dt).
+
+    ``dJ_R/dt eta_dot = W_dot^T J omega + W^T J W_dot eta_dot`` and
+    ``1/2 d(eta_dot^T J_R eta_dot)/d eta_k = (J omega) . (dW/d eta_k eta_dot)``.
+    """
+    Wd = _W_dot_k(Wm, eta_dot)
+    omega = Wm @ eta_dot
+    Jw = J @ omega
+    jr_dot = Wd.T @ Jw + Wm.T @ (J @ (Wd @ eta_dot))
+    # dW/d eta_0 eta_dot = eta_dot1 (-c0 x c1) + eta_dot2 (-c0 x c2); dW/d eta_1 eta_dot = eta_dot2 (-c1 x c2)
+    c0, c1, c2 = Wm[:, 0].copy(), Wm[:, 1].copy(), Wm[:, 2].copy()
+    d0 = -(eta_dot[1] * _cross_k(c0, c1) + eta_dot[2] * _cross_k(c0, c2))
+    d1 = -eta_dot[2] * _cross_k(c1, c2)
+    out = jr_dot.copy()
+    out[0] -= Jw @ d0
+    out[1] -= Jw @ d1
+    return out
 
 
-def _mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    return np.einsum("...ji,...j->...i", A, x)
+@njit(cache=True)
+def _wrench_k(w: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """[T, M1, M2, M3] = A w^2."""
+    return A @ (w * w)
+
+
+@njit(cache=True)
+def _rhs_k(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: np.ndarray,
+           A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    """dx/dt of one vehicle for model 0 (N-E), 1 (E-L) or 2 (c-E-L)."""
+    tm = _wrench_k(w, A)
+    T = tm[0]
+    M = tm[1:].copy()
+    h_r = np.zeros(3)
+    h_r[2] = j_r * (dirs @ w)
+    eta = x[6:9].copy()
+    R = _rotation_k(eta, ax)
+    Wm = _W_k(eta, ax)
+    dx = np.empty(12)
+    if model == 0:
+        v = x[3:6].copy()
+        omega = x[9:12].copy()
+        dx[0:3] = R @ v
+        dx[3:6] = -_cross_k(omega, v) - g * R[2, :]
+        dx[5] += T / mass
+        dx[6:9] = _solve3_k(Wm, omega)
+        torque = M - _cross_k(omega, h_r) - _cross_k(omega, J @ omega)
+        dx[9:12] = _solve3_k(J, torque)
+    else:
+        eta_dot = x[9:12].copy()
+        omega = Wm @ eta_dot
+        tau = M - _cross_k(omega, h_r)
+        if model == 2:
+            tau = Wm.T @ tau
+        J_R = Wm.T @ J @ Wm
+        dx[0:3] = x[3:6]
+        dx[3:6] = (T / mass) * R[:, 2]
+        dx[5] -= g
+        dx[6:9] = eta_dot
+        dx[9:12] = _solve3_k(J_R, tau - _coriolis_k(Wm, eta_dot, J))
+    return dx
+
+
+@njit(cache=True)
+def _to_generalized_k(model: int, x: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    if model != 0:
+        return x.copy()
+    eta = x[6:9].copy()
+    q = x.copy()
+    q[3:6] = _rotation_k(eta, ax) @ x[3:6]
+    q[9:12] = _solve3_k(_W_k(eta, ax), x[9:12].copy())
+    return q
+
+
+@njit(cache=True)
+def _from_generalized_k(model: int, q: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    if model != 0:
+        return q.copy()
+    eta = q[6:9].copy()
+    x = q.copy()
+    x[3:6] = _rotation_k(eta, ax).T @ q[3:6]
+    x[9:12] = _W_k(eta, ax) @ q[9:12]
+    return x
+
+
+@njit(cache=True)
+def _rhs_b(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: np.ndarray, A: np.ndarray,
+           j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    out = np.empty_like(x)
+    for b in range(x.shape[0]):
+        out[b] = _rhs_k(model, x[b], w[b], mass, g, J, A, j_r, dirs, ax)
+    return out
+
+
+@njit(cache=True)
+def _convert_b(model: int, x: np.ndarray, ax: np.ndarray, to_generalized: bool) -> np.ndarray:
+    out = np.empty_like(x)
+    for b in range(x.shape[0]):
+        out[b] = _to_generalized_k(model, x[b], ax) if to_generalized else _from_generalized_k(model, x[b], ax)
+    return out
+
+
+@njit(cache=True)
+def _coriolis_b(eta: np.ndarray, eta_dot: np.ndarray, J: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    out = np.empty_like(eta)
+    for b in range(eta.shape[0]):
+        out[b] = _coriolis_k(_W_k(eta[b], ax), eta_dot[b], J)
+    return out
+
+
+# ---------------------------------------------------------- public functions
+def _pair(eta: np.ndarray, eta_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    eta, eta_dot = np.broadcast_arrays(np.asarray(eta, dtype=float), np.asarray(eta_dot, dtype=float))
+    if eta.shape[-1:] != (3,):
+        raise ParameterError("eta", eta.shape, "arrays whose last axis has length 3")
+    lead = eta.shape[:-1]
+    return np.ascontiguousarray(eta.reshape(-1, 3)), np.ascontiguousarray(eta_dot.reshape(-1, 3)), lead
 
 
 def rotated_inertia(eta: np.ndarray, J: np.ndarray, sequence: str = kin.DEFAULT_SEQUENCE) -> np.ndarray:
@@ -70,33 +188,28 @@ def coriolis(eta: np.ndarray, eta_dot: np.ndarray, J: np.ndarray,
     ``dJ_R/dt = W_dot^T J W + W^T J W_dot`` and
     ``d(eta_dot^T J_R eta_dot)/d eta_k = 2 omega^T J (dW/d eta_k) eta_dot``.
     """
-    eta_dot = np.asarray(eta_dot, dtype=float)
-    Wm = kin.W(eta, sequence)
-    dW = kin.dW_deta(eta, sequence)
-    Wd = np.einsum("...kij,...k->...ij", dW, eta_dot)
-    omega = _mv(Wm, eta_dot)
-    Jomega = _mv(J, omega)
-    jr_dot_etadot = _mtv(Wd, Jomega) + _mtv(Wm, _mv(J, _mv(Wd, eta_dot)))
-    half_grad = np.einsum("...i,...kij,...j->...k", Jomega, dW, eta_dot)
-    return jr_dot_etadot - half_grad
+    e, ed, lead = _pair(eta, eta_dot)
+    J = np.ascontiguousarray(J, dtype=float)
+    return _coriolis_b(e, ed, J, kin.axes(sequence)).reshape(lead + (3,))
 
 
 def coriolis_closed_form(eta: np.ndarray, eta_dot: np.ndarray, J: np.ndarray,
                          sequence: str = kin.DEFAULT_SEQUENCE) -> np.ndarray:
     """The closed form ``C eta_dot = W^T (J W_dot eta_dot + omega x J omega)``, valid for constant symmetric J.
 
-    Used as an independent check of :func:`coriolis` (eqs. 11 and 30 combined).
+    An independent check of :func:`coriolis` (eqs. 11 and 30 combined); plain numpy.
     """
     eta_dot = np.asarray(eta_dot, dtype=float)
     Wm = kin.W(eta, sequence)
-    omega = _mv(Wm, eta_dot)
-    inner = _mv(J, _mv(kin.W_dot(eta, eta_dot, sequence), eta_dot)) + np.cross(omega, _mv(J, omega))
-    return _mtv(Wm, inner)
+    omega = np.einsum("...ij,...j->...i", Wm, eta_dot)
+    Wd_etad = np.einsum("...ij,...j->...i", kin.W_dot(eta, eta_dot, sequence), eta_dot)
+    inner = np.einsum("ij,...j->...i", J, Wd_etad) + np.cross(omega, np.einsum("ij,...j->...i", J, omega))
+    return np.einsum("...ji,...j->...i", Wm, inner)
 
 
 def gyroscopic_torque(omega: np.ndarray, h_r: np.ndarray) -> np.ndarray:
     """Rotor gyroscopic torque on the airframe ``tau_g = -omega x h_r`` [N m], shape (..., 3)."""
-    return -np.cross(omega, h_r)
+    return -kin.cross(np.asarray(omega, dtype=float), np.asarray(h_r, dtype=float))
 
 
 def generalized_state(p: np.ndarray, p_dot: np.ndarray, eta: np.ndarray, eta_dot: np.ndarray) -> np.ndarray:
@@ -108,123 +221,62 @@ def generalized_state(p: np.ndarray, p_dot: np.ndarray, eta: np.ndarray, eta_dot
 class Model:
     """A dynamics model of one vehicle under one Euler sequence.
 
-    ``rhs(x, rotor_speeds)`` gives dx/dt for the model's own state;
-    ``to_generalized`` / ``from_generalized`` convert to and from the common
-    state ``q = [p, p_dot, eta, eta_dot]`` in which results are compared.
+    ``rhs(x, rotor_speeds)`` gives dx/dt (B, 12) for the model's own state x (B, 12)
+    and rotor speeds (B, n) [rad/s]; ``to_generalized`` / ``from_generalized``
+    convert to and from the common state ``q = [p, p_dot, eta, eta_dot]``.
     """
 
     vehicle: Vehicle
     sequence: str = kin.DEFAULT_SEQUENCE
-    name: str = "?"
+    name: str = "ne"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sequence", kin.check_sequence(self.sequence))
+        check_choice("model", self.name, MODELS)
 
-    def rhs(self, x: np.ndarray, rotor_speeds: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @property
+    def model_id(self) -> int:
+        return MODEL_ID[self.name]
+
+    @property
+    def kernel_args(self) -> tuple:
+        """(mass, g, J, A, J_r, directions, axes): what the kernels need of the vehicle and sequence."""
+        v = self.vehicle
+        return (v.mass, v.gravity, np.ascontiguousarray(v.inertia), np.ascontiguousarray(v.allocation),
+                v.rotor_inertia, np.ascontiguousarray(v.rotor_directions), kin.axes(self.sequence))
+
+    def rhs(self, x: np.ndarray, rotor_speeds: np.ndarray) -> np.ndarray:
+        x2 = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
+        w2 = np.ascontiguousarray(np.broadcast_to(np.asarray(rotor_speeds, dtype=float),
+                                                  (x2.shape[0], self.vehicle.n_rotors)))
+        out = _rhs_b(self.model_id, x2, w2, *self.kernel_args)
+        return out.reshape(np.shape(x))
 
     def to_generalized(self, x: np.ndarray) -> np.ndarray:
-        return np.asarray(x, dtype=float)
+        x2 = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
+        return _convert_b(self.model_id, x2, kin.axes(self.sequence), True).reshape(np.shape(x))
 
     def from_generalized(self, q: np.ndarray) -> np.ndarray:
-        return np.asarray(q, dtype=float)
-
-    def _forces(self, rotor_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        T, M = self.vehicle.wrench(rotor_speeds)
-        return T, M, self.vehicle.rotor_momentum(rotor_speeds)
-
-    def _translational(self, eta: np.ndarray, T: np.ndarray) -> np.ndarray:
-        """p_ddot = T R e3 / m - g e3 (eqs. 5, 7)."""
-        veh = self.vehicle
-        acc = kin.rotation(eta, self.sequence)[..., :, 2] * (T / veh.mass)[..., None]
-        acc[..., 2] -= veh.gravity
-        return acc
+        q2 = np.ascontiguousarray(np.atleast_2d(np.asarray(q, dtype=float)))
+        return _convert_b(self.model_id, q2, kin.axes(self.sequence), False).reshape(np.shape(q))
 
 
-class NewtonEuler(Model):
+def NewtonEuler(vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> Model:
     """N-E model (eqs. 2-3) with state ``[p, v_body, eta, omega]``."""
-
-    def __init__(self, vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> None:
-        super().__init__(vehicle, sequence, "ne")
-
-    def rhs(self, x: np.ndarray, rotor_speeds: np.ndarray) -> np.ndarray:
-        veh = self.vehicle
-        v, eta, omega = x[..., 3:6], x[..., 6:9], x[..., 9:12]
-        T, M, h_r = self._forces(rotor_speeds)
-        R = kin.rotation(eta, self.sequence)
-        J = veh.inertia
-        dx = np.empty_like(x)
-        dx[..., 0:3] = _mv(R, v)
-        g_body = veh.gravity * R[..., 2, :]  # g R^T e3
-        dx[..., 3:6] = -np.cross(omega, v) - g_body
-        dx[..., 5] += T / veh.mass
-        dx[..., 6:9] = np.linalg.solve(kin.W(eta, self.sequence), omega[..., None])[..., 0]
-        torque = M + gyroscopic_torque(omega, h_r) - np.cross(omega, _mv(J, omega))
-        dx[..., 9:12] = np.linalg.solve(J, torque[..., None])[..., 0]
-        return dx
-
-    def to_generalized(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        eta = x[..., 6:9]
-        p_dot = _mv(kin.rotation(eta, self.sequence), x[..., 3:6])
-        eta_dot = np.linalg.solve(kin.W(eta, self.sequence), x[..., 9:12, None])[..., 0]
-        return generalized_state(x[..., 0:3], p_dot, eta, eta_dot)
-
-    def from_generalized(self, q: np.ndarray) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
-        eta = q[..., 6:9]
-        v = _mtv(kin.rotation(eta, self.sequence), q[..., 3:6])
-        omega = _mv(kin.W(eta, self.sequence), q[..., 9:12])
-        return np.concatenate([q[..., 0:3], v, eta, omega], axis=-1)
+    return Model(vehicle, sequence, "ne")
 
 
-class _EulerLagrange(Model):
-    """Shared E-L machinery; subclasses choose the generalized torque."""
-
-    def generalized_torque(self, Wm: np.ndarray, torque: np.ndarray) -> np.ndarray:  # pragma: no cover
-        raise NotImplementedError
-
-    def rhs(self, x: np.ndarray, rotor_speeds: np.ndarray) -> np.ndarray:
-        veh = self.vehicle
-        eta, eta_dot = x[..., 6:9], x[..., 9:12]
-        T, M, h_r = self._forces(rotor_speeds)
-        Wm = kin.W(eta, self.sequence)
-        omega = _mv(Wm, eta_dot)
-        J_R = np.swapaxes(Wm, -1, -2) @ veh.inertia @ Wm
-        tau = self.generalized_torque(Wm, M + gyroscopic_torque(omega, h_r))
-        dx = np.empty_like(x)
-        dx[..., 0:3] = x[..., 3:6]
-        dx[..., 3:6] = self._translational(eta, T)
-        dx[..., 6:9] = eta_dot
-        rhs = tau - coriolis(eta, eta_dot, veh.inertia, self.sequence)
-        dx[..., 9:12] = np.linalg.solve(J_R, rhs[..., None])[..., 0]
-        return dx
-
-
-class LiteratureEL(_EulerLagrange):
+def LiteratureEL(vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> Model:
     """Literature E-L model (eqs. 4, 12): ``J_R eta_ddot + C eta_dot = M``."""
-
-    def __init__(self, vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> None:
-        super().__init__(vehicle, sequence, "el")
-
-    def generalized_torque(self, Wm: np.ndarray, torque: np.ndarray) -> np.ndarray:
-        return torque
+    return Model(vehicle, sequence, "el")
 
 
-class CorrectedEL(_EulerLagrange):
+def CorrectedEL(vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> Model:
     """Corrected E-L model, c-E-L (eq. 32): ``J_R eta_ddot + C eta_dot = W^T M``."""
-
-    def __init__(self, vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> None:
-        super().__init__(vehicle, sequence, "cel")
-
-    def generalized_torque(self, Wm: np.ndarray, torque: np.ndarray) -> np.ndarray:
-        return _mtv(Wm, torque)
-
-
-_CLASSES = {"ne": NewtonEuler, "el": LiteratureEL, "cel": CorrectedEL}
+    return Model(vehicle, sequence, "cel")
 
 
 def make_model(name: str, vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> Model:
     """The model called ``name`` (``ne``, ``el`` or ``cel``) for ``vehicle`` and ``sequence``."""
     check_choice("model", name, MODELS)
-    return _CLASSES[name](vehicle, sequence)
+    return Model(vehicle, sequence, name)

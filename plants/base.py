@@ -50,3 +50,9 @@ class Plant(Protocol):
 
     def observe(self) -> np.ndarray:
         """The generalized state q (B, 12)."""
+
+    def keep(self, index: np.ndarray) -> None:
+        """Go on with only the members ``index`` (positions in the current batch); ``batch_size`` shrinks.
+
+        The closed loop drops runs that have diverged, so the survivors fly faster.
+        """

@@ -1,0 +1,124 @@
+"""Dynamic-inversion compensations: turning a desired eta_ddot into body torque.
+
+The attitude PID produces a desired generalized acceleration v (rad/s^2).  A
+compensation inverts a dynamics model to find the body torque M that should
+produce it:
+
+* ``el``  (literature, eq. 12):  ``M = J_R v + C eta_dot - tau_g``
+* ``cel`` (corrected, eq. 32):   ``M = W^-T (J_R v + C eta_dot) - tau_g``
+* ``none`` (inertia only):       ``M = J W v``
+
+``tau_g`` is the rotor gyroscopic torque, compensated the same way as the
+model it belongs to (it enters c-E-L premultiplied by W^T, so inverting W^T
+leaves it bare).  A user compensation is any callable with the signature
+``comp(ctx: CompensationInputs, v: ndarray (B, 3)) -> M (B, 3)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from fbl import kinematics as kin
+from fbl.errors import ParameterError
+from fbl.kinematics import _solve3_k
+from fbl.models import coriolis, gyroscopic_torque
+from fbl.vehicle import Vehicle
+
+__all__ = ["CompensationInputs", "Compensation", "COMPENSATIONS", "COMPENSATION_ID", "el", "cel", "none", "resolve"]
+
+COMPENSATION_ID = {"el": 0, "cel": 1, "none": 2}
+"""Integer codes of the built-in compensations inside the kernels."""
+
+
+@njit(cache=True)
+def _torque_k(comp: int, Wm: np.ndarray, C_eta_dot: np.ndarray, tau_g: np.ndarray, J: np.ndarray,
+              v: np.ndarray) -> np.ndarray:
+    """Body torque M of compensation ``comp`` (0 el, 1 cel, 2 none) for desired eta_ddot v (one vehicle)."""
+    if comp == 2:
+        return J @ (Wm @ v)
+    rhs = Wm.T @ (J @ (Wm @ v)) + C_eta_dot
+    if comp == 1:
+        rhs = _solve3_k(Wm.T.copy(), rhs)
+    return rhs - tau_g
+
+
+@njit(cache=True)
+def _torque_b(comp: int, Wm: np.ndarray, C_eta_dot: np.ndarray, tau_g: np.ndarray, J: np.ndarray,
+              v: np.ndarray) -> np.ndarray:
+    out = np.empty_like(v)
+    for b in range(v.shape[0]):
+        out[b] = _torque_k(comp, Wm[b], C_eta_dot[b], tau_g[b], J, v[b])
+    return out
+
+
+@dataclass(frozen=True)
+class CompensationInputs:
+    """What a compensation may use (batch-first; SI units).
+
+    eta, eta_dot (B, 3); W, J_R (B, 3, 3); C_eta_dot, omega, tau_g (B, 3).
+    """
+
+    vehicle: Vehicle
+    sequence: str
+    eta: np.ndarray
+    eta_dot: np.ndarray
+    W: np.ndarray
+    J_R: np.ndarray
+    C_eta_dot: np.ndarray
+    omega: np.ndarray
+    tau_g: np.ndarray
+
+    @classmethod
+    def build(cls, vehicle: Vehicle, sequence: str, eta: np.ndarray, eta_dot: np.ndarray,
+              h_r: np.ndarray) -> CompensationInputs:
+        """Evaluate the model terms at (eta, eta_dot) with rotor momentum h_r (B, 3)."""
+        Wm = kin.W(eta, sequence)
+        J_R = np.swapaxes(Wm, -1, -2) @ vehicle.inertia @ Wm
+        omega = np.einsum("...ij,...j->...i", Wm, eta_dot)
+        return cls(vehicle, sequence, eta, eta_dot, Wm, J_R, coriolis(eta, eta_dot, vehicle.inertia, sequence),
+                   omega, gyroscopic_torque(omega, h_r))
+
+    def take(self, index: np.ndarray) -> CompensationInputs:
+        """The batch members ``index``."""
+        arrays = ("eta", "eta_dot", "W", "J_R", "C_eta_dot", "omega", "tau_g")
+        return CompensationInputs(self.vehicle, self.sequence, *(getattr(self, f)[index] for f in arrays))
+
+
+Compensation = Callable[[CompensationInputs, np.ndarray], np.ndarray]
+
+
+def _apply(comp: str, ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
+    c = np.ascontiguousarray
+    return _torque_b(COMPENSATION_ID[comp], c(ctx.W), c(ctx.C_eta_dot), c(ctx.tau_g),
+                     c(ctx.vehicle.inertia), c(np.asarray(v, dtype=float)))
+
+
+def el(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
+    """Literature E-L inversion ``M = J_R v + C eta_dot - tau_g`` (eq. 12)."""
+    return _apply("el", ctx, v)
+
+
+def cel(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
+    """Corrected E-L inversion ``M = W^-T (J_R v + C eta_dot) - tau_g`` (eq. 32)."""
+    return _apply("cel", ctx, v)
+
+
+def none(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
+    """Inertia-only inversion ``M = J W v`` (no Coriolis or gyroscopic compensation)."""
+    return _apply("none", ctx, v)
+
+
+COMPENSATIONS: dict[str, Compensation] = {"el": el, "cel": cel, "none": none}
+
+
+def resolve(comp: str | Compensation) -> Compensation:
+    """A compensation from its name or a callable (validated)."""
+    if callable(comp):
+        return comp
+    if isinstance(comp, str) and comp in COMPENSATIONS:
+        return COMPENSATIONS[comp]
+    raise ParameterError("compensation", comp, "one of " + ", ".join(COMPENSATIONS) + " or a callable(ctx, v) -> M")

@@ -1,0 +1,322 @@
+"""PID + dynamic-inversion controller (paper section 4.3), batch-first.
+
+Per control tick (period h = 1 / rate, zero-order hold on the output):
+
+1. Outer position loop: ``a_cmd = a_ref + K_p,pos (p_ref - p) + K_d,pos (v_ref - p_dot)``;
+   the thrust vector ``f = m (a_cmd + g e3)`` gives T = |f| and, with the
+   reference heading, the desired attitude eta_d (exact inversion of the
+   thrust direction, :mod:`fbl.flatness`).  Its derivatives eta_dot_d and
+   eta_ddot_d are those of eta_d along the actual motion: the reference jerk and
+   snap plus the outer loop's own feedback differentiated analytically, using
+   ``p_ddot = T R e3 / m - g e3`` (eq. 5) and
+   ``p_dddot = (T' R e3 + T R (omega x e3)) / m`` with the measured attitude and
+   body rates.  Under exact inversion the attitude error then obeys
+   ``e''' + K_d e'' + K_p e' + K_i e = 0`` on each axis, decoupled from the
+   position loop (a cascade), stable iff ``K_i < K_p K_d`` (Routh-Hurwitz).
+2. Inner attitude PID on eta: ``e = eta_d - eta``, ``e_dot = eta_dot_d - eta_dot``,
+   ``xi <- xi + h e`` (the integral includes the current sample) and
+   ``v = eta_ddot_d + K_p e + K_i xi + K_d e_dot``, the desired eta_ddot.
+3. A compensation (:mod:`fbl.compensation`) turns v into body torque M; the
+   gyroscopic term uses the rotor speeds commanded at the previous tick.
+4. Allocation: ``w^2 = A^+ [T, M]`` (the vehicle's allocation matrix), clipped
+   to optional speed limits (clipped ticks are counted); negative ``w^2`` is always clipped to 0.
+
+Gains may differ per batch member, and so may the compensation (a list of B
+names or callables).  The tick for built-in compensations is one numba kernel
+over the batch; a user callable gets a :class:`~fbl.compensation.CompensationInputs`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from fbl import kinematics as kin
+from fbl.compensation import COMPENSATION_ID, Compensation, CompensationInputs, _torque_k, resolve
+from fbl.errors import ParameterError, check_finite
+from fbl.flatness import DesiredAttitude, _desired_attitude_k
+from fbl.kinematics import _cross_k, _rotation_k, _W_k, _wrap_k
+from fbl.models import _coriolis_k
+from fbl.vehicle import Vehicle
+from trajectories.reference import Reference
+
+__all__ = ["Gains", "Controller", "ControlOutput"]
+
+_GAIN_NAMES = ("kp", "ki", "kd", "kp_pos", "kd_pos")
+
+
+def _gain(name: str, value: object) -> np.ndarray:
+    """A gain as a (B, 3) array: a scalar is one gain for every axis, a 1-D array one per batch
+    member (every axis), a 2-D array (B, 3) per member and axis."""
+    arr = check_finite(name, value)
+    if np.any(arr < 0):
+        raise ParameterError(name, value, "finite gains >= 0")
+    if arr.ndim == 0:
+        arr = np.full((1, 3), float(arr))
+    elif arr.ndim == 1:
+        arr = np.repeat(arr[:, None], 3, axis=1)
+    if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] == 0:
+        raise ParameterError(name, value, "a scalar, a (B,) array or a (B, 3) array of per-axis gains")
+    return arr
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Controller gains; each broadcasts to (B, 3), one column per axis.
+
+    kp [1/s^2], ki [1/s^3], kd [1/s]: attitude PID on eta.
+    kp_pos [1/s^2], kd_pos [1/s]: outer position PD.
+
+    The paper does not publish K_p, K_d; its three K_i values (8e3, 15.5e3,
+    16e3) fit K_p K_d = 16 000, so the defaults are K_p = 400, K_d = 40 (our choice).
+    The position gains put both outer poles at -2 rad/s (our choice).
+    """
+
+    kp: np.ndarray | float = 400.0
+    ki: np.ndarray | float = 8e3
+    kd: np.ndarray | float = 40.0
+    kp_pos: np.ndarray | float = 4.0
+    kd_pos: np.ndarray | float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in _GAIN_NAMES:
+            object.__setattr__(self, name, _gain(name, getattr(self, name)))
+        sizes = {getattr(self, n).shape[0] for n in _GAIN_NAMES} - {1}
+        if len(sizes) > 1:
+            raise ParameterError("gains", [getattr(self, n).shape[0] for n in _GAIN_NAMES],
+                                 "batch sizes that agree (or are 1)")
+
+    @property
+    def batch_size(self) -> int:
+        return max(getattr(self, n).shape[0] for n in _GAIN_NAMES)
+
+    def full(self, batch_size: int) -> tuple[np.ndarray, ...]:
+        """The five gains as contiguous (batch_size, 3) arrays."""
+        return tuple(np.ascontiguousarray(np.broadcast_to(getattr(self, n), (batch_size, 3))) for n in _GAIN_NAMES)
+
+    def take(self, index: np.ndarray) -> Gains:
+        """The gains of the batch members ``index``."""
+        return Gains(*(g[index] for g in self.full(self.batch_size)))
+
+    def as_dict(self) -> dict:
+        return {n: np.asarray(getattr(self, n)).tolist() for n in _GAIN_NAMES}
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One tick's output: rotor speeds (B, n) [rad/s], attitude error e (B, 3) [rad], clipped (B,) bool."""
+
+    rotor_speeds: np.ndarray
+    e_eta: np.ndarray
+    clipped: np.ndarray
+
+
+# ----------------------------------------------------------------- kernels
+@njit(cache=True)
+def _command_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray, mass: float, g: float,
+               ax: np.ndarray) -> np.ndarray:
+    """Outer loop of one vehicle: packed desired attitude (see :func:`fbl.flatness._desired_attitude_k`)."""
+    p, p_dot, eta, eta_dot = q[0:3], q[3:6], q[6:9].copy(), q[9:12].copy()
+    r_p, r_v, r_a, r_j, r_s = ref[0:3], ref[3:6], ref[6:9], ref[9:12], ref[12:15]
+    a_cmd = r_a + kp_pos * (r_p - p) + kd_pos * (r_v - p_dot)
+    f = mass * a_cmd
+    f[2] += mass * g
+    T = np.sqrt(f @ f)
+    R = _rotation_k(eta, ax)
+    z_body = R[:, 2].copy()
+    p_ddot = (T / mass) * z_body
+    p_ddot[2] -= g
+    a_cmd_d = r_j + kp_pos * (r_v - p_dot) + kd_pos * (r_a - p_ddot)
+    T_d = mass * ((f / T) @ a_cmd_d)
+    omega = _W_k(eta, ax) @ eta_dot
+    omega_x_e3 = np.array([omega[1], -omega[0], 0.0])
+    p_dddot = (T_d * z_body + T * (R @ omega_x_e3)) / mass
+    a_cmd_dd = r_s + kp_pos * (r_a - p_ddot) + kd_pos * (r_j - p_dddot)
+    return _desired_attitude_k(a_cmd, a_cmd_d, a_cmd_dd, ref[15], ref[16], ref[17], mass, g, ax, eta, True)
+
+
+@njit(cache=True)
+def _command_b(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray, mass: float, g: float,
+               ax: np.ndarray) -> np.ndarray:
+    out = np.empty((q.shape[0], 25))
+    for b in range(q.shape[0]):
+        out[b] = _command_k(q[b], ref[b], kp_pos[b], kd_pos[b], mass, g, ax)
+    return out
+
+
+@njit(cache=True)
+def _control_b(q: np.ndarray, ref: np.ndarray, kp: np.ndarray, ki: np.ndarray, kd: np.ndarray,
+               kp_pos: np.ndarray, kd_pos: np.ndarray, xi: np.ndarray, last_w: np.ndarray, comp: np.ndarray,
+               h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,
+               dirs: np.ndarray, ax: np.ndarray, lo: float, hi: float, limit: bool,
+               w_out: np.ndarray, e_out: np.ndarray, v_out: np.ndarray, T_out: np.ndarray,
+               clipped: np.ndarray) -> None:
+    """One tick for the batch; updates xi and last_w in place.  comp[b] < 0: stop after v (user compensation)."""
+    for b in range(q.shape[0]):
+        d = _command_k(q[b], ref[b], kp_pos[b], kd_pos[b], mass, g, ax)
+        eta, eta_dot = q[b, 6:9].copy(), q[b, 9:12].copy()
+        e = np.empty(3)
+        for i in range(3):
+            e[i] = _wrap_k(d[1 + i] - eta[i])
+        e_dot = d[4:7] - eta_dot
+        xi[b] += h * e
+        v = d[7:10] + kp[b] * e + ki[b] * xi[b] + kd[b] * e_dot
+        e_out[b] = e
+        v_out[b] = v
+        T_out[b] = d[0]
+        if comp[b] < 0:
+            continue
+        Wm = _W_k(eta, ax)
+        h_r = np.array([0.0, 0.0, j_r * (dirs @ last_w[b])])
+        tau_g = -_cross_k(Wm @ eta_dot, h_r)
+        M = _torque_k(comp[b], Wm, _coriolis_k(Wm, eta_dot, J), tau_g, J, v)
+        tm = np.empty(4)
+        tm[0] = d[0]
+        tm[1:] = M
+        w2 = A_pinv @ tm
+        clip = False
+        for i in range(w2.shape[0]):
+            lo2, hi2 = (lo * lo, hi * hi) if limit else (0.0, np.inf)
+            if w2[i] < lo2:
+                w2[i] = lo2
+                clip = True
+            elif w2[i] > hi2:
+                w2[i] = hi2
+                clip = True
+        clipped[b] = clip
+        w_out[b] = np.sqrt(w2)
+        last_w[b] = w_out[b]
+
+
+class Controller:
+    """The PID + dynamic-inversion controller for a batch of B vehicles.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The compensation model and allocation read this object.
+    gains : Gains
+    compensation : str, callable, or a sequence of B of them
+        ``el``, ``cel``, ``none`` or a user callable (see :mod:`fbl.compensation`).
+    sequence : str
+        Euler sequence of eta.
+    rate : float
+        Control rate [Hz]; the output is held between ticks.
+    speed_limits : (w_min, w_max) or None
+        Rotor speed limits [rad/s]; None (default) leaves the speeds unclipped
+        (except that a negative ``w^2`` becomes 0, which is counted as clipping).
+    """
+
+    def __init__(self, vehicle: Vehicle, gains: Gains | None = None,
+                 compensation: str | Compensation | Sequence[str | Compensation] = "cel",
+                 sequence: str = kin.DEFAULT_SEQUENCE, rate: float = 1000.0,
+                 speed_limits: tuple[float, float] | None = None) -> None:
+        self.vehicle = vehicle
+        self.gains = gains if gains is not None else Gains()
+        self.sequence = kin.check_sequence(sequence)
+        self._ax = kin.axes(self.sequence)
+        rate = float(check_finite("rate", rate))
+        if rate <= 0:
+            raise ParameterError("rate", rate, "a control rate > 0 Hz")
+        self.rate = rate
+        self.period = 1.0 / rate
+        if speed_limits is not None:
+            lo, hi = (float(x) for x in check_finite("speed_limits", speed_limits))
+            if not 0 <= lo < hi:
+                raise ParameterError("speed_limits", speed_limits, "0 <= w_min < w_max [rad/s]")
+            speed_limits = (lo, hi)
+        self.speed_limits = speed_limits
+        comps = [compensation] if isinstance(compensation, str) or callable(compensation) else list(compensation)
+        fns = [resolve(c) for c in comps]
+        self.batch_size = max(self.gains.batch_size, len(comps))
+        if len(comps) not in (1, self.batch_size) or self.gains.batch_size not in (1, self.batch_size):
+            raise ParameterError("compensation", [str(c) for c in comps],
+                                 f"1 or {self.batch_size} entries (the batch size of the gains)")
+        if len(comps) == 1:
+            comps, fns = comps * self.batch_size, fns * self.batch_size
+        self.compensation_names = [c if isinstance(c, str) else getattr(c, "__name__", "custom") for c in comps]
+        self._fns = fns
+        self._comp_id = np.array([COMPENSATION_ID.get(c, -1) if isinstance(c, str) else -1 for c in comps],
+                                 dtype=np.int64)
+        self._full_gains = self.gains.full(self.batch_size)
+        self.reset()
+
+    def reset(self, xi: np.ndarray | None = None) -> None:
+        """Zero (or set) the integral state xi (B, 3) [rad s] and the previous rotor speeds (hover)."""
+        B = self.batch_size
+        self.xi = np.zeros((B, 3)) if xi is None else np.array(np.broadcast_to(xi, (B, 3)), dtype=float)
+        self._last_w = np.ascontiguousarray(np.broadcast_to(self.vehicle.hover_speeds(), (B, self.vehicle.n_rotors)))
+
+    def keep(self, index: np.ndarray) -> None:
+        """Keep only the batch members ``index`` (diverged runs are dropped from a batched flight)."""
+        index = np.asarray(index, dtype=np.int64)
+        self.gains = self.gains.take(index)
+        self._full_gains = tuple(np.ascontiguousarray(g[index]) for g in self._full_gains)
+        self._fns = [self._fns[i] for i in index]
+        self.compensation_names = [self.compensation_names[i] for i in index]
+        self._comp_id = self._comp_id[index]
+        self.xi = np.ascontiguousarray(self.xi[index])
+        self._last_w = np.ascontiguousarray(self._last_w[index])
+        self.batch_size = int(index.size)
+
+    def command(self, q: np.ndarray, ref: Reference) -> DesiredAttitude:
+        """Outer loop: thrust and desired attitude with its derivatives for state q (B, 12) (no state change)."""
+        veh = self.vehicle
+        _, _, _, kp_pos, kd_pos = self._full_gains
+        packed = _command_b(np.ascontiguousarray(q, dtype=float), ref.broadcast(self.batch_size).packed(),
+                            kp_pos, kd_pos, veh.mass, veh.gravity, self._ax)
+        return DesiredAttitude.unpack(packed)
+
+    def attitude_error(self, q: np.ndarray, ref: Reference) -> np.ndarray:
+        """e = eta_d - eta (B, 3) [rad] without advancing the controller's state."""
+        return kin.wrap_angle(self.command(q, ref).eta - q[:, 6:9])
+
+    def update(self, q: np.ndarray, ref: Reference) -> ControlOutput:
+        """One control tick for state q (B, 12) and reference ``ref`` (batch B or 1)."""
+        veh = self.vehicle
+        B = self.batch_size
+        q = np.ascontiguousarray(q, dtype=float)
+        n = veh.n_rotors
+        w = np.empty((B, n))
+        e = np.empty((B, 3))
+        v = np.empty((B, 3))
+        T = np.empty(B)
+        clipped = np.zeros(B, dtype=np.bool_)
+        lo, hi = self.speed_limits if self.speed_limits is not None else (0.0, np.inf)
+        _control_b(q, ref.broadcast(B).packed(), *self._full_gains, self.xi, self._last_w, self._comp_id,
+                   self.period, veh.mass, veh.gravity, np.ascontiguousarray(veh.inertia),
+                   np.ascontiguousarray(veh._allocation_pinv), veh.rotor_inertia,
+                   np.ascontiguousarray(veh.rotor_directions), self._ax, lo, hi, self.speed_limits is not None,
+                   w, e, v, T, clipped)
+        custom = np.flatnonzero(self._comp_id < 0)
+        if custom.size:
+            self._custom(q, custom, v, T, w, clipped)
+        return ControlOutput(w, e, clipped)
+
+    def _custom(self, q: np.ndarray, idx: np.ndarray, v: np.ndarray, T: np.ndarray, w: np.ndarray,
+                clipped: np.ndarray) -> None:
+        veh = self.vehicle
+        ctx_all = CompensationInputs.build(veh, self.sequence, q[idx, 6:9], q[idx, 9:12],
+                                           veh.rotor_momentum(self._last_w[idx]))
+        groups: dict[int, list[int]] = {}
+        for j, i in enumerate(idx):
+            groups.setdefault(id(self._fns[i]), []).append(j)
+        M = np.empty((idx.size, 3))
+        for js in groups.values():
+            js_arr = np.array(js)
+            fn = self._fns[idx[js_arr[0]]]
+            sub = ctx_all.take(js_arr)
+            M[js_arr] = np.asarray(fn(sub, v[idx[js_arr]]), dtype=float)
+        if not np.all(np.isfinite(M)):
+            bad = idx[~np.all(np.isfinite(M), axis=1)][0]
+            raise ParameterError("compensation", self.compensation_names[bad],
+                                 "a callable returning finite torques (B, 3) [N m]")
+        w2 = veh.rotor_speeds_squared(T[idx], M)
+        lo, hi = self.speed_limits if self.speed_limits is not None else (0.0, np.inf)
+        w2c = np.clip(w2, lo * lo, hi * hi)
+        clipped[idx] = np.any(w2c != w2, axis=1)
+        w[idx] = np.sqrt(w2c)
+        self._last_w[idx] = w[idx]

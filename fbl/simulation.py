@@ -1,0 +1,205 @@
+"""The closed loop: trajectory -> controller -> plant, batch-first.
+
+:func:`fly` runs B flights at once: one vectorised controller call per control
+tick for the whole batch, the plant stepped over the control period with the
+rotor speeds held (zero-order hold).  A member that diverges (non-finite state,
+singular attitude, attitude error above the bound) is stopped, its reason
+recorded, and dropped from the batch if the plant supports it; the others fly
+on.  Each run ends with a verdict from :mod:`fbl.stability`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fbl import kinematics as kin
+from fbl.controller import Controller
+from fbl.errors import ParameterError, check_finite
+from fbl.flatness import desired_attitude
+from fbl.stability import DetectorSettings, Envelope, classify
+from plants.analytic import substeps
+from plants.base import Plant
+from trajectories.reference import Trajectory
+
+__all__ = ["FlightResult", "fly", "initial_state"]
+
+
+@dataclass
+class FlightResult:
+    """Outcome of a batch of flights.
+
+    Attributes
+    ----------
+    stable : (B,) bool
+    growth_rate : (B,) float [1/s] (NaN where it could not be fitted)
+    status : list of B str: ``"completed"``, ``"diverged"``, ``"non-finite state"``, ``"singular attitude"``
+    reason : list of B str, human-readable
+    t_end : (B,) [s] time each member flew to
+    max_error : (B,) [rad] max over the run of ``||e_eta||_inf``
+    final_error : (B,) [rad] ``||e_eta||_2`` at the end (NaN if stopped)
+    envelope : (B, W) [rad] windowed max of ``||e_eta||_2``; window [s]
+    clipped_ticks : (B,) number of ticks whose rotor speeds were clipped
+    t, e_eta, q, p_ref : recorded series when ``record=True`` ((K,), (K, B, 3), (K, B, 12), (K, B, 3)); NaN after a stop
+    """
+
+    stable: np.ndarray
+    growth_rate: np.ndarray
+    status: list[str]
+    reason: list[str]
+    t_end: np.ndarray
+    max_error: np.ndarray
+    final_error: np.ndarray
+    envelope: np.ndarray
+    window: float
+    clipped_ticks: np.ndarray
+    t: np.ndarray | None = None
+    e_eta: np.ndarray | None = None
+    q: np.ndarray | None = None
+    p_ref: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.stable.shape[0])
+
+    def summary(self, i: int) -> str:
+        """One line for member i: "stable, growth rate ..." or "unstable, growth rate ..., at t = ..."."""
+        sigma = self.growth_rate[i]
+        rate = "n/a" if not np.isfinite(sigma) else f"{sigma:+.4g} 1/s"
+        if self.stable[i]:
+            return f"stable, growth rate {rate}, max attitude error {self.max_error[i]:.3g} rad"
+        if self.status[i] == "completed":
+            return (f"unstable, growth rate {rate}, attitude error {self.final_error[i]:.3g} rad "
+                    f"at t = {self.t_end[i]:.3f} s")
+        return f"unstable, growth rate {rate}: {self.reason[i]}"
+
+
+def initial_state(trajectory: Trajectory, vehicle_mass: float, gravity: float, sequence: str = kin.DEFAULT_SEQUENCE,
+                  start: str = "reference", kick: np.ndarray | tuple = (0.0, 0.0, 0.0), t0: float = 0.0) -> np.ndarray:
+    """Initial generalized state (B, 12) for a trajectory.
+
+    ``start="reference"``: on the reference at ``t0`` with matched position,
+    velocity, attitude and attitude rates (from flatness); ``"rest"``: at rest,
+    level, at the reference's position with its heading.  ``kick`` [rad] is
+    added to eta (a small perturbation that excites the attitude modes, so a
+    run started exactly on a relative equilibrium still reveals instability).
+    """
+    ref = trajectory(t0)
+    kick = check_finite("kick", kick)
+    B = ref.batch_size
+    q = np.zeros((B, 12))
+    q[:, 0:3] = ref.p
+    if start == "reference":
+        d = desired_attitude(ref.a, ref.j, ref.s, ref.psi, ref.psi_dot, ref.psi_ddot, vehicle_mass, gravity, sequence)
+        q[:, 3:6] = ref.v
+        q[:, 6:9] = d.eta
+        q[:, 9:12] = d.eta_dot
+    elif start == "rest":
+        q[:, 6:9] = kin.euler_from_rotation(kin.rotation(np.stack([np.zeros(B), np.zeros(B), ref.psi], -1), "ZYX"),
+                                            sequence)
+    else:
+        raise ParameterError("start", start, "'reference' or 'rest'")
+    q[:, 6:9] += kick
+    return q
+
+
+def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: float,
+        q0: np.ndarray | None = None, *, record: bool = False, record_every: int = 1,
+        detector: DetectorSettings = DetectorSettings(), progress: object | None = None) -> FlightResult:
+    """Fly B closed-loop runs for ``duration`` [s] and classify each.
+
+    The plant must have batch size ``controller.batch_size``; the trajectory
+    batch must be 1 or that size.  ``q0`` defaults to starting on the
+    reference (:func:`initial_state`).
+    """
+    duration = float(check_finite("duration", duration))
+    if duration <= 0:
+        raise ParameterError("duration", duration, "a flight time > 0 s")
+    B = controller.batch_size
+    if plant.batch_size != B:
+        raise ParameterError("plant.batch_size", plant.batch_size, f"{B}, the controller's batch size")
+    if trajectory.batch_size not in (1, B):
+        raise ParameterError("trajectory.batch_size", trajectory.batch_size, f"1 or {B}")
+    h = controller.period
+    if hasattr(plant, "step_size"):
+        substeps(h, plant.step_size)  # validates that the control period is a multiple of the plant step
+    n_ticks = int(round(duration / h))
+    veh, seq = controller.vehicle, controller.sequence
+    if q0 is None:
+        q0 = initial_state(trajectory, veh.mass, veh.gravity, seq)
+    plant.reset(np.broadcast_to(q0, (B, 12)))
+    controller.reset()
+    tpw = max(1, int(round(detector.window / h)))
+    env = Envelope(B, n_ticks, tpw)
+    active = np.arange(B)
+    status = ["completed"] * B
+    reason = [""] * B
+    t_end = np.full(B, n_ticks * h)
+    max_err = np.zeros(B)
+    final_err = np.full(B, np.nan)
+    clipped = np.zeros(B, int)
+    diverged = np.zeros(B, bool)
+    n_rec = n_ticks // record_every + 1 if record else 0
+    rec_t = np.full(n_rec, np.nan)
+    rec_e = np.full((n_rec, B, 3), np.nan) if record else None
+    rec_q = np.full((n_rec, B, 12), np.nan) if record else None
+    rec_p = np.full((n_rec, B, 3), np.nan) if record else None
+    with np.errstate(all="ignore"):
+        for k in range(n_ticks + 1):
+            t = k * h
+            q = plant.observe()
+            ref = trajectory(t).broadcast(B).take(active)
+            bad_state = ~np.all(np.isfinite(q), axis=1)
+            q = np.where(bad_state[:, None], 0.0, q)
+            det = np.abs(kin.det_W(q[:, 6:9], seq))
+            singular = ~bad_state & (det < kin.SINGULAR_TOL)
+            out = controller.update(q, ref) if k < n_ticks else None
+            e = out.e_eta if out is not None else controller.attitude_error(q, ref)
+            norm_inf = np.max(np.abs(e), axis=1)
+            stop = bad_state | singular | ~(norm_inf <= detector.error_bound)
+            norm2 = np.linalg.norm(e, axis=1)
+            env.add(np.where(stop, np.nan, norm2), active)
+            max_err[active] = np.maximum(max_err[active], np.where(stop, 0.0, norm_inf))
+            if record and k % record_every == 0:
+                r = k // record_every
+                rec_t[r] = t
+                rec_e[r, active] = np.where(stop[:, None], np.nan, e)
+                rec_q[r, active] = np.where(stop[:, None], np.nan, q)
+                rec_p[r, active] = ref.p
+            for j in np.flatnonzero(stop):
+                i = active[j]
+                diverged[i] = True
+                t_end[i] = t
+                if bad_state[j]:
+                    status[i], reason[i] = "non-finite state", f"non-finite state at t = {t:.4f} s"
+                elif singular[j]:
+                    status[i] = "singular attitude"
+                    reason[i] = (f"singular attitude at t = {t:.4f} s ({seq}, eta[1] = {q[j, 7]:.4f} rad, "
+                                 f"|det W| = {det[j]:.2e})")
+                else:
+                    status[i] = "diverged"
+                    reason[i] = (f"attitude error {norm_inf[j]:.3g} rad exceeded {detector.error_bound} rad "
+                                 f"at t = {t:.4f} s")
+            if out is None:
+                final_err[active] = np.where(stop, np.nan, norm2)
+                break
+            clipped[active] += out.clipped
+            w = out.rotor_speeds
+            if np.any(stop):
+                keep = np.flatnonzero(~stop)
+                active = active[keep]
+                if active.size == 0:
+                    break
+                plant.keep(keep)
+                controller.keep(keep)
+                w = w[keep]
+            plant.step(w, h)
+            if progress is not None:
+                progress.update(1)
+    stable, sigma = classify(env.values, tpw * h, diverged, detector)
+    res = FlightResult(stable, sigma, status, reason, t_end, max_err, final_err, env.values, tpw * h, clipped)
+    if record:
+        res.t, res.e_eta, res.q, res.p_ref = rec_t, rec_e, rec_q, rec_p
+    return res

@@ -1,0 +1,130 @@
+"""Divergence detection from the attitude-error envelope.
+
+A closed-loop run is summarised by the envelope of its attitude error: the
+maximum of ``||e_eta||_2`` over consecutive windows of fixed length (longer
+than the oscillation period of the attitude loop, 2 pi / sqrt(K_p) ~ 0.3 s at
+the defaults).  The growth rate sigma [1/s] is the least-squares slope of
+``log(envelope)`` over the last part of the run (by default its second half,
+after the transient of the faster poles has died out).  Near the boundary the
+dominant mode is ``exp(sigma t)`` with |sigma| of a few 1e-3 1/s, so a
+threshold on the error alone, on a short horizon, would call such runs stable;
+the slope does not.
+
+A run is **unstable** when it diverged outright (non-finite state, singular
+attitude, attitude error above ``error_bound``) or when ``sigma > sigma_tol``
+while the envelope is above the numerical floor ``floor``.  A run whose
+envelope has decayed below ``floor`` is stable whatever its slope (it is
+rounding noise).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fbl.errors import ParameterError
+
+__all__ = ["DetectorSettings", "Envelope", "growth_rate", "classify", "detect"]
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    """Parameters of the detector.
+
+    window : envelope window [s]; fit_from : fraction of the run after which the
+    slope is fitted; sigma_tol : growth rate [1/s] above which a run is unstable;
+    floor : envelope [rad] below which a run is stable; error_bound : attitude
+    error [rad] at which a run is stopped as diverged.
+    """
+
+    window: float = 0.25
+    fit_from: float = 0.5
+    sigma_tol: float = 1e-3
+    floor: float = 1e-9
+    error_bound: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.window) and self.window > 0):
+            raise ParameterError("window", self.window, "a window length > 0 s")
+        if not 0 <= self.fit_from < 1:
+            raise ParameterError("fit_from", self.fit_from, "a fraction in [0, 1)")
+        if not (np.isfinite(self.error_bound) and self.error_bound > 0):
+            raise ParameterError("error_bound", self.error_bound, "an attitude error bound > 0 rad")
+
+
+class Envelope:
+    """Streaming windowed maximum of per-member error norms.
+
+    ``add(norms, active)`` takes one sample per tick for the active members
+    (indices into the full batch); windows of ``ticks_per_window`` samples.
+    """
+
+    def __init__(self, batch_size: int, n_ticks: int, ticks_per_window: int) -> None:
+        self.tpw = max(1, int(ticks_per_window))
+        self.n_windows = max(1, -(-int(n_ticks) // self.tpw))
+        self.values = np.full((batch_size, self.n_windows), np.nan)
+        self._k = 0
+
+    def add(self, norms: np.ndarray, active: np.ndarray) -> None:
+        w = self._k // self.tpw
+        if w < self.n_windows:
+            cur = self.values[active, w]
+            self.values[active, w] = np.where(np.isnan(cur), norms, np.maximum(cur, norms))
+        self._k += 1
+
+
+def growth_rate(envelope: np.ndarray, window: float, fit_from: float = 0.5) -> np.ndarray:
+    """Least-squares slope of log(envelope) [1/s] over the last (1 - fit_from) of each member's windows.
+
+    ``envelope`` (B, W) may hold NaN after a member stopped; members with fewer
+    than 3 windows to fit get NaN.  Windows whose envelope is exactly zero are ignored.
+    """
+    env = np.asarray(envelope, dtype=float)
+    B, Wn = env.shape
+    valid = np.isfinite(env) & (env > 0)
+    n_valid = valid.sum(axis=1)
+    # a member's windows are contiguous from 0; fit the tail after fit_from of them
+    start = np.floor(fit_from * n_valid).astype(int)
+    idx = np.arange(Wn)[None, :]
+    use = valid & (idx >= start[:, None])
+    t = (idx + 0.5) * window
+    y = np.where(use, np.log(np.where(use, env, 1.0)), 0.0)
+    n = use.sum(axis=1).astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tm = np.where(use, t, 0.0).sum(axis=1) / n
+        ym = y.sum(axis=1) / n
+        dt = np.where(use, t - tm[:, None], 0.0)
+        slope = (dt * (y - ym[:, None])).sum(axis=1) / (dt * dt).sum(axis=1)
+    return np.where(n >= 3, slope, np.nan)
+
+
+def classify(envelope: np.ndarray, window: float, diverged: np.ndarray,
+             settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
+    """(stable (B,) bool, growth rate (B,) [1/s]) from the envelope and the outright-divergence flags."""
+    sigma = growth_rate(envelope, window, settings.fit_from)
+    last = np.array([row[np.isfinite(row)][-1] if np.isfinite(row).any() else np.nan for row in envelope])
+    growing = (sigma > settings.sigma_tol) & (last > settings.floor)
+    stable = ~np.asarray(diverged, bool) & ~growing & np.isfinite(last)
+    return stable, sigma
+
+
+def detect(t: np.ndarray, e: np.ndarray, settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
+    """Classify recorded error series: ``t`` (K,) uniform [s], ``e`` (K, B, 3) or (K, B) [rad].
+
+    Returns (stable (B,), growth rate (B,) [1/s]), exactly as the streaming
+    detector inside :func:`fbl.simulation.fly` would.
+    """
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(e, dtype=float)
+    norms = np.linalg.norm(e, axis=-1) if e.ndim == 3 else np.abs(e)
+    K, B = norms.shape
+    h = float(t[1] - t[0])
+    env = Envelope(B, K, int(round(settings.window / h)))
+    active = np.arange(B)
+    diverged = np.zeros(B, bool)
+    for k in range(K):
+        bad = ~np.isfinite(norms[k]) | (norms[k] > settings.error_bound)
+        diverged |= bad
+        env.add(np.where(bad, np.nan, norms[k]), active)
+    return classify(env.values, env.tpw * h, diverged, settings)

@@ -1,0 +1,95 @@
+"""Analytic plants: one of the dynamics models integrated with a fixed-step method.
+
+``AnalyticPlant(vehicle, model="ne")`` is the Newton-Euler truth plant; the
+E-L and c-E-L models can be plants too.  Implements :class:`plants.base.Plant`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fbl import integrators
+from fbl import kinematics as kin
+from fbl.errors import ParameterError, check_finite
+from fbl.integrators import _model_step_k
+from fbl.models import make_model
+from fbl.vehicle import Vehicle
+
+__all__ = ["AnalyticPlant", "substeps"]
+
+
+def substeps(dt: float, step: float, *, what: str = "control period") -> int:
+    """Number of plant steps in ``dt``; ``dt`` must be a positive integer multiple of ``step``."""
+    n = int(round(dt / step))
+    if n < 1 or abs(n * step - dt) > 1e-9 * max(dt, 1.0):
+        raise ParameterError(what, dt, f"a positive integer multiple of the plant step {step} s "
+                             "(the controller cannot run faster than the plant is integrated)")
+    return n
+
+
+@njit(cache=True)
+def _advance_b(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, n: int, mass: float, g: float,
+               J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    """n steps of size h for every member, rotor speeds held."""
+    out = np.empty_like(x)
+    for b in range(x.shape[0]):
+        xb = x[b].copy()
+        for _ in range(n):
+            xb = _model_step_k(method, model, xb, w[b], h, mass, g, J, A, j_r, dirs, ax)
+        out[b] = xb
+    return out
+
+
+class AnalyticPlant:
+    """A batch of B vehicles integrated with one of the analytic models.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    batch_size : int
+    model : {"ne", "el", "cel"}
+        ``ne`` (default) is the truth plant.
+    sequence : str
+        Euler sequence of the observation.
+    step : float
+        Integration step [s] (default 1 ms).
+    integrator : {"euler", "ode3", "rk4"}
+    """
+
+    def __init__(self, vehicle: Vehicle, batch_size: int = 1, model: str = "ne",
+                 sequence: str = kin.DEFAULT_SEQUENCE, step: float = 1e-3, integrator: str = "rk4") -> None:
+        self.vehicle = vehicle
+        self.sequence = kin.check_sequence(sequence)
+        if not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
+            raise ParameterError("batch_size", batch_size, "an integer >= 1")
+        self.batch_size = int(batch_size)
+        self.model = make_model(model, vehicle, self.sequence)
+        step = float(check_finite("step", step))
+        if not 0 < step <= 0.05:
+            raise ParameterError("step", step, "a plant step in (0, 0.05] s")
+        self.step_size = step
+        integrators.step(integrator)  # validates the name
+        self.integrator = integrator
+        self.time = 0.0
+        self.x = np.zeros((self.batch_size, 12))
+
+    def reset(self, q0: np.ndarray) -> None:
+        q0 = np.broadcast_to(check_finite("q0", q0), (self.batch_size, 12))
+        self.x = self.model.from_generalized(np.array(q0))
+        self.time = 0.0
+
+    def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
+        n = substeps(dt, self.step_size)
+        w = np.ascontiguousarray(rotor_speeds, dtype=float)
+        self.x = _advance_b(integrators.METHOD_ID[self.integrator], self.model.model_id, self.x, w, dt / n, n,
+                            *self.model.kernel_args)
+        self.time += dt
+
+    def observe(self) -> np.ndarray:
+        return self.model.to_generalized(self.x)
+
+    def keep(self, index: np.ndarray) -> None:
+        """Drop every member not in ``index`` (used to stop stepping diverged runs)."""
+        self.x = self.x[index]
+        self.batch_size = int(self.x.shape[0])

@@ -1,0 +1,88 @@
+"""The trajectory contract.
+
+A trajectory is any object with ``__call__(t: float) -> Reference`` and a
+``batch_size`` attribute.  The reference carries the flat outputs of a
+multirotor (position and yaw) with their analytic derivatives up to snap, so
+the controller can feed forward desired attitude rates and accelerations
+without numerical differentiation.  Every array has a leading batch axis B
+(parameters of a trajectory may differ across the batch), e.g.::
+
+    class Hold:
+        batch_size = 1
+        def __call__(self, t):
+            return Reference.stationary(np.zeros((1, 3)))
+
+is a complete (if dull) trajectory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Reference", "Trajectory"]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Flat outputs at one time, batch-first.
+
+    Attributes
+    ----------
+    p, v, a, j, s : ndarray (B, 3)
+        Position [m], velocity [m/s], acceleration [m/s^2], jerk [m/s^3], snap [m/s^4], inertial frame.
+    psi, psi_dot, psi_ddot : ndarray (B,)
+        Heading [rad] (direction of the body x axis projected on the horizontal plane) and its derivatives.
+    """
+
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    j: np.ndarray
+    s: np.ndarray
+    psi: np.ndarray
+    psi_dot: np.ndarray
+    psi_ddot: np.ndarray
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.p.shape[0])
+
+    @classmethod
+    def stationary(cls, p: np.ndarray, psi: np.ndarray | float = 0.0) -> Reference:
+        """Hold position ``p`` (B, 3) and heading ``psi``."""
+        p = np.atleast_2d(np.asarray(p, dtype=float))
+        z = np.zeros_like(p)
+        psi = np.broadcast_to(np.asarray(psi, dtype=float), p.shape[:1]).copy()
+        zb = np.zeros(p.shape[:1])
+        return cls(p, z, z.copy(), z.copy(), z.copy(), psi, zb, zb.copy())
+
+    def packed(self) -> np.ndarray:
+        """(B, 18) array [p, v, a, j, s, psi, psi_dot, psi_ddot], the layout the controller kernels read."""
+        return np.ascontiguousarray(np.concatenate(
+            [self.p, self.v, self.a, self.j, self.s, self.psi[:, None], self.psi_dot[:, None],
+             self.psi_ddot[:, None]], axis=1))
+
+    def take(self, index: np.ndarray) -> Reference:
+        """The batch members ``index`` (an index array or boolean mask)."""
+        return Reference(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
+
+    def broadcast(self, batch_size: int) -> Reference:
+        """This reference repeated to ``batch_size`` members (only from B = 1 or B = batch_size)."""
+        if self.batch_size == batch_size:
+            return self
+        if self.batch_size != 1:
+            raise ValueError(f"cannot broadcast a reference of batch {self.batch_size} to {batch_size}")
+        return Reference(*(np.repeat(getattr(self, f), batch_size, axis=0) for f in self.__dataclass_fields__))
+
+
+@runtime_checkable
+class Trajectory(Protocol):
+    """Anything that maps a time [s] to a :class:`Reference`."""
+
+    batch_size: int
+
+    def __call__(self, t: float) -> Reference:
+        """The reference at time ``t`` [s]."""

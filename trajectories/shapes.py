@@ -1,0 +1,130 @@
+"""Analytic reference trajectories: hover, circle, helix, Lissajous figure-eight.
+
+Every parameter broadcasts over the batch axis, so B helices of different
+radii (or rates) are one trajectory object.  Derivatives up to snap are exact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fbl.errors import ParameterError, check_finite, check_positive
+from trajectories.reference import Reference
+
+__all__ = ["Hover", "Helix", "Circle", "Lissajous", "helix_tilt"]
+
+
+def _batch(*arrays: np.ndarray) -> int:
+    return int(np.broadcast_shapes(*(np.shape(a)[:1] for a in arrays)) [0]) if arrays else 1
+
+
+class Hover:
+    """Hold a point ``centre`` (B, 3) [m] at heading ``psi`` [rad]."""
+
+    def __init__(self, centre: np.ndarray | tuple = (0.0, 0.0, 0.0), psi: np.ndarray | float = 0.0) -> None:
+        self.centre = np.atleast_2d(check_finite("centre", centre))
+        if self.centre.shape[-1] != 3:
+            raise ParameterError("centre", centre, "a point [x, y, z] in metres (or (B, 3))")
+        self.psi = np.atleast_1d(check_finite("psi", psi))
+        self.batch_size = max(self.centre.shape[0], self.psi.shape[0])
+
+    def __call__(self, t: float) -> Reference:
+        B = self.batch_size
+        return Reference.stationary(np.broadcast_to(self.centre, (B, 3)).copy(), np.broadcast_to(self.psi, (B,)))
+
+
+class Helix:
+    """A vertical helix (paper Fig. 2).
+
+    ``p(t) = centre + [r cos(W t + phase), r sin(W t + phase), c t]`` with
+    radius r [m], angular rate W [rad/s] (sign gives the sense), climb rate c [m/s].
+    ``yaw="tangent"`` points the body x axis along the horizontal velocity
+    (``psi = W t + phase + sign(W) pi/2``): then the reference attitude is
+    constant up to a steady yaw rate, a relative equilibrium whose tilt is
+    ``atan(r W^2 / g)``.  A number gives a constant heading instead.
+    """
+
+    def __init__(self, radius: np.ndarray | float = 5.0, rate: np.ndarray | float = 1.0,
+                 climb: np.ndarray | float = 0.5, centre: np.ndarray | tuple = (0.0, 0.0, 0.0),
+                 phase: np.ndarray | float = 0.0, yaw: str | float = "tangent") -> None:
+        self.radius = np.atleast_1d(check_positive("radius", radius, allow_zero=True))
+        self.rate = np.atleast_1d(check_finite("rate", rate))
+        self.climb = np.atleast_1d(check_finite("climb", climb))
+        self.phase = np.atleast_1d(check_finite("phase", phase))
+        self.centre = np.atleast_2d(check_finite("centre", centre))
+        if self.centre.shape[-1] != 3:
+            raise ParameterError("centre", centre, "a point [x, y, z] in metres (or (B, 3))")
+        if isinstance(yaw, str):
+            if yaw != "tangent":
+                raise ParameterError("yaw", yaw, "'tangent' or a heading in radians")
+            self.yaw: str | np.ndarray = yaw
+        else:
+            self.yaw = np.atleast_1d(check_finite("yaw", yaw))
+        self.batch_size = _batch(self.radius, self.rate, self.climb, self.phase, self.centre,
+                                 *(() if isinstance(self.yaw, str) else (self.yaw,)))
+
+    def __call__(self, t: float) -> Reference:
+        B = self.batch_size
+        r, w, c, ph = (np.broadcast_to(a, (B,)) for a in (self.radius, self.rate, self.climb, self.phase))
+        ang = w * t + ph
+        ca, sa = np.cos(ang), np.sin(ang)
+        zero = np.zeros(B)
+
+        def circ(k: int) -> np.ndarray:
+            # k-th derivative of r [cos, sin] is r w^k [cos(ang + k pi/2), sin(ang + k pi/2)]
+            f = r * w**k
+            cs = [(ca, sa), (-sa, ca), (-ca, -sa), (sa, -ca), (ca, sa)][k]
+            return np.stack([f * cs[0], f * cs[1], zero], axis=-1)
+
+        p = circ(0) + np.broadcast_to(self.centre, (B, 3))
+        p[:, 2] += c * t
+        v = circ(1)
+        v[:, 2] += c
+        if isinstance(self.yaw, str):
+            psi = ang + np.where(w >= 0, 0.5, -0.5) * np.pi
+            psi_dot = w.copy()
+        else:
+            psi = np.broadcast_to(self.yaw, (B,)).copy()
+            psi_dot = zero.copy()
+        return Reference(p, v, circ(2), circ(3), circ(4), psi, psi_dot, zero.copy())
+
+
+def Circle(radius: np.ndarray | float = 2.0, rate: np.ndarray | float = 1.0,
+           centre: np.ndarray | tuple = (0.0, 0.0, 0.0), phase: np.ndarray | float = 0.0,
+           yaw: str | float = "tangent") -> Helix:
+    """A horizontal circle: a helix with zero climb rate."""
+    return Helix(radius=radius, rate=rate, climb=0.0, centre=centre, phase=phase, yaw=yaw)
+
+
+class Lissajous:
+    """Figure-eight / Lissajous curve ``p = centre + [Ax sin(wx t), Ay sin(wy t + phase_y), Az sin(wz t)]``.
+
+    The default (wy = 2 wx) is a figure-eight; heading is constant ``psi``.
+    """
+
+    def __init__(self, amplitude: np.ndarray | tuple = (2.0, 1.0, 0.0), rate: np.ndarray | tuple = (0.5, 1.0, 0.5),
+                 phase_y: float = 0.0, centre: np.ndarray | tuple = (0.0, 0.0, 0.0), psi: float = 0.0) -> None:
+        self.amplitude = np.atleast_2d(check_finite("amplitude", amplitude))
+        self.rate = np.atleast_2d(check_finite("rate", rate))
+        self.centre = np.atleast_2d(check_finite("centre", centre))
+        for name, arr in (("amplitude", self.amplitude), ("rate", self.rate), ("centre", self.centre)):
+            if arr.shape[-1] != 3:
+                raise ParameterError(name, arr, "three entries [x, y, z]")
+        self.phase = np.array([0.0, float(check_finite("phase_y", phase_y)), 0.0])
+        self.psi = float(check_finite("psi", psi))
+        self.batch_size = _batch(self.amplitude, self.rate, self.centre)
+
+    def __call__(self, t: float) -> Reference:
+        B = self.batch_size
+        A, w = np.broadcast_to(self.amplitude, (B, 3)), np.broadcast_to(self.rate, (B, 3))
+        ang = w * t + self.phase
+        s, c = np.sin(ang), np.cos(ang)
+        p = np.broadcast_to(self.centre, (B, 3)) + A * s
+        zero = np.zeros(B)
+        return Reference(p, A * w * c, -A * w**2 * s, -A * w**3 * c, A * w**4 * s,
+                         np.full(B, self.psi), zero, zero.copy())
+
+
+def helix_tilt(radius: np.ndarray | float, rate: np.ndarray | float, gravity: float = 9.81) -> np.ndarray:
+    """Tilt of the thrust axis on a helix [rad]: ``atan(r W^2 / g)`` (centripetal over gravity)."""
+    return np.arctan2(np.asarray(radius, float) * np.asarray(rate, float) ** 2, gravity)

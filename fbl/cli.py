@@ -15,6 +15,8 @@ from fbl.errors import FblError
 #: Modules that register subcommands, in the order ``fbl --help`` lists them.
 COMMAND_MODULES = [
     "fbl.commands.vehicle",
+    "fbl.commands.equivalence",
+    "fbl.commands.simulate",
 ]
 
 

@@ -247,8 +247,8 @@ class Controller:
     def reset(self, xi: np.ndarray | None = None) -> None:
         """Zero (or set) the integral state xi (B, 3) [rad s] and the previous rotor speeds (hover)."""
         B = self.batch_size
-        self.xi = np.zeros((B, 3)) if xi is None else np.array(np.broadcast_to(xi, (B, 3)), dtype=float)
-        self._last_w = np.ascontiguousarray(np.broadcast_to(self.vehicle.hover_speeds(), (B, self.vehicle.n_rotors)))
+        self.xi = np.zeros((B, 3)) if xi is None else np.array(np.broadcast_to(xi, (B, 3)), dtype=float, order="C")
+        self._last_w = np.tile(self.vehicle.hover_speeds(), (B, 1))
 
     def keep(self, index: np.ndarray) -> None:
         """Keep only the batch members ``index`` (diverged runs are dropped from a batched flight)."""

@@ -39,7 +39,7 @@ class FlightResult:
     t_end : (B,) [s] time each member flew to
     max_error : (B,) [rad] max over the run of ``||e_eta||_inf``
     final_error : (B,) [rad] ``||e_eta||_2`` at the end (NaN if stopped)
-    envelope : (B, W) [rad] windowed max of ``||e_eta||_2``; window [s]
+    envelope : (B, 3, W) [rad] windowed max of ``|e_eta|`` per axis; window [s]
     clipped_ticks : (B,) number of ticks whose rotor speeds were clipped
     t, e_eta, q, p_ref : recorded series when ``record=True`` ((K,), (K, B, 3), (K, B, 12), (K, B, 3)); NaN after a stop
     """
@@ -160,7 +160,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
             norm_inf = np.max(np.abs(e), axis=1)
             stop = bad_state | singular | ~(norm_inf <= detector.error_bound)
             norm2 = np.linalg.norm(e, axis=1)
-            env.add(np.where(stop, np.nan, norm2), active)
+            env.add(np.where(stop[:, None], np.nan, e), active)
             max_err[active] = np.maximum(max_err[active], np.where(stop, 0.0, norm_inf))
             if record and k % record_every == 0:
                 r = k // record_every

@@ -1,11 +1,16 @@
 """Divergence detection from the attitude-error envelope.
 
-A closed-loop run is summarised by the envelope of its attitude error: the
-maximum of ``||e_eta||_2`` over consecutive windows of fixed length (longer
-than the oscillation period of the attitude loop, 2 pi / sqrt(K_p) ~ 0.3 s at
-the defaults).  The growth rate sigma [1/s] is the least-squares slope of
-``log(envelope)`` over the last part of the run (by default its second half,
-after the transient of the faster poles has died out).  Near the boundary the
+A closed-loop run is summarised by the envelope of its attitude error: for
+each axis, the maximum of ``|e_eta,i|`` over consecutive windows of fixed
+length (longer than the oscillation period of the attitude loop,
+2 pi / sqrt(K_p) ~ 0.3 s at the defaults).  The growth rate sigma [1/s] of an
+axis is the least-squares slope of ``log(envelope)`` over the last part of the
+run (by default its second half, after the transient of the faster poles has
+died out); the run's growth rate is the largest over the axes whose envelope
+is above the floor.  Axes are fitted separately because at hover the roll,
+pitch and yaw modes are distinct (the outer loop damps roll and pitch a little
+in sampled time, yaw not at all): a norm over axes would average a slowly
+growing mode with a slowly decaying one.  Near the boundary the
 dominant mode is ``exp(sigma t)`` with |sigma| of a few 1e-3 1/s, so a
 threshold on the error alone, on a short horizon, would call such runs stable;
 the slope does not.
@@ -38,7 +43,7 @@ class DetectorSettings:
     error [rad] at which a run is stopped as diverged.
     """
 
-    window: float = 0.25
+    window: float = 0.5
     fit_from: float = 0.5
     sigma_tol: float = 1e-3
     floor: float = 1e-9
@@ -54,33 +59,37 @@ class DetectorSettings:
 
 
 class Envelope:
-    """Streaming windowed maximum of per-member error norms.
+    """Streaming windowed maximum of per-member, per-axis absolute errors.
 
-    ``add(norms, active)`` takes one sample per tick for the active members
-    (indices into the full batch); windows of ``ticks_per_window`` samples.
+    ``add(e, active)`` takes one sample (m, 3) per tick for the active members
+    (indices into the full batch; NaN rows for members that stopped); windows
+    of ``ticks_per_window`` samples; ``values`` is (B, 3, W).
     """
 
     def __init__(self, batch_size: int, n_ticks: int, ticks_per_window: int) -> None:
         self.tpw = max(1, int(ticks_per_window))
         self.n_windows = max(1, -(-int(n_ticks) // self.tpw))
-        self.values = np.full((batch_size, self.n_windows), np.nan)
+        self.values = np.full((batch_size, 3, self.n_windows), np.nan)
         self._k = 0
 
-    def add(self, norms: np.ndarray, active: np.ndarray) -> None:
+    def add(self, e: np.ndarray, active: np.ndarray) -> None:
         w = self._k // self.tpw
         if w < self.n_windows:
-            cur = self.values[active, w]
-            self.values[active, w] = np.where(np.isnan(cur), norms, np.maximum(cur, norms))
+            a = np.abs(e)
+            cur = self.values[active, :, w]
+            self.values[active, :, w] = np.where(np.isnan(cur), a, np.fmax(cur, a))
         self._k += 1
 
 
 def growth_rate(envelope: np.ndarray, window: float, fit_from: float = 0.5) -> np.ndarray:
     """Least-squares slope of log(envelope) [1/s] over the last (1 - fit_from) of each member's windows.
 
-    ``envelope`` (B, W) may hold NaN after a member stopped; members with fewer
+    ``envelope`` (..., W) may hold NaN after a member stopped; rows with fewer
     than 3 windows to fit get NaN.  Windows whose envelope is exactly zero are ignored.
     """
     env = np.asarray(envelope, dtype=float)
+    lead = env.shape[:-1]
+    env = env.reshape(-1, env.shape[-1])
     B, Wn = env.shape
     valid = np.isfinite(env) & (env > 0)
     n_valid = valid.sum(axis=1)
@@ -96,35 +105,43 @@ def growth_rate(envelope: np.ndarray, window: float, fit_from: float = 0.5) -> n
         ym = y.sum(axis=1) / n
         dt = np.where(use, t - tm[:, None], 0.0)
         slope = (dt * (y - ym[:, None])).sum(axis=1) / (dt * dt).sum(axis=1)
-    return np.where(n >= 3, slope, np.nan)
+    return np.where(n >= 3, slope, np.nan).reshape(lead)
 
 
 def classify(envelope: np.ndarray, window: float, diverged: np.ndarray,
              settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
-    """(stable (B,) bool, growth rate (B,) [1/s]) from the envelope and the outright-divergence flags."""
-    sigma = growth_rate(envelope, window, settings.fit_from)
-    last = np.array([row[np.isfinite(row)][-1] if np.isfinite(row).any() else np.nan for row in envelope])
-    growing = (sigma > settings.sigma_tol) & (last > settings.floor)
-    stable = ~np.asarray(diverged, bool) & ~growing & np.isfinite(last)
-    return stable, sigma
+    """(stable (B,) bool, growth rate (B,) [1/s]) from the envelope (B, 3, W) and the outright-divergence flags."""
+    env = np.asarray(envelope, dtype=float)
+    sigma = growth_rate(env, window, settings.fit_from)  # (B, 3)
+    finite = np.isfinite(env)
+    has = finite.any(axis=-1)
+    last_idx = np.where(has, env.shape[-1] - 1 - np.argmax(finite[..., ::-1], axis=-1), 0)
+    last = np.where(has, np.take_along_axis(env, last_idx[..., None], axis=-1)[..., 0], np.nan)
+    live = last > settings.floor
+    growing = np.any(live & (sigma > settings.sigma_tol), axis=-1)
+    sigma_run = np.where(live & np.isfinite(sigma), sigma, -np.inf).max(axis=-1)
+    sigma_run = np.where(np.isfinite(sigma_run), sigma_run, np.nan)
+    stable = ~np.asarray(diverged, bool) & ~growing & has.any(axis=-1)
+    return stable, sigma_run
 
 
 def detect(t: np.ndarray, e: np.ndarray, settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
-    """Classify recorded error series: ``t`` (K,) uniform [s], ``e`` (K, B, 3) or (K, B) [rad].
+    """Classify recorded error series: ``t`` (K,) uniform [s], ``e`` (K, B, 3) [rad].
 
     Returns (stable (B,), growth rate (B,) [1/s]), exactly as the streaming
     detector inside :func:`fbl.simulation.fly` would.
     """
     t = np.asarray(t, dtype=float)
     e = np.asarray(e, dtype=float)
-    norms = np.linalg.norm(e, axis=-1) if e.ndim == 3 else np.abs(e)
-    K, B = norms.shape
+    if e.ndim != 3 or e.shape[2] != 3:
+        raise ParameterError("e", e.shape, "an array (K, B, 3) of attitude errors")
+    K, B, _ = e.shape
     h = float(t[1] - t[0])
     env = Envelope(B, K, int(round(settings.window / h)))
     active = np.arange(B)
     diverged = np.zeros(B, bool)
     for k in range(K):
-        bad = ~np.isfinite(norms[k]) | (norms[k] > settings.error_bound)
+        bad = ~np.all(np.isfinite(e[k]), axis=1) | (np.max(np.abs(e[k]), axis=1) > settings.error_bound)
         diverged |= bad
-        env.add(np.where(bad, np.nan, norms[k]), active)
+        env.add(np.where(bad[:, None], np.nan, e[k]), active)
     return classify(env.values, env.tpw * h, diverged, settings)

@@ -1,1 +1,31 @@
-"""plants package of fbl."""
+"""Plants: what the controller flies on.
+
+``analytic``: the N-E model integrated with a fixed-step method (the truth
+plant); ``mujoco``: the multibody simulation generated from the same vehicle.
+Both implement :class:`plants.base.Plant`.
+"""
+
+from __future__ import annotations
+
+from fbl.errors import check_choice
+from fbl.vehicle import Vehicle
+
+PLANTS = ("analytic", "mujoco")
+
+
+def make_plant(kind: str, vehicle: Vehicle, batch_size: int, sequence: str = "ZYX", step: float = 1e-3,
+               integrator: str = "rk4"):
+    """A plant of ``kind`` (``analytic`` or ``mujoco``) for ``batch_size`` copies of ``vehicle``.
+
+    ``step`` [s] is the integration step; ``integrator`` is a fixed-step method
+    name (the MuJoCo plant takes ``rk4`` or ``euler``).
+    """
+    check_choice("plant", kind, PLANTS)
+    if kind == "analytic":
+        from plants.analytic import AnalyticPlant
+
+        return AnalyticPlant(vehicle, batch_size, "ne", sequence, step, integrator)
+    from plants.mujoco_plant import MujocoPlant
+
+    names = {"rk4": "RK4", "euler": "Euler"}
+    return MujocoPlant(vehicle, batch_size, sequence, timestep=step, integrator=names.get(integrator, integrator))

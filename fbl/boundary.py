@@ -53,7 +53,7 @@ class FlightSetup:
 
 
 def fly_gains(setup: FlightSetup, gains: Gains, compensation: str | list, record: bool = False,
-              progress: object | None = None) -> FlightResult:
+              record_every: int = 1, progress: object | None = None) -> FlightResult:
     """Fly one batch: gains (B) x compensation (1 or B) on ``setup``."""
     from plants import make_plant
 
@@ -62,8 +62,8 @@ def fly_gains(setup: FlightSetup, gains: Gains, compensation: str | list, record
                        setup.integrator)
     q0 = initial_state(setup.trajectory, setup.vehicle.mass, setup.vehicle.gravity, setup.sequence,
                        setup.start, setup.kick)
-    return fly(plant, ctrl, setup.trajectory, setup.duration, q0, record=record, detector=setup.detector,
-               progress=progress)
+    return fly(plant, ctrl, setup.trajectory, setup.duration, q0, record=record, record_every=record_every,
+               detector=setup.detector, progress=progress)
 
 
 @dataclass

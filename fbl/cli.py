@@ -17,6 +17,10 @@ COMMAND_MODULES = [
     "fbl.commands.vehicle",
     "fbl.commands.equivalence",
     "fbl.commands.simulate",
+    "fbl.commands.fig3",
+    "fbl.commands.boundary",
+    "fbl.commands.sweep",
+    "fbl.commands.tilt",
 ]
 
 

@@ -1,0 +1,118 @@
+"""Options shared by the closed-loop subcommands, and how they become a :class:`FlightSetup`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from fbl import kinematics as kin
+from fbl.boundary import FlightSetup
+from fbl.errors import ParameterError
+from fbl.results import results_dir, to_jsonable
+from fbl.stability import DetectorSettings
+from fbl.vehicle import load_vehicle
+from plants import PLANTS
+from trajectories.shapes import Helix, Hover
+
+Formatter = argparse.ArgumentDefaultsHelpFormatter
+
+
+def add_flight_options(p: argparse.ArgumentParser, *, plant: str = "analytic", duration: float = 20.0) -> None:
+    """Vehicle, plant, trajectory, timing and detector options."""
+    g = p.add_argument_group("vehicle and plant")
+    g.add_argument("--vehicle", default="paper-x", help="preset name or vehicle .toml file")
+    g.add_argument("--plant", choices=PLANTS, default=plant,
+                   help="analytic: N-E truth plant; mujoco: multibody simulation of the same vehicle")
+    g.add_argument("--sequence", default=kin.DEFAULT_SEQUENCE, help="Euler sequence of eta")
+    g.add_argument("--rate", type=float, default=1000.0, help="controller rate [Hz] (zero-order hold)")
+    g.add_argument("--plant-step", type=float, default=1e-3, help="plant integration step [s]")
+    g.add_argument("--integrator", default="rk4", help="plant integrator: euler, ode3, rk4")
+    t = p.add_argument_group("trajectory")
+    t.add_argument("--trajectory", choices=("helix", "hover"), default="helix", help="reference trajectory")
+    t.add_argument("--radius", type=float, default=5.0, help="helix radius [m]")
+    t.add_argument("--helix-rate", type=float, default=1.0, help="helix angular rate [rad/s]")
+    t.add_argument("--climb", type=float, default=0.5, help="helix climb rate [m/s]")
+    t.add_argument("--yaw", default="tangent", help="'tangent' (heading along the path) or a constant heading [rad]")
+    t.add_argument("--start", choices=("reference", "rest"), default="reference",
+                   help="start on the reference (matched state) or at rest at its first point")
+    t.add_argument("--kick", type=float, nargs=3, default=(0.02, 0.02, 0.02), metavar=("DPHI", "DTHETA", "DPSI"),
+                   help="initial attitude perturbation [rad] that excites the attitude modes")
+    t.add_argument("--duration", type=float, default=duration, help="flight time [s]")
+    d = p.add_argument_group("divergence detector")
+    d.add_argument("--window", type=float, default=DetectorSettings.window, help="envelope window [s]")
+    d.add_argument("--sigma-tol", type=float, default=DetectorSettings.sigma_tol,
+                   help="growth rate [1/s] above which a run is unstable")
+    d.add_argument("--error-bound", type=float, default=DetectorSettings.error_bound,
+                   help="attitude error [rad] at which a run is stopped as diverged")
+
+
+def add_gain_options(p: argparse.ArgumentParser, *, ki: bool = False) -> None:
+    g = p.add_argument_group("gains (paper's values unpublished; K_p K_d = 16000 fits its K_i)")
+    g.add_argument("--kp", type=float, default=400.0, help="attitude K_p [1/s^2]")
+    g.add_argument("--kd", type=float, default=40.0, help="attitude K_d [1/s]")
+    if ki:
+        g.add_argument("--ki", type=float, default=8e3, help="attitude K_i [1/s^3]")
+    g.add_argument("--kp-pos", type=float, default=4.0, help="position K_p [1/s^2]")
+    g.add_argument("--kd-pos", type=float, default=4.0, help="position K_d [1/s]")
+
+
+def add_output_options(p: argparse.ArgumentParser) -> None:
+    o = p.add_argument_group("output")
+    o.add_argument("--out", type=Path, default=None,
+                   help="directory for figures, CSV and JSON (default: a fresh results/<command>-<time> folder)")
+    o.add_argument("--no-files", action="store_true", help="write no files (with --json, print only)")
+    o.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
+    o.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def trajectory_from_args(args: argparse.Namespace):
+    if args.trajectory == "hover":
+        return Hover()
+    yaw: str | float = args.yaw
+    if yaw != "tangent":
+        try:
+            yaw = float(yaw)
+        except ValueError as exc:
+            raise ParameterError("--yaw", args.yaw, "'tangent' or a heading in radians") from exc
+    return Helix(radius=args.radius, rate=args.helix_rate, climb=args.climb, yaw=yaw)
+
+
+def setup_from_args(args: argparse.Namespace) -> FlightSetup:
+    """The FlightSetup the options describe (validated by the library)."""
+    if not args.duration > 0:
+        raise ParameterError("--duration", args.duration, "a flight time > 0 s")
+    return FlightSetup(
+        vehicle=load_vehicle(args.vehicle), trajectory=trajectory_from_args(args), duration=args.duration,
+        plant=args.plant, rate=args.rate, plant_step=args.plant_step, integrator=args.integrator,
+        sequence=kin.check_sequence(args.sequence), start=args.start, kick=tuple(args.kick),
+        detector=DetectorSettings(window=args.window, sigma_tol=args.sigma_tol, error_bound=args.error_bound),
+    )
+
+
+def config_of(args: argparse.Namespace) -> dict:
+    """The merged configuration of a command, for the result files."""
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if k != "func"}
+
+
+def output_dir(args: argparse.Namespace, label: str) -> Path | None:
+    if args.no_files:
+        return None
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        return args.out
+    return results_dir("results", label)
+
+
+def progress_bar(args: argparse.Namespace, total: int, desc: str):
+    """A tqdm bar on stderr, or None when --quiet, --json or not on a terminal."""
+    if args.quiet or args.json or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="tick", leave=False)
+
+
+def emit_json(obj: object) -> None:
+    print(json.dumps(to_jsonable(obj), allow_nan=False))

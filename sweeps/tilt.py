@@ -1,0 +1,106 @@
+"""How the K_i boundary falls with the tilt of the helix, for both compensations.
+
+On a yaw-tangent helix of radius r at angular rate W the reference attitude is
+constant up to a steady yaw rate (a relative equilibrium) tilted by
+``atan(r W^2 / g)``.  For each tilt the whole sampled closed loop is linearised
+there (:func:`fbl.theory.linear_boundary`) and its K_i boundary found; some
+tilts can be checked by simulation (:func:`fbl.boundary.simulated_boundary`).
+With E-L compensation the plant realises ``eta'' = G v + ...`` with
+``G = W^-1 J^-1 W^T J W`` (:func:`fbl.theory.el_gain_matrix`), not ``v``; the
+eigenvalues of G at the tilted attitude are reported alongside.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fbl import theory
+from fbl.boundary import FlightSetup, simulated_boundary
+from fbl.flatness import desired_attitude
+from fbl.results import provenance, save_figure, write_json
+from fbl.vehicle import Vehicle
+from trajectories.shapes import Helix
+
+__all__ = ["TiltStudy", "tilt_study", "plot_tilt", "write_tilt"]
+
+
+@dataclass
+class TiltStudy:
+    tilt_deg: np.ndarray
+    helix_rate: np.ndarray
+    radius: float
+    linear: dict[str, np.ndarray]
+    simulated: dict[str, dict[float, float]] = field(default_factory=dict)
+    gain_eigenvalues: np.ndarray | None = None
+    kp: float = 400.0
+    kd: float = 40.0
+    rate: float = 1000.0
+
+    def as_dict(self) -> dict:
+        return {"tilt_deg": self.tilt_deg, "helix_rate_rad_s": self.helix_rate, "radius_m": self.radius,
+                "linear_boundary": self.linear, "kp": self.kp, "kd": self.kd, "rate_hz": self.rate,
+                "simulated_boundary": {c: [{"tilt_deg": t, "ki": v} for t, v in d.items()]
+                                       for c, d in self.simulated.items()},
+                "el_gain_eigenvalues_real": None if self.gain_eigenvalues is None else self.gain_eigenvalues.real,
+                "routh_hurwitz": self.kp * self.kd,
+                "sampled_axis": theory.sampled_boundary(self.kp, self.kd, self.rate)}
+
+
+def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, climb: float = 0.5, kp: float = 400.0,
+               kd: float = 40.0, kp_pos: float = 4.0, kd_pos: float = 4.0, rate: float = 1000.0,
+               comps: tuple[str, ...] = ("el", "cel"), simulate_at: tuple[float, ...] = (),
+               sim_duration: float = 4.0, rtol: float = 1e-4) -> TiltStudy:
+    """Linearised (and optionally simulated) K_i boundary against helix tilt [deg]."""
+    tilt_deg = np.asarray(tilt_deg, dtype=float)
+    W = np.sqrt(vehicle.gravity * np.tan(np.radians(tilt_deg)) / radius)
+    linear = {c: np.array([theory.linear_boundary(vehicle, c, Helix(radius, w, climb), kp, kd, kp_pos, kd_pos, rate,
+                                                  rtol=rtol) for w in W]) for c in comps}
+    eig = []
+    for w in W:
+        r = Helix(radius, w, climb)(0.0)
+        d = desired_attitude(r.a, r.j, r.s, r.psi, r.psi_dot, r.psi_ddot, vehicle.mass, vehicle.gravity)
+        eig.append(np.sort(np.linalg.eigvals(theory.el_gain_matrix(d.eta[0], vehicle.inertia))))
+    sim: dict[str, dict[float, float]] = {c: {} for c in comps}
+    for t in simulate_at:
+        w = float(np.sqrt(vehicle.gravity * np.tan(np.radians(t)) / radius))
+        setup = FlightSetup(vehicle, Helix(radius, w, climb), duration=sim_duration, rate=rate)
+        for c in comps:
+            sim[c][float(t)] = simulated_boundary(setup, c, kp, kd, kp_pos, kd_pos, rtol=1e-3).ki_boundary
+    return TiltStudy(tilt_deg, W, float(radius), linear, sim, np.array(eig), kp, kd, rate)
+
+
+def plot_tilt(s: TiltStudy):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    for c, vals in s.linear.items():
+        line = ax.plot(s.tilt_deg, vals, "-", label=f"{c}: linearised closed loop")[0]
+        if s.simulated.get(c):
+            t, v = zip(*sorted(s.simulated[c].items()), strict=True)
+            ax.plot(t, v, "o", color=line.get_color(), label=f"{c}: simulated (bisection)")
+    ax.axhline(s.kp * s.kd, color="gray", ls="--", lw=0.8, label=r"Routh-Hurwitz $K_p K_d$")
+    ax.set_xlabel("helix tilt [deg]  (atan(r W$^2$/g), yaw along the path)")
+    ax.set_ylabel(r"largest stable $K_i$ [1/s$^3$]")
+    ax.set_title(f"K_i boundary against helix tilt ($K_p$ = {s.kp:g}, $K_d$ = {s.kd:g}, r = {s.radius:g} m)",
+                 fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def write_tilt(s: TiltStudy, out: str | Path, config: dict) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    fig = plot_tilt(s)
+    paths = save_figure(fig, out / "tilt")
+    plt.close(fig)
+    paths.append(write_json(out / "tilt.json", s.as_dict() | {"config": config, "provenance": provenance()}))
+    return paths

@@ -34,7 +34,7 @@ COMPENSATION_ID = {"el": 0, "cel": 1, "none": 2}
 """Integer codes of the built-in compensations inside the kernels."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _torque_k(comp: int, Wm: np.ndarray, C_eta_dot: np.ndarray, tau_g: np.ndarray, J: np.ndarray,
               v: np.ndarray) -> np.ndarray:
     """Body torque M of compensation ``comp`` (0 el, 1 cel, 2 none) for desired eta_ddot v (one vehicle)."""
@@ -46,7 +46,7 @@ def _torque_k(comp: int, Wm: np.ndarray, C_eta_dot: np.ndarray, tau_g: np.ndarra
     return rhs - tau_g
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _torque_b(comp: int, Wm: np.ndarray, C_eta_dot: np.ndarray, tau_g: np.ndarray, J: np.ndarray,
               v: np.ndarray) -> np.ndarray:
     out = np.empty_like(v)

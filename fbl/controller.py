@@ -115,7 +115,7 @@ class ControlOutput:
 
 
 # ----------------------------------------------------------------- kernels
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _command_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray, mass: float, g: float,
                ax: np.ndarray) -> np.ndarray:
     """Outer loop of one vehicle: packed desired attitude (see :func:`fbl.flatness._desired_attitude_k`)."""
@@ -138,7 +138,7 @@ def _command_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.nd
     return _desired_attitude_k(a_cmd, a_cmd_d, a_cmd_dd, ref[15], ref[16], ref[17], mass, g, ax, eta, True)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _command_b(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray, mass: float, g: float,
                ax: np.ndarray) -> np.ndarray:
     out = np.empty((q.shape[0], 25))
@@ -147,7 +147,7 @@ def _command_b(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.nd
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _control_b(q: np.ndarray, ref: np.ndarray, kp: np.ndarray, ki: np.ndarray, kd: np.ndarray,
                kp_pos: np.ndarray, kd_pos: np.ndarray, xi: np.ndarray, last_w: np.ndarray, comp: np.ndarray,
                h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,

@@ -440,46 +440,50 @@ def plot_trajectories(result: EquivalenceResult, step_index: int = -1) -> bytes:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     s = result.summary
     ref = s["reference"]
     labels = [ref] + [m for m in s["rmse"] if m != ref]
-    style = {"ne": ("k", "-"), "el": ("tab:red", "--"), "cel": ("tab:blue", ":")}
+    styles = {"el": "--", "cel": ":", "ne": "-.", ref: "-"}
+    widths = {"el": 1.0, "cel": 1.4, "ne": 1.0, ref: 2.2}
+    err_color = {"el": "tab:red", "cel": "tab:blue", "ne": "tab:green"}
+    comp = ("tab:blue", "tab:orange", "tab:green")
     fig, axes = plt.subplots(3, 2, figsize=(12, 10), sharex=True)
     rt = result.trajectories[ref][step_index]
+    panels = ((axes[0, 0], 0, ("x", "y", "z")), (axes[0, 1], 6, ("phi", "theta", "psi")),
+              (axes[1, 0], 3, ("vx", "vy", "vz")), (axes[1, 1], 9, ("dphi", "dtheta", "dpsi")))
     for label in labels:
         tr = result.trajectories[label][step_index]
-        color, ls = style.get(label, ("tab:green", "-."))
         stride = max(1, len(tr.t) // 4000)
         tt, q = tr.t[::stride], tr.q[::stride]
-        for j, name in enumerate("xyz"):
-            axes[0, 0].plot(tt, q[:, j], color=color, ls=ls, lw=1,
-                            label=f"{_LABEL.get(label, label)} {name}" if label == ref else None)
-        for j, name in enumerate(("phi", "theta", "psi")):
-            axes[0, 1].plot(tt, q[:, 6 + j], color=color, ls=ls, lw=1,
-                            label=f"{_LABEL.get(label, label)} {name}" if label == ref else None)
-        axes[1, 0].plot(tt, q[:, 3:6], color=color, ls=ls, lw=1)
-        axes[1, 1].plot(tt, q[:, 9:12], color=color, ls=ls, lw=1)
+        ls, lw = styles.get(label, "-."), widths.get(label, 1.0)
+        for ax, j0, _ in panels:
+            for j in range(3):
+                ax.plot(tt, q[:, j0 + j], color=comp[j], ls=ls, lw=lw)
         if label != ref:
             K = min(len(tr.t), len(rt.t))
-            with np.errstate(divide="ignore"):
-                for ax, sl, what in ((axes[2, 0], slice(0, 3), "p"), (axes[2, 1], slice(6, 9), "eta")):
-                    e = np.linalg.norm(tr.q[:K, sl] - rt.q[:K, sl], axis=1)[::stride]
-                    ax.semilogy(tr.t[:K:stride], np.maximum(e, 1e-18), color=color, ls=ls,
-                                label=f"|{what} {_LABEL.get(label, label)} - {what} {_LABEL.get(ref, ref)}|")
+            for ax, sl, what in ((axes[2, 0], slice(0, 3), "p"), (axes[2, 1], slice(6, 9), "eta")):
+                e = np.linalg.norm(tr.q[:K, sl] - rt.q[:K, sl], axis=1)[::stride]
+                ax.semilogy(tr.t[:K:stride], np.maximum(e, 1e-18), color=err_color.get(label, "k"),
+                            ls=styles.get(label, "-."),
+                            label=f"|{what} {_LABEL.get(label, label)} - {what} {_LABEL.get(ref, ref)}|")
+    model_keys = [Line2D([], [], color="k", ls=styles.get(m, "-."), lw=widths.get(m, 1.0),
+                         label=_LABEL.get(m, m)) for m in labels]
+    for ax, _, names in panels:
+        comp_keys = [Line2D([], [], color=comp[j], lw=2, label=names[j]) for j in range(3)]
+        ax.legend(handles=comp_keys + model_keys, fontsize=7, ncol=2)
     axes[0, 0].set_ylabel("p [m]")
     axes[0, 1].set_ylabel("eta [rad]")
     axes[1, 0].set_ylabel("p_dot [m/s]")
     axes[1, 1].set_ylabel("eta_dot [rad/s]")
-    axes[2, 0].set_ylabel("position error [m]")
-    axes[2, 1].set_ylabel("attitude error [rad]")
+    axes[2, 0].set_ylabel("position error norm [m]")
+    axes[2, 1].set_ylabel("attitude error norm [rad]")
     for ax in axes[2]:
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=8)
-    axes[0, 0].legend(fontsize=7, ncol=3)
-    axes[0, 1].legend(fontsize=7, ncol=3)
-    fig.suptitle(f"{s['vehicle']}, input {s['input']}, {s['integrator']} h = {rt.step:g} s: "
-                 + ", ".join(f"{_LABEL.get(m, m)} ({style.get(m, ('', '-.'))[1]})" for m in labels))
+    fig.suptitle(f"{s['vehicle']}, input {s['input']}, {s['integrator']} h = {rt.step:g} s "
+                 f"(c-E-L lies on N-E; E-L departs)")
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)

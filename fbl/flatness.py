@@ -29,7 +29,7 @@ from fbl.kinematics import _cross_k, _euler_k, _solve3_k, _unwrap_near_k, _W_dot
 __all__ = ["DesiredAttitude", "attitude_from_thrust", "desired_attitude"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _attitude_from_thrust_k(f: np.ndarray, psi: float) -> tuple[float, np.ndarray]:
     """|f| and R_d = [x_b, y_b, z_b] with z_b along f and heading psi."""
     T = np.sqrt(f @ f)
@@ -43,7 +43,7 @@ def _attitude_from_thrust_k(f: np.ndarray, psi: float) -> tuple[float, np.ndarra
     return T, R
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _desired_attitude_k(a: np.ndarray, j: np.ndarray, s: np.ndarray, psi: float, psi_d: float, psi_dd: float,
                         mass: float, g: float, ax: np.ndarray, near: np.ndarray, use_near: bool) -> np.ndarray:
     """Packed [T, eta(3), eta_dot(3), eta_ddot(3), omega(3), omega_dot(3), R (9, row-major)] of one vehicle."""
@@ -89,7 +89,7 @@ def _desired_attitude_k(a: np.ndarray, j: np.ndarray, s: np.ndarray, psi: float,
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _desired_attitude_b(a: np.ndarray, j: np.ndarray, s: np.ndarray, psi: np.ndarray, psi_d: np.ndarray,
                         psi_dd: np.ndarray, mass: float, g: float, ax: np.ndarray, near: np.ndarray,
                         use_near: bool) -> np.ndarray:

@@ -83,7 +83,7 @@ def step(method: str) -> Callable[[Rhs, float, np.ndarray, float], np.ndarray]:
     return partial(rk_step, method=method)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _model_step_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, mass: float, g: float,
                   J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
     """One step of integrator ``method`` (index into INTEGRATORS) for one vehicle with held rotor speeds w."""

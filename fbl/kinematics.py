@@ -84,7 +84,7 @@ def axes(sequence: str) -> np.ndarray:
 
 
 # ----------------------------------------------------------------- kernels
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _cross_k(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     out = np.empty(3)
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -93,7 +93,7 @@ def _cross_k(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _elementary_k(axis: int, angle: float) -> np.ndarray:
     """R_axis(angle), 3 x 3."""
     c, s = np.cos(angle), np.sin(angle)
@@ -107,13 +107,13 @@ def _elementary_k(axis: int, angle: float) -> np.ndarray:
     return R
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rotation_k(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     """R(eta) = R_{s0}(eta2) R_{s1}(eta1) R_{s2}(eta0)."""
     return _elementary_k(ax[0], eta[2]) @ (_elementary_k(ax[1], eta[1]) @ _elementary_k(ax[2], eta[0]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _W_k(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     """W(eta) of eq. 8: columns e_{s2}, R_{s2}^T e_{s1}, R_{s2}^T R_{s1}^T e_{s0}."""
     R2 = _elementary_k(ax[2], eta[0])
@@ -130,7 +130,7 @@ def _W_k(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     return Wm
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _dW_k(Wm: np.ndarray) -> np.ndarray:
     """dW/d eta_k [k, i, j] from the columns c0, c1, c2 of W.
 
@@ -145,21 +145,21 @@ def _dW_k(Wm: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _W_dot_k(Wm: np.ndarray, eta_dot: np.ndarray) -> np.ndarray:
     """dW/dt = sum_k dW/d eta_k eta_dot_k."""
     dW = _dW_k(Wm)
     return dW[0] * eta_dot[0] + dW[1] * eta_dot[1] + dW[2] * eta_dot[2]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _det3_k(A: np.ndarray) -> float:
     return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
             - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
             + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve3_k(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A^-1 b for a 3 x 3 A by Cramer's rule (no pivoting needed at this size; inf/nan if singular)."""
     d = _det3_k(A)
@@ -172,12 +172,12 @@ def _solve3_k(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _wrap_k(a: float) -> float:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _euler_k(R: np.ndarray, ax: np.ndarray) -> np.ndarray:
     """Inverse of :func:`_rotation_k` (see :func:`euler_from_rotation`)."""
     i, j, k = ax[0], ax[1], ax[2]
@@ -198,7 +198,7 @@ def _euler_k(R: np.ndarray, ax: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _unwrap_near_k(eta: np.ndarray, near: np.ndarray) -> np.ndarray:
     """eta with its first and last angles moved by multiples of 2 pi to within pi of ``near``."""
     out = eta.copy()
@@ -208,7 +208,7 @@ def _unwrap_near_k(eta: np.ndarray, near: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------- batch wrappers
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rotation_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty((eta.shape[0], 3, 3))
     for b in range(eta.shape[0]):
@@ -216,7 +216,7 @@ def _rotation_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _W_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty((eta.shape[0], 3, 3))
     for b in range(eta.shape[0]):
@@ -224,7 +224,7 @@ def _W_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _dW_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty((eta.shape[0], 3, 3, 3))
     for b in range(eta.shape[0]):
@@ -232,7 +232,7 @@ def _dW_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _euler_b(R: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty((R.shape[0], 3))
     for b in range(R.shape[0]):

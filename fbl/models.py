@@ -54,7 +54,7 @@ MODEL_ID = {"ne": 0, "el": 1, "cel": 2}
 
 
 # ----------------------------------------------------------------- kernels
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _coriolis_k(Wm: np.ndarray, eta_dot: np.ndarray, J: np.ndarray) -> np.ndarray:
     """C eta_dot from the Lagrangian, for W = Wm (eq. 14 with dJ_R/dt).
 
@@ -75,13 +75,13 @@ def _coriolis_k(Wm: np.ndarray, eta_dot: np.ndarray, J: np.ndarray) -> np.ndarra
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _wrench_k(w: np.ndarray, A: np.ndarray) -> np.ndarray:
     """[T, M1, M2, M3] = A w^2."""
     return A @ (w * w)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rhs_k(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: np.ndarray,
            A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
     """dx/dt of one vehicle for model 0 (N-E), 1 (E-L) or 2 (c-E-L)."""
@@ -118,7 +118,7 @@ def _rhs_k(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: n
     return dx
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _to_generalized_k(model: int, x: np.ndarray, ax: np.ndarray) -> np.ndarray:
     if model != 0:
         return x.copy()
@@ -129,7 +129,7 @@ def _to_generalized_k(model: int, x: np.ndarray, ax: np.ndarray) -> np.ndarray:
     return q
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _from_generalized_k(model: int, q: np.ndarray, ax: np.ndarray) -> np.ndarray:
     if model != 0:
         return q.copy()
@@ -140,7 +140,7 @@ def _from_generalized_k(model: int, q: np.ndarray, ax: np.ndarray) -> np.ndarray
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rhs_b(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: np.ndarray, A: np.ndarray,
            j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty_like(x)
@@ -149,7 +149,7 @@ def _rhs_b(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: n
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _convert_b(model: int, x: np.ndarray, ax: np.ndarray, to_generalized: bool) -> np.ndarray:
     out = np.empty_like(x)
     for b in range(x.shape[0]):
@@ -157,7 +157,7 @@ def _convert_b(model: int, x: np.ndarray, ax: np.ndarray, to_generalized: bool) 
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _coriolis_b(eta: np.ndarray, eta_dot: np.ndarray, J: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty_like(eta)
     for b in range(eta.shape[0]):

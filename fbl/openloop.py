@@ -221,7 +221,7 @@ try:  # pragma: no branch
     from fbl.integrators import TABLEAUS as _TABLEAUS
     from fbl.models import _rhs_k
 
-    @njit(cache=True)
+    @njit(cache=True, error_model="numpy")
     def _chunk_k(model: int, x0: np.ndarray, U: np.ndarray, h: float, A: np.ndarray, b: np.ndarray, ns: int,
                  mass: float, g: float, J: np.ndarray, Al: np.ndarray, j_r: float, dirs: np.ndarray,
                  ax: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ def substeps(dt: float, step: float, *, what: str = "control period") -> int:
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _advance_b(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, n: int, mass: float, g: float,
                J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
     """n steps of size h for every member, rotor speeds held."""

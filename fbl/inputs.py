@@ -163,7 +163,7 @@ def bounded_input(vehicle: Vehicle, alpha: float = BOUNDED_ALPHA,
 
     Measured over 60 s (N-E model, ZYX, RK4 at 1 ms, from rest at the origin;
     ``tests/test_equivalence.py::test_bounded_input_stays_regular`` re-checks
-    a shorter window):
+    them with RK4 at 10 ms):
 
     =========  =========  ===========  =========  ===========  ====================
     preset     max |phi|  max |theta|  max |psi|  min |det W|  rotor speeds [rad/s]

@@ -22,8 +22,15 @@ state just computed
 The stopping sample is not recorded: a member's valid samples are
 ``t[0 : n_samples]``, its ``t_end`` is the last valid time, and its reason
 names the time at which the condition was detected (``t_end + h``), e.g.
-``singular attitude (ZYX, theta = 1.5701 rad) at t = 9.312 s``.  The other
-members go on; the run ends early when every member has stopped.
+``singular attitude (ZYX, theta = 1.5701 rad, |det W| = 9.9e-04 < 0.001) at
+t = 9.312 s``.  The other members go on; the run ends early when every member
+has stopped.
+
+Speed: where the model exposes the package's one-vehicle numba kernel
+(``fbl.models._rhs_k``), chunks of steps run in a compiled loop with the input
+pre-evaluated at every stage time and exactly the stage arithmetic of
+:func:`fbl.integrators.rk_step` (a 60 s run at 1 ms takes about 1 s); any
+other model or input uses a Python loop over :func:`fbl.integrators.step`.
 """
 
 from __future__ import annotations

@@ -148,47 +148,58 @@ def _command_b(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.nd
 
 
 @njit(cache=True, error_model="numpy")
+def _control_k(q: np.ndarray, ref: np.ndarray, kp: np.ndarray, ki: np.ndarray, kd: np.ndarray,
+               kp_pos: np.ndarray, kd_pos: np.ndarray, xi: np.ndarray, last_w: np.ndarray, comp: int,
+               h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,
+               dirs: np.ndarray, ax: np.ndarray, lo: float, hi: float, limit: bool, w: np.ndarray,
+               e: np.ndarray, v: np.ndarray) -> tuple[float, bool]:
+    """One tick of one vehicle: fills w (rotor speeds), e, v; updates xi and last_w; returns (T, clipped).
+
+    ``comp < 0`` stops after v (a user compensation finishes the tick in Python).
+    """
+    d = _command_k(q, ref, kp_pos, kd_pos, mass, g, ax)
+    eta, eta_dot = q[6:9].copy(), q[9:12].copy()
+    for i in range(3):
+        e[i] = _wrap_k(d[1 + i] - eta[i])
+    e_dot = d[4:7] - eta_dot
+    xi += h * e
+    v[:] = d[7:10] + kp * e + ki * xi + kd * e_dot
+    if comp < 0:
+        return d[0], False
+    Wm = _W_k(eta, ax)
+    h_r = np.array([0.0, 0.0, j_r * (dirs @ last_w)])
+    tau_g = -_cross_k(Wm @ eta_dot, h_r)
+    M = _torque_k(comp, Wm, _coriolis_k(Wm, eta_dot, J), tau_g, J, v)
+    tm = np.empty(4)
+    tm[0] = d[0]
+    tm[1:] = M
+    w2 = A_pinv @ tm
+    lo2, hi2 = (lo * lo, hi * hi) if limit else (0.0, np.inf)
+    clip = False
+    for i in range(w2.shape[0]):
+        if w2[i] < lo2:
+            w2[i] = lo2
+            clip = True
+        elif w2[i] > hi2:
+            w2[i] = hi2
+            clip = True
+    w[:] = np.sqrt(w2)
+    last_w[:] = w
+    return d[0], clip
+
+
+@njit(cache=True, error_model="numpy")
 def _control_b(q: np.ndarray, ref: np.ndarray, kp: np.ndarray, ki: np.ndarray, kd: np.ndarray,
                kp_pos: np.ndarray, kd_pos: np.ndarray, xi: np.ndarray, last_w: np.ndarray, comp: np.ndarray,
                h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,
                dirs: np.ndarray, ax: np.ndarray, lo: float, hi: float, limit: bool,
                w_out: np.ndarray, e_out: np.ndarray, v_out: np.ndarray, T_out: np.ndarray,
                clipped: np.ndarray) -> None:
-    """One tick for the batch; updates xi and last_w in place.  comp[b] < 0: stop after v (user compensation)."""
+    """:func:`_control_k` for every member of the batch."""
     for b in range(q.shape[0]):
-        d = _command_k(q[b], ref[b], kp_pos[b], kd_pos[b], mass, g, ax)
-        eta, eta_dot = q[b, 6:9].copy(), q[b, 9:12].copy()
-        e = np.empty(3)
-        for i in range(3):
-            e[i] = _wrap_k(d[1 + i] - eta[i])
-        e_dot = d[4:7] - eta_dot
-        xi[b] += h * e
-        v = d[7:10] + kp[b] * e + ki[b] * xi[b] + kd[b] * e_dot
-        e_out[b] = e
-        v_out[b] = v
-        T_out[b] = d[0]
-        if comp[b] < 0:
-            continue
-        Wm = _W_k(eta, ax)
-        h_r = np.array([0.0, 0.0, j_r * (dirs @ last_w[b])])
-        tau_g = -_cross_k(Wm @ eta_dot, h_r)
-        M = _torque_k(comp[b], Wm, _coriolis_k(Wm, eta_dot, J), tau_g, J, v)
-        tm = np.empty(4)
-        tm[0] = d[0]
-        tm[1:] = M
-        w2 = A_pinv @ tm
-        clip = False
-        for i in range(w2.shape[0]):
-            lo2, hi2 = (lo * lo, hi * hi) if limit else (0.0, np.inf)
-            if w2[i] < lo2:
-                w2[i] = lo2
-                clip = True
-            elif w2[i] > hi2:
-                w2[i] = hi2
-                clip = True
-        clipped[b] = clip
-        w_out[b] = np.sqrt(w2)
-        last_w[b] = w_out[b]
+        T_out[b], clipped[b] = _control_k(q[b], ref[b], kp[b], ki[b], kd[b], kp_pos[b], kd_pos[b], xi[b],
+                                          last_w[b], comp[b], h, mass, g, J, A_pinv, j_r, dirs, ax, lo, hi,
+                                          limit, w_out[b], e_out[b], v_out[b])
 
 
 class Controller:

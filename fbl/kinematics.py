@@ -233,6 +233,14 @@ def _dW_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
+def _det_W_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    out = np.empty(eta.shape[0])
+    for b in range(eta.shape[0]):
+        out[b] = _det3_k(_W_k(eta[b], ax))
+    return out
+
+
+@njit(cache=True, error_model="numpy")
 def _euler_b(R: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty((R.shape[0], 3))
     for b in range(R.shape[0]):
@@ -306,7 +314,8 @@ def W_dot(eta: np.ndarray, eta_dot: np.ndarray, sequence: str = DEFAULT_SEQUENCE
 
 def det_W(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
     """det W(eta), shape (...,): +-cos(eta[1]) for Tait-Bryan, +-sin(eta[1]) for proper Euler sequences."""
-    return np.linalg.det(W(eta, sequence))
+    e, lead = _flat(eta, (3,), "eta")
+    return _det_W_b(e, axes(sequence)).reshape(lead)
 
 
 def check_regular(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE, t: float | None = None) -> None:

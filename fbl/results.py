@@ -98,7 +98,7 @@ def provenance() -> dict:
         "git_commit": commit,
         "git_dirty": bool(dirty) if dirty is not None else None,
         "platform": platform.platform(),
-        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
 
 

@@ -105,15 +105,35 @@ def initial_state(trajectory: Trajectory, vehicle_mass: float, gravity: float, s
     return q
 
 
+def _reason(code: str, t: float, seq: str, eta1: float = 0.0, value: float = 0.0, bound: float = 0.0) -> str:
+    """The human-readable reason a member stopped (the same words from both loops)."""
+    if code == "non-finite state":
+        return f"non-finite state at t = {t:.4f} s"
+    if code == "singular attitude":
+        return f"singular attitude at t = {t:.4f} s ({seq}, eta[1] = {eta1:.4f} rad, |det W| = {value:.2e})"
+    return f"attitude error {value:.3g} rad exceeded {bound} rad at t = {t:.4f} s"
+
+
+def _can_fuse(plant: Plant, controller: Controller, record: bool) -> bool:
+    from plants.analytic import AnalyticPlant
+
+    return (not record and type(plant) is AnalyticPlant and bool(np.all(controller._comp_id >= 0))
+            and plant.batch_size == controller.batch_size)
+
+
 def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: float,
         q0: np.ndarray | None = None, *, record: bool = False, record_every: int = 1,
-        detector: DetectorSettings = DetectorSettings(), progress: object | None = None) -> FlightResult:
+        detector: DetectorSettings | None = None, progress: object | None = None,
+        fused: bool = True) -> FlightResult:
     """Fly B closed-loop runs for ``duration`` [s] and classify each.
 
     The plant must have batch size ``controller.batch_size``; the trajectory
     batch must be 1 or that size.  ``q0`` defaults to starting on the
-    reference (:func:`initial_state`).
+    reference (:func:`initial_state`).  On the analytic plant with built-in
+    compensations and nothing recorded, the whole flight runs in the fused
+    kernel of :mod:`fbl.engine` (bit-identical, much faster); ``fused=False`` forces the step-by-step loop.
     """
+    detector = detector if detector is not None else DetectorSettings()
     duration = float(check_finite("duration", duration))
     if duration <= 0:
         raise ParameterError("duration", duration, "a flight time > 0 s")
@@ -131,6 +151,8 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
         q0 = initial_state(trajectory, veh.mass, veh.gravity, seq)
     plant.reset(np.broadcast_to(q0, (B, 12)))
     controller.reset()
+    if fused and _can_fuse(plant, controller, record):
+        return _fly_fused(plant, controller, trajectory, n_ticks, np.broadcast_to(q0, (B, 12)), detector, progress)
     tpw = max(1, int(round(detector.window / h)))
     env = Envelope(B, n_ticks, tpw)
     active = np.arange(B)
@@ -159,7 +181,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
             e = out.e_eta if out is not None else controller.attitude_error(q, ref)
             norm_inf = np.max(np.abs(e), axis=1)
             stop = bad_state | singular | ~(norm_inf <= detector.error_bound)
-            norm2 = np.linalg.norm(e, axis=1)
+            norm2 = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
             env.add(np.where(stop[:, None], np.nan, e), active)
             max_err[active] = np.maximum(max_err[active], np.where(stop, 0.0, norm_inf))
             if record and k % record_every == 0:
@@ -173,19 +195,18 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
                 diverged[i] = True
                 t_end[i] = t
                 if bad_state[j]:
-                    status[i], reason[i] = "non-finite state", f"non-finite state at t = {t:.4f} s"
+                    status[i] = "non-finite state"
+                    reason[i] = _reason(status[i], t, seq)
                 elif singular[j]:
                     status[i] = "singular attitude"
-                    reason[i] = (f"singular attitude at t = {t:.4f} s ({seq}, eta[1] = {q[j, 7]:.4f} rad, "
-                                 f"|det W| = {det[j]:.2e})")
+                    reason[i] = _reason(status[i], t, seq, q[j, 7], det[j])
                 else:
                     status[i] = "diverged"
-                    reason[i] = (f"attitude error {norm_inf[j]:.3g} rad exceeded {detector.error_bound} rad "
-                                 f"at t = {t:.4f} s")
+                    reason[i] = _reason(status[i], t, seq, value=norm_inf[j], bound=detector.error_bound)
             if out is None:
                 final_err[active] = np.where(stop, np.nan, norm2)
                 break
-            clipped[active] += out.clipped
+            clipped[active] += out.clipped & ~stop
             w = out.rotor_speeds
             if np.any(stop):
                 keep = np.flatnonzero(~stop)
@@ -203,3 +224,21 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     if record:
         res.t, res.e_eta, res.q, res.p_ref = rec_t, rec_e, rec_q, rec_p
     return res
+
+
+def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_ticks: int, q0: np.ndarray,
+               detector: DetectorSettings, progress: object | None) -> FlightResult:
+    from fbl.engine import STATUS, run_fused
+
+    out = run_fused(plant, controller, trajectory, n_ticks, q0, detector, progress=progress)
+    h, seq = controller.period, controller.sequence
+    code = out["status"]
+    t_end = out["stop_tick"] * h
+    status = [STATUS[int(c)] for c in code]
+    q_stop = plant.observe()
+    reason = ["" if c == 0 else _reason(STATUS[int(c)], t_end[i], seq, q_stop[i, 7], out["stop_value"][i],
+                                        detector.error_bound) for i, c in enumerate(code)]
+    diverged = code != 0
+    stable, sigma = classify(out["envelope"], out["tpw"] * h, diverged, detector)
+    return FlightResult(stable, sigma, status, reason, np.where(diverged, t_end, n_ticks * h), out["max_error"],
+                        out["final_error"], out["envelope"], out["tpw"] * h, out["clipped"].astype(int))

@@ -126,7 +126,8 @@ def classify(envelope: np.ndarray, window: float, diverged: np.ndarray,
     return stable, sigma_run
 
 
-def detect(t: np.ndarray, e: np.ndarray, settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
+def detect(t: np.ndarray, e: np.ndarray,
+           settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
     """Classify recorded error series: ``t`` (K,) uniform [s], ``e`` (K, B, 3) [rad].
 
     Returns (stable (B,), growth rate (B,) [1/s]), exactly as the streaming

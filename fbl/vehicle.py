@@ -389,6 +389,7 @@ def load_vehicle(spec: str | Path | Vehicle) -> Vehicle:
     path = Path(text)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
-            raise ParameterError("vehicle", text, "a preset name (" + ", ".join(PRESETS) + ") or an existing .toml file")
+            raise ParameterError("vehicle", text,
+                                 "a preset name (" + ", ".join(PRESETS) + ") or an existing .toml file")
         return Vehicle.from_toml(path.read_text(), source=str(path))
     return preset(text)

@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "fbl.commands.boundary",
     "fbl.commands.sweep",
     "fbl.commands.tilt",
+    "fbl.commands.fly",
 ]
 
 

@@ -367,10 +367,10 @@ def ki_boundary(compensation: str = "cel", *, kp: float = 400.0, kd: float = 40.
     if not isinstance(plant, str):
         raise ParameterError("plant", plant, "'analytic' or 'mujoco' (the bisection builds its own plants)")
     fs = _setup(setup, vehicle, trajectory, plant, setup_options)
-    res = simulated_boundary(fs, compensation, kp, kd, kp_pos, kd_pos, bracket=bracket, rtol=rtol,
-                             candidates=candidates)
     th, th_name = (None, "none") if theory is None else _theory_value(theory, fs, compensation, kp, kd, kp_pos,
                                                                        kd_pos)
+    res = simulated_boundary(fs, compensation, kp, kd, kp_pos, kd_pos, bracket=bracket, rtol=rtol,
+                             candidates=candidates)
     ctrl = Controller(fs.vehicle, Gains(kp=kp, ki=0.0, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos), compensation,
                       fs.sequence, fs.rate)
     lines = _describe(fs, ctrl, plant) + [f"gains      : K_p = {_num(kp)}, K_d = {_num(kd)}; position K_p = "

@@ -1,0 +1,82 @@
+"""The public stability-check helper (``fbl.testing``), used as a researcher's own tests would use it.
+
+Facts checked (paper-x vehicle, K_p = 400, K_d = 40, 1 kHz, analytic N-E plant, helix r = 5 m, 1 rad/s,
+0.5 m/s with the heading along the path, 4 s flights):
+
+* K_i = 8e3 is well inside the boundary for both compensations; at 15.5e3 c-E-L is stable and E-L
+  unstable (the paper's Fig. 3);
+* at hover the c-E-L boundary is the sampled-data theory (within 0.1 %);
+* a failed assertion says what was flown, the growth rate and where the run diverged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fbl.compensation import cel
+from fbl.errors import FblError
+from fbl.testing import assert_ki_boundary, assert_stable, assert_unstable, check_stability
+from trajectories.reference import Reference
+from trajectories.shapes import Helix, Hover
+
+HELIX = Helix(5.0, 1.0, 0.5)
+
+
+def test_both_compensations_are_stable_well_inside_the_boundary():
+    rep = assert_stable(["el", "cel"], ki=8e3, trajectory=HELIX)
+    assert np.all(rep.growth_rate < 0)
+
+
+def test_at_15500_cel_is_stable_and_el_unstable_on_the_helix():
+    assert_stable("cel", ki=15.5e3, trajectory=HELIX)
+    assert_unstable("el", ki=15.5e3, trajectory=HELIX)
+
+
+def test_hover_boundary_of_cel_is_the_sampled_data_theory():
+    rep = assert_ki_boundary("cel", trajectory=Hover(), theory="sampled", within_percent=0.1)
+    assert rep.ki_stable < rep.ki_boundary < rep.ki_unstable
+
+
+def test_failure_message_names_growth_rate_and_divergence():
+    with pytest.raises(AssertionError) as info:
+        assert_stable("el", ki=15.5e3, trajectory=HELIX)
+    msg = str(info.value)
+    assert "UNSTABLE" in msg and "el compensation" in msg and "K_i = 15500" in msg
+    assert "growth rate: +" in msg and "per axis: phi" in msg
+    assert "diverged   : attitude error" in msg and "at t = " in msg
+    assert "Helix(radius=5" in msg
+
+
+def test_boundary_failure_message_names_the_gap_and_the_bracket():
+    with pytest.raises(AssertionError) as info:
+        # E-L on the tilted helix sits ~10 % below the exact-inversion theory
+        assert_ki_boundary("el", trajectory=HELIX, theory="sampled", within_percent=1.0, rtol=1e-2)
+    msg = str(info.value)
+    assert "% below the theory, allowed within 1 %" in msg
+    assert "stable at" in msg and "unstable at" in msg and "sampled-data axis loop" in msg
+
+
+def test_user_compensation_and_trajectory_plug_in():
+    class Hold:
+        batch_size = 1
+
+        def __call__(self, t):
+            return Reference.stationary(np.array([[0.0, 0.0, 1.0]]), 0.3)
+
+    def my_cel(ctx, v):
+        return cel(ctx, v)
+
+    rep = assert_stable(my_cel, ki=8e3, trajectory=Hold(), duration=2.0)
+    assert "my_cel" in rep.message()
+
+
+def test_bad_input_is_an_fbl_error_not_an_assertion():
+    with pytest.raises(FblError, match="either gains=Gains"):
+        from fbl.controller import Gains
+
+        check_stability("cel", gains=Gains(), ki=1.0)
+    with pytest.raises(FblError, match="theory"):
+        assert_ki_boundary("cel", theory="nonsense", trajectory=Hover(), duration=1.0, rtol=0.5)
+    with pytest.raises(FblError, match="FlightSetup fields"):
+        check_stability("cel", durration=1.0)

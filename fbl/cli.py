@@ -10,6 +10,7 @@ import argparse
 import importlib
 import sys
 
+from fbl.config import add_config_option, parse_args
 from fbl.errors import FblError
 
 #: Modules that register subcommands, in the order ``fbl --help`` lists them.
@@ -33,12 +34,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    for command_parser in sub.choices.values():  # every command reads a TOML file (fbl.config)
+        add_config_option(command_parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)  # argv with --config FILE.toml merged in (flags override the file)
     try:
         return int(args.func(args) or 0)
     except FblError as exc:

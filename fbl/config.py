@@ -1,0 +1,320 @@
+"""Configuration files (TOML) for every ``fbl`` command, and readers of result files with clear errors.
+
+Every subcommand accepts ``--config FILE.toml``.  The file holds option values
+under their long names (``kp = 400.0``, ``plant-step = 1e-3`` or
+``plant_step = 1e-3``): keys at the top level apply to whichever command
+reads the file (and are ignored by a command that has no such option), keys
+in a table named after a command apply to that command only and win over the
+top level::
+
+    # shared by every command that has these options
+    vehicle = "paper-x"
+    kp = 400.0
+    kd = 40.0
+    quiet = true
+
+    [fig3]
+    plant = "analytic"
+    duration = 4.0
+    ki = [8e3, 15.5e3, 16e3]
+
+    [boundary]
+    comp = "el"
+
+Flags given on the command line override the file.  The merged
+configuration is what a command sees as its options, so it is what the
+commands write next to their results (``config`` in their JSON, with
+``config`` the file's path).  Values are checked like command-line values
+(type, choices, number of values); a problem raises :class:`ConfigError`
+naming the file, the line and the field.  Relative paths in the file are
+taken relative to the current directory, like on the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from fbl.errors import FblError
+
+__all__ = ["ConfigError", "load_config", "config_for", "parse_args", "add_config_option", "load_result", "line_of"]
+
+
+class ConfigError(FblError, ValueError):
+    """A configuration or result file is malformed; the message names the file, the line and the field."""
+
+    def __init__(self, path: str | Path, problem: str, line: int | None = None, field: str | None = None) -> None:
+        self.path = str(path)
+        self.line = line
+        self.field = field
+        where = self.path + (f", line {line}" if line is not None else "")
+        what = f"field '{field}': " if field else ""
+        super().__init__(f"{where}: {what}{problem}")
+
+
+# ----------------------------------------------------------------- reading
+def _read(path: str | Path) -> str:
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(p, f"cannot be read ({exc})") from exc
+
+
+_TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML configuration file; syntax errors name the file, line and column."""
+    text = _read(path)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc)
+        m = _TOML_POS.search(msg)
+        line = int(m.group(1)) if m else None
+        problem = _TOML_POS.sub("", msg).strip()
+        if m:
+            problem += f" (column {m.group(2)})"
+        raise ConfigError(path, f"invalid TOML: {problem}", line) from exc
+
+
+def line_of(text: str, key: str, table: str | None = None) -> int | None:
+    """The 1-based line where ``key`` is assigned (inside ``[table]`` if given), or None."""
+    current: str | None = None
+    pat = re.compile(r'^\s*(?:"' + re.escape(key) + r'"|\'' + re.escape(key) + r"'|" + re.escape(key) + r")\s*=")
+    for i, raw in enumerate(text.splitlines(), start=1):
+        s = raw.strip()
+        m = re.match(r"^\[\s*([^\]]+?)\s*\]", s)
+        if m and not s.startswith("[["):
+            current = m.group(1).strip().strip('"').strip("'")
+            if table is not None and current == table and key == "":
+                return i
+            continue
+        if current == table and pat.match(raw):
+            return i
+    return None
+
+
+# ------------------------------------------------------------ argparse side
+def add_config_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--config FILE.toml`` to a (sub)command's parser."""
+    if any("--config" in a.option_strings for a in parser._actions):
+        return
+    g = parser.add_argument_group("configuration")
+    g.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
+                   help="TOML file of option values (top-level keys, or a [command] table); "
+                        "flags on the command line override it")
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
+def _options(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:
+    """Config keys (dest names, with '-' and '_' both accepted) -> actions of a command."""
+    out: dict[str, argparse.Action] = {}
+    for a in parser._actions:
+        if a.dest in (argparse.SUPPRESS, "help", "config") or isinstance(a, argparse._HelpAction):
+            continue
+        out[a.dest] = a
+    return out
+
+
+def _normal(key: str) -> str:
+    return key.replace("-", "_")
+
+
+def _convert_one(action: argparse.Action, value: Any) -> Any:
+    if isinstance(value, (dict, list)):
+        raise TypeError("a single value")
+    if action.type is None:
+        if not isinstance(value, str):
+            raise TypeError("a string")
+        return value
+    if action.type is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TypeError("a number")
+        return float(value)
+    if action.type is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TypeError("an integer")
+        return value
+    if isinstance(value, bool):
+        raise TypeError("not a boolean")
+    return action.type(value if isinstance(value, str) else str(value))
+
+
+def _convert(action: argparse.Action, value: Any) -> Any:
+    """A TOML value as argparse would have produced it from the command line (raises TypeError/ValueError)."""
+    if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+        if not isinstance(value, bool):
+            raise TypeError("true or false")
+        return value
+    nargs = action.nargs
+    if nargs in ("+", "*") or isinstance(nargs, int):
+        items = value if isinstance(value, list) else [value]
+        if isinstance(nargs, int) and len(items) != nargs:
+            raise ValueError(f"exactly {nargs} values, got {len(items)}")
+        if nargs == "+" and not items:
+            raise ValueError("at least one value")
+        out = [_convert_one(action, v) for v in items]
+        if action.choices is not None:
+            for v in out:
+                if v not in action.choices:
+                    raise ValueError(f"values among {', '.join(map(str, action.choices))}")
+        return out
+    if isinstance(action, argparse._AppendAction):
+        items = value if isinstance(value, list) else [value]
+        return [_convert_one(action, v) for v in items]
+    out = _convert_one(action, value)
+    if action.choices is not None and out not in action.choices:
+        raise ValueError(f"one of {', '.join(map(str, action.choices))}")
+    return out
+
+
+def config_for(path: str | Path, command: str, parser: argparse.ArgumentParser,
+               all_commands: dict[str, argparse.ArgumentParser] | None = None) -> dict[str, Any]:
+    """The option values (dest -> value) the file gives ``command``, validated against its parser.
+
+    Top-level keys no command knows, tables not named after a command, and keys
+    of a command's table that the command does not have are errors; top-level
+    keys that only other commands know are ignored.
+    """
+    data = load_config(path)
+    text = _read(path)
+    commands = all_commands or {command: parser}
+    known_anywhere = {_normal(k) for p in commands.values() for k in _options(p)}
+    opts = {_normal(k): a for k, a in _options(parser).items()}
+    merged: dict[str, Any] = {}
+    origin: dict[str, tuple[str | None, str]] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            if key not in commands:
+                raise ConfigError(path, f"unknown table [{key}]: expected a command name ({', '.join(commands)})",
+                                  line_of(text, "", key) or _table_line(text, key), key)
+            continue
+        k = _normal(key)
+        if k not in known_anywhere:
+            raise ConfigError(path, "unknown option: no fbl command has it", line_of(text, key), key)
+        if k in opts:
+            merged[k] = value
+            origin[k] = (None, key)
+    table = data.get(command)
+    if isinstance(table, dict):
+        for key, value in table.items():
+            k = _normal(key)
+            if k not in opts:
+                raise ConfigError(path, f"unknown option of 'fbl {command}' (it has: "
+                                  + ", ".join(sorted(o.replace("_", "-") for o in opts)) + ")",
+                                  line_of(text, key, command), f"{command}.{key}")
+            merged[k] = value
+            origin[k] = (command, key)
+    out: dict[str, Any] = {}
+    for k, value in merged.items():
+        action = opts[k]
+        table_name, key = origin[k]
+        try:
+            out[action.dest] = _convert(action, value)
+        except (TypeError, ValueError) as exc:
+            shown = key if table_name is None else f"{table_name}.{key}"
+            raise ConfigError(path, f"expected {exc} (for {'/'.join(action.option_strings) or action.dest}), "
+                              f"got {value!r}", line_of(text, key, table_name), shown) from None
+    return out
+
+
+def _table_line(text: str, table: str) -> int | None:
+    for i, raw in enumerate(text.splitlines(), start=1):
+        if re.match(r"^\s*\[\s*[\"']?" + re.escape(table) + r"[\"']?\s*\]", raw):
+            return i
+    return None
+
+
+def _command_of(parser: argparse.ArgumentParser, argv: list[str]) -> str | None:
+    """The subcommand named in argv (the first token that is one; the top level has no options but -h)."""
+    subs = _subparsers(parser)
+    for tok in argv:
+        if tok in subs:
+            return tok
+        if not tok.startswith("-"):
+            return None
+    return None
+
+
+def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> argparse.Namespace:
+    """``parser.parse_args(argv)`` with ``--config FILE.toml`` merged in: the file's values become the
+    subcommand's defaults (so flags on the command line override them, and options the command requires
+    may come from the file).  A malformed file exits like a bad flag (status 2), naming file, line and field.
+    """
+    import sys
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--config", type=Path, default=None)
+    known, _ = pre.parse_known_args(argv)
+    command = _command_of(parser, argv)
+    if known.config is None or command is None:
+        return parser.parse_args(argv)
+    subs = _subparsers(parser)
+    sub = subs[command]
+    try:
+        values = config_for(known.config, command, sub, subs)
+    except ConfigError as exc:
+        sub.exit(2, f"{sub.prog}: error: {exc}\n")
+    saved_defaults = dict(sub._defaults)
+    saved = [(a, a.default, a.required) for a in sub._actions]
+    try:
+        sub.set_defaults(**values)
+        for a in sub._actions:
+            if a.dest in values:
+                a.required = False
+        args = parser.parse_args(argv)
+    finally:
+        for a, default, required in saved:
+            a.default, a.required = default, required
+        sub._defaults.clear()
+        sub._defaults.update(saved_defaults)
+    return args
+
+
+# ------------------------------------------------------------- result files
+def load_result(path: str | Path, required: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Read a JSON result file written by an ``fbl`` command.
+
+    Malformed JSON raises :class:`ConfigError` naming the file, the line and
+    the column; a missing ``required`` field (dotted paths such as
+    ``"config.kp"`` reach into nested objects) names the field and the line of
+    its parent object where it can be found.
+    """
+    text = _read(path)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(path, f"invalid JSON: {exc.msg} (column {exc.colno})", exc.lineno) from exc
+    if not isinstance(data, dict):
+        raise ConfigError(path, f"expected a JSON object at the top level, got {type(data).__name__}", 1)
+    for dotted in required:
+        node: Any = data
+        parts = dotted.split(".")
+        for depth, part in enumerate(parts):
+            if not isinstance(node, dict) or part not in node:
+                parent = ".".join(parts[:depth])
+                line = _json_key_line(text, parts[depth - 1]) if depth else 1
+                raise ConfigError(path, "missing" + (f" (in '{parent}')" if parent else ""), line, dotted)
+            node = node[part]
+    return data
+
+
+def _json_key_line(text: str, key: str) -> int | None:
+    needle = json.dumps(key) + ":"
+    for i, raw in enumerate(text.splitlines(), start=1):
+        if needle in raw.replace('": ', '":'):
+            return i
+    return None

@@ -1,0 +1,145 @@
+"""Closed loop on the MuJoCo plant: the Fig. 3 pattern, agreement with the analytic plant, ``fbl fly``, rendering.
+
+Findings these tests pin down (docs/mujoco_agreement.md has the numbers):
+
+* With spinning rotors (paper-x, J_r = 6e-5 kg m^2) the MuJoCo plant has the
+  rotor reaction torque ``-J_r sum_i d_i dw_i/dt`` that the N-E model (and the
+  paper's) omits.  On the yaw axis it outweighs the drag torque at the attitude
+  loop's frequencies and stabilises the E-L loop's coupled pitch/yaw mode on
+  the helix, so the E-L instability at K_i = 15.5e3 of the paper's Fig. 3 does
+  not appear there (strict xfail below).
+* Without rotor inertia the two plants are the same physics and the Fig. 3
+  pattern holds on MuJoCo.
+* At hover the boundaries agree within 1 % either way (0.2 %).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fbl.boundary import FlightSetup, fly_gains, simulated_boundary
+from fbl.controller import Gains
+from fbl.vehicle import preset
+from trajectories.shapes import Helix, Hover
+
+ROOT = Path(__file__).resolve().parents[1]
+KI = np.array([8e3, 15.5e3, 16e3] * 2)
+COMPS = ["el"] * 3 + ["cel"] * 3
+
+
+def _fig3_batch(vehicle, duration: float = 3.0):
+    setup = FlightSetup(vehicle, Helix(radius=5.0, rate=1.0, climb=0.5, yaw="tangent"), duration=duration,
+                        plant="mujoco")
+    return fly_gains(setup, Gains(kp=400.0, ki=KI, kd=40.0, kp_pos=4.0, kd_pos=4.0), COMPS)
+
+
+def _assert_fig3_pattern(res) -> None:
+    el8, el155, el16, cel8, cel155, cel16 = range(6)
+    assert res.stable[el8] and res.stable[cel8], res.growth_rate
+    assert res.stable[cel155] and res.stable[cel16], res.growth_rate
+    assert not res.stable[el155], f"E-L at K_i = 15.5e3 should be unstable: {res.summary(el155)}"
+    assert res.status[el155] == "diverged" or res.growth_rate[el155] > 0.1
+
+
+def test_fig3_pattern_on_mujoco_without_rotor_inertia() -> None:
+    """No spinning bodies: el unstable at 15.5e3, cel stable at 15.5e3 and 16e3, both stable at 8e3 (3 s)."""
+    _assert_fig3_pattern(_fig3_batch(preset("paper-x").replace(rotor_inertia=0.0, name="paper-x-jr0")))
+
+
+@pytest.mark.xfail(strict=True, reason="rotor reaction torque -J_r sum d_i dw_i/dt (absent from the paper's and the "
+                                       "N-E model) stabilises the E-L loop on MuJoCo: E-L helix boundary 16283 on "
+                                       "MuJoCo vs 14579 on the analytic plant; see docs/mujoco_agreement.md")
+def test_fig3_pattern_on_mujoco_with_spinning_rotors() -> None:
+    res = _fig3_batch(preset("paper-x"))
+    # what holds: c-E-L and the low gain are stable as on the analytic plant
+    assert res.stable[3] and res.stable[4] and res.stable[5] and res.stable[0]
+    _assert_fig3_pattern(res)
+
+
+def test_hover_boundary_agrees_with_the_analytic_plant_within_one_percent() -> None:
+    """Bisection (rtol 2e-3, 2 s flights) on both plants: measured 16250 (analytic) vs 16287 (MuJoCo)."""
+    found = {}
+    for plant in ("analytic", "mujoco"):
+        setup = FlightSetup(preset("paper-x"), Hover(), duration=2.0, plant=plant)
+        found[plant] = simulated_boundary(setup, "cel", rtol=2e-3, bracket=(15.5e3, 17e3)).ki_boundary
+    assert abs(found["mujoco"] / found["analytic"] - 1.0) < 0.01, found
+    assert 15.9e3 < found["analytic"] < 16.6e3, found
+
+
+def test_fbl_fly_writes_csv_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from fbl.cli import main
+
+    out = tmp_path / "fly"
+    assert main(["fly", "--plant", "mujoco", "--duration", "0.3", "--csv-every", "5", "--out", str(out),
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["plant"] == "mujoco" and summary["stable"] in (True, False)
+    for name in ("attitude_error", "path3d", "rotor_speeds"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+        assert (out / f"{name}.pdf").exists()
+    lines = (out / "flight.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    assert head[:4] == ["t", "x", "y", "z"] and "w1_cmd" in head and "w4_act" in head
+    assert len(lines) == 1 + 300 // 5 + 1  # ticks 0, 5, ..., 300
+    row = dict(zip(head, lines[2].split(","), strict=True))
+    assert float(row["t"]) == pytest.approx(0.005) and float(row["w1_act"]) > 0
+    saved = json.loads((out / "summary.json").read_text())
+    assert saved["provenance"]["versions"]["mujoco"] and saved["setup"]["plant"] == "mujoco"
+    # the analytic plant records commanded speeds only; circle and lissajous are extra shapes of this command
+    assert main(["fly", "--plant", "analytic", "--trajectory", "lissajous", "--duration", "0.1",
+                 "--out", str(tmp_path / "a"), "--quiet"]) == 0
+    head = (tmp_path / "a" / "flight.csv").read_text().splitlines()[0].split(",")
+    assert "w1_cmd" in head and "w1_act" not in head
+
+
+_RENDER = textwrap.dedent("""
+    import json, sys
+    import numpy as np
+    from fbl.errors import FblError
+    from fbl.vehicle import preset
+    from fbl.boundary import FlightSetup
+    from sweeps.flight import fly_one, render_video
+    from plants.mujoco_plant import render_frames
+    from trajectories.shapes import Helix
+    out = sys.argv[1]
+    setup = FlightSetup(preset("paper-x"), Helix(5.0, 1.0, 0.5), duration=0.6, plant="mujoco")
+    f = fly_one(setup, "cel")
+    q = f.result.q[[0, 300, 600], 0, :]
+    try:
+        fr = render_frames(setup.vehicle, q, 160, 120, reference_path=f.result.p_ref[:, 0, :], camera="overview")
+    except FblError as exc:
+        print(json.dumps({"error": str(exc)}))
+        sys.exit(0)
+    info = render_video(f, out + "/flight.mp4", fps=10, width=160, height=120, still=out + "/frame.png")
+    print(json.dumps({"std": [float(x.std()) for x in fr],
+                      "diff": [float(np.abs(fr[i + 1].astype(int) - fr[i]).mean()) for i in range(2)],
+                      "info": info}))
+""")
+
+
+def test_rendering_shows_the_moving_vehicle(tmp_path: Path) -> None:
+    """Frames of a flight are not blank and change; fbl's video path writes an MP4 (or GIF) and a still PNG."""
+    env = dict(os.environ)
+    env.setdefault("MUJOCO_GL", "egl")  # must be set before mujoco is imported: hence a subprocess
+    proc = subprocess.run([sys.executable, "-c", _RENDER, str(tmp_path)], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    if "error" in res:
+        assert "MUJOCO_GL" in res["error"]
+        pytest.skip(f"no OpenGL backend for offscreen rendering: {res['error']}")
+    assert min(res["std"]) > 5.0, res  # not a blank (uniform) image
+    assert min(res["diff"]) > 0.1, res  # the vehicle moved between frames
+    video = Path(res["info"]["video"])
+    assert video.exists() and video.stat().st_size > 1000
+    assert video.suffix == (".mp4" if res["info"]["format"] == "mp4" else ".gif")
+    assert res["info"]["frames"] == 7  # 0.6 s at 10 frames/s, both ends included
+    assert Path(res["info"]["still"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -185,7 +185,7 @@ class Dataset:
                 w = theirs[k]
                 if v.dims != w.dims or v.data.dtype != w.data.dtype or v.data.shape != w.data.shape:
                     return False
-                if np.ascontiguousarray(v.data).tobytes() != np.ascontiguousarray(w.data).tobytes():
+                if v.data.tobytes() != w.data.tobytes():  # C order, bitwise
                     return False
         if attrs:
             return _json(self.attrs) == _json(other.attrs)
@@ -202,7 +202,7 @@ class Dataset:
                     header[kind][name] = {"dims": list(v.dims), "dtype": v.data.dtype.str, "shape": list(v.shape),
                                           "attrs": to_jsonable(v.attrs)}
                     arr = io.BytesIO()
-                    np.lib.format.write_array(arr, np.ascontiguousarray(v.data), allow_pickle=False)
+                    np.lib.format.write_array(arr, v.data, allow_pickle=False)
                     _write_entry(zf, f"{kind}/{name}.npy", arr.getvalue())
             header["attrs"] = to_jsonable(self.attrs)
             _write_entry(zf, _HEADER, _json(header, indent=1, sort_keys=False).encode())  # keeps the order

@@ -28,11 +28,13 @@ Reference hook
 A reference is any object with a ``name`` and
 ``run(vehicle, u, *, q0, horizon, step, integrator, sequence) -> Trajectory``
 returning q on the grid ``t_k = k h`` (:class:`fbl.openloop.Trajectory`).
-Built in: ``"ne"`` (:class:`ModelReference`).  :class:`PlantReference` drives
-any :class:`plants.base.Plant` open loop, so a MuJoCo plant becomes a
-reference with ``register_reference("mujoco", lambda: PlantReference("mujoco",
-factory))``; with a reference other than N-E, N-E itself is compared too and
-the summary gains ``rmse["ne"]`` and ``"reference": "mujoco"``.
+Built in: ``"ne"`` (:class:`ModelReference`) and ``"mujoco"`` (paper Tables
+3-4: :class:`PlantReference` on :func:`mujoco_plant_factory`).
+:class:`PlantReference` drives any :class:`plants.base.Plant` open loop
+(``register_reference(name, lambda: PlantReference(name, factory))``); with a
+reference other than N-E, N-E itself is compared too and the summary gains
+``rmse["ne"]`` and ``"reference": "mujoco"``.  docs/mujoco_equivalence.md
+explains the MuJoCo floor.
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ __all__ = [
     "ReferenceSource",
     "ModelReference",
     "PlantReference",
+    "mujoco_plant_factory",
     "REFERENCES",
     "register_reference",
     "rmse",
@@ -77,7 +80,7 @@ __all__ = [
 QUANTITIES = {"p": slice(0, 3), "eta": slice(6, 9), "dp": slice(3, 6), "deta": slice(9, 12)}
 UNITS = {"p": "m", "eta": "rad", "dp": "m/s", "deta": "rad/s"}
 _LATEX = {"p": "RMSE_p", "eta": "RMSE_eta", "dp": "RMSE_p_dot", "deta": "RMSE_eta_dot"}
-_LABEL = {"ne": "N-E", "el": "E-L", "cel": "c-E-L"}
+_LABEL = {"ne": "N-E", "el": "E-L", "cel": "c-E-L", "mujoco": "MuJoCo"}
 
 RMSE_DEFINITION = ("RMSE_X = sqrt(mean over the samples t_k = k h of the common completed window "
                    "(t = 0 included) of |X_model(t_k) - X_ref(t_k)|^2), |.| the Euclidean norm of the "
@@ -146,8 +149,22 @@ class PlantReference:
                           t_end=(K - 1) * step, horizon=float(horizon), step=float(step))
 
 
-REFERENCES: dict[str, Callable[[], ReferenceSource]] = {"ne": ModelReference}
-"""Named references: name -> factory with no arguments."""
+def mujoco_plant_factory(vehicle: Vehicle, sequence: str, step: float) -> Any:
+    """A one-vehicle :class:`plants.mujoco_plant.MujocoPlant` with timestep ``step`` [s] and MuJoCo's RK4.
+
+    Its rotor bodies spin (gyroscopic effect from the multibody dynamics), driven
+    by velocity servos with the plant's default time constant ``max(5 ms, 5 step)``.
+    """
+    from plants.mujoco_plant import MujocoPlant
+
+    return MujocoPlant(vehicle, 1, sequence, timestep=step, integrator="RK4")
+
+
+REFERENCES: dict[str, Callable[[], ReferenceSource]] = {
+    "ne": ModelReference,
+    "mujoco": lambda: PlantReference("mujoco", mujoco_plant_factory),
+}
+"""Named references: name -> factory with no arguments (``mujoco``: paper Tables 3-4)."""
 
 
 def register_reference(name: str, factory: Callable[[], ReferenceSource]) -> None:

@@ -52,7 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vehicle", default="paper-x", help="preset (" + ", ".join(PRESETS) + ") or a .toml file")
     p.add_argument("--sequence", default="ZYX", type=str.upper, choices=SEQUENCES, metavar="SEQ",
                    help="Euler sequence of eta")
-    p.add_argument("--reference", default="ne", help="reference trajectory source (" + ", ".join(REFERENCES) + ")")
+    p.add_argument("--reference", default="ne", choices=sorted(REFERENCES),
+                   help="reference trajectory: ne (the N-E model, Tables 1-2) or mujoco (the MuJoCo multibody "
+                        "plant with spinning rotors, RK4 at the same step; N-E is compared too, Tables 3-4)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="write equivalence.md, .csv, .json and .png into DIR")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")

@@ -1,0 +1,151 @@
+"""The growth-rate detector (``fbl.stability``) on constructed error series.
+
+Near the stability boundary the dominant attitude mode is ``exp(sigma t)``
+with |sigma| of order 1e-2 1/s: over a 10 s record a growing and a decaying
+mode look alike to a threshold on the error, but not to the slope of the log
+of the windowed envelope.  Facts checked:
+
+* A exp(+0.01 t) sin(20 t) over 10 s is unstable, its fitted growth rate within 10 % of +0.01;
+  A exp(-0.01 t) sin(20 t) is stable.
+* Rates just above / below ``sigma_tol`` fall on either side.
+* A signal decayed to rounding level (1e-14) is stable even if that noise grows; the same
+  shape above the floor is not (the floor, not the slope, decides).
+* NaN, or an error above ``error_bound``, is unstable.
+* Axes are fitted separately: one slowly growing axis makes the run unstable even when a
+  larger, slowly decaying axis dominates the norm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fbl.errors import ParameterError
+from fbl.stability import DetectorSettings, Envelope, detect, growth_rate
+
+DT = 1e-3
+T_END = 10.0
+# K = 10 000 samples on [0, 10): whole 0.5 s windows (see the xfail test at the end for a partial last window)
+T = np.arange(int(round(T_END / DT))) * DT
+W = 20.0  # oscillation frequency [rad/s], about sqrt(K_p) at the defaults
+A = 0.01  # amplitude [rad], of the order of the closed-loop tests' kick
+SETTINGS = DetectorSettings()
+
+
+def _series(*axes: np.ndarray) -> np.ndarray:
+    """(K, 1, 3) error series with the given axes (missing axes zero)."""
+    e = np.zeros((T.size, 1, 3))
+    for i, a in enumerate(axes):
+        e[:, 0, i] = a
+    return e
+
+
+def _mode(sigma: float, amp: float = A, w: float = W) -> np.ndarray:
+    return amp * np.exp(sigma * T) * np.sin(w * T)
+
+
+def test_slowly_growing_oscillation_is_unstable_with_its_growth_rate():
+    sigma = 0.01
+    stable, rate = detect(T, _series(_mode(sigma)))
+    assert not stable[0]
+    # Accuracy of the fitted slope: each window's max of |sin| is at a peak of |sin(20 t)| (period pi/20 s),
+    # whose position inside the window varies by up to pi/20 s from window to window; over the fitted
+    # half of the record (5 s) that moves the slope by at most ~2 (pi/20) / 5 ~ 6 % of sigma.  Allow 10 %.
+    assert rate[0] == pytest.approx(sigma, rel=0.10)
+
+
+def test_slowly_decaying_oscillation_is_stable_with_its_decay_rate():
+    sigma = -0.01
+    stable, rate = detect(T, _series(_mode(sigma)))
+    assert stable[0]
+    assert rate[0] == pytest.approx(sigma, rel=0.10)
+
+
+def test_growth_rates_either_side_of_the_tolerance():
+    tol = SETTINGS.sigma_tol
+    # 3 x tol and tol / 3: separated from tol by far more than the 10 % fit accuracy above
+    stable, rate = detect(T, np.concatenate([_series(_mode(3 * tol)), _series(_mode(tol / 3))], axis=1))
+    assert not stable[0] and stable[1]
+    assert rate[0] > tol > rate[1]
+
+
+def test_signal_decayed_to_rounding_level_is_stable_whatever_its_slope():
+    # a fast decay from 1e-2 to below 1e-14, then "rounding noise" whose envelope grows (slope ~ +0.1 1/s);
+    # below the floor this is not a mode of the loop, so the run is stable
+    noise = (1.0 + 0.3 * T) * np.sin(37.0 * T + 0.4)
+    decayed = 1e-2 * np.exp(-3.5 * T) * np.sin(W * T)
+    assert np.abs(decayed[-1000:]).max() < 1e-14
+    e = _series(decayed + 1e-15 * noise)
+    assert np.abs(e[-1000:]).max() < 1e-14
+    stable, rate = detect(T, e)
+    assert stable[0]
+    assert rate[0] != rate[0] or rate[0] <= 0  # growth rate of an axis below the floor is not reported as growth
+    # control: the same noise shape above the floor is a growing mode, and is called unstable
+    stable_hi, rate_hi = detect(T, _series(decayed + 1e3 * SETTINGS.floor * noise))
+    assert not stable_hi[0] and rate_hi[0] > SETTINGS.sigma_tol
+
+
+def test_identically_zero_error_is_stable_with_no_growth_rate():
+    stable, rate = detect(T, np.zeros((T.size, 1, 3)))
+    assert stable[0]
+    assert np.isnan(rate[0])
+
+
+def test_nan_in_the_error_is_unstable():
+    e = _series(_mode(-0.5))
+    e[T.size // 2, 0, 1] = np.nan  # one axis, one sample, in the middle of an otherwise decaying run
+    stable, _ = detect(T, e)
+    assert not stable[0]
+    e[T.size // 2, 0, 1] = np.inf
+    assert not detect(T, e)[0][0]
+
+
+def test_error_above_the_bound_is_unstable():
+    decaying = _series(_mode(-0.5, amp=0.5))  # peak 0.5 rad, decaying: stable under the default 1 rad bound
+    assert detect(T, decaying)[0][0]
+    assert not detect(T, decaying, DetectorSettings(error_bound=0.25))[0][0]
+    spike = decaying.copy()
+    spike[T.size // 3, 0, 2] = 1.5 * SETTINGS.error_bound
+    assert not detect(T, spike)[0][0]
+
+
+def test_one_slowly_growing_axis_is_unstable_beside_a_larger_decaying_one():
+    grow, decay = _mode(+0.01), _mode(-0.01, amp=10 * A, w=17.0)
+    e = _series(grow, decay)
+    stable, rate = detect(T, e)
+    assert not stable[0]
+    assert rate[0] == pytest.approx(0.01, rel=0.10)  # the run's rate is its fastest-growing axis
+    # why per axis: the envelope of the norm is dominated by the decaying axis and decays
+    norm = np.linalg.norm(e[:, 0, :], axis=1)
+    tpw = int(round(SETTINGS.window / DT))
+    env = Envelope(1, T.size, tpw)
+    for k in range(T.size):
+        env.add(np.array([[norm[k], 0.0, 0.0]]), np.arange(1))
+    assert growth_rate(env.values[0, 0], SETTINGS.window, SETTINGS.fit_from) < 0
+
+
+def test_batch_members_are_classified_independently():
+    e = np.concatenate([_series(_mode(0.01)), _series(_mode(-0.01)), _series(_mode(-0.01), _mode(0.01))], axis=1)
+    stable, rate = detect(T, e)
+    np.testing.assert_array_equal(stable, [False, True, False])
+    for i in range(3):
+        s1, r1 = detect(T, e[:, i:i + 1])
+        assert s1[0] == stable[i] and r1[0] == rate[i]
+
+
+def test_bad_error_array_shape_raises():
+    with pytest.raises(ParameterError):
+        detect(T, np.zeros((T.size, 3)))
+
+
+@pytest.mark.xfail(strict=True, reason="library bug: detect() builds ceil(K / window) windows, so a record with "
+                   "one sample more than whole windows (t = 0 .. 10 s inclusive, as fly(record=True) returns: "
+                   "n_ticks + 1 samples) ends in a 1-sample window whose |sin| max is arbitrary; that window "
+                   "drags the fitted slope of exp(+0.01 t) sin(20 t) to about -0.003 and the run is called stable")
+def test_a_trailing_partial_window_does_not_bias_the_fit():
+    t = np.arange(T.size + 1) * DT  # [0, 10] inclusive
+    e = np.zeros((t.size, 1, 3))
+    e[:, 0, 0] = A * np.exp(0.01 * t) * np.sin(W * t)
+    stable, rate = detect(t, e)
+    assert not stable[0]
+    assert rate[0] == pytest.approx(0.01, rel=0.10)

@@ -1,28 +1,64 @@
 """Stability over a gain grid: K_i alone, or a K_p x K_i map, both compensations side by side.
 
-All grid points and both compensations are one batched flight.  The theory
-drawn on top: the continuous Routh-Hurwitz line K_i = K_p K_d and the
-sampled-data boundary of the exact-inversion axis loop (python-control).
+The grid (plant x compensation x K_p x K_i) is flattened in that order and cut
+into chunks of ``chunk_size`` runs; each chunk is one batched flight
+(:func:`fbl.boundary.fly_gains`) and one task of :func:`sweeps.distributed.run_chunks`,
+which runs the chunks here or on Dask, checkpoints each one and can resume.  A
+member's result does not depend on the batch it flew in (the members of a batch
+are independent), so the result is the same, bit for bit, whatever the chunk
+size and wherever the chunks ran.
+
+The result is one labelled dataset (:mod:`fbl.dataset`): dims ``plant``,
+``comp``, ``kp``, ``ki``; variables ``stable``, ``growth_rate``, ``max_error``,
+``t_end``, ``status`` over all four, ``boundary_ki`` over (plant, comp, kp), and
+the theory lines ``theory_rh_ki`` (continuous Routh-Hurwitz ``K_i = K_p K_d``)
+and ``theory_sampled_ki`` (sampled-data boundary of the exact-inversion axis
+loop, python-control) over kp; attributes: the gains, the flight setup, the
+vehicle, the trajectory, the configuration, its hash, the chunking, provenance
+(package versions, git commit) and how it ran.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
-from fbl import theory
 from fbl.boundary import FlightSetup, fly_gains
 from fbl.controller import Gains
-from fbl.results import provenance, save_figure, write_json
+from fbl.dataset import Dataset
+from fbl.errors import ParameterError, check_choice
+from fbl.results import provenance, save_figure, to_jsonable
+from plants import PLANTS
+from sweeps.distributed import DEFAULT_CHUNK_SIZE
 
-__all__ = ["StabilityMap", "stability_map", "plot_stability_map", "write_stability_map"]
+__all__ = ["StabilityMap", "SweepSpec", "stability_map", "stability_dataset", "fly_chunk", "plot_stability_map",
+           "write_stability_dataset", "write_stability_map", "grid_boundary", "DEFAULT_CHUNK_SIZE", "DATASET_FILE"]
+
+DATASET_FILE = "stability.npz"
+COMPS = ("el", "cel", "none")
+
+
+def grid_boundary(stable: np.ndarray, ki: np.ndarray) -> np.ndarray:
+    """Largest stable K_i below the first unstable one, over the last axis of ``stable`` (NaN if none stable)."""
+    stable = np.asarray(stable, bool)
+    out = np.full(stable.shape[:-1], np.nan)
+    for idx in np.ndindex(*stable.shape[:-1]):
+        row = stable[idx]
+        first_bad = int(np.argmin(row)) if not row.all() else row.size
+        if first_bad > 0:
+            out[idx] = ki[first_bad - 1]
+    return out
 
 
 @dataclass
 class StabilityMap:
-    """Arrays indexed [compensation, kp, ki]."""
+    """Arrays indexed [compensation, kp, ki], for one plant."""
 
     comps: tuple[str, ...]
     kp: np.ndarray
@@ -35,40 +71,215 @@ class StabilityMap:
 
     def boundary(self) -> np.ndarray:
         """Largest stable K_i on the grid [comp, kp] below the first unstable one (NaN if none stable)."""
-        out = np.full(self.stable.shape[:2], np.nan)
-        for c in range(self.stable.shape[0]):
-            for p in range(self.stable.shape[1]):
-                row = self.stable[c, p]
-                first_bad = int(np.argmin(row)) if not row.all() else row.size
-                if first_bad > 0:
-                    out[c, p] = self.ki[first_bad - 1]
-        return out
+        return grid_boundary(self.stable, self.ki)
 
     def as_dict(self) -> dict:
         return {"comps": list(self.comps), "kp": self.kp, "ki": self.ki, "kd": self.kd, "stable": self.stable,
                 "growth_rate_per_s": self.growth_rate, "max_error_rad": self.max_error,
                 "grid_boundary_ki": self.boundary(), "plant": self.setup.plant}
 
+    @classmethod
+    def from_dataset(cls, ds: Dataset, plant: str | None = None, setup: FlightSetup | None = None) -> StabilityMap:
+        """The map of one plant of a sweep dataset (the only plant if ``plant`` is None).
+
+        Without ``setup`` the map carries a stand-in with the dataset's plant and
+        controller rate (enough to plot it).
+        """
+        plants = ds["plant"].tolist()
+        if plant is None:
+            if len(plants) != 1:
+                raise ParameterError("plant", plant, f"one of {plants} (the dataset has several plants)")
+            plant = plants[0]
+        p = ds.index("plant", plant)
+        if setup is None:
+            info = ds.attrs.get("setup", {})
+            setup = SimpleNamespace(plant=plant, rate=float(info.get("rate_hz", 1000.0)),  # type: ignore[assignment]
+                                    as_dict=lambda: dict(info, plant=plant))
+        else:
+            setup = dataclasses.replace(setup, plant=plant)
+        return cls(tuple(ds["comp"].tolist()), ds["kp"], ds["ki"], float(ds.attrs["kd"]), ds["stable"][p],
+                   ds["growth_rate"][p], ds["max_error"][p], setup)
+
+
+def _describe(obj: Any) -> Any:
+    """A plain-data description of a trajectory (class and parameters), for the configuration."""
+    params = {k: to_jsonable(v) for k, v in vars(obj).items() if not k.startswith("_")} if hasattr(obj, "__dict__") \
+        else {"repr": repr(obj)}
+    return {"type": f"{type(obj).__module__}.{type(obj).__qualname__}", **params}
+
+
+@dataclass(frozen=True, eq=False)
+class SweepSpec:
+    """A stability sweep: the flight setup (its ``plant`` replaced by each of ``plants``) and the gain grid.
+
+    The flattened grid is plant x comp x kp x ki (C order); chunk ``i`` is
+    runs ``start .. stop - 1`` of one plant (a chunk never mixes plants).
+    """
+
+    setup: FlightSetup
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: float = 40.0
+    comps: tuple[str, ...] = ("el", "cel")
+    plants: tuple[str, ...] = ("analytic",)
+    kp_pos: float = 4.0
+    kd_pos: float = 4.0
+    chunk_size: int = DEFAULT_CHUNK_SIZE
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki"):
+            a = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
+            if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)):
+                raise ParameterError(name, getattr(self, name), "a non-empty 1-D grid of finite gains")
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "comps", tuple(self.comps))
+        object.__setattr__(self, "plants", tuple(self.plants))
+        for c in self.comps:
+            check_choice("comps", c, COMPS)
+        for p in self.plants:
+            check_choice("plants", p, PLANTS)
+        for name, values in (("comps", self.comps), ("plants", self.plants)):
+            if not values or len(set(values)) != len(values):
+                raise ParameterError(name, list(values), "a non-empty list without repeats")
+        cs = self.chunk_size
+        if isinstance(cs, bool) or not isinstance(cs, int | np.integer) or cs < 1:
+            raise ParameterError("chunk_size", cs, "an integer >= 1 (runs per chunk)")
+        object.__setattr__(self, "chunk_size", int(cs))
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        return (len(self.plants), len(self.comps), self.kp.size, self.ki.size)
+
+    @property
+    def runs_per_plant(self) -> int:
+        return len(self.comps) * self.kp.size * self.ki.size
+
+    @property
+    def chunks_per_plant(self) -> int:
+        return math.ceil(self.runs_per_plant / self.chunk_size)
+
+    @property
+    def n_chunks(self) -> int:
+        return len(self.plants) * self.chunks_per_plant
+
+    @property
+    def n_ticks(self) -> int:
+        return int(round(self.setup.duration * self.setup.rate))
+
+    def chunk(self, i: int) -> tuple[int, int, int]:
+        """(plant index, start, stop) of chunk i, start/stop within the plant's flattened comp x kp x ki grid."""
+        if not 0 <= i < self.n_chunks:
+            raise ParameterError("chunk", i, f"an index in [0, {self.n_chunks})")
+        plant, j = divmod(i, self.chunks_per_plant)
+        start = j * self.chunk_size
+        return plant, start, min(start + self.chunk_size, self.runs_per_plant)
+
+    def config(self) -> dict:
+        """Everything that determines the results (its hash guards checkpoints and resumes)."""
+        from fbl import __version__
+
+        setup = self.setup.as_dict()
+        setup.pop("plant")
+        setup["vehicle"] = self.setup.vehicle.as_dict()
+        setup["trajectory"] = _describe(self.setup.trajectory)
+        return {"sweep": "stability_map", "fbl_version": __version__, "plants": list(self.plants),
+                "comps": list(self.comps), "kp": self.kp.tolist(), "ki": self.ki.tolist(), "kd": float(self.kd),
+                "kp_pos": float(self.kp_pos), "kd_pos": float(self.kd_pos), "chunk_size": self.chunk_size,
+                "setup": setup}
+
+
+def fly_chunk(spec: SweepSpec, i: int, progress: object | None = None) -> dict[str, np.ndarray]:
+    """Fly chunk i of ``spec`` as one batch: stable, growth_rate, max_error, t_end, status per run."""
+    plant, start, stop = spec.chunk(i)
+    flat = np.arange(start, stop)
+    P, K = spec.kp.size, spec.ki.size
+    c, p, k = flat // (P * K), (flat // K) % P, flat % K
+    setup = dataclasses.replace(spec.setup, plant=spec.plants[plant])
+    gains = Gains(kp=spec.kp[p], ki=spec.ki[k], kd=spec.kd, kp_pos=spec.kp_pos, kd_pos=spec.kd_pos)
+    res = fly_gains(setup, gains, [spec.comps[j] for j in c], progress=progress)
+    return {"stable": np.asarray(res.stable, bool), "growth_rate": np.asarray(res.growth_rate, float),
+            "max_error": np.asarray(res.max_error, float), "t_end": np.asarray(res.t_end, float),
+            "status": np.asarray(res.status, dtype=str)}
+
+
+_UNITS = {"stable": ("", "verdict of the growth-rate detector (fbl.stability)"),
+          "growth_rate": ("1/s", "attitude-error growth rate (NaN where it could not be fitted)"),
+          "max_error": ("rad", "max over the flight of ||e_eta||_inf"),
+          "t_end": ("s", "time the run flew to (earlier than the duration if it was stopped)"),
+          "status": ("", "completed, diverged, non-finite state or singular attitude")}
+
+
+def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd: float = 40.0,
+                      comps: tuple[str, ...] = ("el", "cel"), kp_pos: float = 4.0, kd_pos: float = 4.0,
+                      plants: tuple[str, ...] | None = None, *, chunk_size: int = DEFAULT_CHUNK_SIZE,
+                      client: Any = None, checkpoint: str | Path | None = None, resume: bool = False,
+                      on_chunk: Any = None, progress: object | None = None, config: dict | None = None,
+                      threads: int | None = None) -> Dataset:
+    """Fly the sweep and return it as a labelled :class:`~fbl.dataset.Dataset`.
+
+    ``plants`` defaults to ``(setup.plant,)``.  ``client``: None (here), a
+    ``dask.distributed.Client`` or a scheduler address ``"tcp://HOST:PORT"``.
+    ``checkpoint``: directory for the chunk files (``resume=True`` continues
+    one).  ``on_chunk(i, arrays)`` runs after each finished chunk; ``progress``
+    (``update(n)``) counts ticks (a chunk is ``duration * rate`` ticks);
+    ``config`` (e.g. the command line) is stored in the attributes as given.
+    """
+    from fbl import theory  # here, not at import: the workers that unpickle a SweepSpec need no python-control
+    from sweeps.distributed import run_chunks
+
+    spec = SweepSpec(setup, kp, ki, float(kd), tuple(comps), tuple(plants) if plants else (setup.plant,),
+                     kp_pos, kd_pos, chunk_size)
+    cfg = spec.config()
+    run = run_chunks(fly_chunk, spec, spec.n_chunks, config=cfg, client=client, checkpoint=checkpoint,
+                     resume=resume, on_chunk=on_chunk, threads=threads, progress=progress,
+                     chunk_units=spec.n_ticks)
+    shape = spec.shape
+    names = list(run.results[0])
+    flat = {k: np.concatenate([r[k] for r in run.results]) for k in names}
+    data: dict[str, Any] = {}
+    dims = ("plant", "comp", "kp", "ki")
+    for k in names:
+        unit, desc = _UNITS.get(k, ("", ""))
+        data[k] = (dims, flat[k].reshape(shape), {"units": unit, "description": desc})
+    data["boundary_ki"] = (dims[:3], grid_boundary(flat["stable"].reshape(shape), spec.ki),
+                           {"units": "1/s^3", "description": "largest stable K_i on the grid below the first "
+                                                              "unstable one (NaN if none stable)"})
+    data["theory_rh_ki"] = ("kp", np.array([theory.routh_hurwitz_boundary(k, spec.kd) for k in spec.kp]),
+                            {"units": "1/s^3", "description": "continuous Routh-Hurwitz boundary K_i = K_p K_d"})
+    data["theory_sampled_ki"] = ("kp", np.array([theory.sampled_boundary(k, spec.kd, setup.rate, rtol=1e-6)
+                                                 for k in spec.kp]),
+                                 {"units": "1/s^3", "description": "sampled-data boundary of the exact-inversion "
+                                                                   f"axis loop at {setup.rate:g} Hz"})
+    coords = {"plant": np.array(spec.plants), "comp": np.array(spec.comps),
+              "kp": ("kp", spec.kp, {"units": "1/s^2", "description": "attitude K_p"}),
+              "ki": ("ki", spec.ki, {"units": "1/s^3", "description": "attitude K_i"})}
+    attrs = {"title": "fbl stability sweep (Martini et al. 2024, Fig. 3 extended)",
+             "kd": spec.kd, "kp_pos": spec.kp_pos, "kd_pos": spec.kd_pos,
+             "setup": cfg["setup"], "config_hash": run.digest, "spec": cfg, "config": config,
+             "chunking": {"chunk_size": spec.chunk_size, "n_chunks": spec.n_chunks,
+                          "order": "plant, comp, kp, ki (C order); a chunk never mixes plants"},
+             "run": {"scheduler": run.scheduler, "workers": run.workers, "chunks_computed": len(run.computed),
+                     "chunks_reused": len(run.reused), "chunk_commits": run.chunk_commits},
+             "provenance": provenance()}
+    return Dataset(data, coords, attrs)
+
 
 def stability_map(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd: float = 40.0,
                   comps: tuple[str, ...] = ("el", "cel"), kp_pos: float = 4.0, kd_pos: float = 4.0,
-                  progress: object | None = None) -> StabilityMap:
-    """Fly every (comp, kp, ki) of the grid in one batch and classify each flight."""
-    kp = np.atleast_1d(np.asarray(kp, dtype=float))
-    ki = np.atleast_1d(np.asarray(ki, dtype=float))
-    C, P, K = len(comps), kp.size, ki.size
-    kp_b = np.broadcast_to(kp[None, :, None], (C, P, K)).ravel()
-    ki_b = np.broadcast_to(ki[None, None, :], (C, P, K)).ravel()
-    comp_b = [c for c in comps for _ in range(P * K)]
-    res = fly_gains(setup, Gains(kp=kp_b, ki=ki_b, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos), comp_b, progress=progress)
-    shape = (C, P, K)
-    return StabilityMap(tuple(comps), kp, ki, float(kd), res.stable.reshape(shape), res.growth_rate.reshape(shape),
-                        res.max_error.reshape(shape), setup)
+                  progress: object | None = None, **kwargs: Any) -> StabilityMap:
+    """Fly every (comp, kp, ki) of the grid on ``setup.plant`` and classify each flight.
+
+    ``kwargs`` go to :func:`stability_dataset` (``chunk_size``, ``client``, ``checkpoint``, ...).
+    """
+    ds = stability_dataset(setup, kp, ki, kd, comps, kp_pos, kd_pos, progress=progress, **kwargs)
+    return StabilityMap.from_dataset(ds, setup.plant, setup)
 
 
 def plot_stability_map(m: StabilityMap):
     """Growth rate against K_i (one K_p) or a K_p x K_i stability map per compensation, theory on top."""
     import matplotlib
+
+    from fbl import theory
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -114,13 +325,30 @@ def plot_stability_map(m: StabilityMap):
     return fig
 
 
-def write_stability_map(m: StabilityMap, out: str | Path, config: dict) -> list[Path]:
+def write_stability_dataset(ds: Dataset, out: str | Path, setup: FlightSetup | None = None) -> list[Path]:
+    """Write ``out/stability.npz`` (the dataset) and the charts: ``stability.png``/``.pdf`` for one plant,
+    ``stability-<plant>.png``/``.pdf`` for each of several."""
     import matplotlib.pyplot as plt
 
     out = Path(out)
-    fig = plot_stability_map(m)
-    paths = save_figure(fig, out / "stability")
-    plt.close(fig)
-    paths.append(write_json(out / "stability.json", m.as_dict() | {"config": config, "setup": m.setup.as_dict(),
-                                                                    "provenance": provenance()}))
+    paths = [ds.save(out / DATASET_FILE)]
+    plants = ds["plant"].tolist()
+    for plant in plants:
+        fig = plot_stability_map(StabilityMap.from_dataset(ds, plant, setup))
+        paths += save_figure(fig, out / ("stability" if len(plants) == 1 else f"stability-{plant}"))
+        plt.close(fig)
     return paths
+
+
+def write_stability_map(m: StabilityMap, out: str | Path, config: dict) -> list[Path]:
+    """Fly nothing: write an in-memory map (one plant) as the dataset and charts.  Prefer
+    :func:`stability_dataset` + :func:`write_stability_dataset`, whose dataset also has status and t_end."""
+    spec = SweepSpec(m.setup, m.kp, m.ki, m.kd, m.comps, (m.setup.plant,))
+    ds = Dataset({"stable": (("plant", "comp", "kp", "ki"), m.stable[None]),
+                  "growth_rate": (("plant", "comp", "kp", "ki"), m.growth_rate[None]),
+                  "max_error": (("plant", "comp", "kp", "ki"), m.max_error[None]),
+                  "boundary_ki": (("plant", "comp", "kp"), m.boundary()[None])},
+                 {"plant": np.array([m.setup.plant]), "comp": np.array(m.comps), "kp": m.kp, "ki": m.ki},
+                 {"kd": m.kd, "setup": spec.config()["setup"], "spec": spec.config(), "config": config,
+                  "provenance": provenance()})
+    return write_stability_dataset(ds, out, m.setup)

@@ -70,6 +70,9 @@ class FlightResult:
         rate = "n/a" if not np.isfinite(sigma) else f"{sigma:+.4g} 1/s"
         if self.stable[i]:
             return f"stable, growth rate {rate}, max attitude error {self.max_error[i]:.3g} rad"
+        if self.status[i] == "completed" and not np.isfinite(sigma):
+            return (f"undetermined: the run is too short to fit a growth rate (fewer than 3 windows of "
+                    f"{self.window:g} s); attitude error {self.final_error[i]:.3g} rad at t = {self.t_end[i]:.3f} s")
         if self.status[i] == "completed":
             return (f"unstable, growth rate {rate}, attitude error {self.final_error[i]:.3g} rad "
                     f"at t = {self.t_end[i]:.3f} s")

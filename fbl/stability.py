@@ -19,7 +19,9 @@ A run is **unstable** when it diverged outright (non-finite state, singular
 attitude, attitude error above ``error_bound``) or when ``sigma > sigma_tol``
 while the envelope is above the numerical floor ``floor``.  A run whose
 envelope has decayed below ``floor`` is stable whatever its slope (it is
-rounding noise).
+rounding noise).  A run too short to fit a slope (fewer than 3 whole windows)
+whose error has not decayed below the floor is *not* called stable: there is
+no evidence either way (:meth:`fbl.simulation.FlightResult.summary` says "undetermined").
 """
 
 from __future__ import annotations
@@ -68,7 +70,8 @@ class Envelope:
 
     def __init__(self, batch_size: int, n_ticks: int, ticks_per_window: int) -> None:
         self.tpw = max(1, int(ticks_per_window))
-        self.n_windows = max(1, -(-int(n_ticks) // self.tpw))
+        # whole windows only: a trailing partial window (e.g. the single sample at t = duration) would bias the fit
+        self.n_windows = max(1, int(n_ticks) // self.tpw)
         self.values = np.full((batch_size, 3, self.n_windows), np.nan)
         self._k = 0
 
@@ -122,7 +125,10 @@ def classify(envelope: np.ndarray, window: float, diverged: np.ndarray,
     growing = np.any(live & (sigma > settings.sigma_tol), axis=-1)
     sigma_run = np.where(live & np.isfinite(sigma), sigma, -np.inf).max(axis=-1)
     sigma_run = np.where(np.isfinite(sigma_run), sigma_run, np.nan)
-    stable = ~np.asarray(diverged, bool) & ~growing & has.any(axis=-1)
+    # stability needs evidence: a fitted growth rate on some live axis, or every axis decayed below the floor
+    fitted = np.any(live & np.isfinite(sigma), axis=-1)
+    decayed = np.all(~live & has, axis=-1)
+    stable = ~np.asarray(diverged, bool) & ~growing & (fitted | decayed)
     return stable, sigma_run
 
 

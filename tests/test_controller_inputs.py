@@ -156,9 +156,6 @@ def test_a_steep_helix_beyond_the_rotor_limit_reports_clipping():
     assert res.status[0] == "diverged" and "t =" in res.reason[0]
 
 
-@pytest.mark.xfail(strict=True, reason="detector gap: a 1 s run has 2 envelope windows, fewer than the 3 the "
-                   "slope fit needs, so its growth rate is NaN and classify() calls it stable although its "
-                   "attitude error grew from 1e-16 to ~0.8 rad (clipped on every tick)")
 def test_a_short_run_whose_error_grows_to_a_large_value_is_not_called_stable():
     res = _steep_flight((0.0, 0.9 * _needed_speed()), duration=1.0)
     assert res.clipped_ticks[0] == 1000 and res.final_error[0] > 0.1

@@ -138,10 +138,6 @@ def test_bad_error_array_shape_raises():
         detect(T, np.zeros((T.size, 3)))
 
 
-@pytest.mark.xfail(strict=True, reason="library bug: detect() builds ceil(K / window) windows, so a record with "
-                   "one sample more than whole windows (t = 0 .. 10 s inclusive, as fly(record=True) returns: "
-                   "n_ticks + 1 samples) ends in a 1-sample window whose |sin| max is arbitrary; that window "
-                   "drags the fitted slope of exp(+0.01 t) sin(20 t) to about -0.003 and the run is called stable")
 def test_a_trailing_partial_window_does_not_bias_the_fit():
     t = np.arange(T.size + 1) * DT  # [0, 10] inclusive
     e = np.zeros((t.size, 1, 3))

@@ -203,8 +203,6 @@ def test_bad_trajectory_parameters_raise_parameter_error(make, name):
     assert info.value.name == name
 
 
-@pytest.mark.xfail(strict=True, reason="library bug: Helix with (2,) and (3,) parameter arrays raises numpy's "
-                   "broadcast ValueError from _batch, not a ParameterError naming the parameters")
 def test_mismatched_helix_parameter_batches_raise_parameter_error():
     with pytest.raises(ParameterError):
         Helix(radius=[1.0, 2.0], rate=[1.0, 2.0, 3.0])

@@ -14,8 +14,13 @@ from trajectories.reference import Reference
 __all__ = ["Hover", "Helix", "Circle", "Lissajous", "helix_tilt"]
 
 
-def _batch(*arrays: np.ndarray) -> int:
-    return int(np.broadcast_shapes(*(np.shape(a)[:1] for a in arrays)) [0]) if arrays else 1
+def _batch(names: tuple[str, ...], *arrays: np.ndarray) -> int:
+    """The common batch size of parameter arrays (each of batch 1 or B)."""
+    sizes = {np.shape(a)[0] for a in arrays} - {1}
+    if len(sizes) > 1:
+        raise ParameterError(", ".join(names), [np.shape(a) for a in arrays],
+                             "parameter arrays whose batch sizes agree (each 1 or B)")
+    return sizes.pop() if sizes else 1
 
 
 class Hover:
@@ -60,7 +65,11 @@ class Helix:
             self.yaw: str | np.ndarray = yaw
         else:
             self.yaw = np.atleast_1d(check_finite("yaw", yaw))
-        self.batch_size = _batch(self.radius, self.rate, self.climb, self.phase, self.centre,
+        for name in ("radius", "rate", "climb", "phase"):
+            if getattr(self, name).ndim != 1:
+                raise ParameterError(name, getattr(self, name).shape, "a scalar or a (B,) array")
+        names = ("radius", "rate", "climb", "phase", "centre") + (() if isinstance(self.yaw, str) else ("yaw",))
+        self.batch_size = _batch(names, self.radius, self.rate, self.climb, self.phase, self.centre,
                                  *(() if isinstance(self.yaw, str) else (self.yaw,)))
 
     def __call__(self, t: float) -> Reference:
@@ -112,7 +121,7 @@ class Lissajous:
                 raise ParameterError(name, arr, "three entries [x, y, z]")
         self.phase = np.array([0.0, float(check_finite("phase_y", phase_y)), 0.0])
         self.psi = float(check_finite("psi", psi))
-        self.batch_size = _batch(self.amplitude, self.rate, self.centre)
+        self.batch_size = _batch(("amplitude", "rate", "centre"), self.amplitude, self.rate, self.centre)
 
     def __call__(self, t: float) -> Reference:
         B = self.batch_size

@@ -407,7 +407,8 @@ def markdown_table(summary: dict) -> str:
     ref = summary["reference"]
     models = list(summary["rmse"])
     lines = [
-        f"# Open-loop model equivalence (paper Sec. 4.1, Tables 1-2): reference {_LABEL.get(ref, ref)}",
+        f"# Open-loop model equivalence (paper Sec. 4.1, Tables {'1-2' if ref == 'ne' else '3-4'}): "
+        f"reference {_LABEL.get(ref, ref)}",
         "",
         f"Vehicle `{summary['vehicle']}`, input `{summary['input']}`, integrator `{summary['integrator']}`, "
         f"horizon {summary['horizon_s']:g} s, Euler sequence {summary['sequence']}, from rest at the origin.",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -81,8 +82,10 @@ def trajectory_from_args(args: argparse.Namespace):
 
 def setup_from_args(args: argparse.Namespace) -> FlightSetup:
     """The FlightSetup the options describe (validated by the library)."""
-    if not args.duration > 0:
-        raise ParameterError("--duration", args.duration, "a flight time > 0 s")
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ParameterError("--duration", args.duration, "a finite flight time > 0 s")
+    if not (math.isfinite(args.rate) and args.rate > 0):  # before anything counts ticks (progress bars)
+        raise ParameterError("--rate", args.rate, "a finite control rate > 0 Hz")
     return FlightSetup(
         vehicle=load_vehicle(args.vehicle), trajectory=trajectory_from_args(args), duration=args.duration,
         plant=args.plant, rate=args.rate, plant_step=args.plant_step, integrator=args.integrator,

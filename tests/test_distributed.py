@@ -14,6 +14,7 @@ Tiny grids and 0.5 s flights keep the whole file short.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import warnings
@@ -24,6 +25,7 @@ import pytest
 from fbl.boundary import FlightSetup, fly_gains
 from fbl.controller import Gains
 from fbl.dataset import load_dataset
+from fbl.stability import DetectorSettings
 from fbl.vehicle import preset
 from sweeps import stability_map as sm
 from sweeps.distributed import MANIFEST, CheckpointError, chunk_path, config_hash, run_chunks
@@ -31,7 +33,8 @@ from trajectories.shapes import Helix
 
 distributed = pytest.importorskip("distributed", reason="the dask extra is not installed")
 
-SETUP = FlightSetup(preset("paper-x"), Helix(5.0, 1.0, 0.5), duration=0.5)
+# a short envelope window so that 0.5 s flights still get fitted growth rates (compared bit for bit below)
+SETUP = FlightSetup(preset("paper-x"), Helix(5.0, 1.0, 0.5), duration=0.5, detector=DetectorSettings(window=0.05))
 KP = np.array([300.0, 400.0])
 KI = np.linspace(8e3, 20e3, 6)
 KW = {"kd": 40.0, "comps": ("el", "cel")}
@@ -52,7 +55,7 @@ def reference():
 @pytest.fixture(scope="module")
 def client():
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, silence_logs=40)
+                                       dashboard_address="127.0.0.1:0", silence_logs=40)  # loopback only
     c = distributed.Client(cluster)
     yield c
     c.close()
@@ -67,6 +70,7 @@ def test_dataset_is_labelled_and_self_describing(reference, tmp_path):
         assert ds.dims_of(name) == ("plant", "comp", "kp", "ki")
     assert ds.dims_of("boundary_ki") == ("plant", "comp", "kp")
     np.testing.assert_array_equal(ds["theory_rh_ki"], KP * 40.0)
+    assert np.isfinite(ds["growth_rate"]).all() and 0 < ds["stable"].sum() < N_RUNS  # a non-trivial comparison
     m = sm.StabilityMap.from_dataset(ds)
     np.testing.assert_array_equal(m.boundary(), ds["boundary_ki"][0])
     prov = ds.attrs["provenance"]
@@ -164,8 +168,11 @@ def test_resume_with_another_configuration_is_refused(tmp_path):
     with pytest.raises(CheckpointError, match=r"another configuration[\s\S]*ki: checkpoint \[8000.0"):
         sm.stability_dataset(SETUP, KP, KI * 1.01, chunk_size=CHUNK, checkpoint=ck, resume=True, **KW)
     with pytest.raises(CheckpointError, match="setup.duration_s: checkpoint 0.5, now 0.6"):
-        sm.stability_dataset(FlightSetup(SETUP.vehicle, SETUP.trajectory, duration=0.6), KP, KI, chunk_size=CHUNK,
+        sm.stability_dataset(dataclasses.replace(SETUP, duration=0.6), KP, KI, chunk_size=CHUNK,
                              checkpoint=ck, resume=True, **KW)
+    with pytest.raises(CheckpointError, match="setup.vehicle.mass: checkpoint 1.2, now 1.3"):
+        sm.stability_dataset(dataclasses.replace(SETUP, vehicle=SETUP.vehicle.replace(mass=1.3)), KP, KI,
+                             chunk_size=CHUNK, checkpoint=ck, resume=True, **KW)
     with pytest.raises(CheckpointError, match="chunk_size: checkpoint 5, now 6"):
         sweep(chunk_size=6, checkpoint=ck, resume=True)
     with pytest.raises(CheckpointError, match="already holds a sweep checkpoint"):
@@ -211,7 +218,7 @@ def test_cli_scheduler_interrupt_and_resume(client, reference, tmp_path, capsys,
     """fbl sweep: Ctrl-C during a local run, then --resume on the Dask scheduler; one K_p (a slice of the reference)."""
     from fbl.cli import main
 
-    argv = ["sweep", "--ki-range", "8e3", "20e3", "6", "--kp", "400", "--duration", "0.5",
+    argv = ["sweep", "--ki-range", "8e3", "20e3", "6", "--kp", "400", "--duration", "0.5", "--window", "0.05",
             "--chunk-size", str(CHUNK), "--quiet"]  # 12 runs: 3 chunks
     out = tmp_path / "run"
     real, calls = sm.fly_chunk, []

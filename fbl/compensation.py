@@ -24,7 +24,7 @@ from numba import njit
 
 from fbl import kinematics as kin
 from fbl.errors import ParameterError
-from fbl.kinematics import _solve3_k
+from fbl.kinematics import _add3, _m3, _mt3, _mtv3, _mv3, _solve3_k, _store_v3, _sub3, _v3
 from fbl.models import coriolis, gyroscopic_torque
 from fbl.vehicle import Vehicle
 
@@ -35,23 +35,28 @@ COMPENSATION_ID = {"el": 0, "cel": 1, "none": 2}
 
 
 @njit(cache=True, error_model="numpy")
-def _torque_k(comp: int, Wm: np.ndarray, C_eta_dot: np.ndarray, tau_g: np.ndarray, J: np.ndarray,
-              v: np.ndarray) -> np.ndarray:
-    """Body torque M of compensation ``comp`` (0 el, 1 cel, 2 none) for desired eta_ddot v (one vehicle)."""
+def _torque_k(comp: int, Wm, C_eta_dot, tau_g, J, v):
+    """Body torque M of compensation ``comp`` (0 el, 1 cel, 2 none) for desired eta_ddot v (one vehicle).
+
+    Tuples in, a 3-tuple out (``Wm``, ``J`` row tuples): el ``M = J_R v + C eta_dot - tau_g`` (eq. 12),
+    cel ``M = W^-T (J_R v + C eta_dot) - tau_g`` (eq. 32), none ``M = J W v``.
+    """
+    JWv = _mv3(J, _mv3(Wm, v))
     if comp == 2:
-        return J @ (Wm @ v)
-    rhs = Wm.T @ (J @ (Wm @ v)) + C_eta_dot
+        return JWv
+    rhs = _add3(_mtv3(Wm, JWv), C_eta_dot)
     if comp == 1:
-        rhs = _solve3_k(Wm.T.copy(), rhs)
-    return rhs - tau_g
+        rhs = _solve3_k(_mt3(Wm), rhs)
+    return _sub3(rhs, tau_g)
 
 
 @njit(cache=True, error_model="numpy")
 def _torque_b(comp: int, Wm: np.ndarray, C_eta_dot: np.ndarray, tau_g: np.ndarray, J: np.ndarray,
               v: np.ndarray) -> np.ndarray:
     out = np.empty_like(v)
+    Jm = _m3(J)
     for b in range(v.shape[0]):
-        out[b] = _torque_k(comp, Wm[b], C_eta_dot[b], tau_g[b], J, v[b])
+        _store_v3(out[b], _torque_k(comp, _m3(Wm[b]), _v3(C_eta_dot[b]), _v3(tau_g[b]), Jm, _v3(v[b])))
     return out
 
 

@@ -37,9 +37,9 @@ from numba import njit
 from fbl import kinematics as kin
 from fbl.compensation import COMPENSATION_ID, Compensation, CompensationInputs, _torque_k, resolve
 from fbl.errors import ParameterError, check_finite
-from fbl.flatness import DesiredAttitude, _desired_attitude_k
-from fbl.kinematics import _cross_k, _rotation_k, _W_k, _wrap_k
-from fbl.models import _coriolis_k
+from fbl.flatness import DesiredAttitude, _desired_attitude_k, _pack_desired_k
+from fbl.kinematics import _add3, _col3, _cross_k, _div3, _dot3, _m3, _mv3, _neg3, _RW_k, _scale3, _wrap_k
+from fbl.models import _coriolis_k, _rotor_momentum_k
 from fbl.vehicle import Vehicle
 from trajectories.reference import Reference
 
@@ -115,77 +115,101 @@ class ControlOutput:
 
 
 # ----------------------------------------------------------------- kernels
+@njit(cache=True, error_model="numpy", inline="always")
+def _command_rw_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray, mass: float, g: float,
+                  ax: np.ndarray, R, Wm):
+    """:func:`_command_k` with R(eta) and W(eta) of the measured attitude already evaluated."""
+    p, p_dot = (q[0], q[1], q[2]), (q[3], q[4], q[5])
+    eta, eta_dot = (q[6], q[7], q[8]), (q[9], q[10], q[11])
+    a_cmd = (ref[6] + kp_pos[0] * (ref[0] - p[0]) + kd_pos[0] * (ref[3] - p_dot[0]),
+             ref[7] + kp_pos[1] * (ref[1] - p[1]) + kd_pos[1] * (ref[4] - p_dot[1]),
+             ref[8] + kp_pos[2] * (ref[2] - p[2]) + kd_pos[2] * (ref[5] - p_dot[2]))
+    f = (mass * a_cmd[0], mass * a_cmd[1], mass * a_cmd[2] + mass * g)
+    T = np.sqrt(_dot3(f, f))
+    z_body = _col3(R, 2)
+    ta = T / mass
+    p_ddot = (ta * z_body[0], ta * z_body[1], ta * z_body[2] - g)
+    a_cmd_d = (ref[9] + kp_pos[0] * (ref[3] - p_dot[0]) + kd_pos[0] * (ref[6] - p_ddot[0]),
+               ref[10] + kp_pos[1] * (ref[4] - p_dot[1]) + kd_pos[1] * (ref[7] - p_ddot[1]),
+               ref[11] + kp_pos[2] * (ref[5] - p_dot[2]) + kd_pos[2] * (ref[8] - p_ddot[2]))
+    T_d = mass * _dot3(_div3(f, T), a_cmd_d)
+    omega = _mv3(Wm, eta_dot)
+    omega_x_e3 = (omega[1], -omega[0], 0.0)
+    p_dddot = _div3(_add3(_scale3(T_d, z_body), _scale3(T, _mv3(R, omega_x_e3))), mass)
+    a_cmd_dd = (ref[12] + kp_pos[0] * (ref[6] - p_ddot[0]) + kd_pos[0] * (ref[9] - p_dddot[0]),
+                ref[13] + kp_pos[1] * (ref[7] - p_ddot[1]) + kd_pos[1] * (ref[10] - p_dddot[1]),
+                ref[14] + kp_pos[2] * (ref[8] - p_ddot[2]) + kd_pos[2] * (ref[11] - p_dddot[2]))
+    return _desired_attitude_k(a_cmd, a_cmd_d, a_cmd_dd, ref[15], ref[16], ref[17], mass, g, ax, eta, True)
+
+
 @njit(cache=True, error_model="numpy")
 def _command_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray, mass: float, g: float,
-               ax: np.ndarray) -> np.ndarray:
-    """Outer loop of one vehicle: packed desired attitude (see :func:`fbl.flatness._desired_attitude_k`)."""
-    p, p_dot, eta, eta_dot = q[0:3], q[3:6], q[6:9].copy(), q[9:12].copy()
-    r_p, r_v, r_a, r_j, r_s = ref[0:3], ref[3:6], ref[6:9], ref[9:12], ref[12:15]
-    a_cmd = r_a + kp_pos * (r_p - p) + kd_pos * (r_v - p_dot)
-    f = mass * a_cmd
-    f[2] += mass * g
-    T = np.sqrt(f @ f)
-    R = _rotation_k(eta, ax)
-    z_body = R[:, 2].copy()
-    p_ddot = (T / mass) * z_body
-    p_ddot[2] -= g
-    a_cmd_d = r_j + kp_pos * (r_v - p_dot) + kd_pos * (r_a - p_ddot)
-    T_d = mass * ((f / T) @ a_cmd_d)
-    omega = _W_k(eta, ax) @ eta_dot
-    omega_x_e3 = np.array([omega[1], -omega[0], 0.0])
-    p_dddot = (T_d * z_body + T * (R @ omega_x_e3)) / mass
-    a_cmd_dd = r_s + kp_pos * (r_a - p_ddot) + kd_pos * (r_j - p_dddot)
-    return _desired_attitude_k(a_cmd, a_cmd_d, a_cmd_dd, ref[15], ref[16], ref[17], mass, g, ax, eta, True)
+               ax: np.ndarray):
+    """Outer loop of one vehicle: the desired-attitude tuple of :func:`fbl.flatness._desired_attitude_k`
+    (T, R_d, eta_d, eta_dot_d, eta_ddot_d, omega_d, omega_dot_d) for state q (12,) and packed reference ref (18,)."""
+    R, Wm = _RW_k((q[6], q[7], q[8]), ax)
+    return _command_rw_k(q, ref, kp_pos, kd_pos, mass, g, ax, R, Wm)
 
 
 @njit(cache=True, error_model="numpy")
 def _command_b(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray, mass: float, g: float,
                ax: np.ndarray) -> np.ndarray:
     out = np.empty((q.shape[0], 25))
+    axt = (ax[0], ax[1], ax[2])
     for b in range(q.shape[0]):
-        out[b] = _command_k(q[b], ref[b], kp_pos[b], kd_pos[b], mass, g, ax)
+        _pack_desired_k(_command_k(q[b], ref[b], kp_pos[b], kd_pos[b], mass, g, axt), out[b])
     return out
 
 
-@njit(cache=True, error_model="numpy")
-def _control_k(q: np.ndarray, ref: np.ndarray, kp: np.ndarray, ki: np.ndarray, kd: np.ndarray,
-               kp_pos: np.ndarray, kd_pos: np.ndarray, xi: np.ndarray, last_w: np.ndarray, comp: int,
+@njit(cache=True, error_model="numpy", inline="always")
+def _control_rw_k(q, ref: np.ndarray, kp, ki, kd, kp_pos, kd_pos, xi: np.ndarray, last_w: np.ndarray, comp: int,
+                  h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,
+                  dirs: np.ndarray, ax, lo: float, hi: float, limit: bool, w: np.ndarray,
+                  e: np.ndarray, v: np.ndarray, R, Wm) -> tuple[float, bool]:
+    """:func:`_control_k` with R(eta) and W(eta) of the measured attitude already evaluated."""
+    eta, eta_dot = (q[6], q[7], q[8]), (q[9], q[10], q[11])
+    T, _, eta_d, eta_dot_d, eta_ddot_d, _, _ = _command_rw_k(q, ref, kp_pos, kd_pos, mass, g, ax, R, Wm)
+    for i in range(3):
+        e[i] = _wrap_k(eta_d[i] - eta[i])
+    for i in range(3):
+        xi[i] += h * e[i]
+    for i in range(3):
+        v[i] = eta_ddot_d[i] + kp[i] * e[i] + ki[i] * xi[i] + kd[i] * (eta_dot_d[i] - eta_dot[i])
+    if comp < 0:
+        return T, False
+    Jm = _m3(J)
+    tau_g = _neg3(_cross_k(_mv3(Wm, eta_dot), _rotor_momentum_k(j_r, dirs, last_w)))
+    M = _torque_k(comp, Wm, _coriolis_k(Wm, eta_dot, Jm), tau_g, Jm, (v[0], v[1], v[2]))
+    lo2, hi2 = (lo * lo, hi * hi) if limit else (0.0, np.inf)
+    clip = False
+    for i in range(w.shape[0]):
+        w2 = A_pinv[i, 0] * T + A_pinv[i, 1] * M[0] + A_pinv[i, 2] * M[1] + A_pinv[i, 3] * M[2]
+        if w2 < lo2:
+            w2 = lo2
+            clip = True
+        elif w2 > hi2:
+            w2 = hi2
+            clip = True
+        w[i] = np.sqrt(w2)
+    for i in range(w.shape[0]):
+        last_w[i] = w[i]
+    return T, clip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _control_k(q, ref: np.ndarray, kp, ki, kd, kp_pos, kd_pos, xi: np.ndarray, last_w: np.ndarray, comp: int,
                h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,
-               dirs: np.ndarray, ax: np.ndarray, lo: float, hi: float, limit: bool, w: np.ndarray,
+               dirs: np.ndarray, ax, lo: float, hi: float, limit: bool, w: np.ndarray,
                e: np.ndarray, v: np.ndarray) -> tuple[float, bool]:
     """One tick of one vehicle: fills w (rotor speeds), e, v; updates xi and last_w; returns (T, clipped).
 
-    ``comp < 0`` stops after v (a user compensation finishes the tick in Python).
+    ``q`` the measured generalized state (12,), ``ref`` the packed reference (18,),
+    gains per axis (3,).  ``comp < 0`` stops after v (a user compensation
+    finishes the tick in Python).  Allocation-free.
     """
-    d = _command_k(q, ref, kp_pos, kd_pos, mass, g, ax)
-    eta, eta_dot = q[6:9].copy(), q[9:12].copy()
-    for i in range(3):
-        e[i] = _wrap_k(d[1 + i] - eta[i])
-    e_dot = d[4:7] - eta_dot
-    xi += h * e
-    v[:] = d[7:10] + kp * e + ki * xi + kd * e_dot
-    if comp < 0:
-        return d[0], False
-    Wm = _W_k(eta, ax)
-    h_r = np.array([0.0, 0.0, j_r * (dirs @ last_w)])
-    tau_g = -_cross_k(Wm @ eta_dot, h_r)
-    M = _torque_k(comp, Wm, _coriolis_k(Wm, eta_dot, J), tau_g, J, v)
-    tm = np.empty(4)
-    tm[0] = d[0]
-    tm[1:] = M
-    w2 = A_pinv @ tm
-    lo2, hi2 = (lo * lo, hi * hi) if limit else (0.0, np.inf)
-    clip = False
-    for i in range(w2.shape[0]):
-        if w2[i] < lo2:
-            w2[i] = lo2
-            clip = True
-        elif w2[i] > hi2:
-            w2[i] = hi2
-            clip = True
-    w[:] = np.sqrt(w2)
-    last_w[:] = w
-    return d[0], clip
+    R, Wm = _RW_k((q[6], q[7], q[8]), ax)
+    return _control_rw_k(q, ref, kp, ki, kd, kp_pos, kd_pos, xi, last_w, comp, h, mass, g, J, A_pinv, j_r, dirs,
+                         ax, lo, hi, limit, w, e, v, R, Wm)
 
 
 @njit(cache=True, error_model="numpy")
@@ -196,9 +220,10 @@ def _control_b(q: np.ndarray, ref: np.ndarray, kp: np.ndarray, ki: np.ndarray, k
                w_out: np.ndarray, e_out: np.ndarray, v_out: np.ndarray, T_out: np.ndarray,
                clipped: np.ndarray) -> None:
     """:func:`_control_k` for every member of the batch."""
+    axt = (ax[0], ax[1], ax[2])
     for b in range(q.shape[0]):
         T_out[b], clipped[b] = _control_k(q[b], ref[b], kp[b], ki[b], kd[b], kp_pos[b], kd_pos[b], xi[b],
-                                          last_w[b], comp[b], h, mass, g, J, A_pinv, j_r, dirs, ax, lo, hi,
+                                          last_w[b], comp[b], h, mass, g, J, A_pinv, j_r, dirs, axt, lo, hi,
                                           limit, w_out[b], e_out[b], v_out[b])
 
 
@@ -252,7 +277,8 @@ class Controller:
         self._fns = fns
         self._comp_id = np.array([COMPENSATION_ID.get(c, -1) if isinstance(c, str) else -1 for c in comps],
                                  dtype=np.int64)
-        self._full_gains = self.gains.full(self.batch_size)
+        # writable copies: a read-only broadcast view would make numba compile the kernels a second time
+        self._full_gains = tuple(np.array(g, dtype=float, order="C") for g in self.gains.full(self.batch_size))
         self.reset()
 
     def reset(self, xi: np.ndarray | None = None) -> None:

@@ -16,15 +16,87 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from fbl.controller import _command_k, _control_k
-from fbl.integrators import _model_step_k
-from fbl.kinematics import _det3_k, _W_k, _wrap_k
-from fbl.models import _from_generalized_k, _to_generalized_k
+from fbl.controller import _command_rw_k, _control_rw_k
+from fbl.integrators import _advance_into_k
+from fbl.kinematics import _det3_k, _RW_k, _wrap_k
+from fbl.models import _convert_b, _to_generalized_rw_t
 
 __all__ = ["run_fused", "STATUS"]
 
 #: status codes of the kernel -> FlightResult.status strings
 STATUS = {0: "completed", 1: "non-finite state", 2: "singular attitude", 3: "diverged"}
+
+
+@njit(cache=True, error_model="numpy")
+def _finite12(q) -> bool:
+    ok = True
+    for i in range(12):
+        ok = ok and np.isfinite(q[i])
+    return ok
+
+
+@njit(cache=True, error_model="numpy")
+def _run_member(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
+                status: np.ndarray, stop_tick: np.ndarray, stop_value: np.ndarray,
+                kp: np.ndarray, ki: np.ndarray, kd: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray,
+                comp: np.ndarray, h: float, nsub: int, method: int, model: int, mass: float, g: float,
+                J: np.ndarray, A: np.ndarray, A_pinv: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray,
+                lo: float, hi: float, limit: bool, singular_tol: float, error_bound: float, tpw: int,
+                env: np.ndarray, max_err: np.ndarray, final_err: np.ndarray, clipped: np.ndarray) -> None:
+    """Advance live member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures)."""
+    nb = refs.shape[0]
+    shared_ref = refs.shape[1] == 1
+    n = last_w.shape[1]
+    axt = (ax[0], ax[1], ax[2])
+    hs = h / nsub
+    # per member, once per block: scratch and the member's gains; the ticks allocate nothing
+    w = np.empty(n)
+    e = np.empty(3)
+    v = np.empty(3)
+    xb, xib, lwb = x[b], xi[b], last_w[b]
+    kpb, kib, kdb = (kp[b, 0], kp[b, 1], kp[b, 2]), (ki[b, 0], ki[b, 1], ki[b, 2]), (kd[b, 0], kd[b, 1], kd[b, 2])
+    kppb, kdpb = (kp_pos[b, 0], kp_pos[b, 1], kp_pos[b, 2]), (kd_pos[b, 0], kd_pos[b, 1], kd_pos[b, 2])
+    cb = comp[b]
+    for kk in range(nb):
+        k = k0 + kk
+        # R and W of the attitude once per tick, shared by the observation, the detector and the controller
+        R, Wm = _RW_k((xb[6], xb[7], xb[8]), axt)
+        q = _to_generalized_rw_t(model, xb, R, Wm)
+        ref = refs[kk, 0] if shared_ref else refs[kk, b]
+        if not _finite12(q):
+            status[b], stop_tick[b] = 1, k
+            break
+        det = abs(_det3_k(Wm))
+        if det < singular_tol:
+            status[b], stop_tick[b], stop_value[b] = 2, k, det
+            break
+        if k < n_ticks:
+            _, clip = _control_rw_k(q, ref, kpb, kib, kdb, kppb, kdpb, xib, lwb, cb, h, mass, g, J, A_pinv, j_r,
+                                    dirs, axt, lo, hi, limit, w, e, v, R, Wm)
+        else:
+            eta_d = _command_rw_k(q, ref, kppb, kdpb, mass, g, axt, R, Wm)[2]
+            for i in range(3):
+                e[i] = _wrap_k(eta_d[i] - q[6 + i])
+            clip = False
+        err = 0.0
+        for i in range(3):
+            err = max(err, abs(e[i]))
+        if not err <= error_bound:
+            status[b], stop_tick[b], stop_value[b] = 3, k, err
+            break
+        win = k // tpw
+        if win < env.shape[2]:
+            for i in range(3):
+                a = abs(e[i])
+                cur = env[b, i, win]
+                env[b, i, win] = a if np.isnan(cur) else max(cur, a)
+        max_err[b] = max(max_err[b], err)
+        if k == n_ticks:
+            final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+            break
+        if clip:
+            clipped[b] += 1
+        _advance_into_k(method, model, xb, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
@@ -35,66 +107,22 @@ def _run_block(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.nd
                J: np.ndarray, A: np.ndarray, A_pinv: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray,
                lo: float, hi: float, limit: bool, singular_tol: float, error_bound: float, tpw: int,
                env: np.ndarray, max_err: np.ndarray, final_err: np.ndarray, clipped: np.ndarray) -> None:
-    """Advance every live member through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures)."""
-    nb = refs.shape[0]
-    shared_ref = refs.shape[1] == 1
-    n = last_w.shape[1]
+    """Advance every live member through ticks k0 .. k0 + len(refs) - 1, in parallel over the members."""
     for b in prange(x.shape[0]):
-        if status[b] != 0:
-            continue
-        w = np.empty(n)
-        e = np.empty(3)
-        v = np.empty(3)
-        hs = h / nsub
-        for kk in range(nb):
-            k = k0 + kk
-            q = _to_generalized_k(model, x[b], ax)
-            ref = refs[kk, 0] if shared_ref else refs[kk, b]
-            finite = True
-            for i in range(12):
-                if not np.isfinite(q[i]):
-                    finite = False
-            if not finite:
-                status[b], stop_tick[b] = 1, k
-                break
-            det = abs(_det3_k(_W_k(q[6:9].copy(), ax)))
-            if det < singular_tol:
-                status[b], stop_tick[b], stop_value[b] = 2, k, det
-                break
-            if k < n_ticks:
-                _, clip = _control_k(q, ref, kp[b], ki[b], kd[b], kp_pos[b], kd_pos[b], xi[b], last_w[b],
-                                     comp[b], h, mass, g, J, A_pinv, j_r, dirs, ax, lo, hi, limit, w, e, v)
-            else:
-                d = _command_k(q, ref, kp_pos[b], kd_pos[b], mass, g, ax)
-                for i in range(3):
-                    e[i] = _wrap_k(d[1 + i] - q[6 + i])
-                clip = False
-            err = 0.0
-            for i in range(3):
-                err = max(err, abs(e[i]))
-            if not err <= error_bound:
-                status[b], stop_tick[b], stop_value[b] = 3, k, err
-                break
-            win = k // tpw
-            if win < env.shape[2]:
-                for i in range(3):
-                    a = abs(e[i])
-                    cur = env[b, i, win]
-                    env[b, i, win] = a if np.isnan(cur) else max(cur, a)
-            max_err[b] = max(max_err[b], err)
-            if k == n_ticks:
-                final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-                break
-            if clip:
-                clipped[b] += 1
-            xb = x[b].copy()
-            for _ in range(nsub):
-                xb = _model_step_k(method, model, xb, w, hs, mass, g, J, A, j_r, dirs, ax)
-            x[b] = xb
+        if status[b] == 0:
+            _run_member(b, k0, n_ticks, refs, x, xi, last_w, status, stop_tick, stop_value, kp, ki, kd, kp_pos,
+                        kd_pos, comp, h, nsub, method, model, mass, g, J, A, A_pinv, j_r, dirs, ax, lo, hi, limit,
+                        singular_tol, error_bound, tpw, env, max_err, final_err, clipped)
+
+
+def _plain(a: np.ndarray) -> np.ndarray:
+    """``a`` as a writable C-contiguous float array (numba compiles read-only arrays as a separate signature)."""
+    a = np.asarray(a, dtype=float)
+    return a if a.flags.c_contiguous and a.flags.writeable else np.array(a, order="C")
 
 
 def _from_q(model: int, q0: np.ndarray, ax: np.ndarray) -> np.ndarray:
-    return np.stack([_from_generalized_k(model, np.ascontiguousarray(q), ax) for q in q0])
+    return _convert_b(model, np.ascontiguousarray(q0, dtype=float), ax, False)
 
 
 def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detector, block: int = 1000,
@@ -114,7 +142,7 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     controller.reset()
     xi, last_w = controller.xi, controller._last_w
     tpw = max(1, int(round(detector.window / h)))
-    n_windows = max(1, -(-n_ticks // tpw))
+    n_windows = max(1, n_ticks // tpw)  # whole windows only, as fbl.stability.Envelope
     env = np.full((B, 3, n_windows), np.nan)
     status = np.zeros(B, np.int64)
     stop_tick = np.full(B, n_ticks, np.int64)
@@ -123,7 +151,7 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     final_err = np.full(B, np.nan)
     clipped = np.zeros(B, np.int64)
     lo, hi = controller.speed_limits if controller.speed_limits is not None else (0.0, np.inf)
-    gains = controller._full_gains
+    gains = tuple(_plain(g) for g in controller._full_gains)
     args = (gains, controller._comp_id, h, nsub, integrators.METHOD_ID[plant.integrator], model, veh.mass,
             veh.gravity, np.ascontiguousarray(veh.inertia), np.ascontiguousarray(veh.allocation),
             np.ascontiguousarray(veh._allocation_pinv), veh.rotor_inertia, np.ascontiguousarray(veh.rotor_directions),

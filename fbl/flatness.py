@@ -13,7 +13,8 @@ orthogonal to z_b, and ``R_d = [x_b, y_b, z_b]``.  Differentiating
   ``N = omega_1 z_b . x_c + psi' y_b . y_c``, ``D = x_b . x_c``, differentiated once more for omega_3';
 
 then ``eta_dot = W^-1 omega`` and ``eta_ddot = W^-1 (omega_dot - W_dot eta_dot)``
-(eqs. 9-10 differentiated).  One numba kernel per vehicle; batch wrapper below.
+(eqs. 9-10 differentiated).  One allocation-free numba kernel per vehicle (tuples in, tuples out);
+batch wrapper below.
 """
 
 from __future__ import annotations
@@ -24,69 +25,98 @@ import numpy as np
 from numba import njit
 
 from fbl import kinematics as kin
-from fbl.kinematics import _cross_k, _euler_k, _solve3_k, _unwrap_near_k, _W_dot_k, _W_k
+from fbl.kinematics import (
+    _add3,
+    _col3,
+    _cross_k,
+    _div3,
+    _dot3,
+    _euler_k,
+    _from_cols3,
+    _mv3,
+    _scale3,
+    _solve3_k,
+    _store_m3,
+    _store_v3,
+    _sub3,
+    _unwrap_near_k,
+    _v3,
+    _W_dot_k,
+    _W_k,
+)
 
 __all__ = ["DesiredAttitude", "attitude_from_thrust", "desired_attitude"]
 
 
 @njit(cache=True, error_model="numpy")
-def _attitude_from_thrust_k(f: np.ndarray, psi: float) -> tuple[float, np.ndarray]:
-    """|f| and R_d = [x_b, y_b, z_b] with z_b along f and heading psi."""
-    T = np.sqrt(f @ f)
-    z_b = f / T
-    x_c = np.array([np.cos(psi), np.sin(psi), 0.0])
+def _attitude_from_thrust_k(f, psi: float):
+    """|f| and R_d = [x_b, y_b, z_b] (row tuples) with z_b along f and heading psi."""
+    T = np.sqrt(_dot3(f, f))
+    z_b = _div3(f, T)
+    x_c = (np.cos(psi), np.sin(psi), 0.0)
     y_b = _cross_k(z_b, x_c)
-    y_b = y_b / np.sqrt(y_b @ y_b)
+    ny = np.sqrt(_dot3(y_b, y_b))
+    y_b = _div3(y_b, ny)
     x_b = _cross_k(y_b, z_b)
-    R = np.empty((3, 3))
-    R[:, 0], R[:, 1], R[:, 2] = x_b, y_b, z_b
-    return T, R
+    return T, _from_cols3(x_b, y_b, z_b)
 
 
 @njit(cache=True, error_model="numpy")
-def _desired_attitude_k(a: np.ndarray, j: np.ndarray, s: np.ndarray, psi: float, psi_d: float, psi_dd: float,
-                        mass: float, g: float, ax: np.ndarray, near: np.ndarray, use_near: bool) -> np.ndarray:
-    """Packed [T, eta(3), eta_dot(3), eta_ddot(3), omega(3), omega_dot(3), R (9, row-major)] of one vehicle."""
-    f = mass * a
-    f[2] += mass * g
-    f_d, f_dd = mass * j, mass * s
+def _desired_attitude_k(a, j, s, psi: float, psi_d: float, psi_dd: float, mass: float, g: float, ax: np.ndarray,
+                        near, use_near: bool):
+    """(T, R, eta, eta_dot, eta_ddot, omega, omega_dot) of one vehicle, as tuples (allocation-free).
+
+    ``a, j, s`` are the acceleration, jerk and snap to realise (3-tuples or arrays).
+    """
+    f = (mass * a[0], mass * a[1], mass * a[2] + mass * g)
+    f_d, f_dd = _scale3(mass, j), _scale3(mass, s)
     T, R = _attitude_from_thrust_k(f, psi)
-    x_b, y_b, z_b = R[:, 0].copy(), R[:, 1].copy(), R[:, 2].copy()
-    T_d = z_b @ f_d
-    z_d = (f_d - T_d * z_b) / T
-    T_dd = z_d @ f_d + z_b @ f_dd
-    z_dd = (f_dd - T_dd * z_b - 2.0 * T_d * z_d) / T
-    w1, w2 = -(y_b @ z_d), x_b @ z_d
+    x_b, y_b, z_b = _col3(R, 0), _col3(R, 1), _col3(R, 2)
+    T_d = _dot3(z_b, f_d)
+    z_d = _div3(_sub3(f_d, _scale3(T_d, z_b)), T)
+    T_dd = _dot3(z_d, f_d) + _dot3(z_b, f_dd)
+    z_dd = _div3(_sub3(_sub3(f_dd, _scale3(T_dd, z_b)), _scale3(2.0 * T_d, z_d)), T)
+    w1, w2 = -_dot3(y_b, z_d), _dot3(x_b, z_d)
     c, sn = np.cos(psi), np.sin(psi)
-    x_c = np.array([c, sn, 0.0])
-    y_c = np.array([-sn, c, 0.0])
-    D = x_b @ x_c
-    N = w1 * (z_b @ x_c) + psi_d * (y_b @ y_c)
+    x_c = (c, sn, 0.0)
+    y_c = (-sn, c, 0.0)
+    D = _dot3(x_b, x_c)
+    N = w1 * _dot3(z_b, x_c) + psi_d * _dot3(y_b, y_c)
     w3 = N / D
-    x_bd = w3 * y_b - w2 * z_b
-    y_bd = -w3 * x_b + w1 * z_b
-    w1d = w3 * w2 - y_b @ z_dd
-    w2d = -w3 * w1 + x_b @ z_dd
-    x_cd = psi_d * y_c
-    y_cd = -psi_d * x_c
-    N_d = (w1d * (z_b @ x_c) + w1 * (z_d @ x_c + z_b @ x_cd)
-           + psi_dd * (y_b @ y_c) + psi_d * (y_bd @ y_c + y_b @ y_cd))
-    D_d = x_bd @ x_c + x_b @ x_cd
+    x_bd = _sub3(_scale3(w3, y_b), _scale3(w2, z_b))
+    y_bd = _add3(_scale3(-w3, x_b), _scale3(w1, z_b))
+    w1d = w3 * w2 - _dot3(y_b, z_dd)
+    w2d = -w3 * w1 + _dot3(x_b, z_dd)
+    x_cd = _scale3(psi_d, y_c)
+    y_cd = _scale3(-psi_d, x_c)
+    N_d = (w1d * _dot3(z_b, x_c) + w1 * (_dot3(z_d, x_c) + _dot3(z_b, x_cd))
+           + psi_dd * _dot3(y_b, y_c) + psi_d * (_dot3(y_bd, y_c) + _dot3(y_b, y_cd)))
+    D_d = _dot3(x_bd, x_c) + _dot3(x_b, x_cd)
     w3d = (N_d - w3 * D_d) / D
-    omega = np.array([w1, w2, w3])
-    omega_dot = np.array([w1d, w2d, w3d])
+    omega = (w1, w2, w3)
+    omega_dot = (w1d, w2d, w3d)
     eta = _euler_k(R, ax)
     if use_near:
         eta = _unwrap_near_k(eta, near)
     Wm = _W_k(eta, ax)
     eta_dot = _solve3_k(Wm, omega)
-    eta_ddot = _solve3_k(Wm, omega_dot - _W_dot_k(Wm, eta_dot) @ eta_dot)
-    out = np.empty(25)
+    eta_ddot = _solve3_k(Wm, _sub3(omega_dot, _mv3(_W_dot_k(Wm, eta_dot), eta_dot)))
+    return T, R, eta, eta_dot, eta_ddot, omega, omega_dot
+
+
+@njit(cache=True, error_model="numpy")
+def _pack_desired_k(d, out: np.ndarray) -> None:
+    """The tuple of :func:`_desired_attitude_k` in the packed layout
+    [T, eta(3), eta_dot(3), eta_ddot(3), omega(3), omega_dot(3), R (9, row-major)] (25,)."""
+    T, R, eta, eta_dot, eta_ddot, omega, omega_dot = d
     out[0] = T
-    out[1:4], out[4:7], out[7:10] = eta, eta_dot, eta_ddot
-    out[10:13], out[13:16] = omega, omega_dot
-    out[16:25] = R.ravel()
-    return out
+    _store_v3(out[1:4], eta)
+    _store_v3(out[4:7], eta_dot)
+    _store_v3(out[7:10], eta_ddot)
+    _store_v3(out[10:13], omega)
+    _store_v3(out[13:16], omega_dot)
+    for i in range(3):
+        _store_v3(out[16 + 3 * i:19 + 3 * i], R[i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -95,8 +125,17 @@ def _desired_attitude_b(a: np.ndarray, j: np.ndarray, s: np.ndarray, psi: np.nda
                         use_near: bool) -> np.ndarray:
     out = np.empty((a.shape[0], 25))
     for b in range(a.shape[0]):
-        out[b] = _desired_attitude_k(a[b], j[b], s[b], psi[b], psi_d[b], psi_dd[b], mass, g, ax, near[b], use_near)
+        d = _desired_attitude_k(_v3(a[b]), _v3(j[b]), _v3(s[b]), psi[b], psi_d[b], psi_dd[b], mass, g, ax,
+                                _v3(near[b]), use_near)
+        _pack_desired_k(d, out[b])
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def _attitude_from_thrust_b(f: np.ndarray, psi: np.ndarray, T: np.ndarray, R: np.ndarray) -> None:
+    for b in range(f.shape[0]):
+        T[b], Rb = _attitude_from_thrust_k(_v3(f[b]), psi[b])
+        _store_m3(R[b], Rb)
 
 
 @dataclass(frozen=True)
@@ -128,8 +167,7 @@ def attitude_from_thrust(f: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np
     psi = np.broadcast_to(np.asarray(psi, dtype=float), f.shape[:1])
     T = np.empty(f.shape[0])
     R = np.empty((f.shape[0], 3, 3))
-    for b in range(f.shape[0]):
-        T[b], R[b] = _attitude_from_thrust_k(np.ascontiguousarray(f[b]), float(psi[b]))
+    _attitude_from_thrust_b(np.ascontiguousarray(f), np.ascontiguousarray(psi), T, R)
     return T, R
 
 

@@ -22,7 +22,8 @@ import numpy as np
 from numba import njit
 
 from fbl.errors import check_choice, check_positive
-from fbl.models import _rhs_k
+from fbl.kinematics import _m3
+from fbl.models import _axpy12, _load12, _rhs_t, _rotor_momentum_k, _store12, _wrench_k
 
 __all__ = ["INTEGRATORS", "ORDER", "TABLEAUS", "METHOD_ID", "rk_step", "step", "euler_step", "ode3_step",
            "rk4_step", "solve_ivp_reference"]
@@ -84,22 +85,73 @@ def step(method: str) -> Callable[[Rhs, float, np.ndarray, float], np.ndarray]:
 
 
 @njit(cache=True, error_model="numpy")
-def _model_step_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, mass: float, g: float,
-                  J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
-    """One step of integrator ``method`` (index into INTEGRATORS) for one vehicle with held rotor speeds w."""
+def _rk_t(method: int, model: int, x, T: float, M, h_r, h: float, mass: float, g: float, J, ax):
+    """One step of integrator ``method`` (index into INTEGRATORS) of one vehicle's model, rotor wrench held.
+
+    The stages follow the Butcher tableau (``TABLEAUS``) exactly as :func:`rk_step`
+    does (zero coefficients skipped); the state is a 12-tuple, so nothing is allocated.
+    """
     At = _A_ALL[method]
     bt = _B_ALL[method]
     ns = _S_ALL[method]
-    k = np.zeros((4, x.shape[0]))
-    for i in range(ns):
-        xi = x.copy()
-        for j in range(i):
-            if At[i, j] != 0.0:
-                xi += (h * At[i, j]) * k[j]
-        k[i] = _rhs_k(model, xi, w, mass, g, J, A, j_r, dirs, ax)
+    k0 = _rhs_t(model, x, T, M, h_r, mass, g, J, ax)
+    k1 = k0
+    k2 = k0
+    k3 = k0
+    if ns > 1:
+        xi = x
+        if At[1, 0] != 0.0:
+            xi = _axpy12(xi, h * At[1, 0], k0)
+        k1 = _rhs_t(model, xi, T, M, h_r, mass, g, J, ax)
+    if ns > 2:
+        xi = x
+        if At[2, 0] != 0.0:
+            xi = _axpy12(xi, h * At[2, 0], k0)
+        if At[2, 1] != 0.0:
+            xi = _axpy12(xi, h * At[2, 1], k1)
+        k2 = _rhs_t(model, xi, T, M, h_r, mass, g, J, ax)
+    if ns > 3:
+        xi = x
+        if At[3, 0] != 0.0:
+            xi = _axpy12(xi, h * At[3, 0], k0)
+        if At[3, 1] != 0.0:
+            xi = _axpy12(xi, h * At[3, 1], k1)
+        if At[3, 2] != 0.0:
+            xi = _axpy12(xi, h * At[3, 2], k2)
+        k3 = _rhs_t(model, xi, T, M, h_r, mass, g, J, ax)
+    out = _axpy12(x, h * bt[0], k0)
+    if ns > 1:
+        out = _axpy12(out, h * bt[1], k1)
+    if ns > 2:
+        out = _axpy12(out, h * bt[2], k2)
+    if ns > 3:
+        out = _axpy12(out, h * bt[3], k3)
+    return out
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _advance_into_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, n: int, mass: float,
+                    g: float, J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax) -> None:
+    """``n`` steps of size h of one vehicle with held rotor speeds w (n_rotors,), in place on x (12,).
+
+    The rotor wrench (thrust, torque, momentum) depends on w only, so it is
+    evaluated once for all the steps; then the state lives in registers.
+    """
+    T, M = _wrench_k(w, A)
+    h_r = _rotor_momentum_k(j_r, dirs, w)
+    Jm = _m3(J)
+    s = _load12(x)
+    for _ in range(n):
+        s = _rk_t(method, model, s, T, M, h_r, h, mass, g, Jm, ax)
+    _store12(x, s)
+
+
+@njit(cache=True, error_model="numpy")
+def _model_step_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, mass: float, g: float,
+                  J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
+    """One step of integrator ``method`` for one vehicle as a new array (x is left unchanged)."""
     out = x.copy()
-    for i in range(ns):
-        out += (h * bt[i]) * k[i]
+    _advance_into_k(method, model, out, w, h, 1, mass, g, J, A, j_r, dirs, ax)
     return out
 
 

@@ -26,7 +26,10 @@ Implementation
 Each equation is written once, as a numba kernel acting on one attitude
 (``_*_k`` functions, reused by the models, the controller and the fused
 simulation loops); the public functions are batch-first wrappers: ``eta`` has
-shape (..., 3) and results keep the leading axes.
+shape (..., 3) and results keep the leading axes.  The kernels are
+allocation-free: a 3-vector is a tuple of three floats and a 3 x 3 matrix a
+tuple of its rows, so a kernel costs only its arithmetic (no heap, no BLAS
+call for a 3 x 3 product) and numba inlines them into their callers.
 """
 
 from __future__ import annotations
@@ -84,127 +87,264 @@ def axes(sequence: str) -> np.ndarray:
 
 
 # ----------------------------------------------------------------- kernels
-@njit(cache=True, error_model="numpy", inline="always")
-def _cross_k(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = np.empty(3)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
+# Allocation-free: a 3-vector is a 3-tuple of floats, a 3 x 3 matrix a 3-tuple of
+# its rows.  The kernels never touch the heap, so they cost the arithmetic
+# only and inline into each other (and into the fused closed loop) freely.
+@njit(cache=True, error_model="numpy")
+def _v3(a):
+    """The first three entries of an array (or tuple) as a 3-tuple."""
+    return (a[0], a[1], a[2])
 
 
 @njit(cache=True, error_model="numpy")
-def _elementary_k(axis: int, angle: float) -> np.ndarray:
+def _m3(A: np.ndarray):
+    """A 3 x 3 array as a tuple of its rows."""
+    return ((A[0, 0], A[0, 1], A[0, 2]), (A[1, 0], A[1, 1], A[1, 2]), (A[2, 0], A[2, 1], A[2, 2]))
+
+
+@njit(cache=True, error_model="numpy")
+def _store_v3(out: np.ndarray, a) -> None:
+    out[0], out[1], out[2] = a[0], a[1], a[2]
+
+
+@njit(cache=True, error_model="numpy")
+def _store_m3(out: np.ndarray, M) -> None:
+    for i in range(3):
+        r = M[i]
+        out[i, 0], out[i, 1], out[i, 2] = r[0], r[1], r[2]
+
+
+@njit(cache=True, error_model="numpy")
+def _add3(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(cache=True, error_model="numpy")
+def _sub3(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(cache=True, error_model="numpy")
+def _scale3(s: float, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@njit(cache=True, error_model="numpy")
+def _div3(a, s: float):
+    return (a[0] / s, a[1] / s, a[2] / s)
+
+
+@njit(cache=True, error_model="numpy")
+def _neg3(a):
+    return (-a[0], -a[1], -a[2])
+
+
+@njit(cache=True, error_model="numpy")
+def _dot3(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True, error_model="numpy")
+def _cross_k(a, b):
+    """a x b (paper eq. 1: S(a) b)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True, error_model="numpy")
+def _mv3(M, v):
+    """M v."""
+    return (_dot3(M[0], v), _dot3(M[1], v), _dot3(M[2], v))
+
+
+@njit(cache=True, error_model="numpy")
+def _mtv3(M, v):
+    """M^T v."""
+    return (M[0][0] * v[0] + M[1][0] * v[1] + M[2][0] * v[2],
+            M[0][1] * v[0] + M[1][1] * v[1] + M[2][1] * v[2],
+            M[0][2] * v[0] + M[1][2] * v[1] + M[2][2] * v[2])
+
+
+@njit(cache=True, error_model="numpy")
+def _mt3(M):
+    """M^T."""
+    return ((M[0][0], M[1][0], M[2][0]), (M[0][1], M[1][1], M[2][1]), (M[0][2], M[1][2], M[2][2]))
+
+
+@njit(cache=True, error_model="numpy")
+def _mm3(A, B):
+    """A B."""
+    Bt = _mt3(B)
+    return ((_dot3(A[0], Bt[0]), _dot3(A[0], Bt[1]), _dot3(A[0], Bt[2])),
+            (_dot3(A[1], Bt[0]), _dot3(A[1], Bt[1]), _dot3(A[1], Bt[2])),
+            (_dot3(A[2], Bt[0]), _dot3(A[2], Bt[1]), _dot3(A[2], Bt[2])))
+
+
+@njit(cache=True, error_model="numpy")
+def _col3(M, j: int):
+    """Column j of M."""
+    return (M[0][j], M[1][j], M[2][j])
+
+
+@njit(cache=True, error_model="numpy")
+def _from_cols3(c0, c1, c2):
+    """The matrix with columns c0, c1, c2."""
+    return ((c0[0], c1[0], c2[0]), (c0[1], c1[1], c2[1]), (c0[2], c1[2], c2[2]))
+
+
+@njit(cache=True, error_model="numpy")
+def _unit_k(axis: int):
+    """e_axis."""
+    if axis == 0:
+        return (1.0, 0.0, 0.0)
+    if axis == 1:
+        return (0.0, 1.0, 0.0)
+    return (0.0, 0.0, 1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _elementary_cs_k(axis: int, c: float, s: float):
+    """R_axis(angle), 3 x 3, from c = cos(angle), s = sin(angle)."""
+    if axis == 0:
+        return ((1.0, 0.0, 0.0), (0.0, c, -s), (0.0, s, c))
+    if axis == 1:
+        return ((c, 0.0, s), (0.0, 1.0, 0.0), (-s, 0.0, c))
+    return ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
+
+
+@njit(cache=True, error_model="numpy")
+def _elementary_k(axis: int, angle: float):
     """R_axis(angle), 3 x 3."""
-    c, s = np.cos(angle), np.sin(angle)
-    R = np.zeros((3, 3))
-    i, j = (axis + 1) % 3, (axis + 2) % 3
-    R[axis, axis] = 1.0
-    R[i, i] = c
-    R[i, j] = -s
-    R[j, i] = s
-    R[j, j] = c
-    return R
+    return _elementary_cs_k(axis, np.cos(angle), np.sin(angle))
 
 
 @njit(cache=True, error_model="numpy")
-def _rotation_k(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
+def _rotate_rows_k(axis: int, c: float, s: float, M):
+    """R_axis(angle) M (c, s the cosine and sine of the angle), touching only the two rows the rotation mixes.
+
+    Exactly the 3 x 3 product (the skipped terms are products with the rotation's
+    zeros and ones), without its 27 multiplications.
+    """
+    r0, r1, r2 = M
+    if axis == 0:
+        return r0, _sub3(_scale3(c, r1), _scale3(s, r2)), _add3(_scale3(s, r1), _scale3(c, r2))
+    if axis == 1:
+        return _add3(_scale3(c, r0), _scale3(s, r2)), r1, _add3(_scale3(-s, r0), _scale3(c, r2))
+    return _sub3(_scale3(c, r0), _scale3(s, r1)), _add3(_scale3(s, r0), _scale3(c, r1)), r2
+
+
+@njit(cache=True, error_model="numpy")
+def _rotation_cs_k(c0: float, s0: float, c1: float, s1: float, c2: float, s2: float, ax):
+    """R(eta) = R_{s0}(eta2) R_{s1}(eta1) R_{s2}(eta0) from the cosines and sines of eta0, eta1, eta2."""
+    return _rotate_rows_k(ax[0], c2, s2, _rotate_rows_k(ax[1], c1, s1, _elementary_cs_k(ax[2], c0, s0)))
+
+
+@njit(cache=True, error_model="numpy")
+def _W_cs_k(c0: float, s0: float, c1: float, s1: float, ax: np.ndarray):
+    """W(eta) of eq. 8 (columns e_{s2}, R_{s2}^T e_{s1}, R_{s2}^T R_{s1}^T e_{s0}) from cos/sin of eta0, eta1."""
+    R2 = _elementary_cs_k(ax[2], c0, s0)
+    R1 = _elementary_cs_k(ax[1], c1, s1)
+    return _from_cols3(_unit_k(ax[2]), R2[ax[1]], _mtv3(R2, R1[ax[0]]))
+
+
+@njit(cache=True, error_model="numpy")
+def _rotation_k(eta, ax: np.ndarray):
     """R(eta) = R_{s0}(eta2) R_{s1}(eta1) R_{s2}(eta0)."""
-    return _elementary_k(ax[0], eta[2]) @ (_elementary_k(ax[1], eta[1]) @ _elementary_k(ax[2], eta[0]))
+    return _rotation_cs_k(np.cos(eta[0]), np.sin(eta[0]), np.cos(eta[1]), np.sin(eta[1]), np.cos(eta[2]),
+                          np.sin(eta[2]), ax)
 
 
 @njit(cache=True, error_model="numpy")
-def _W_k(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
+def _W_k(eta, ax: np.ndarray):
     """W(eta) of eq. 8: columns e_{s2}, R_{s2}^T e_{s1}, R_{s2}^T R_{s1}^T e_{s0}."""
-    R2 = _elementary_k(ax[2], eta[0])
-    R1 = _elementary_k(ax[1], eta[1])
-    Wm = np.zeros((3, 3))
-    Wm[ax[2], 0] = 1.0
-    for r in range(3):
-        Wm[r, 1] = R2[ax[1], r]
-    for r in range(3):
-        acc = 0.0
-        for m in range(3):
-            acc += R2[m, r] * R1[ax[0], m]
-        Wm[r, 2] = acc
-    return Wm
+    return _W_cs_k(np.cos(eta[0]), np.sin(eta[0]), np.cos(eta[1]), np.sin(eta[1]), ax)
 
 
 @njit(cache=True, error_model="numpy")
-def _dW_k(Wm: np.ndarray) -> np.ndarray:
-    """dW/d eta_k [k, i, j] from the columns c0, c1, c2 of W.
+def _RW_k(eta, ax: np.ndarray):
+    """(R(eta), W(eta)) sharing the trigonometry."""
+    c0, s0, c1, s1 = np.cos(eta[0]), np.sin(eta[0]), np.cos(eta[1]), np.sin(eta[1])
+    return _rotation_cs_k(c0, s0, c1, s1, np.cos(eta[2]), np.sin(eta[2]), ax), _W_cs_k(c0, s0, c1, s1, ax)
+
+
+@njit(cache=True, error_model="numpy")
+def _dW_k(Wm):
+    """The non-zero columns of dW/d eta_k, from the columns c0, c1, c2 of W: (dc1/deta0, dc2/deta0, dc2/deta1).
 
     From d(R_a^T)/d alpha = -S(e_a) R_a^T: dc1/deta0 = -c0 x c1,
     dc2/deta0 = -c0 x c2, dc2/deta1 = -c1 x c2; all others vanish.
     """
-    c0, c1, c2 = Wm[:, 0].copy(), Wm[:, 1].copy(), Wm[:, 2].copy()
-    out = np.zeros((3, 3, 3))
-    out[0, :, 1] = -_cross_k(c0, c1)
-    out[0, :, 2] = -_cross_k(c0, c2)
-    out[1, :, 2] = -_cross_k(c1, c2)
-    return out
+    c0, c1, c2 = _col3(Wm, 0), _col3(Wm, 1), _col3(Wm, 2)
+    return _neg3(_cross_k(c0, c1)), _neg3(_cross_k(c0, c2)), _neg3(_cross_k(c1, c2))
 
 
 @njit(cache=True, error_model="numpy")
-def _W_dot_k(Wm: np.ndarray, eta_dot: np.ndarray) -> np.ndarray:
+def _W_dot_cols_k(dW, eta_dot):
+    """dW/dt = sum_k dW/d eta_k eta_dot_k from the columns of :func:`_dW_k` (column 0 is constant)."""
+    d01, d02, d12 = dW
+    return _from_cols3((0.0, 0.0, 0.0), _scale3(eta_dot[0], d01),
+                       _add3(_scale3(eta_dot[0], d02), _scale3(eta_dot[1], d12)))
+
+
+@njit(cache=True, error_model="numpy")
+def _W_dot_k(Wm, eta_dot):
     """dW/dt = sum_k dW/d eta_k eta_dot_k."""
-    dW = _dW_k(Wm)
-    return dW[0] * eta_dot[0] + dW[1] * eta_dot[1] + dW[2] * eta_dot[2]
+    return _W_dot_cols_k(_dW_k(Wm), eta_dot)
 
 
 @njit(cache=True, error_model="numpy")
-def _det3_k(A: np.ndarray) -> float:
-    return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
-            - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
-            + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
+def _det3_k(A) -> float:
+    return (A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1])
+            - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0])
+            + A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]))
 
 
 @njit(cache=True, error_model="numpy")
-def _solve3_k(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _solve3_k(A, b):
     """A^-1 b for a 3 x 3 A by Cramer's rule (no pivoting needed at this size; inf/nan if singular)."""
     d = _det3_k(A)
-    x = np.empty(3)
-    for c in range(3):
-        M = A.copy()
-        M[:, c] = b
-        x[c] = _det3_k(M) / d
-    return x
-
+    r0, r1, r2 = A
+    return (_det3_k(((b[0], r0[1], r0[2]), (b[1], r1[1], r1[2]), (b[2], r2[1], r2[2]))) / d,
+            _det3_k(((r0[0], b[0], r0[2]), (r1[0], b[1], r1[2]), (r2[0], b[2], r2[2]))) / d,
+            _det3_k(((r0[0], r0[1], b[0]), (r1[0], r1[1], b[1]), (r2[0], r2[1], b[2]))) / d)
 
 
 @njit(cache=True, error_model="numpy")
 def _wrap_k(a: float) -> float:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
+    """``(a + pi) % (2 pi) - pi`` with Python's float modulo, skipping the fmod call when a + pi is already in
+    [0, 2 pi) (where the modulo returns its argument unchanged), so the result is bit-identical."""
+    y = a + np.pi
+    if not (0.0 <= y < 2.0 * np.pi):
+        y = y % (2.0 * np.pi)
+    return y - np.pi
 
 
 @njit(cache=True, error_model="numpy")
-def _euler_k(R: np.ndarray, ax: np.ndarray) -> np.ndarray:
+def _is_cyclic(i: int, j: int, k: int) -> bool:
+    return (i == 0 and j == 1 and k == 2) or (i == 1 and j == 2 and k == 0) or (i == 2 and j == 0 and k == 1)
+
+
+@njit(cache=True, error_model="numpy")
+def _euler_k(R, ax: np.ndarray):
     """Inverse of :func:`_rotation_k` (see :func:`euler_from_rotation`)."""
     i, j, k = ax[0], ax[1], ax[2]
-    cyc = (i, j, k) == (0, 1, 2) or (i, j, k) == (1, 2, 0) or (i, j, k) == (2, 0, 1)
     if i != k:
-        eps = 1.0 if cyc else -1.0
-        b = np.arcsin(min(1.0, max(-1.0, eps * R[i, k])))
-        a = np.arctan2(-eps * R[j, k], R[k, k])
-        c = np.arctan2(-eps * R[i, j], R[i, i])
+        eps = 1.0 if _is_cyclic(i, j, k) else -1.0
+        b = np.arcsin(min(1.0, max(-1.0, eps * R[i][k])))
+        a = np.arctan2(-eps * R[j][k], R[k][k])
+        c = np.arctan2(-eps * R[i][j], R[i][i])
     else:
         k = 3 - i - j
-        eps = 1.0 if ((i, j, k) == (0, 1, 2) or (i, j, k) == (1, 2, 0) or (i, j, k) == (2, 0, 1)) else -1.0
-        b = np.arccos(min(1.0, max(-1.0, R[i, i])))
-        a = np.arctan2(R[j, i], -eps * R[k, i])
-        c = np.arctan2(R[i, j], eps * R[i, k])
-    out = np.empty(3)
-    out[0], out[1], out[2] = c, b, a
-    return out
+        eps = 1.0 if _is_cyclic(i, j, k) else -1.0
+        b = np.arccos(min(1.0, max(-1.0, R[i][i])))
+        a = np.arctan2(R[j][i], -eps * R[k][i])
+        c = np.arctan2(R[i][j], eps * R[i][k])
+    return (c, b, a)
 
 
 @njit(cache=True, error_model="numpy")
-def _unwrap_near_k(eta: np.ndarray, near: np.ndarray) -> np.ndarray:
+def _unwrap_near_k(eta, near):
     """eta with its first and last angles moved by multiples of 2 pi to within pi of ``near``."""
-    out = eta.copy()
-    out[0] = near[0] + _wrap_k(eta[0] - near[0])
-    out[2] = near[2] + _wrap_k(eta[2] - near[2])
-    return out
+    return (near[0] + _wrap_k(eta[0] - near[0]), eta[1], near[2] + _wrap_k(eta[2] - near[2]))
 
 
 # ---------------------------------------------------------- batch wrappers
@@ -212,7 +352,7 @@ def _unwrap_near_k(eta: np.ndarray, near: np.ndarray) -> np.ndarray:
 def _rotation_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty((eta.shape[0], 3, 3))
     for b in range(eta.shape[0]):
-        out[b] = _rotation_k(eta[b], ax)
+        _store_m3(out[b], _rotation_k(eta[b], ax))
     return out
 
 
@@ -220,15 +360,19 @@ def _rotation_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
 def _W_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty((eta.shape[0], 3, 3))
     for b in range(eta.shape[0]):
-        out[b] = _W_k(eta[b], ax)
+        _store_m3(out[b], _W_k(eta[b], ax))
     return out
 
 
 @njit(cache=True, error_model="numpy")
 def _dW_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
-    out = np.empty((eta.shape[0], 3, 3, 3))
+    out = np.zeros((eta.shape[0], 3, 3, 3))
     for b in range(eta.shape[0]):
-        out[b] = _dW_k(_W_k(eta[b], ax))
+        d01, d02, d12 = _dW_k(_W_k(eta[b], ax))
+        for i in range(3):
+            out[b, 0, i, 1] = d01[i]
+            out[b, 0, i, 2] = d02[i]
+            out[b, 1, i, 2] = d12[i]
     return out
 
 
@@ -244,7 +388,7 @@ def _det_W_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
 def _euler_b(R: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty((R.shape[0], 3))
     for b in range(R.shape[0]):
-        out[b] = _euler_k(R[b], ax)
+        _store_v3(out[b], _euler_k(_m3(R[b]), ax))
     return out
 
 

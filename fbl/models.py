@@ -15,8 +15,10 @@ the rotors' angular momentum relative to the airframe, body frame) enters every
 model: added to M in N-E and E-L, and premultiplied by W^T together with M in
 c-E-L, as the paper says in 4.2.  Position dynamics (eqs. 5, 7) are the same in all three.
 
-Each right-hand side is one numba kernel on one vehicle (``_rhs_k``), shared
-by the batch wrappers here, the analytic plant and the fused closed loop.  They
+Each right-hand side is one numba kernel on one vehicle (``_rhs_into_k``,
+allocation-free, writing dx into a buffer; ``_rhs_k`` returns a new array),
+shared by the batch wrappers here, the analytic plant, the open-loop study and
+the fused closed loop.  They
 never raise on a singular attitude (a batched run must not die because one
 member did); the simulation loop checks ``det W`` and stops that member.
 """
@@ -30,7 +32,25 @@ from numba import njit
 
 from fbl import kinematics as kin
 from fbl.errors import ParameterError, check_choice
-from fbl.kinematics import _cross_k, _rotation_k, _solve3_k, _W_dot_k, _W_k
+from fbl.kinematics import (
+    _add3,
+    _cross_k,
+    _dot3,
+    _dW_k,
+    _m3,
+    _mm3,
+    _mt3,
+    _mtv3,
+    _mv3,
+    _RW_k,
+    _scale3,
+    _solve3_k,
+    _store_v3,
+    _sub3,
+    _v3,
+    _W_dot_cols_k,
+    _W_k,
+)
 from fbl.vehicle import Vehicle
 
 __all__ = [
@@ -55,89 +75,145 @@ MODEL_ID = {"ne": 0, "el": 1, "cel": 2}
 
 # ----------------------------------------------------------------- kernels
 @njit(cache=True, error_model="numpy")
-def _coriolis_k(Wm: np.ndarray, eta_dot: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """C eta_dot from the Lagrangian, for W = Wm (eq. 14 with dJ_R/dt).
+def _coriolis_k(Wm, eta_dot, J):
+    """C eta_dot from the Lagrangian, for W = Wm (eq. 14 with dJ_R/dt); all arguments 3-tuples / row tuples.
 
     ``dJ_R/dt eta_dot = W_dot^T J omega + W^T J W_dot eta_dot`` and
     ``1/2 d(eta_dot^T J_R eta_dot)/d eta_k = (J omega) . (dW/d eta_k eta_dot)``.
     """
-    Wd = _W_dot_k(Wm, eta_dot)
-    omega = Wm @ eta_dot
-    Jw = J @ omega
-    jr_dot = Wd.T @ Jw + Wm.T @ (J @ (Wd @ eta_dot))
+    dW = _dW_k(Wm)
+    Wd = _W_dot_cols_k(dW, eta_dot)
+    omega = _mv3(Wm, eta_dot)
+    Jw = _mv3(J, omega)
+    jr_dot = _add3(_mtv3(Wd, Jw), _mtv3(Wm, _mv3(J, _mv3(Wd, eta_dot))))
     # dW/d eta_0 eta_dot = eta_dot1 (-c0 x c1) + eta_dot2 (-c0 x c2); dW/d eta_1 eta_dot = eta_dot2 (-c1 x c2)
-    c0, c1, c2 = Wm[:, 0].copy(), Wm[:, 1].copy(), Wm[:, 2].copy()
-    d0 = -(eta_dot[1] * _cross_k(c0, c1) + eta_dot[2] * _cross_k(c0, c2))
-    d1 = -eta_dot[2] * _cross_k(c1, c2)
-    out = jr_dot.copy()
-    out[0] -= Jw @ d0
-    out[1] -= Jw @ d1
-    return out
+    d01, d02, d12 = dW
+    d0 = _add3(_scale3(eta_dot[1], d01), _scale3(eta_dot[2], d02))
+    d1 = _scale3(eta_dot[2], d12)
+    return (jr_dot[0] - _dot3(Jw, d0), jr_dot[1] - _dot3(Jw, d1), jr_dot[2])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _wrench_k(w: np.ndarray, A: np.ndarray):
+    """(T, (M1, M2, M3)) = A w^2 for rotor speeds w (n,) and allocation A (4, n)."""
+    t0 = t1 = t2 = t3 = 0.0
+    for i in range(w.shape[0]):
+        w2 = w[i] * w[i]
+        t0 += A[0, i] * w2
+        t1 += A[1, i] * w2
+        t2 += A[2, i] * w2
+        t3 += A[3, i] * w2
+    return t0, (t1, t2, t3)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rotor_momentum_k(j_r: float, dirs: np.ndarray, w: np.ndarray):
+    """h_r = J_r sum_i d_i w_i e3, the rotors' angular momentum relative to the airframe (body frame)."""
+    acc = 0.0
+    for i in range(w.shape[0]):
+        acc += dirs[i] * w[i]
+    return (0.0, 0.0, j_r * acc)
 
 
 @njit(cache=True, error_model="numpy")
-def _wrench_k(w: np.ndarray, A: np.ndarray) -> np.ndarray:
-    """[T, M1, M2, M3] = A w^2."""
-    return A @ (w * w)
+def _load12(a):
+    """A (12,) state array (or tuple) as a 12-tuple."""
+    return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11])
+
+
+@njit(cache=True, error_model="numpy")
+def _store12(out: np.ndarray, t) -> None:
+    for i in range(12):
+        out[i] = t[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _axpy12(x, c: float, k):
+    """x + c k for 12-tuples."""
+    return (x[0] + c * k[0], x[1] + c * k[1], x[2] + c * k[2], x[3] + c * k[3], x[4] + c * k[4],
+            x[5] + c * k[5], x[6] + c * k[6], x[7] + c * k[7], x[8] + c * k[8], x[9] + c * k[9],
+            x[10] + c * k[10], x[11] + c * k[11])
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_t(model: int, x, T: float, M, h_r, mass: float, g: float, J, ax):
+    """dx/dt (12-tuple) of one vehicle for model 0 (N-E, eqs. 2-3), 1 (E-L, eq. 12) or 2 (c-E-L, eq. 32).
+
+    ``x`` the model state (12 entries), ``T, M`` the thrust and body torque of the
+    rotors (eq. 3), ``h_r`` their angular momentum, ``J`` the inertia (row tuples),
+    ``ax`` the sequence's axes.  Tuples in, a tuple out: no allocation.
+    """
+    eta = (x[6], x[7], x[8])
+    R, Wm = _RW_k(eta, ax)
+    if model == 0:
+        v = (x[3], x[4], x[5])
+        omega = (x[9], x[10], x[11])
+        p_dot = _mv3(R, v)
+        ov = _cross_k(omega, v)
+        eta_dot = _solve3_k(Wm, omega)
+        torque = _sub3(_sub3(M, _cross_k(omega, h_r)), _cross_k(omega, _mv3(J, omega)))
+        omega_dot = _solve3_k(J, torque)
+        return (p_dot[0], p_dot[1], p_dot[2], -ov[0] - g * R[2][0], -ov[1] - g * R[2][1],
+                (-ov[2] - g * R[2][2]) + T / mass, eta_dot[0], eta_dot[1], eta_dot[2],
+                omega_dot[0], omega_dot[1], omega_dot[2])
+    eta_dot = (x[9], x[10], x[11])
+    omega = _mv3(Wm, eta_dot)
+    tau = _sub3(M, _cross_k(omega, h_r))
+    if model == 2:
+        tau = _mtv3(Wm, tau)
+    J_R = _mm3(_mm3(_mt3(Wm), J), Wm)
+    eta_ddot = _solve3_k(J_R, _sub3(tau, _coriolis_k(Wm, eta_dot, J)))
+    ta = T / mass
+    return (x[3], x[4], x[5], ta * R[0][2], ta * R[1][2], ta * R[2][2] - g, eta_dot[0], eta_dot[1], eta_dot[2],
+            eta_ddot[0], eta_ddot[1], eta_ddot[2])
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_into_k(model: int, x, w: np.ndarray, mass: float, g: float, J: np.ndarray, A: np.ndarray, j_r: float,
+                dirs: np.ndarray, ax, dx: np.ndarray) -> None:
+    """:func:`_rhs_t` for rotor speeds w (n,), written into dx (12,)."""
+    T, M = _wrench_k(w, A)
+    _store12(dx, _rhs_t(model, x, T, M, _rotor_momentum_k(j_r, dirs, w), mass, g, _m3(J), ax))
 
 
 @njit(cache=True, error_model="numpy")
 def _rhs_k(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: np.ndarray,
            A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
-    """dx/dt of one vehicle for model 0 (N-E), 1 (E-L) or 2 (c-E-L)."""
-    tm = _wrench_k(w, A)
-    T = tm[0]
-    M = tm[1:].copy()
-    h_r = np.zeros(3)
-    h_r[2] = j_r * (dirs @ w)
-    eta = x[6:9].copy()
-    R = _rotation_k(eta, ax)
-    Wm = _W_k(eta, ax)
+    """dx/dt of one vehicle for model 0 (N-E), 1 (E-L) or 2 (c-E-L) as a new (12,) array (see :func:`_rhs_t`)."""
     dx = np.empty(12)
-    if model == 0:
-        v = x[3:6].copy()
-        omega = x[9:12].copy()
-        dx[0:3] = R @ v
-        dx[3:6] = -_cross_k(omega, v) - g * R[2, :]
-        dx[5] += T / mass
-        dx[6:9] = _solve3_k(Wm, omega)
-        torque = M - _cross_k(omega, h_r) - _cross_k(omega, J @ omega)
-        dx[9:12] = _solve3_k(J, torque)
-    else:
-        eta_dot = x[9:12].copy()
-        omega = Wm @ eta_dot
-        tau = M - _cross_k(omega, h_r)
-        if model == 2:
-            tau = Wm.T @ tau
-        J_R = Wm.T @ J @ Wm
-        dx[0:3] = x[3:6]
-        dx[3:6] = (T / mass) * R[:, 2]
-        dx[5] -= g
-        dx[6:9] = eta_dot
-        dx[9:12] = _solve3_k(J_R, tau - _coriolis_k(Wm, eta_dot, J))
+    _rhs_into_k(model, x, w, mass, g, J, A, j_r, dirs, ax, dx)
     return dx
 
 
 @njit(cache=True, error_model="numpy")
-def _to_generalized_k(model: int, x: np.ndarray, ax: np.ndarray) -> np.ndarray:
+def _to_generalized_rw_t(model: int, x, R, Wm):
+    """q = [p, p_dot, eta, eta_dot] (12-tuple) of the model state x, given R and W of its attitude."""
     if model != 0:
-        return x.copy()
-    eta = x[6:9].copy()
-    q = x.copy()
-    q[3:6] = _rotation_k(eta, ax) @ x[3:6]
-    q[9:12] = _solve3_k(_W_k(eta, ax), x[9:12].copy())
-    return q
+        return _load12(x)
+    p_dot = _mv3(R, (x[3], x[4], x[5]))
+    eta_dot = _solve3_k(Wm, (x[9], x[10], x[11]))
+    return (x[0], x[1], x[2], p_dot[0], p_dot[1], p_dot[2], x[6], x[7], x[8], eta_dot[0], eta_dot[1], eta_dot[2])
 
 
 @njit(cache=True, error_model="numpy")
-def _from_generalized_k(model: int, q: np.ndarray, ax: np.ndarray) -> np.ndarray:
+def _to_generalized_t(model: int, x, ax):
+    """q = [p, p_dot, eta, eta_dot] (12-tuple) of the model state x (eqs. 9-10: p_dot = R v, eta_dot = W^-1 omega)."""
     if model != 0:
-        return q.copy()
-    eta = q[6:9].copy()
-    x = q.copy()
-    x[3:6] = _rotation_k(eta, ax).T @ q[3:6]
-    x[9:12] = _W_k(eta, ax) @ q[9:12]
-    return x
+        return _load12(x)
+    R, Wm = _RW_k((x[6], x[7], x[8]), ax)
+    return _to_generalized_rw_t(model, x, R, Wm)
+
+
+@njit(cache=True, error_model="numpy")
+def _from_generalized_t(model: int, q, ax):
+    """The model state x (12-tuple) of q = [p, p_dot, eta, eta_dot]."""
+    if model != 0:
+        return _load12(q)
+    eta = (q[6], q[7], q[8])
+    R, Wm = _RW_k(eta, ax)
+    v = _mtv3(R, (q[3], q[4], q[5]))
+    omega = _mv3(Wm, (q[9], q[10], q[11]))
+    return (q[0], q[1], q[2], v[0], v[1], v[2], q[6], q[7], q[8], omega[0], omega[1], omega[2])
 
 
 @njit(cache=True, error_model="numpy")
@@ -145,7 +221,7 @@ def _rhs_b(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: n
            j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty_like(x)
     for b in range(x.shape[0]):
-        out[b] = _rhs_k(model, x[b], w[b], mass, g, J, A, j_r, dirs, ax)
+        _rhs_into_k(model, x[b], w[b], mass, g, J, A, j_r, dirs, ax, out[b])
     return out
 
 
@@ -153,15 +229,19 @@ def _rhs_b(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: n
 def _convert_b(model: int, x: np.ndarray, ax: np.ndarray, to_generalized: bool) -> np.ndarray:
     out = np.empty_like(x)
     for b in range(x.shape[0]):
-        out[b] = _to_generalized_k(model, x[b], ax) if to_generalized else _from_generalized_k(model, x[b], ax)
+        if to_generalized:
+            _store12(out[b], _to_generalized_t(model, x[b], ax))
+        else:
+            _store12(out[b], _from_generalized_t(model, x[b], ax))
     return out
 
 
 @njit(cache=True, error_model="numpy")
 def _coriolis_b(eta: np.ndarray, eta_dot: np.ndarray, J: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty_like(eta)
+    Jm = _m3(J)
     for b in range(eta.shape[0]):
-        out[b] = _coriolis_k(_W_k(eta[b], ax), eta_dot[b], J)
+        _store_v3(out[b], _coriolis_k(_W_k(eta[b], ax), _v3(eta_dot[b]), Jm))
     return out
 
 

@@ -12,7 +12,7 @@ from numba import njit
 from fbl import integrators
 from fbl import kinematics as kin
 from fbl.errors import ParameterError, check_finite
-from fbl.integrators import _model_step_k
+from fbl.integrators import _advance_into_k
 from fbl.models import make_model
 from fbl.vehicle import Vehicle
 
@@ -32,12 +32,10 @@ def substeps(dt: float, step: float, *, what: str = "control period") -> int:
 def _advance_b(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, n: int, mass: float, g: float,
                J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
     """n steps of size h for every member, rotor speeds held."""
-    out = np.empty_like(x)
+    out = x.copy()
+    axt = (ax[0], ax[1], ax[2])
     for b in range(x.shape[0]):
-        xb = x[b].copy()
-        for _ in range(n):
-            xb = _model_step_k(method, model, xb, w[b], h, mass, g, J, A, j_r, dirs, ax)
-        out[b] = xb
+        _advance_into_k(method, model, out[b], w[b], h, n, mass, g, J, A, j_r, dirs, axt)
     return out
 
 

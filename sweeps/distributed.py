@@ -30,6 +30,7 @@ import hashlib
 import json
 import re
 import threading
+import uuid
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -80,6 +81,7 @@ class ChunkRun:
     workers: dict = field(default_factory=dict)
     digest: str = ""
     chunk_commits: list = field(default_factory=list)
+    dask_version: str | None = None
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
@@ -161,11 +163,17 @@ def _call(task: Callable, payload: Any, index: int, threads: int | None,
           progress: object | None = None) -> dict[str, np.ndarray]:
     """Run one chunk (on a worker or here), one at a time per process."""
     with _TASK_LOCK:
+        before = None
         if threads is not None:
             import numba
 
+            before = numba.get_num_threads()
             numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-        return task(payload, index) if progress is None else task(payload, index, progress=progress)
+        try:
+            return task(payload, index) if progress is None else task(payload, index, progress=progress)
+        finally:
+            if before is not None:
+                numba.set_num_threads(before)
 
 
 def worker_info() -> dict:
@@ -235,7 +243,7 @@ def run_chunks(task: Callable[[Any, int], dict[str, np.ndarray]], payload: Any, 
     missing = [i for i in range(n_chunks) if results[i] is None]
     if progress is not None and run.reused:
         progress.update(chunk_units * len(run.reused))
-    here = provenance()["git_commit"] if directory is not None else None
+    here = provenance()["git_commit"] if directory is not None or (client is not None and missing) else None
 
     def finished(i: int, arrays: dict[str, np.ndarray], commit: Any) -> None:
         results[i], commits[i] = arrays, commit
@@ -263,12 +271,14 @@ def run_chunks(task: Callable[[Any, int], dict[str, np.ndarray]], payload: Any, 
             if commit is not None and here is not None and commit != here:
                 warnings.warn(f"the Dask workers run fbl at git commit {commit}, this process at {here}",
                               stacklevel=2)
-            futures = [client.submit(_call, task, payload, i, threads, key=f"fbl-chunk-{digest}-{i}", pure=False)
-                       for i in missing]
-            index = {f.key: i for f, i in zip(futures, missing, strict=True)}
-            from distributed import as_completed
+            import distributed
 
-            for fut in as_completed(futures):
+            run.dask_version = distributed.__version__
+            token = uuid.uuid4().hex[:8]  # fresh keys: never collide with the cancelled tasks of an interrupted run
+            futures = [client.submit(_call, task, payload, i, threads, key=f"fbl-chunk-{digest}-{token}-{i}",
+                                     pure=False) for i in missing]
+            index = {f.key: i for f, i in zip(futures, missing, strict=True)}
+            for fut in distributed.as_completed(futures):
                 arrays = fut.result()
                 finished(index[fut.key], arrays, commit)
                 if progress is not None:

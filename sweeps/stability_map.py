@@ -258,7 +258,8 @@ def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray
              "setup": cfg["setup"], "config_hash": run.digest, "spec": cfg, "config": config,
              "chunking": {"chunk_size": spec.chunk_size, "n_chunks": spec.n_chunks,
                           "order": "plant, comp, kp, ki (C order); a chunk never mixes plants"},
-             "run": {"scheduler": run.scheduler, "workers": run.workers, "chunks_computed": len(run.computed),
+             "run": {"scheduler": run.scheduler, "dask_version": run.dask_version, "workers": run.workers,
+                     "chunks_computed": len(run.computed),
                      "chunks_reused": len(run.reused), "chunk_commits": run.chunk_commits},
              "provenance": provenance()}
     return Dataset(data, coords, attrs)

@@ -288,6 +288,11 @@ def check_stability(compensation: object = "cel", *, gains: Gains | None = None,
     fs = _setup(setup, vehicle, trajectory, plant, setup_options)
     if controller is None:
         g = _gains(gains, kp, ki, kd, kp_pos, kd_pos)
+        n_comp = 1 if isinstance(compensation, str) or callable(compensation) else len(compensation)
+        if g.batch_size == 1 and n_comp > 1:
+            # one gain set for a batch of compensations: give every member its own copy (Controller.keep cannot
+            # drop a diverged member of a batch whose gains are shared; see tests/test_properties.py)
+            g = Gains(*g.full(n_comp))
         controller = Controller(fs.vehicle, g, compensation, fs.sequence, fs.rate)
     elif not isinstance(controller, Controller):
         raise ParameterError("controller", controller, "an fbl.controller.Controller")
@@ -304,12 +309,14 @@ def check_stability(compensation: object = "cel", *, gains: Gains | None = None,
                 raise ParameterError("plant", plant, "'analytic', 'mujoco' or an object with the plants.base.Plant "
                                      f"contract (it has no {attr})")
     q0 = initial_state(fs.trajectory, fs.vehicle.mass, fs.vehicle.gravity, fs.sequence, fs.start, fs.kick)
-    res = fly(plant_obj, controller, fs.trajectory, fs.duration, q0, detector=fs.detector)
-    axes = growth_rate(res.envelope, res.window, fs.detector.fit_from)
+    # described before the flight: fly() drops diverged members from the controller (Controller.keep)
     members = [_member_gains(controller.gains, i) + f"; {controller.compensation_names[i]}"
                for i in range(controller.batch_size)]
+    lines = _describe(fs, controller, plant)
+    res = fly(plant_obj, controller, fs.trajectory, fs.duration, q0, detector=fs.detector)
+    axes = growth_rate(res.envelope, res.window, fs.detector.fit_from)
     return StabilityReport(np.asarray(res.stable, bool), np.asarray(res.growth_rate, float), axes, res,
-                           _describe(fs, controller, plant), members, fs.detector.sigma_tol)
+                           lines, members, fs.detector.sigma_tol)
 
 
 def assert_stable(compensation: object = "cel", **kwargs) -> StabilityReport:

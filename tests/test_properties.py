@@ -26,7 +26,7 @@ from fbl import kinematics as kin
 from fbl import theory
 from fbl.boundary import FlightSetup, fly_gains
 from fbl.cli import main
-from fbl.controller import Gains
+from fbl.controller import Controller, Gains
 from fbl.equivalence import equivalence_study, markdown_table
 from fbl.errors import FblError
 from fbl.inputs import read_rotor_csv
@@ -234,6 +234,22 @@ def test_fly_with_an_absurd_duration_is_a_parameter_error():
     setup = FlightSetup(preset("paper-x"), Hover(), duration=1e300)
     with pytest.raises(FblError):
         fly_gains(setup, Gains(), "cel")
+
+
+@pytest.mark.xfail(strict=True, raises=IndexError,
+                   reason="bug: Controller(vehicle, Gains(ki=15.5e3), ['el', 'cel']) (one gain set, two "
+                          "compensations) crashes in Controller.keep -> Gains.take with IndexError when a member "
+                          "diverges in the step-by-step loop (gains.full(gains.batch_size) has 1 row)")
+def test_a_shared_gain_set_survives_a_diverged_member():
+    from fbl.simulation import fly, initial_state
+    from plants.analytic import AnalyticPlant
+
+    vehicle = preset("paper-x")
+    helix = Helix(5.0, 1.0, 0.5)
+    ctrl = Controller(vehicle, Gains(ki=15.5e3), ["el", "cel"])
+    q0 = initial_state(helix, vehicle.mass, vehicle.gravity, kick=(0.02, 0.02, 0.02))
+    res = fly(AnalyticPlant(vehicle, 2), ctrl, helix, 3.0, q0, fused=False)
+    assert not res.stable[0] and res.stable[1]
 
 
 # -------------------------------------------------------------- MuJoCo plant

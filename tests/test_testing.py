@@ -71,6 +71,18 @@ def test_user_compensation_and_trajectory_plug_in():
     assert "my_cel" in rep.message()
 
 
+def test_a_batch_of_compensations_with_one_gain_set_where_one_diverges():
+    def my_cel(ctx, v):
+        return cel(ctx, v)
+
+    rep = check_stability(["el", my_cel], ki=15.5e3, trajectory=HELIX, duration=3.0)
+    assert list(rep.stable) == [False, True]
+    msg = rep.message()
+    assert "member 0: " in msg and "; el" in msg and "member 1: " in msg and "; my_cel" in msg
+    with pytest.raises(AssertionError, match="1 of 2 flights are UNSTABLE"):
+        assert_stable(["el", my_cel], ki=15.5e3, trajectory=HELIX, duration=3.0)
+
+
 def test_bad_input_is_an_fbl_error_not_an_assertion():
     with pytest.raises(FblError, match="either gains=Gains"):
         from fbl.controller import Gains

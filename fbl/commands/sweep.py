@@ -46,14 +46,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kd-pos", type=float, default=4.0, help="position K_d [1/s]")
     p.add_argument("--comps", nargs="+", default=["el", "cel"], choices=("el", "cel", "none"), help="compensations")
     p.add_argument("--plants", nargs="+", default=None, choices=PLANTS,
-                   help="sweep several plants (a dimension of the result); default: --plant")
+                   help="sweep several plants (a dimension of the result) instead of --plant")
     add_flight_options(p, plant="analytic", duration=8.0)
     add_output_options(p)
     d = p.add_argument_group("chunks, Dask and resuming")
     d.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE,
                    help="runs per chunk: one batched flight, one Dask task, one checkpoint file")
     d.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="run the chunks on this Dask scheduler (needs the dask extra); default: here")
+                   help="run the chunks as Dask tasks on this scheduler instead of here (needs the dask extra)")
     d.add_argument("--resume", type=Path, default=None, metavar="DIR",
                    help="continue the interrupted sweep in DIR (its --out): recompute only the missing chunks; "
                         "the other options must be those it was started with")

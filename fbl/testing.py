@@ -140,12 +140,23 @@ class StabilityReport:
     sigma_tol: float = 1e-3
 
     @property
+    def undetermined(self) -> np.ndarray:
+        """(B,) bool: runs that completed but were too short to fit a growth rate (neither stable nor unstable)."""
+        completed = np.array([s == "completed" for s in self.result.status], bool)
+        return ~self.stable & completed & ~np.isfinite(self.growth_rate)
+
+    @property
+    def unstable(self) -> np.ndarray:
+        """(B,) bool: runs that diverged or whose attitude error grows."""
+        return ~self.stable & ~self.undetermined
+
+    @property
     def all_stable(self) -> bool:
         return bool(np.all(self.stable))
 
     @property
     def all_unstable(self) -> bool:
-        return bool(not np.any(self.stable))
+        return bool(np.all(self.unstable))
 
     def verdict(self, i: int = 0) -> str:
         """Multi-line account of member i: verdict, growth rates, divergence."""
@@ -155,7 +166,12 @@ class StabilityReport:
         rate = "could not be fitted (too few windows)" if not np.isfinite(sig) else f"{sig:+.4g} 1/s"
         per_axis = ", ".join(f"{n} " + ("n/a" if not np.isfinite(a) else f"{a:+.4g}") for n, a in zip(_AXES, ax,
                                                                                                     strict=True))
-        out = [f"verdict    : {'stable' if self.stable[i] else 'UNSTABLE'}",
+        if self.undetermined[i]:
+            word = (f"UNDETERMINED (too short to fit a growth rate: fewer than 3 windows of {r.window:g} s; "
+                    "fly longer)")
+        else:
+            word = "stable" if self.stable[i] else "UNSTABLE"
+        out = [f"verdict    : {word}",
                f"growth rate: {rate} (per axis: {per_axis}; unstable above {self.sigma_tol:g} 1/s)",
                f"max |e_eta|: {r.max_error[i]:.4g} rad over the run"]
         if r.status[i] != "completed":
@@ -322,27 +338,32 @@ def check_stability(compensation: object = "cel", *, gains: Gains | None = None,
 def assert_stable(compensation: object = "cel", **kwargs) -> StabilityReport:
     """Assert that every flight is stable (see :func:`check_stability` for the arguments); returns the report.
 
+    A run too short to fit a growth rate (fewer than 3 detector windows) is undetermined and fails.
+
     >>> assert_stable("cel", ki=8e3)  # doctest: +SKIP
     """
     __tracebackhide__ = True
     rep = check_stability(compensation, **kwargs)
     if not rep.all_stable:
         bad = [int(i) for i in np.flatnonzero(~rep.stable)]
+        word = "UNDETERMINED" if np.all(rep.undetermined[bad]) else "UNSTABLE"
         raise AssertionError("expected a stable closed loop, but "
                              + (f"{len(bad)} of {len(rep.stable)} flights are" if len(rep.stable) > 1 else "it is")
-                             + " UNSTABLE\n" + rep.message(bad))
+                             + f" {word}\n" + rep.message(bad))
     return rep
 
 
 def assert_unstable(compensation: object = "cel", **kwargs) -> StabilityReport:
-    """Assert that every flight is unstable (the detector's verdict); returns the report."""
+    """Assert that every flight is unstable (diverged, or a growth rate above the detector's tolerance); a run too
+    short to fit a growth rate is undetermined and fails the assertion too.  Returns the report."""
     __tracebackhide__ = True
     rep = check_stability(compensation, **kwargs)
-    if np.any(rep.stable):
-        good = [int(i) for i in np.flatnonzero(rep.stable)]
+    if not rep.all_unstable:
+        good = [int(i) for i in np.flatnonzero(~rep.unstable)]
+        word = "undetermined" if np.all(rep.undetermined[good]) else "stable"
         raise AssertionError("expected an unstable closed loop, but "
                              + (f"{len(good)} of {len(rep.stable)} flights are" if len(rep.stable) > 1 else "it is")
-                             + " stable\n" + rep.message(good))
+                             + f" {word}\n" + rep.message(good))
     return rep
 
 

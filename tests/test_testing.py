@@ -83,6 +83,14 @@ def test_a_batch_of_compensations_with_one_gain_set_where_one_diverges():
         assert_stable(["el", my_cel], ki=15.5e3, trajectory=HELIX, duration=3.0)
 
 
+def test_a_run_too_short_to_judge_is_undetermined_not_stable_or_unstable():
+    with pytest.raises(AssertionError, match="UNDETERMINED") as info:
+        assert_stable("cel", ki=8e3, trajectory=HELIX, duration=1.0)  # 2 windows of 0.5 s
+    assert "fly longer" in str(info.value)
+    with pytest.raises(AssertionError, match="undetermined"):
+        assert_unstable("cel", ki=8e3, trajectory=HELIX, duration=1.0)
+
+
 def test_bad_input_is_an_fbl_error_not_an_assertion():
     with pytest.raises(FblError, match="either gains=Gains"):
         from fbl.controller import Gains

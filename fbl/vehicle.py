@@ -368,7 +368,15 @@ def _crazyflie() -> Vehicle:
     )
 
 
-PRESETS = {"paper": lambda: _paper("+"), "paper-x": lambda: _paper("x"), "hexa": _hexa, "crazyflie": _crazyflie}
+def _paper_x_jr0() -> Vehicle:
+    v = _paper("x")
+    return v.replace(name="paper-x-jr0", rotor_inertia=0.0,
+                     notes=v.notes + " Variant with rotor inertia 0: no gyroscopic or rotor-reaction torque, so the "
+                     "MuJoCo plant and the N-E model describe the same physics (see docs/mujoco_agreement.md).")
+
+
+PRESETS = {"paper": lambda: _paper("+"), "paper-x": lambda: _paper("x"), "paper-x-jr0": _paper_x_jr0,
+           "hexa": _hexa, "crazyflie": _crazyflie}
 """Preset factories by name."""
 
 

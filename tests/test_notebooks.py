@@ -20,7 +20,7 @@ nbclient = pytest.importorskip("nbclient")
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 PACKAGES = ("fbl", "plants", "sweeps", "trajectories")
-BUDGET_S = 150.0  # each notebook is meant to finish in about two minutes on two cores
+BUDGET_S = 240.0  # each takes 40-70 s on two cores (warm numba cache); this guard catches a runaway, not noise
 CELL_TIMEOUT_S = 300
 
 

@@ -48,7 +48,7 @@ __all__ = ["ChunkRun", "CheckpointError", "config_hash", "run_chunks", "connect"
 
 MANIFEST = "manifest.json"
 #: runs per chunk (one batched flight, one Dask task, one checkpoint file) unless told otherwise
-DEFAULT_CHUNK_SIZE = 256
+DEFAULT_CHUNK_SIZE = 1024
 _FORMAT = "fbl-sweep-checkpoint"
 _CHUNK_RE = re.compile(r"^chunk-(\d{5,})-([0-9a-f]{12})\.npz$")
 #: one chunk at a time per process: a chunk already uses every core, and this keeps a worker

@@ -265,7 +265,13 @@ class Controller:
                 raise ParameterError("speed_limits", speed_limits, "0 <= w_min < w_max [rad/s]")
             speed_limits = (lo, hi)
         self.speed_limits = speed_limits
-        comps = [compensation] if isinstance(compensation, str) or callable(compensation) else list(compensation)
+        if isinstance(compensation, str) or callable(compensation):
+            comps = [compensation]
+        elif isinstance(compensation, (list, tuple)):
+            comps = list(compensation)
+        else:
+            raise ParameterError("compensation", compensation,
+                                 "a name (el, cel, none), a callable(ctx, v) -> M, or a list of them")
         fns = [resolve(c) for c in comps]
         self.batch_size = max(self.gains.batch_size, len(comps))
         if len(comps) not in (1, self.batch_size) or self.gains.batch_size not in (1, self.batch_size):

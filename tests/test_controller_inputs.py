@@ -82,8 +82,6 @@ def test_unknown_compensation_raises(bad):
     assert info.value.name == "compensation"
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason="library bug: Controller(compensation=3) calls "
-                   "list(3) and raises TypeError instead of a ParameterError naming the compensation")
 def test_non_string_non_callable_compensation_raises_parameter_error():
     with pytest.raises(ParameterError):
         Controller(VEHICLE, compensation=3)

@@ -296,7 +296,7 @@ class Controller:
     def keep(self, index: np.ndarray) -> None:
         """Keep only the batch members ``index`` (diverged runs are dropped from a batched flight)."""
         index = np.asarray(index, dtype=np.int64)
-        self.gains = self.gains.take(index)
+        self.gains = Gains(*(g[index] for g in self._full_gains))
         self._full_gains = tuple(np.ascontiguousarray(g[index]) for g in self._full_gains)
         self._fns = [self._fns[i] for i in index]
         self.compensation_names = [self.compensation_names[i] for i in index]

@@ -454,9 +454,6 @@ def csv_table(summary: dict) -> str:
 
 def plot_trajectories(result: EquivalenceResult, step_index: int = -1) -> bytes:
     """PNG (bytes) of p, eta, their rates and the error norms against the reference, at one step (default last)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 

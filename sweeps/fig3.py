@@ -67,9 +67,6 @@ def run_fig3(setup: FlightSetup, kp: float = 400.0, kd: float = 40.0, ki: tuple[
 
 def plot_fig3(result: Fig3Result):
     """3 x 2 grid like the paper's Fig. 3: rows K_i, columns E-L / c-E-L; e_phi, e_theta, e_psi [rad] vs t [s]."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fl = result.flights
@@ -100,9 +97,6 @@ def plot_fig3(result: Fig3Result):
 
 def plot_fig2(result: Fig3Result, comp: str = "cel", k: int = 0):
     """Fig. 2: 3-D path (reference and flown) and the attitude eta(t) of one flight."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fl = result.flights

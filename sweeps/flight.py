@@ -164,9 +164,6 @@ def fly_one(setup: FlightSetup, comp: str, kp: float = 400.0, ki: float = 8e3, k
 
 # ------------------------------------------------------------------------------------------- plots
 def _mpl():
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt

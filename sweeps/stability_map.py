@@ -278,12 +278,10 @@ def stability_map(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd
 
 def plot_stability_map(m: StabilityMap):
     """Growth rate against K_i (one K_p) or a K_p x K_i stability map per compensation, theory on top."""
-    import matplotlib
+
+    import matplotlib.pyplot as plt
 
     from fbl import theory
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     C = len(m.comps)
     rate = m.setup.rate

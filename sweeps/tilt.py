@@ -73,9 +73,6 @@ def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, clim
 
 
 def plot_tilt(s: TiltStudy):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.5, 4.5))

@@ -236,10 +236,6 @@ def test_fly_with_an_absurd_duration_is_a_parameter_error():
         fly_gains(setup, Gains(), "cel")
 
 
-@pytest.mark.xfail(strict=True, raises=IndexError,
-                   reason="bug: Controller(vehicle, Gains(ki=15.5e3), ['el', 'cel']) (one gain set, two "
-                          "compensations) crashes in Controller.keep -> Gains.take with IndexError when a member "
-                          "diverges in the step-by-step loop (gains.full(gains.batch_size) has 1 row)")
 def test_a_shared_gain_set_survives_a_diverged_member():
     from fbl.simulation import fly, initial_state
     from plants.analytic import AnalyticPlant

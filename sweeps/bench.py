@@ -1,0 +1,317 @@
+"""Throughput at the machine's limit: MuJoCo batch stepping against our closed loops, and the Ki sweep.
+
+One run, one machine, one process:
+
+(a) ``mujoco_raw``: our MuJoCo vehicle (:class:`plants.mujoco_plant.MujocoPlant`'s
+    model and its ``mujoco.batch.Batch``) stepped with a constant control, one
+    ``Batch.step`` call per 1 ms tick, as a 1 kHz closed loop has to call it:
+    the limit for (b).  ``mujoco_raw_one_call`` is the same work in a single
+    ``step(nstep=ticks)`` call (no per-tick Python at all), for reference.
+(b) ``mujoco_closed_loop``: :func:`fbl.simulation.fly` on the MuJoCo plant.
+(c) ``analytic_closed_loop``: :func:`fbl.simulation.fly` on the analytic N-E
+    plant (the fused kernel of :mod:`fbl.engine`).
+(d) ``sweep_wall_s``: the wall time of the default Fig. 3-style K_i sweep
+    (:func:`sweeps.stability_map.stability_map`: 256 K_i x {el, cel} on the
+    helix, 20 s at 1 kHz, one batched flight of 512 runs) on each plant.
+
+(a)-(c) are simulated steps per second (members x ticks / wall time) at each
+batch size; every closed-loop member flies a stable gain (K_i = 8e3) so none
+drops out of the batch during the measurement, and half of them use each
+compensation.  Each measurement is preceded by an untimed warm-up (numba
+cache loading, MuJoCo model compilation).  Peak memory is the process's
+maximum resident set size (``resource.getrusage``), which covers the C
+allocations of MuJoCo and numba as well as numpy's; it is recorded after each
+phase, the largest flights (1024 members on each plant) included.
+
+The machine may be shared, so every figure comes with the load average before
+and after and the process CPU time of each measurement (CPU seconds per wall
+second above the thread count means other work was competing).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import resource
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from fbl.errors import ParameterError
+
+__all__ = ["BenchSettings", "TARGETS", "run_bench", "cpu_name", "format_report"]
+
+#: The issue's targets on the 2-core machine.
+TARGETS = {
+    "mujoco_ratio_at_256": 0.5,
+    "analytic_steps_per_s_at_256": 2.0e6,
+    "sweep_wall_s_analytic": 30.0,
+    "sweep_wall_s_mujoco": 60.0,
+    "peak_memory_mib": 1024.0,
+}
+
+
+@dataclass
+class BenchSettings:
+    """What to measure.
+
+    ``work`` is the number of member-steps each throughput measurement aims at:
+    a batch of B flies ``max(min_ticks, work // B)`` ticks, capped at ``max_ticks``.
+    """
+
+    batch_sizes: tuple[int, ...] = (1, 64, 256, 1024)
+    work: int = 256_000
+    min_ticks: int = 100
+    max_ticks: int = 4000
+    sweep_ki: int = 256
+    sweep_range: tuple[float, float] = (8e3, 20e3)
+    sweep_duration: float = 20.0
+    sweep_plants: tuple[str, ...] = ("analytic", "mujoco")
+    mujoco: bool = True
+    vehicle: str = "paper-x"
+    rate: float = 1000.0
+
+    @classmethod
+    def quick(cls, **overrides) -> BenchSettings:
+        """A smoke run of a few seconds (tiny batches, short sweep)."""
+        base = dict(batch_sizes=(1, 4), work=400, min_ticks=20, max_ticks=200, sweep_ki=4, sweep_duration=0.2)
+        return cls(**(base | overrides))
+
+    def __post_init__(self) -> None:
+        bs = tuple(int(b) for b in self.batch_sizes)
+        if not bs or any(b < 1 for b in bs):
+            raise ParameterError("batch_sizes", self.batch_sizes, "batch sizes >= 1")
+        self.batch_sizes = bs
+        if self.sweep_ki < 0 or self.sweep_duration <= 0:
+            raise ParameterError("sweep", (self.sweep_ki, self.sweep_duration), "sweep_ki >= 0 (0: no sweep) and a "
+                                 "duration > 0 s")
+
+    def ticks(self, B: int) -> int:
+        return int(min(self.max_ticks, max(self.min_ticks, self.work // B)))
+
+
+def cpu_name() -> str:
+    """The CPU model from /proc/cpuinfo (platform.processor() elsewhere)."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _peak_rss_mib() -> float:
+    kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
+    return kib / (1024.0 * 1024.0) if sys.platform == "darwin" else kib / 1024.0
+
+
+def _loadavg() -> list[float] | None:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:  # pragma: no cover
+        return None
+
+
+@dataclass
+class _Timer:
+    wall: float = 0.0
+    cpu: float = 0.0
+    _w: float = field(default=0.0, repr=False)
+    _c: float = field(default=0.0, repr=False)
+
+    def __enter__(self) -> _Timer:
+        self._w, self._c = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.wall = time.perf_counter() - self._w
+        self.cpu = time.process_time() - self._c
+
+
+def _mujoco_available() -> bool:
+    try:
+        import mujoco.batch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _q0(vehicle, trajectory) -> np.ndarray:
+    from fbl.simulation import initial_state
+
+    return initial_state(trajectory, vehicle.mass, vehicle.gravity, kick=(0.02, 0.02, 0.02))
+
+
+def _raw_mujoco(vehicle, B: int, ticks: int, q0: np.ndarray) -> dict:
+    """Constant-control Batch stepping of the plant's own model: per-tick calls and one call."""
+    from plants.mujoco_plant import MujocoPlant
+
+    plant = MujocoPlant(vehicle, B)
+    plant.reset(np.broadcast_to(q0, (B, 12)))  # hover rotor speeds: the control the Batch holds
+    batch = plant._batch  # the plant's mujoco.batch.Batch, stepped directly (read-only use of the plant)
+    nstep = int(round(1.0 / (1000.0 * plant.timestep))) or 1
+    batch.step(nstep=nstep)  # warm-up
+    with _Timer() as t1:
+        for _ in range(ticks):
+            batch.step(nstep=nstep)
+    plant.reset(np.broadcast_to(q0, (B, 12)))
+    with _Timer() as t2:
+        batch.step(nstep=ticks * nstep)
+    steps = B * ticks
+    return {"per_tick": steps / t1.wall, "one_call": steps / t2.wall, "cpu_per_wall": t1.cpu / t1.wall,
+            "nthread": plant.nthread}
+
+
+def _closed_loop(kind: str, vehicle, B: int, ticks: int, q0: np.ndarray, trajectory, rate: float) -> dict:
+    from fbl.controller import Controller, Gains
+    from fbl.simulation import fly
+    from plants import make_plant
+
+    comps = ["el" if i % 2 == 0 else "cel" for i in range(B)]
+    ctrl = Controller(vehicle, Gains(ki=np.full(B, 8e3)), comps, rate=rate)
+    plant = make_plant(kind, vehicle, B)
+    with _Timer() as t:
+        res = fly(plant, ctrl, trajectory, ticks / rate, q0)
+    return {"steps_per_s": B * ticks / t.wall, "cpu_per_wall": t.cpu / t.wall,
+            "completed": int(sum(s == "completed" for s in res.status))}
+
+
+def _sweep(kind: str, settings: BenchSettings, vehicle, trajectory) -> dict:
+    from fbl.boundary import FlightSetup
+    from sweeps.stability_map import stability_map
+
+    setup = FlightSetup(vehicle=vehicle, trajectory=trajectory, duration=settings.sweep_duration, plant=kind,
+                        rate=settings.rate)
+    ki = np.linspace(*settings.sweep_range, settings.sweep_ki)
+    with _Timer() as t:
+        m = stability_map(setup, 400.0, ki, 40.0, ("el", "cel"))
+    b = m.boundary()
+    return {"wall_s": t.wall, "cpu_per_wall": t.cpu / t.wall, "runs": int(2 * ki.size),
+            "member_steps": int(2 * ki.size * round(settings.sweep_duration * settings.rate)),
+            "stable": {c: int(m.stable[i, 0].sum()) for i, c in enumerate(m.comps)},
+            "grid_boundary_ki": {c: float(b[i, 0]) for i, c in enumerate(m.comps)}}
+
+
+def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
+    """Run the benchmark; returns the JSON-able report (see the module docstring)."""
+    import numba
+
+    from fbl.vehicle import load_vehicle
+    from trajectories.shapes import Helix
+
+    s = settings if settings is not None else BenchSettings()
+    say = log if log is not None else (lambda msg: None)
+    vehicle = load_vehicle(s.vehicle)
+    traj = Helix()
+    q0 = _q0(vehicle, traj)
+    mj = s.mujoco and _mujoco_available()
+    load0, t_start = _loadavg(), time.perf_counter()
+    memory: dict[str, float] = {"start": _peak_rss_mib()}
+    n = len(s.batch_sizes)
+    sps = {"mujoco_raw": [None] * n, "mujoco_closed_loop": [None] * n, "analytic_closed_loop": [None] * n}
+    extra = {"mujoco_raw_one_call": [None] * n, "cpu_per_wall": {k: [None] * n for k in sps}, "ticks": []}
+
+    # warm-up: numba's compiled kernels and MuJoCo's model, outside every timing
+    _closed_loop("analytic", vehicle, 2, 5, q0, traj, s.rate)
+    if mj:
+        _closed_loop("mujoco", vehicle, 2, 5, q0, traj, s.rate)
+    for i, B in enumerate(s.batch_sizes):
+        ticks = s.ticks(B)
+        extra["ticks"].append(ticks)
+        r = _closed_loop("analytic", vehicle, B, ticks, q0, traj, s.rate)
+        sps["analytic_closed_loop"][i] = r["steps_per_s"]
+        extra["cpu_per_wall"]["analytic_closed_loop"][i] = r["cpu_per_wall"]
+        say(f"B={B:5d} analytic closed loop {r['steps_per_s']:12.4g} steps/s ({ticks} ticks)")
+        if mj:
+            raw = _raw_mujoco(vehicle, B, ticks, q0)
+            sps["mujoco_raw"][i] = raw["per_tick"]
+            extra["mujoco_raw_one_call"][i] = raw["one_call"]
+            extra["cpu_per_wall"]["mujoco_raw"][i] = raw["cpu_per_wall"]
+            extra.setdefault("mujoco_nthread", []).append(raw["nthread"])
+            r = _closed_loop("mujoco", vehicle, B, ticks, q0, traj, s.rate)
+            sps["mujoco_closed_loop"][i] = r["steps_per_s"]
+            extra["cpu_per_wall"]["mujoco_closed_loop"][i] = r["cpu_per_wall"]
+            say(f"B={B:5d} mujoco raw {raw['per_tick']:12.4g} steps/s, closed loop {r['steps_per_s']:12.4g}")
+        memory[f"B={B}"] = _peak_rss_mib()
+
+    def ratio(key: str) -> list:
+        return [None if (a is None or r is None) else a / r for a, r in zip(sps[key], sps["mujoco_raw"], strict=True)]
+
+    sweep_wall: dict[str, float | None] = {"analytic": None, "mujoco": None}
+    sweeps: dict[str, dict] = {}
+    if s.sweep_ki > 0:
+        for kind in s.sweep_plants:
+            if kind == "mujoco" and not mj:
+                continue
+            say(f"sweep on {kind}: {s.sweep_ki} K_i x 2 compensations x {s.sweep_duration:g} s ...")
+            sweeps[kind] = _sweep(kind, s, vehicle, traj)
+            sweep_wall[kind] = sweeps[kind]["wall_s"]
+            memory[f"sweep {kind}"] = _peak_rss_mib()
+            say(f"sweep on {kind}: {sweep_wall[kind]:.1f} s")
+
+    report = {
+        "batch_sizes": list(s.batch_sizes),
+        "steps_per_s": sps,
+        "ratio_to_raw": {"mujoco_closed_loop": ratio("mujoco_closed_loop"),
+                         "analytic_closed_loop": ratio("analytic_closed_loop")},
+        "sweep_wall_s": sweep_wall,
+        "peak_memory_mib": _peak_rss_mib(),
+        "cpu": cpu_name(),
+        "threads": int(numba.get_num_threads()),
+        "cpu_count": os.cpu_count(),
+        "load_average": {"before": load0, "after": _loadavg()},
+        "wall_s": time.perf_counter() - t_start,
+        "memory_after_phase_mib": memory,
+        "sweeps": sweeps,
+        "extra": extra,
+        "settings": asdict(s),
+        "targets": TARGETS,
+    }
+    report["meets"] = _meets(report)
+    return report
+
+
+def _meets(r: dict) -> dict:
+    """Which targets the report meets (None where it did not measure the quantity)."""
+    bs = r["batch_sizes"]
+    i = bs.index(256) if 256 in bs else None
+    ratio = r["ratio_to_raw"]["mujoco_closed_loop"][i] if i is not None else None
+    ana = r["steps_per_s"]["analytic_closed_loop"][i] if i is not None else None
+    sw = r["sweep_wall_s"]
+    full = r["settings"]["sweep_ki"] == 256 and r["settings"]["sweep_duration"] == 20.0
+    return {
+        "mujoco_ratio_at_256": None if ratio is None else ratio >= TARGETS["mujoco_ratio_at_256"],
+        "analytic_steps_per_s_at_256": None if ana is None else ana >= TARGETS["analytic_steps_per_s_at_256"],
+        "sweep_wall_s_analytic": None if (sw["analytic"] is None or not full)
+        else sw["analytic"] <= TARGETS["sweep_wall_s_analytic"],
+        "sweep_wall_s_mujoco": None if (sw["mujoco"] is None or not full)
+        else sw["mujoco"] <= TARGETS["sweep_wall_s_mujoco"],
+        "peak_memory_mib": r["peak_memory_mib"] <= TARGETS["peak_memory_mib"],
+    }
+
+
+def _fmt(x, spec: str = ".3g") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def format_report(r: dict) -> str:
+    """The human-readable table of a report."""
+    lines = [f"fbl bench on {r['cpu']} ({r['cpu_count']} CPUs, {r['threads']} numba threads), "
+             f"load average {r['load_average']['before']} -> {r['load_average']['after']}",
+             f"{'B':>6} {'mujoco raw':>12} {'mujoco loop':>12} {'ratio':>6} {'analytic loop':>14} {'ratio':>7}"]
+    sps, rat = r["steps_per_s"], r["ratio_to_raw"]
+    for i, B in enumerate(r["batch_sizes"]):
+        lines.append(f"{B:6d} {_fmt(sps['mujoco_raw'][i], '12.4g')} {_fmt(sps['mujoco_closed_loop'][i], '12.4g')} "
+                     f"{_fmt(rat['mujoco_closed_loop'][i], '6.2f')} {_fmt(sps['analytic_closed_loop'][i], '14.4g')} "
+                     f"{_fmt(rat['analytic_closed_loop'][i], '7.1f')}")
+    lines.append("(simulated steps per second; ratios to raw MuJoCo batch stepping)")
+    for kind, sw in r["sweeps"].items():
+        lines.append(f"K_i sweep on {kind}: {sw['wall_s']:.1f} s for {sw['runs']} runs x "
+                     f"{r['settings']['sweep_duration']:g} s; stable {sw['stable']}")
+    lines.append(f"peak memory {r['peak_memory_mib']:.0f} MiB; targets met: "
+                 + ", ".join(f"{k}={v}" for k, v in r["meets"].items()))
+    return "\n".join(lines)

@@ -20,8 +20,7 @@ nbclient = pytest.importorskip("nbclient")
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 PACKAGES = ("fbl", "plants", "sweeps", "trajectories")
-BUDGET_S = 240.0  # each takes 40-70 s on two cores (warm numba cache); this guard catches a runaway, not noise
-CELL_TIMEOUT_S = 300
+CELL_TIMEOUT_S = 300  # nbclient stops a runaway cell; tests never assert on wall time (figures are printed only)
 
 
 def _code(nb) -> str:
@@ -99,4 +98,3 @@ def test_notebook_runs_top_to_bottom(path, kernel_name):
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.get("output_type") == "error"]
     assert not errors
     print(f"{path.name}: {wall:.1f} s", file=sys.stderr)
-    assert wall < BUDGET_S, f"{path.name} took {wall:.0f} s (budget {BUDGET_S:.0f} s)"

@@ -77,11 +77,19 @@ STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "dphi", "
 _GRID_RTOL = 1e-9
 
 
+#: Largest number of fixed steps an open-loop run may take (its samples are all stored).
+MAX_STEPS = 10**8
+
+
 def grid_steps(horizon: float, step: float) -> int:
     """Number of steps N with ``N step = horizon``; ``horizon`` must be an integer multiple of ``step``."""
     horizon = float(check_positive("horizon", horizon))
     step = float(check_positive("step", step))
-    n = int(round(horizon / step))
+    ratio = horizon / step
+    if not ratio <= MAX_STEPS:
+        raise ParameterError("step", step, f"a step giving at most {MAX_STEPS:.0e} samples over the {horizon:g} s "
+                             "horizon (every sample is stored)")
+    n = int(round(ratio))
     if n < 1 or abs(n * step - horizon) > _GRID_RTOL * max(horizon, 1.0):
         raise ParameterError("horizon", horizon, f"a positive integer multiple of the step {step} s")
     return n

@@ -54,9 +54,15 @@ __all__ = [
 ]
 
 
+#: Largest dimensionless discrete gain (K_p h^2, K_d h) the sampled-data analysis accepts.
+_MAX_DISCRETE_GAIN = 1e6
+
+
 def routh_hurwitz_boundary(kp: float, kd: float) -> float:
     """Largest stable K_i of ``s^3 + K_d s^2 + K_p s + K_i`` (continuous time, exact inversion): K_p K_d."""
     kp, kd = float(check_positive("kp", kp)), float(check_positive("kd", kd))
+    if not np.isfinite(kp * kd):
+        raise ParameterError("kp * kd", f"{kp:g} * {kd:g}", "a finite product (it overflows a float)")
     return kp * kd
 
 
@@ -103,6 +109,11 @@ def _bisect(stable_at, lo: float, hi: float, rtol: float) -> float:
 def sampled_boundary(kp: float, kd: float, rate: float, rtol: float = 1e-6) -> float:
     """Largest stable K_i of :func:`axis_loop` (spectral radius < 1 by ``control.poles``), by bisection."""
     theory = routh_hurwitz_boundary(kp, kd)
+    h = 1.0 / float(check_positive("rate", rate))
+    if not (kp * h * h <= _MAX_DISCRETE_GAIN and kd * h <= _MAX_DISCRETE_GAIN):
+        raise ParameterError("kp, kd, rate", (kp, kd, rate),
+                             f"gains and rate with K_p h^2 and K_d h at most {_MAX_DISCRETE_GAIN:g} (h = 1 / rate); "
+                             "beyond that the sampled loop is not numerically representable")
     return _bisect(lambda ki: np.max(np.abs(ct.poles(axis_loop(kp, ki, kd, rate)))) < 1.0,
                    1e-3 * theory, 1.5 * theory, rtol)
 

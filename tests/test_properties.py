@@ -299,10 +299,6 @@ def test_equivalence_study_runs_or_fails_cleanly_and_its_tables_show_no_nan(hori
             assert all(v is None or (math.isfinite(v) and v >= 0) for v in vals), (m, k, vals)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="bug: equivalence_study(horizon=0.5, steps=[1e-300]) raises numpy's ValueError "
-                          "'Maximum allowed dimension exceeded' (fbl/openloop.py integrate allocates horizon/step "
-                          "samples) instead of ParameterError")
 def test_equivalence_with_an_absurdly_small_step_is_a_parameter_error():
     with pytest.raises(FblError):
         equivalence_study("paper-x", "bounded", horizon=0.5, steps=[1e-300], integrator="euler")
@@ -312,9 +308,7 @@ def test_equivalence_with_an_absurdly_small_step_is_a_parameter_error():
 @bounded(60)
 @given(kp=wild, kd=wild, rate=st.one_of(st.floats(1e-3, 1e7), wild))
 def test_theory_boundaries_are_positive_numbers_or_a_parameter_error(kp, kd, rate):
-    # known bugs, pinned by the xfail tests below: K_p K_d overflowing to inf, and a control period
-    # 1 / rate or gains so large that python-control's c2d / poles get inf (LinAlgError from numpy)
-    assume(not (_finite_pos(kp) and _finite_pos(kd) and not math.isfinite(kp * kd)))
+    # overflowing K_p K_d and sampled loops beyond float range are ParameterErrors (tests below)
     try:
         rh = theory.routh_hurwitz_boundary(kp, kd)
     except FblError:
@@ -332,9 +326,6 @@ def _finite_pos(x) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="bug: routh_hurwitz_boundary(369, 4.87e305) returns inf (K_p K_d overflows) instead of "
-                          "raising ParameterError")
 def test_routh_hurwitz_boundary_does_not_overflow_to_inf():
     try:
         value = theory.routh_hurwitz_boundary(369.0, 4.8717971134480106e305)
@@ -343,17 +334,11 @@ def test_routh_hurwitz_boundary_does_not_overflow_to_inf():
     assert math.isfinite(value), value
 
 
-@pytest.mark.xfail(strict=True, raises=np.linalg.LinAlgError,
-                   reason="bug: sampled_boundary(1, 1, rate=1.13e-152) raises numpy LinAlgError "
-                          "('Array must not contain infs or NaNs') instead of ParameterError")
 def test_sampled_boundary_at_an_absurd_rate_is_a_parameter_error():
     with pytest.raises(FblError):
         theory.sampled_boundary(1.0, 1.0, 1.1335016790577412e-152, rtol=1e-3)
 
 
-@pytest.mark.xfail(strict=True, raises=np.linalg.LinAlgError,
-                   reason="bug: sampled_boundary(1e300, 1e10, 1000) raises numpy LinAlgError "
-                          "('SVD did not converge') instead of ParameterError")
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_sampled_boundary_at_absurd_gains_is_a_parameter_error():
     with pytest.raises(FblError):

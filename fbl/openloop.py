@@ -35,12 +35,9 @@ other model or input uses a Python loop over :func:`fbl.integrators.step`.
 
 from __future__ import annotations
 
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -48,6 +45,7 @@ from fbl import integrators
 from fbl import kinematics as kin
 from fbl.errors import ParameterError, check_finite, check_positive
 from fbl.models import Model
+from fbl.results import atomic_write  # noqa: F401 - re-exported for callers
 
 __all__ = [
     "COMPLETED",
@@ -535,29 +533,3 @@ class _Rows:
 
     def __call__(self, t: float) -> np.ndarray:
         return np.asarray(self.u(t), dtype=float)[self.rows]
-
-
-def atomic_write(path: str | Path, data: str | bytes) -> Path:
-    """Write ``data`` to ``path`` atomically: a temporary file in the same folder, then ``os.replace``.
-
-    A reader never sees a half-written file; on failure the temporary file is removed.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)  # mkstemp creates 0600; give the file ordinary permissions
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode() if isinstance(data, str) else data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path

@@ -28,7 +28,7 @@ from fbl.equivalence import (
 from fbl.inputs import INPUTS
 from fbl.integrators import INTEGRATORS
 from fbl.kinematics import SEQUENCES
-from fbl.openloop import atomic_write
+from fbl.results import atomic_write, provenance, to_jsonable
 from fbl.vehicle import PRESETS
 
 DEFAULT_STEPS = (0.01, 0.001)
@@ -93,7 +93,10 @@ def run(args: argparse.Namespace) -> int:
         out: Path = args.out
         atomic_write(out / "equivalence.md", markdown_table(summary))
         atomic_write(out / "equivalence.csv", csv_table(summary))
-        atomic_write(out / "equivalence.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+        config = {k: (str(v) if not isinstance(v, (int, float, str, bool, list, type(None))) else v)
+                  for k, v in vars(args).items() if k != "func"}
+        record = to_jsonable(summary | {"config": config, "provenance": provenance()})
+        atomic_write(out / "equivalence.json", json.dumps(record, indent=2, allow_nan=False) + "\n")
         atomic_write(out / "equivalence.png", plot_trajectories(result))
         if not args.json:
             print(f"wrote {out}/equivalence.md, .csv, .json, .png", file=sys.stderr)

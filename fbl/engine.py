@@ -8,20 +8,22 @@ step-by-step loop (:func:`fbl.controller._control_k`,
 the same order, so the two paths give bit-identical results; it only removes
 the Python work between ticks and spreads the batch over the cores
 (``numba.prange``).  The reference is tabulated block by block (``block``
-ticks at a time), so memory stays bounded whatever the horizon.
+ticks at a time, :func:`reference_table`), so memory stays bounded whatever the horizon.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba import njit, prange
 
 from fbl.controller import _command_rw_k, _control_rw_k
+from fbl.errors import ParameterError
 from fbl.integrators import _advance_into_k
 from fbl.kinematics import _det3_k, _RW_k, _wrap_k
 from fbl.models import _convert_b, _to_generalized_rw_t
 
-__all__ = ["run_fused", "STATUS"]
+__all__ = ["run_fused", "reference_table", "STATUS"]
 
 #: status codes of the kernel -> FlightResult.status strings
 STATUS = {0: "completed", 1: "non-finite state", 2: "singular attitude", 3: "diverged"}
@@ -35,15 +37,21 @@ def _finite12(q) -> bool:
     return ok
 
 
-@njit(cache=True, error_model="numpy")
-def _run_member(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
-                status: np.ndarray, stop_tick: np.ndarray, stop_value: np.ndarray,
-                kp: np.ndarray, ki: np.ndarray, kd: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray,
-                comp: np.ndarray, h: float, nsub: int, method: int, model: int, mass: float, g: float,
-                J: np.ndarray, A: np.ndarray, A_pinv: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray,
-                lo: float, hi: float, limit: bool, singular_tol: float, error_bound: float, tpw: int,
-                env: np.ndarray, max_err: np.ndarray, final_err: np.ndarray, clipped: np.ndarray) -> None:
-    """Advance live member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures)."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray,
+                  last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int,
+                  gains, veh, cfg, outs) -> None:
+    """Advance live member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures).
+
+    ``gains`` = (kp, ki, kd, kp_pos, kd_pos), each (B, 3); ``veh`` = (J, A, A_pinv,
+    J_r, mass, g); ``cfg`` = (h, nsub, lo, hi, limit, singular_tol, error_bound,
+    ticks per window); ``outs`` = (status, stop_tick, stop_value, envelope,
+    max_err, final_err, clipped), written for member b.
+    """
+    status, stop_tick, stop_value, env, max_err, final_err, clipped = outs
+    kp, ki, kd, kp_pos, kd_pos = gains
+    J, A, A_pinv, j_r, mass, g = veh
+    h, nsub, lo, hi, limit, singular_tol, error_bound, tpw = cfg
     nb = refs.shape[0]
     shared_ref = refs.shape[1] == 1
     n = last_w.shape[1]
@@ -99,20 +107,27 @@ def _run_member(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, 
         _advance_into_k(method, model, xb, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
 
 
+@njit(cache=True, error_model="numpy")
+def _run_member(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray,
+                last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int,
+                gains, veh, cfg, outs) -> None:
+    """:func:`_member_ticks`; the default (RK4 on the N-E plant) gets its own compiled copy of the loop, with
+    the tableau and the model known at compile time.  Anything else runs the generic copy of the same code."""
+    if method == 2 and model == 0:
+        _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, 2, 0, gains, veh, cfg, outs)
+    else:
+        _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, outs)
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def _run_block(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
-               status: np.ndarray, stop_tick: np.ndarray, stop_value: np.ndarray,
-               kp: np.ndarray, ki: np.ndarray, kd: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray,
-               comp: np.ndarray, h: float, nsub: int, method: int, model: int, mass: float, g: float,
-               J: np.ndarray, A: np.ndarray, A_pinv: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray,
-               lo: float, hi: float, limit: bool, singular_tol: float, error_bound: float, tpw: int,
-               env: np.ndarray, max_err: np.ndarray, final_err: np.ndarray, clipped: np.ndarray) -> None:
+               comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg,
+               outs) -> None:
     """Advance every live member through ticks k0 .. k0 + len(refs) - 1, in parallel over the members."""
+    status = outs[0]
     for b in prange(x.shape[0]):
         if status[b] == 0:
-            _run_member(b, k0, n_ticks, refs, x, xi, last_w, status, stop_tick, stop_value, kp, ki, kd, kp_pos,
-                        kd_pos, comp, h, nsub, method, model, mass, g, J, A, A_pinv, j_r, dirs, ax, lo, hi, limit,
-                        singular_tol, error_bound, tpw, env, max_err, final_err, clipped)
+            _run_member(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, outs)
 
 
 def _plain(a: np.ndarray) -> np.ndarray:
@@ -123,6 +138,24 @@ def _plain(a: np.ndarray) -> np.ndarray:
 
 def _from_q(model: int, q0: np.ndarray, ax: np.ndarray) -> np.ndarray:
     return _convert_b(model, np.ascontiguousarray(q0, dtype=float), ax, False)
+
+
+def reference_table(trajectory, times: np.ndarray) -> np.ndarray:
+    """The packed references (K, Bt, 18) of ``trajectory`` at ``times`` (K,), Bt its batch size.
+
+    A trajectory may offer ``tabulate(times) -> (K, Bt, 18)``, the rows of
+    :meth:`~trajectories.reference.Reference.packed` at every time in one
+    vectorised call; otherwise it is called once per time.  Both closed loops
+    take their references from here, so they see the same numbers either way.
+    """
+    times = np.asarray(times, dtype=float)
+    tab = getattr(trajectory, "tabulate", None)
+    if tab is None:
+        return np.ascontiguousarray(np.stack([trajectory(float(t)).packed() for t in times]))
+    out = np.ascontiguousarray(tab(times), dtype=float)
+    if out.ndim != 3 or out.shape[0] != times.size or out.shape[2] != 18:
+        raise ParameterError("trajectory.tabulate", out.shape, f"an array ({times.size}, B, 18) of packed references")
+    return out
 
 
 def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detector, block: int = 1000,
@@ -152,15 +185,20 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     clipped = np.zeros(B, np.int64)
     lo, hi = controller.speed_limits if controller.speed_limits is not None else (0.0, np.inf)
     gains = tuple(_plain(g) for g in controller._full_gains)
-    args = (gains, controller._comp_id, h, nsub, integrators.METHOD_ID[plant.integrator], model, veh.mass,
-            veh.gravity, np.ascontiguousarray(veh.inertia), np.ascontiguousarray(veh.allocation),
-            np.ascontiguousarray(veh._allocation_pinv), veh.rotor_inertia, np.ascontiguousarray(veh.rotor_directions),
-            ax, lo, hi, controller.speed_limits is not None, kin.SINGULAR_TOL, detector.error_bound, tpw)
+    vehicle = (_plain(veh.inertia), _plain(veh.allocation), _plain(veh._allocation_pinv), float(veh.rotor_inertia),
+               float(veh.mass), float(veh.gravity))
+    cfg = (float(h), int(nsub), float(lo), float(hi), controller.speed_limits is not None, float(kin.SINGULAR_TOL),
+           float(detector.error_bound), int(tpw))
+    outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped)
+    method = integrators.METHOD_ID[plant.integrator]
+    comp, dirs = controller._comp_id, _plain(veh.rotor_directions)
     for k0 in range(0, n_ticks + 1, block):
         ks = range(k0, min(k0 + block, n_ticks + 1))
-        refs = np.ascontiguousarray(np.stack([trajectory(k * h).packed() for k in ks]))
-        _run_block(k0, n_ticks, refs, x, xi, last_w, status, stop_tick, stop_value, *args[0], *args[1:],
-                   env, max_err, final_err, clipped)
+        refs = reference_table(trajectory, np.array(ks) * h)
+        # members are handed to the threads one at a time (dynamic scheduling): the ones that diverged
+        # (dropped: skipped) and the ones still flying are spread evenly whatever their order in the batch
+        with numba.parallel_chunksize(1):
+            _run_block(k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, vehicle, cfg, outs)
         if progress is not None:
             progress.update(min(len(ks), n_ticks - k0))
         if np.all(status != 0):

@@ -52,9 +52,10 @@ METHOD_ID = {name: i for i, name in enumerate(INTEGRATORS)}
 ORDER = {"euler": 1, "ode3": 3, "rk4": 4}
 """Global order of accuracy of each fixed-step method."""
 
-_A_ALL = np.stack([TABLEAUS[n][0] for n in INTEGRATORS])
-_B_ALL = np.stack([TABLEAUS[n][1] for n in INTEGRATORS])
-_S_ALL = np.array([STAGES[n] for n in INTEGRATORS], dtype=np.int64)
+# the tableaus as nested tuples of floats: compile-time constants inside the kernels
+_A_ALL = tuple(tuple(tuple(float(a) for a in row) for row in TABLEAUS[n][0]) for n in INTEGRATORS)
+_B_ALL = tuple(tuple(float(b) for b in TABLEAUS[n][1]) for n in INTEGRATORS)
+_S_ALL = tuple(STAGES[n] for n in INTEGRATORS)
 
 
 def rk_step(f: Rhs, t: float, x: np.ndarray, h: float, method: str = "rk4") -> np.ndarray:
@@ -84,12 +85,14 @@ def step(method: str) -> Callable[[Rhs, float, np.ndarray, float], np.ndarray]:
     return partial(rk_step, method=method)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rk_t(method: int, model: int, x, T: float, M, h_r, h: float, mass: float, g: float, J, ax):
-    """One step of integrator ``method`` (index into INTEGRATORS) of one vehicle's model, rotor wrench held.
+    """One step of integrator ``method`` (index into INTEGRATORS) of model ``model``, rotor wrench held.
 
     The stages follow the Butcher tableau (``TABLEAUS``) exactly as :func:`rk_step`
     does (zero coefficients skipped); the state is a 12-tuple, so nothing is allocated.
+    Inlined into its callers, so that a caller that knows ``method`` and ``model``
+    gets the tableau as constants and direct calls of the right-hand side.
     """
     At = _A_ALL[method]
     bt = _B_ALL[method]
@@ -100,24 +103,24 @@ def _rk_t(method: int, model: int, x, T: float, M, h_r, h: float, mass: float, g
     k3 = k0
     if ns > 1:
         xi = x
-        if At[1, 0] != 0.0:
-            xi = _axpy12(xi, h * At[1, 0], k0)
+        if At[1][0] != 0.0:
+            xi = _axpy12(xi, h * At[1][0], k0)
         k1 = _rhs_t(model, xi, T, M, h_r, mass, g, J, ax)
     if ns > 2:
         xi = x
-        if At[2, 0] != 0.0:
-            xi = _axpy12(xi, h * At[2, 0], k0)
-        if At[2, 1] != 0.0:
-            xi = _axpy12(xi, h * At[2, 1], k1)
+        if At[2][0] != 0.0:
+            xi = _axpy12(xi, h * At[2][0], k0)
+        if At[2][1] != 0.0:
+            xi = _axpy12(xi, h * At[2][1], k1)
         k2 = _rhs_t(model, xi, T, M, h_r, mass, g, J, ax)
     if ns > 3:
         xi = x
-        if At[3, 0] != 0.0:
-            xi = _axpy12(xi, h * At[3, 0], k0)
-        if At[3, 1] != 0.0:
-            xi = _axpy12(xi, h * At[3, 1], k1)
-        if At[3, 2] != 0.0:
-            xi = _axpy12(xi, h * At[3, 2], k2)
+        if At[3][0] != 0.0:
+            xi = _axpy12(xi, h * At[3][0], k0)
+        if At[3][1] != 0.0:
+            xi = _axpy12(xi, h * At[3][1], k1)
+        if At[3][2] != 0.0:
+            xi = _axpy12(xi, h * At[3][2], k2)
         k3 = _rhs_t(model, xi, T, M, h_r, mass, g, J, ax)
     out = _axpy12(x, h * bt[0], k0)
     if ns > 1:
@@ -132,7 +135,8 @@ def _rk_t(method: int, model: int, x, T: float, M, h_r, h: float, mass: float, g
 @njit(cache=True, error_model="numpy", inline="always")
 def _advance_into_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, n: int, mass: float,
                     g: float, J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax) -> None:
-    """``n`` steps of size h of one vehicle with held rotor speeds w (n_rotors,), in place on x (12,).
+    """``n`` steps of size h of one vehicle's model (0 N-E, 1 E-L, 2 c-E-L) with held rotor speeds w, in place
+    on x (12,).
 
     The rotor wrench (thrust, torque, momentum) depends on w only, so it is
     evaluated once for all the steps; then the state lives in registers.

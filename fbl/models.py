@@ -136,6 +136,50 @@ def _axpy12(x, c: float, k):
 
 
 @njit(cache=True, error_model="numpy")
+def _rhs_ne_t(x, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool):
+    """dx/dt (12-tuple) of the N-E model (eqs. 2-3, state [p, v_body, eta, omega]); see :func:`_rhs_t`.
+
+    ``p_dot = R v``, ``m v_dot = -m omega x v - m g R^T e3 + T e3``,
+    ``eta_dot = W^-1 omega`` (eq. 10), ``J omega_dot = M - omega x h_r - omega x J omega``.
+    ``corrected`` is unused (the signature is that of :func:`_rhs_el_t`).
+    """
+    eta = (x[6], x[7], x[8])
+    R, Wm = _RW_k(eta, ax)
+    v = (x[3], x[4], x[5])
+    omega = (x[9], x[10], x[11])
+    p_dot = _mv3(R, v)
+    ov = _cross_k(omega, v)
+    eta_dot = _solve3_k(Wm, omega)
+    torque = _sub3(_sub3(M, _cross_k(omega, h_r)), _cross_k(omega, _mv3(J, omega)))
+    omega_dot = _solve3_k(J, torque)
+    return (p_dot[0], p_dot[1], p_dot[2], -ov[0] - g * R[2][0], -ov[1] - g * R[2][1],
+            (-ov[2] - g * R[2][2]) + T / mass, eta_dot[0], eta_dot[1], eta_dot[2],
+            omega_dot[0], omega_dot[1], omega_dot[2])
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_el_t(x, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool):
+    """dx/dt (12-tuple) of the E-L models (state [p, p_dot, eta, eta_dot]); see :func:`_rhs_t`.
+
+    ``m p_ddot = T R e3 - m g e3`` (eq. 5) and ``J_R eta_ddot + C eta_dot = tau`` with
+    ``tau = M - omega x h_r`` (literature, eq. 12) or ``W^T (M - omega x h_r)``
+    (corrected, eq. 32).
+    """
+    eta = (x[6], x[7], x[8])
+    R, Wm = _RW_k(eta, ax)
+    eta_dot = (x[9], x[10], x[11])
+    omega = _mv3(Wm, eta_dot)
+    tau = _sub3(M, _cross_k(omega, h_r))
+    if corrected:
+        tau = _mtv3(Wm, tau)
+    J_R = _mm3(_mm3(_mt3(Wm), J), Wm)
+    eta_ddot = _solve3_k(J_R, _sub3(tau, _coriolis_k(Wm, eta_dot, J)))
+    ta = T / mass
+    return (x[3], x[4], x[5], ta * R[0][2], ta * R[1][2], ta * R[2][2] - g, eta_dot[0], eta_dot[1], eta_dot[2],
+            eta_ddot[0], eta_ddot[1], eta_ddot[2])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _rhs_t(model: int, x, T: float, M, h_r, mass: float, g: float, J, ax):
     """dx/dt (12-tuple) of one vehicle for model 0 (N-E, eqs. 2-3), 1 (E-L, eq. 12) or 2 (c-E-L, eq. 32).
 
@@ -143,29 +187,9 @@ def _rhs_t(model: int, x, T: float, M, h_r, mass: float, g: float, J, ax):
     rotors (eq. 3), ``h_r`` their angular momentum, ``J`` the inertia (row tuples),
     ``ax`` the sequence's axes.  Tuples in, a tuple out: no allocation.
     """
-    eta = (x[6], x[7], x[8])
-    R, Wm = _RW_k(eta, ax)
     if model == 0:
-        v = (x[3], x[4], x[5])
-        omega = (x[9], x[10], x[11])
-        p_dot = _mv3(R, v)
-        ov = _cross_k(omega, v)
-        eta_dot = _solve3_k(Wm, omega)
-        torque = _sub3(_sub3(M, _cross_k(omega, h_r)), _cross_k(omega, _mv3(J, omega)))
-        omega_dot = _solve3_k(J, torque)
-        return (p_dot[0], p_dot[1], p_dot[2], -ov[0] - g * R[2][0], -ov[1] - g * R[2][1],
-                (-ov[2] - g * R[2][2]) + T / mass, eta_dot[0], eta_dot[1], eta_dot[2],
-                omega_dot[0], omega_dot[1], omega_dot[2])
-    eta_dot = (x[9], x[10], x[11])
-    omega = _mv3(Wm, eta_dot)
-    tau = _sub3(M, _cross_k(omega, h_r))
-    if model == 2:
-        tau = _mtv3(Wm, tau)
-    J_R = _mm3(_mm3(_mt3(Wm), J), Wm)
-    eta_ddot = _solve3_k(J_R, _sub3(tau, _coriolis_k(Wm, eta_dot, J)))
-    ta = T / mass
-    return (x[3], x[4], x[5], ta * R[0][2], ta * R[1][2], ta * R[2][2] - g, eta_dot[0], eta_dot[1], eta_dot[2],
-            eta_ddot[0], eta_ddot[1], eta_ddot[2])
+        return _rhs_ne_t(x, T, M, h_r, mass, g, J, ax, False)
+    return _rhs_el_t(x, T, M, h_r, mass, g, J, ax, model == 2)
 
 
 @njit(cache=True, error_model="numpy")

@@ -16,12 +16,13 @@ import numpy as np
 
 from fbl import kinematics as kin
 from fbl.controller import Controller
+from fbl.engine import reference_table
 from fbl.errors import ParameterError, check_finite
 from fbl.flatness import desired_attitude
 from fbl.stability import DetectorSettings, Envelope, classify
 from plants.analytic import substeps
 from plants.base import Plant
-from trajectories.reference import Trajectory
+from trajectories.reference import Reference, Trajectory
 
 __all__ = ["FlightResult", "fly", "initial_state"]
 
@@ -117,6 +118,16 @@ def _reason(code: str, t: float, seq: str, eta1: float = 0.0, value: float = 0.0
     return f"attitude error {value:.3g} rad exceeded {bound} rad at t = {t:.4f} s"
 
 
+#: ticks of reference tabulated at a time by the step-by-step loop (for trajectories with ``tabulate``)
+_REF_BLOCK = 250
+
+
+def _reference_from_packed(row: np.ndarray) -> Reference:
+    """The Reference of one packed row (B, 18) (the inverse of :meth:`Reference.packed`)."""
+    return Reference(row[:, 0:3], row[:, 3:6], row[:, 6:9], row[:, 9:12], row[:, 12:15], row[:, 15], row[:, 16],
+                     row[:, 17])
+
+
 def _can_fuse(plant: Plant, controller: Controller, record: bool) -> bool:
     from plants.analytic import AnalyticPlant
 
@@ -171,11 +182,17 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     rec_e = np.full((n_rec, B, 3), np.nan) if record else None
     rec_q = np.full((n_rec, B, 12), np.nan) if record else None
     rec_p = np.full((n_rec, B, 3), np.nan) if record else None
+    tabulated = getattr(trajectory, "tabulate", None) is not None
     with np.errstate(all="ignore"):
         for k in range(n_ticks + 1):
             t = k * h
             q = plant.observe()
-            ref = trajectory(t).broadcast(B).take(active)
+            if tabulated:  # the same references as the fused loop: blocks of fbl.engine.reference_table
+                if k % _REF_BLOCK == 0:
+                    table = reference_table(trajectory, np.arange(k, min(k + _REF_BLOCK, n_ticks + 1)) * h)
+                ref = _reference_from_packed(table[k % _REF_BLOCK]).broadcast(B).take(active)
+            else:
+                ref = trajectory(t).broadcast(B).take(active)
             bad_state = ~np.all(np.isfinite(q), axis=1)
             q = np.where(bad_state[:, None], 0.0, q)
             det = np.abs(kin.det_W(q[:, 6:9], seq))

@@ -22,16 +22,16 @@ FIELDS = ("stable", "growth_rate", "t_end", "max_error", "final_error", "envelop
 
 
 def _fly_both(ki, comps, duration=1.2, speed_limits=None, integrator="rk4", plant_step=1e-3, sequence="ZYX",
-              kick=(0.02, 0.02, 0.02)):
+              kick=(0.02, 0.02, 0.02), plant_model="ne", traj=None):
     veh = preset("paper-x")
-    traj = Helix()
+    traj = Helix() if traj is None else traj
     q0 = initial_state(traj, veh.mass, veh.gravity, sequence, kick=kick)
     det = DetectorSettings(window=0.2)
     out = []
     for fused in (False, True):
         ctrl = Controller(veh, Gains(ki=np.asarray(ki, dtype=float)), comps, sequence=sequence,
                           speed_limits=speed_limits)
-        plant = AnalyticPlant(veh, ctrl.batch_size, "ne", sequence, step=plant_step, integrator=integrator)
+        plant = AnalyticPlant(veh, ctrl.batch_size, plant_model, sequence, step=plant_step, integrator=integrator)
         if fused:
             assert _can_fuse(plant, ctrl, record=False)
         out.append(fly(plant, ctrl, traj, duration, q0, detector=det, fused=fused))
@@ -79,3 +79,52 @@ def test_block_size_does_not_change_the_result(block, monkeypatch):
     monkeypatch.setattr(engine, "run_fused", run)
     slow, fast = _fly_both([8e3, 3e5], ["el", "cel"], duration=0.3)
     _assert_identical(slow, fast)
+
+
+@pytest.mark.parametrize(("plant_model", "integrator"), [("cel", "euler"), ("el", "rk4")])
+def test_fused_loop_is_bit_identical_on_the_euler_lagrange_plants(plant_model, integrator):
+    """The generic (not RK4 / N-E) copy of the fused loop."""
+    slow, fast = _fly_both([8e3, 3e5], ["el", "cel"], duration=0.4, plant_model=plant_model, integrator=integrator,
+                           plant_step=2.5e-4)
+    _assert_identical(slow, fast)
+
+
+class _Tabulated:
+    """A helix that also offers tabulate(times): both loops must then read it, not call it per tick."""
+
+    def __init__(self):
+        self.inner = Helix()
+        self.batch_size = 1
+        self.tabulated = 0
+
+    def __call__(self, t):
+        raise AssertionError("a trajectory with tabulate() is not called per tick")
+
+    def tabulate(self, times):
+        self.tabulated += len(times)
+        # a rounding-level change against the per-call values: the loops must still agree exactly
+        return np.stack([self.inner(float(t)).packed() for t in times]) * (1 + 1e-15)
+
+
+def test_a_trajectory_with_tabulate_feeds_both_loops_the_same_references():
+    traj = _Tabulated()
+    veh = preset("paper-x")
+    q0 = initial_state(traj.inner, veh.mass, veh.gravity, kick=(0.02, 0.02, 0.02))
+    out = []
+    for fused in (False, True):
+        ctrl = Controller(veh, Gains(ki=np.array([8e3, 3e5])), ["el", "cel"])
+        plant = AnalyticPlant(veh, 2)
+        out.append(fly(plant, ctrl, traj, 0.6, q0, detector=DetectorSettings(window=0.2), fused=fused))
+    _assert_identical(*out)
+    assert traj.tabulated >= 2 * 601 - 1  # every tick of both flights came from tabulate (the fused one may stop early)
+
+
+def test_tabulate_of_the_wrong_shape_is_a_parameter_error():
+    from fbl.errors import ParameterError
+
+    class Bad(_Tabulated):
+        def tabulate(self, times):
+            return np.zeros((len(times), 1, 17))
+
+    with pytest.raises(ParameterError, match="tabulate"):
+        engine.reference_table(Bad(), np.arange(3) * 1e-3)

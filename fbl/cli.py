@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "fbl.commands.boundary",
     "fbl.commands.sweep",
     "fbl.commands.tilt",
+    "fbl.commands.bench",
     "fbl.commands.fly",
 ]
 

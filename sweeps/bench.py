@@ -14,6 +14,11 @@ One run, one machine, one process:
     (:func:`sweeps.stability_map.stability_map`: 256 K_i x {el, cel} on the
     helix, 20 s at 1 kHz, one batched flight of 512 runs) on each plant.
 
+``extra.analytic_closed_loop_pretabulated`` repeats (c) with the reference
+evaluated at every tick before the timing (``extra.reference_us_per_tick`` is
+what that evaluation costs per tick): the closed loop without the Python
+evaluation of the trajectory, i.e. what a vectorised ``tabulate`` would give.
+
 (a)-(c) are simulated steps per second (members x ticks / wall time) at each
 batch size; every closed-loop member flies a stable gain (K_i = 8e3) so none
 drops out of the batch during the measurement, and half of them use each
@@ -166,6 +171,30 @@ def _raw_mujoco(vehicle, B: int, ticks: int, q0: np.ndarray) -> dict:
             "nthread": plant.nthread}
 
 
+class _Pretabulated:
+    """``trajectory`` evaluated at every tick before the timing starts, served through ``tabulate(times)``.
+
+    Measures the closed loop without the cost of evaluating the reference in
+    Python, i.e. what a vectorised ``tabulate`` in the trajectory would give
+    (see :func:`fbl.engine.reference_table`).  Uses no equation of its own.
+    """
+
+    def __init__(self, trajectory, ticks: int, rate: float) -> None:
+        from fbl.engine import reference_table
+
+        self.batch_size = trajectory.batch_size
+        self._rate = rate
+        with _Timer() as t:
+            self._table = reference_table(trajectory, np.arange(ticks + 1) / rate)
+        self.us_per_tick = t.wall / (ticks + 1) * 1e6
+
+    def __call__(self, t: float):  # pragma: no cover - the loops use tabulate
+        raise AssertionError("a pretabulated trajectory is read through tabulate()")
+
+    def tabulate(self, times: np.ndarray) -> np.ndarray:
+        return self._table[np.rint(np.asarray(times) * self._rate).astype(np.int64)]
+
+
 def _closed_loop(kind: str, vehicle, B: int, ticks: int, q0: np.ndarray, trajectory, rate: float) -> dict:
     from fbl.controller import Controller, Gains
     from fbl.simulation import fly
@@ -213,7 +242,8 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
     memory: dict[str, float] = {"start": _peak_rss_mib()}
     n = len(s.batch_sizes)
     sps = {"mujoco_raw": [None] * n, "mujoco_closed_loop": [None] * n, "analytic_closed_loop": [None] * n}
-    extra = {"mujoco_raw_one_call": [None] * n, "cpu_per_wall": {k: [None] * n for k in sps}, "ticks": []}
+    extra = {"mujoco_raw_one_call": [None] * n, "cpu_per_wall": {k: [None] * n for k in sps}, "ticks": [],
+             "analytic_closed_loop_pretabulated": [None] * n, "reference_us_per_tick": None}
 
     # warm-up: numba's compiled kernels and MuJoCo's model, outside every timing
     _closed_loop("analytic", vehicle, 2, 5, q0, traj, s.rate)
@@ -225,7 +255,12 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
         r = _closed_loop("analytic", vehicle, B, ticks, q0, traj, s.rate)
         sps["analytic_closed_loop"][i] = r["steps_per_s"]
         extra["cpu_per_wall"]["analytic_closed_loop"][i] = r["cpu_per_wall"]
-        say(f"B={B:5d} analytic closed loop {r['steps_per_s']:12.4g} steps/s ({ticks} ticks)")
+        pre = _Pretabulated(traj, ticks, s.rate)
+        rp = _closed_loop("analytic", vehicle, B, ticks, q0, pre, s.rate)
+        extra["analytic_closed_loop_pretabulated"][i] = rp["steps_per_s"]
+        extra["reference_us_per_tick"] = pre.us_per_tick
+        say(f"B={B:5d} analytic closed loop {r['steps_per_s']:12.4g} steps/s ({ticks} ticks); reference "
+            f"tabulated in advance {rp['steps_per_s']:12.4g}")
         if mj:
             raw = _raw_mujoco(vehicle, B, ticks, q0)
             sps["mujoco_raw"][i] = raw["per_tick"]
@@ -295,20 +330,26 @@ def _meets(r: dict) -> dict:
 
 
 def _fmt(x, spec: str = ".3g") -> str:
-    return "-" if x is None else format(x, spec)
+    if x is not None:
+        return format(x, spec)
+    width = spec.split(".")[0]
+    return "-".rjust(int(width)) if width.isdigit() else "-"
 
 
 def format_report(r: dict) -> str:
     """The human-readable table of a report."""
     lines = [f"fbl bench on {r['cpu']} ({r['cpu_count']} CPUs, {r['threads']} numba threads), "
              f"load average {r['load_average']['before']} -> {r['load_average']['after']}",
-             f"{'B':>6} {'mujoco raw':>12} {'mujoco loop':>12} {'ratio':>6} {'analytic loop':>14} {'ratio':>7}"]
+             f"{'B':>6} {'mujoco raw':>12} {'mujoco loop':>12} {'ratio':>6} {'analytic loop':>14} {'ratio':>7}"
+             f" {'analytic, ref. pretabulated':>28}"]
     sps, rat = r["steps_per_s"], r["ratio_to_raw"]
     for i, B in enumerate(r["batch_sizes"]):
         lines.append(f"{B:6d} {_fmt(sps['mujoco_raw'][i], '12.4g')} {_fmt(sps['mujoco_closed_loop'][i], '12.4g')} "
                      f"{_fmt(rat['mujoco_closed_loop'][i], '6.2f')} {_fmt(sps['analytic_closed_loop'][i], '14.4g')} "
-                     f"{_fmt(rat['analytic_closed_loop'][i], '7.1f')}")
-    lines.append("(simulated steps per second; ratios to raw MuJoCo batch stepping)")
+                     f"{_fmt(rat['analytic_closed_loop'][i], '7.1f')} "
+                     f"{_fmt(r['extra']['analytic_closed_loop_pretabulated'][i], '28.4g')}")
+    lines.append("(simulated steps per second; ratios to raw MuJoCo batch stepping; the reference costs "
+                 f"{_fmt(r['extra']['reference_us_per_tick'], '.0f')} us per tick to evaluate)")
     for kind, sw in r["sweeps"].items():
         lines.append(f"K_i sweep on {kind}: {sw['wall_s']:.1f} s for {sw['runs']} runs x "
                      f"{r['settings']['sweep_duration']:g} s; stable {sw['stable']}")

@@ -4,11 +4,13 @@
 :class:`~plants.analytic.AnalyticPlant` and every compensation is built in, and
 nothing per tick is recorded.  It runs the same per-vehicle kernels as the
 step-by-step loop (:func:`fbl.controller._control_k`,
-:func:`fbl.integrators._model_step_k`, the conversions of :mod:`fbl.models`) in
-the same order, so the two paths give bit-identical results; it only removes
-the Python work between ticks and spreads the batch over the cores
-(``numba.prange``).  The reference is tabulated block by block (``block``
-ticks at a time, :func:`reference_table`), so memory stays bounded whatever the horizon.
+:func:`fbl.integrators._advance_into_k`, the conversions of :mod:`fbl.models`)
+in the same order, so the two paths give bit-identical results; it only
+removes the Python work between ticks and spreads the batch over the cores
+(``numba.prange``, members handed out one at a time; members that diverged
+are skipped, i.e. dropped from the batch).  Nothing is allocated per tick.
+The reference is tabulated block by block (``block`` ticks at a time,
+:func:`reference_table`), so memory stays bounded whatever the horizon.
 """
 
 from __future__ import annotations

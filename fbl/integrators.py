@@ -2,8 +2,9 @@
 
 Each method is its Butcher tableau, written once (``TABLEAUS``) and used by
 both the generic step :func:`rk_step` (any ``f(t, x)``, batch-first) and the
-numba kernel :func:`_model_step_k` that integrates one vehicle's model inside
-the plants and the fused closed loop.  Inputs that are functions of time are
+numba kernel :func:`_rk_t` that integrates one vehicle's model inside the
+plants and the fused closed loop (:func:`_advance_into_k`: n steps in place,
+rotor speeds held; allocation-free, the state a 12-tuple).  Inputs that are functions of time are
 evaluated inside ``f`` at each stage time, as Simulink's fixed-step solvers do.
 
 * ``euler``: explicit Euler, order 1.

@@ -55,6 +55,7 @@ from fbl.inputs import RotorInput, make_input
 from fbl.integrators import INTEGRATORS
 from fbl.models import make_model
 from fbl.openloop import COMPLETED, NON_FINITE, SINGULAR, Trajectory, grid_steps, integrate
+from fbl.results import to_jsonable
 from fbl.vehicle import Vehicle, load_vehicle
 
 __all__ = [
@@ -309,7 +310,7 @@ def run_equivalence(
         "vehicle_notes": veh.notes,
         "wall_s": round(time.perf_counter() - wall0, 3),
     }
-    return EquivalenceResult(summary=_json_safe(summary), trajectories=trajs)
+    return EquivalenceResult(summary=to_jsonable(summary), trajectories=trajs)
 
 
 def _ratios(values: dict[str, dict[str, list[float | None]]], steps: list[float]) -> dict:
@@ -327,20 +328,6 @@ def _ratios(values: dict[str, dict[str, list[float | None]]], steps: list[float]
                 k: None if (v[0] is None or v[-1] is None or v[-1] <= 0) else v[0] / v[-1]
                 for k, v in vals.items()}
     return out
-
-
-def _json_safe(obj: Any) -> Any:
-    """Replace non-finite floats by None (JSON null); convert numpy scalars."""
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
 
 
 def equivalence_study(

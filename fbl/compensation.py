@@ -24,7 +24,7 @@ from numba import njit
 
 from fbl import kinematics as kin
 from fbl.errors import ParameterError
-from fbl.kinematics import _add3, _m3, _mt3, _mtv3, _mv3, _solve3_k, _store_v3, _sub3, _v3
+from fbl.kinematics import _add3, _m3, _mtv3, _mv3, _solve_WT_k, _store_v3, _sub3, _v3
 from fbl.models import coriolis, gyroscopic_torque
 from fbl.vehicle import Vehicle
 
@@ -35,9 +35,10 @@ COMPENSATION_ID = {"el": 0, "cel": 1, "none": 2}
 
 
 @njit(cache=True, error_model="numpy")
-def _torque_k(comp: int, Wm, C_eta_dot, tau_g, J, v):
+def _torque_k(comp: int, Wm, C_eta_dot, tau_g, J, v, ax):
     """Body torque M of compensation ``comp`` (0 el, 1 cel, 2 none) for desired eta_ddot v (one vehicle).
 
+    ``Wm`` must be W(eta) of the sequence with axes ``ax`` (cel uses its structure, :func:`fbl.kinematics._solve_WT_k`).
     Tuples in, a 3-tuple out (``Wm``, ``J`` row tuples): el ``M = J_R v + C eta_dot - tau_g`` (eq. 12),
     cel ``M = W^-T (J_R v + C eta_dot) - tau_g`` (eq. 32), none ``M = J W v``.
     """
@@ -46,17 +47,18 @@ def _torque_k(comp: int, Wm, C_eta_dot, tau_g, J, v):
         return JWv
     rhs = _add3(_mtv3(Wm, JWv), C_eta_dot)
     if comp == 1:
-        rhs = _solve3_k(_mt3(Wm), rhs)
+        rhs = _solve_WT_k(Wm, rhs, ax)
     return _sub3(rhs, tau_g)
 
 
 @njit(cache=True, error_model="numpy")
 def _torque_b(comp: int, Wm: np.ndarray, C_eta_dot: np.ndarray, tau_g: np.ndarray, J: np.ndarray,
-              v: np.ndarray) -> np.ndarray:
+              v: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty_like(v)
     Jm = _m3(J)
+    axt = (ax[0], ax[1], ax[2])
     for b in range(v.shape[0]):
-        _store_v3(out[b], _torque_k(comp, _m3(Wm[b]), _v3(C_eta_dot[b]), _v3(tau_g[b]), Jm, _v3(v[b])))
+        _store_v3(out[b], _torque_k(comp, _m3(Wm[b]), _v3(C_eta_dot[b]), _v3(tau_g[b]), Jm, _v3(v[b]), axt))
     return out
 
 
@@ -99,7 +101,7 @@ Compensation = Callable[[CompensationInputs, np.ndarray], np.ndarray]
 def _apply(comp: str, ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
     c = np.ascontiguousarray
     return _torque_b(COMPENSATION_ID[comp], c(ctx.W), c(ctx.C_eta_dot), c(ctx.tau_g),
-                     c(ctx.vehicle.inertia), c(np.asarray(v, dtype=float)))
+                     c(ctx.vehicle.inertia), c(np.asarray(v, dtype=float)), kin.axes(ctx.sequence))
 
 
 def el(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:

@@ -179,7 +179,7 @@ def _control_rw_k(q, ref: np.ndarray, kp, ki, kd, kp_pos, kd_pos, xi: np.ndarray
         return T, False
     Jm = _m3(J)
     tau_g = _neg3(_cross_k(_mv3(Wm, eta_dot), _rotor_momentum_k(j_r, dirs, last_w)))
-    M = _torque_k(comp, Wm, _coriolis_k(Wm, eta_dot, Jm), tau_g, Jm, (v[0], v[1], v[2]))
+    M = _torque_k(comp, Wm, _coriolis_k(Wm, eta_dot, Jm), tau_g, Jm, (v[0], v[1], v[2]), ax)
     lo2, hi2 = (lo * lo, hi * hi) if limit else (0.0, np.inf)
     clip = False
     for i in range(w.shape[0]):

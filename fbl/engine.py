@@ -4,7 +4,7 @@
 :class:`~plants.analytic.AnalyticPlant` and every compensation is built in, and
 nothing per tick is recorded.  It runs the same per-vehicle kernels as the
 step-by-step loop (:func:`fbl.controller._control_k`,
-:func:`fbl.integrators._advance_into_k`, the conversions of :mod:`fbl.models`)
+:func:`fbl.integrators._advance_rw_into_k`, the conversions of :mod:`fbl.models`)
 in the same order, so the two paths give bit-identical results; it only
 removes the Python work between ticks and spreads the batch over the cores
 (``numba.prange``, members handed out one at a time; members that diverged
@@ -21,7 +21,7 @@ from numba import njit, prange
 
 from fbl.controller import _command_rw_k, _control_rw_k
 from fbl.errors import ParameterError
-from fbl.integrators import _advance_into_k
+from fbl.integrators import _advance_rw_into_k
 from fbl.kinematics import _det3_k, _RW_k, _wrap_k
 from fbl.models import _convert_b, _to_generalized_rw_t
 
@@ -71,7 +71,7 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
         k = k0 + kk
         # R and W of the attitude once per tick, shared by the observation, the detector and the controller
         R, Wm = _RW_k((xb[6], xb[7], xb[8]), axt)
-        q = _to_generalized_rw_t(model, xb, R, Wm)
+        q = _to_generalized_rw_t(model, xb, R, Wm, axt)
         ref = refs[kk, 0] if shared_ref else refs[kk, b]
         if not _finite12(q):
             status[b], stop_tick[b] = 1, k
@@ -106,7 +106,7 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
             break
         if clip:
             clipped[b] += 1
-        _advance_into_k(method, model, xb, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
+        _advance_rw_into_k(method, model, xb, R, Wm, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
 
 
 @njit(cache=True, error_model="numpy")
@@ -115,7 +115,9 @@ def _run_member(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, 
                 gains, veh, cfg, outs) -> None:
     """:func:`_member_ticks`; the default (RK4 on the N-E plant) gets its own compiled copy of the loop, with
     the tableau and the model known at compile time.  Anything else runs the generic copy of the same code."""
-    if method == 2 and model == 0:
+    if method == 2 and model == 0 and ax[0] == 2 and ax[1] == 1 and ax[2] == 0:
+        _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, (2, 1, 0), 2, 0, gains, veh, cfg, outs)
+    elif method == 2 and model == 0:
         _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, 2, 0, gains, veh, cfg, outs)
     else:
         _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, outs)

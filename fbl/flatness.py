@@ -35,7 +35,7 @@ from fbl.kinematics import (
     _from_cols3,
     _mv3,
     _scale3,
-    _solve3_k,
+    _solve_W_k,
     _store_m3,
     _store_v3,
     _sub3,
@@ -99,8 +99,8 @@ def _desired_attitude_k(a, j, s, psi: float, psi_d: float, psi_dd: float, mass: 
     if use_near:
         eta = _unwrap_near_k(eta, near)
     Wm = _W_k(eta, ax)
-    eta_dot = _solve3_k(Wm, omega)
-    eta_ddot = _solve3_k(Wm, _sub3(omega_dot, _mv3(_W_dot_k(Wm, eta_dot), eta_dot)))
+    eta_dot = _solve_W_k(Wm, omega, ax)
+    eta_ddot = _solve_W_k(Wm, _sub3(omega_dot, _mv3(_W_dot_k(Wm, eta_dot), eta_dot)), ax)
     return T, R, eta, eta_dot, eta_ddot, omega, omega_dot
 
 

@@ -23,8 +23,8 @@ import numpy as np
 from numba import njit
 
 from fbl.errors import check_choice, check_positive
-from fbl.kinematics import _m3
-from fbl.models import _axpy12, _load12, _rhs_t, _rotor_momentum_k, _store12, _wrench_k
+from fbl.kinematics import _m3, _RW_k
+from fbl.models import _axpy12, _load12, _rhs_rw_t, _rhs_t, _rotor_momentum_k, _store12, _wrench_k
 
 __all__ = ["INTEGRATORS", "ORDER", "TABLEAUS", "METHOD_ID", "rk_step", "step", "euler_step", "ode3_step",
            "rk4_step", "solve_ivp_reference"]
@@ -87,18 +87,20 @@ def step(method: str) -> Callable[[Rhs, float, np.ndarray, float], np.ndarray]:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rk_t(method: int, model: int, x, T: float, M, h_r, h: float, mass: float, g: float, J, ax):
+def _rk_t(method: int, model: int, x, R0, W0, T: float, M, h_r, h: float, mass: float, g: float, J, ax):
     """One step of integrator ``method`` (index into INTEGRATORS) of model ``model``, rotor wrench held.
 
-    The stages follow the Butcher tableau (``TABLEAUS``) exactly as :func:`rk_step`
-    does (zero coefficients skipped); the state is a 12-tuple, so nothing is allocated.
+    ``R0, W0`` are R(eta) and W(eta) of x itself (the first stage's attitude,
+    which the caller usually has already).  The stages follow the Butcher
+    tableau (``TABLEAUS``) exactly as :func:`rk_step` does (zero coefficients
+    skipped); the state is a 12-tuple, so nothing is allocated.
     Inlined into its callers, so that a caller that knows ``method`` and ``model``
     gets the tableau as constants and direct calls of the right-hand side.
     """
     At = _A_ALL[method]
     bt = _B_ALL[method]
     ns = _S_ALL[method]
-    k0 = _rhs_t(model, x, T, M, h_r, mass, g, J, ax)
+    k0 = _rhs_rw_t(model, x, R0, W0, T, M, h_r, mass, g, J, ax)
     k1 = k0
     k2 = k0
     k3 = k0
@@ -134,10 +136,11 @@ def _rk_t(method: int, model: int, x, T: float, M, h_r, h: float, mass: float, g
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _advance_into_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, n: int, mass: float,
-                    g: float, J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax) -> None:
+def _advance_rw_into_k(method: int, model: int, x: np.ndarray, R, Wm, w: np.ndarray, h: float, n: int,
+                       mass: float, g: float, J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray,
+                       ax) -> None:
     """``n`` steps of size h of one vehicle's model (0 N-E, 1 E-L, 2 c-E-L) with held rotor speeds w, in place
-    on x (12,).
+    on x (12,); ``R, Wm`` are R(eta), W(eta) of x's attitude on entry (the closed loop has them already).
 
     The rotor wrench (thrust, torque, momentum) depends on w only, so it is
     evaluated once for all the steps; then the state lives in registers.
@@ -146,9 +149,19 @@ def _advance_into_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: fl
     h_r = _rotor_momentum_k(j_r, dirs, w)
     Jm = _m3(J)
     s = _load12(x)
-    for _ in range(n):
-        s = _rk_t(method, model, s, T, M, h_r, h, mass, g, Jm, ax)
+    for i in range(n):
+        if i > 0:
+            R, Wm = _RW_k((s[6], s[7], s[8]), ax)
+        s = _rk_t(method, model, s, R, Wm, T, M, h_r, h, mass, g, Jm, ax)
     _store12(x, s)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _advance_into_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, n: int, mass: float,
+                    g: float, J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax) -> None:
+    """:func:`_advance_rw_into_k`, with R and W of x's attitude evaluated here."""
+    R, Wm = _RW_k((x[6], x[7], x[8]), ax)
+    _advance_rw_into_k(method, model, x, R, Wm, w, h, n, mass, g, J, A, j_r, dirs, ax)
 
 
 @njit(cache=True, error_model="numpy")

@@ -45,6 +45,7 @@ from fbl.kinematics import (
     _RW_k,
     _scale3,
     _solve3_k,
+    _solve_W_k,
     _store_v3,
     _sub3,
     _v3,
@@ -136,20 +137,18 @@ def _axpy12(x, c: float, k):
 
 
 @njit(cache=True, error_model="numpy")
-def _rhs_ne_t(x, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool):
-    """dx/dt (12-tuple) of the N-E model (eqs. 2-3, state [p, v_body, eta, omega]); see :func:`_rhs_t`.
+def _rhs_ne_t(x, R, Wm, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool):
+    """dx/dt (12-tuple) of the N-E model (eqs. 2-3, state [p, v_body, eta, omega]); see :func:`_rhs_rw_t`.
 
     ``p_dot = R v``, ``m v_dot = -m omega x v - m g R^T e3 + T e3``,
     ``eta_dot = W^-1 omega`` (eq. 10), ``J omega_dot = M - omega x h_r - omega x J omega``.
     ``corrected`` is unused (the signature is that of :func:`_rhs_el_t`).
     """
-    eta = (x[6], x[7], x[8])
-    R, Wm = _RW_k(eta, ax)
     v = (x[3], x[4], x[5])
     omega = (x[9], x[10], x[11])
     p_dot = _mv3(R, v)
     ov = _cross_k(omega, v)
-    eta_dot = _solve3_k(Wm, omega)
+    eta_dot = _solve_W_k(Wm, omega, ax)
     torque = _sub3(_sub3(M, _cross_k(omega, h_r)), _cross_k(omega, _mv3(J, omega)))
     omega_dot = _solve3_k(J, torque)
     return (p_dot[0], p_dot[1], p_dot[2], -ov[0] - g * R[2][0], -ov[1] - g * R[2][1],
@@ -158,15 +157,13 @@ def _rhs_ne_t(x, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool
 
 
 @njit(cache=True, error_model="numpy")
-def _rhs_el_t(x, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool):
-    """dx/dt (12-tuple) of the E-L models (state [p, p_dot, eta, eta_dot]); see :func:`_rhs_t`.
+def _rhs_el_t(x, R, Wm, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool):
+    """dx/dt (12-tuple) of the E-L models (state [p, p_dot, eta, eta_dot]); see :func:`_rhs_rw_t`.
 
     ``m p_ddot = T R e3 - m g e3`` (eq. 5) and ``J_R eta_ddot + C eta_dot = tau`` with
     ``tau = M - omega x h_r`` (literature, eq. 12) or ``W^T (M - omega x h_r)``
     (corrected, eq. 32).
     """
-    eta = (x[6], x[7], x[8])
-    R, Wm = _RW_k(eta, ax)
     eta_dot = (x[9], x[10], x[11])
     omega = _mv3(Wm, eta_dot)
     tau = _sub3(M, _cross_k(omega, h_r))
@@ -180,16 +177,24 @@ def _rhs_el_t(x, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rhs_t(model: int, x, T: float, M, h_r, mass: float, g: float, J, ax):
+def _rhs_rw_t(model: int, x, R, Wm, T: float, M, h_r, mass: float, g: float, J, ax):
     """dx/dt (12-tuple) of one vehicle for model 0 (N-E, eqs. 2-3), 1 (E-L, eq. 12) or 2 (c-E-L, eq. 32).
 
-    ``x`` the model state (12 entries), ``T, M`` the thrust and body torque of the
-    rotors (eq. 3), ``h_r`` their angular momentum, ``J`` the inertia (row tuples),
-    ``ax`` the sequence's axes.  Tuples in, a tuple out: no allocation.
+    ``x`` the model state (12 entries), ``R, Wm`` = R(eta), W(eta) of its attitude
+    eta = x[6:9], ``T, M`` the thrust and body torque of the rotors (eq. 3),
+    ``h_r`` their angular momentum, ``J`` the inertia (row tuples), ``ax`` the
+    sequence's axes.  Tuples in, a tuple out: no allocation.
     """
     if model == 0:
-        return _rhs_ne_t(x, T, M, h_r, mass, g, J, ax, False)
-    return _rhs_el_t(x, T, M, h_r, mass, g, J, ax, model == 2)
+        return _rhs_ne_t(x, R, Wm, T, M, h_r, mass, g, J, ax, False)
+    return _rhs_el_t(x, R, Wm, T, M, h_r, mass, g, J, ax, model == 2)
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_t(model: int, x, T: float, M, h_r, mass: float, g: float, J, ax):
+    """:func:`_rhs_rw_t` with R and W evaluated from x's attitude and the sequence's axes ``ax``."""
+    R, Wm = _RW_k((x[6], x[7], x[8]), ax)
+    return _rhs_rw_t(model, x, R, Wm, T, M, h_r, mass, g, J, ax)
 
 
 @njit(cache=True, error_model="numpy")
@@ -210,12 +215,12 @@ def _rhs_k(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: n
 
 
 @njit(cache=True, error_model="numpy")
-def _to_generalized_rw_t(model: int, x, R, Wm):
+def _to_generalized_rw_t(model: int, x, R, Wm, ax):
     """q = [p, p_dot, eta, eta_dot] (12-tuple) of the model state x, given R and W of its attitude."""
     if model != 0:
         return _load12(x)
     p_dot = _mv3(R, (x[3], x[4], x[5]))
-    eta_dot = _solve3_k(Wm, (x[9], x[10], x[11]))
+    eta_dot = _solve_W_k(Wm, (x[9], x[10], x[11]), ax)
     return (x[0], x[1], x[2], p_dot[0], p_dot[1], p_dot[2], x[6], x[7], x[8], eta_dot[0], eta_dot[1], eta_dot[2])
 
 
@@ -225,7 +230,7 @@ def _to_generalized_t(model: int, x, ax):
     if model != 0:
         return _load12(x)
     R, Wm = _RW_k((x[6], x[7], x[8]), ax)
-    return _to_generalized_rw_t(model, x, R, Wm)
+    return _to_generalized_rw_t(model, x, R, Wm, ax)
 
 
 @njit(cache=True, error_model="numpy")

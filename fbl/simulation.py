@@ -122,12 +122,6 @@ def _reason(code: str, t: float, seq: str, eta1: float = 0.0, value: float = 0.0
 _REF_BLOCK = 250
 
 
-def _reference_from_packed(row: np.ndarray) -> Reference:
-    """The Reference of one packed row (B, 18) (the inverse of :meth:`Reference.packed`)."""
-    return Reference(row[:, 0:3], row[:, 3:6], row[:, 6:9], row[:, 9:12], row[:, 12:15], row[:, 15], row[:, 16],
-                     row[:, 17])
-
-
 def _can_fuse(plant: Plant, controller: Controller, record: bool) -> bool:
     from plants.analytic import AnalyticPlant
 
@@ -190,7 +184,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
             if tabulated:  # the same references as the fused loop: blocks of fbl.engine.reference_table
                 if k % _REF_BLOCK == 0:
                     table = reference_table(trajectory, np.arange(k, min(k + _REF_BLOCK, n_ticks + 1)) * h)
-                ref = _reference_from_packed(table[k % _REF_BLOCK]).broadcast(B).take(active)
+                ref = Reference.from_packed(table[k % _REF_BLOCK]).broadcast(B).take(active)
             else:
                 ref = trajectory(t).broadcast(B).take(active)
             bad_state = ~np.all(np.isfinite(q), axis=1)

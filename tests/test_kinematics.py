@@ -268,3 +268,34 @@ def test_batch_shapes_and_broadcasting(seq):
     assert kin.euler_from_rotation(Rs, seq).shape == (2, 3, 3)
     # an empty batch is an empty result, not an error
     assert kin.W(np.zeros((0, 3)), seq).shape == (0, 3, 3)
+
+
+@pytest.mark.parametrize("seq", SEQUENCES)
+def test_W_has_the_structure_the_fast_solves_rely_on(seq):
+    """Column 0 of W is exactly e_k (k = the first rotation's axis) and column 1 has an exact zero in row k."""
+    rng = np.random.default_rng(7)
+    k = int(kin.axes(seq)[2])
+    Wm = kin.W(rng.uniform(-np.pi, np.pi, size=(200, 3)), seq)
+    assert np.array_equal(Wm[:, :, 0], np.broadcast_to(np.eye(3)[k], (200, 3)))
+    assert np.all(Wm[:, k, 1] == 0.0)
+
+
+@pytest.mark.parametrize("seq", SEQUENCES)
+def test_structured_W_solves_agree_with_a_general_solver(seq):
+    """W^-1 b and W^-T b from the 2 x 2 reduction equal LU solves to rounding, |W| >= sin(0.2) away from lock."""
+    from fbl.kinematics import _solve_W_k, _solve_WT_k
+
+    rng = np.random.default_rng(11)
+    ax = kin.axes(seq)
+    axt = (int(ax[0]), int(ax[1]), int(ax[2]))
+    eta = _regular_eta(rng, seq, 300)
+    b = rng.normal(size=(300, 3))
+    Wm = kin.W(eta, seq)
+    fast = np.array([_solve_W_k(tuple(map(tuple, W)), tuple(v), axt) for W, v in zip(Wm, b, strict=True)])
+    fast_t = np.array([_solve_WT_k(tuple(map(tuple, W)), tuple(v), axt) for W, v in zip(Wm, b, strict=True)])
+    ref = np.linalg.solve(Wm, b[..., None])[..., 0]
+    ref_t = np.linalg.solve(np.swapaxes(Wm, -1, -2), b[..., None])[..., 0]
+    # condition number of W is at most ~ 2 / sin(0.2) = 10: errors of a few hundred eps at most
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e3 * EPS * np.abs(ref).max())
+    np.testing.assert_allclose(fast_t, ref_t, rtol=0, atol=1e3 * EPS * np.abs(ref_t).max())
+    np.testing.assert_allclose(np.einsum("bij,bj->bi", Wm, fast), b, rtol=0, atol=1e3 * EPS)

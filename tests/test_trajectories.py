@@ -206,3 +206,41 @@ def test_bad_trajectory_parameters_raise_parameter_error(make, name):
 def test_mismatched_helix_parameter_batches_raise_parameter_error():
     with pytest.raises(ParameterError):
         Helix(radius=[1.0, 2.0], rate=[1.0, 2.0, 3.0])
+
+
+_TABULATED = {
+    "hover": lambda: Hover(centre=[[0.0, 1.0, 2.0], [3.0, -1.0, 0.5]], psi=[0.3, -1.0]),
+    "helix": lambda: Helix(radius=[5.0, 2.0, 0.5], rate=[1.0, -0.7, 2.0], climb=0.5, phase=[0.0, 1.0, -2.0]),
+    "helix-fixed-yaw": lambda: Helix(radius=3.0, rate=1.5, yaw=0.4),
+    "circle": lambda: Circle(radius=[1.0, 2.0], rate=0.8),
+    "lissajous": lambda: Lissajous(amplitude=[[2.0, 1.0, 0.5], [1.0, 1.0, 0.0]], rate=(0.5, 1.0, 0.25)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_TABULATED))
+def test_tabulate_rows_are_the_references_of_call(name):
+    """tabulate(times)[k] is trajectory(times[k]).packed(), bit for bit, whatever the number of times."""
+    traj = _TABULATED[name]()
+    times = np.linspace(0.0, 7.3, 41)
+    table = traj.tabulate(times)
+    assert table.shape == (41, traj.batch_size, 18)
+    for k, t in enumerate(times):
+        assert np.array_equal(table[k], traj(float(t)).packed())
+        assert np.array_equal(table[k], traj.tabulate(np.array([t]))[0])
+    # the same numbers in blocks of any length (the closed loops tabulate block by block)
+    assert np.array_equal(np.concatenate([traj.tabulate(times[:7]), traj.tabulate(times[7:])]), table)
+
+
+@pytest.mark.parametrize("times", [np.array([[0.0, 1.0]]), np.array([0.0, np.nan]), np.array([np.inf])])
+def test_tabulate_rejects_bad_times(times):
+    with pytest.raises(ParameterError, match="times"):
+        Helix().tabulate(times)
+
+
+def test_reference_from_packed_inverts_packed():
+    ref = Helix(radius=[1.0, 2.0])(0.7)
+    back = Reference.from_packed(ref.packed())
+    for f in ref.__dataclass_fields__:
+        assert np.array_equal(getattr(back, f), getattr(ref, f))
+    with pytest.raises(ValueError, match="18"):
+        Reference.from_packed(np.zeros((2, 17)))

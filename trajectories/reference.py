@@ -1,7 +1,10 @@
 """The trajectory contract.
 
 A trajectory is any object with ``__call__(t: float) -> Reference`` and a
-``batch_size`` attribute.  The reference carries the flat outputs of a
+``batch_size`` attribute.  It may also offer ``tabulate(times) -> (K, B, 18)``,
+the :meth:`Reference.packed` rows at K times in one vectorised call; the
+closed loops then read their references block by block from it instead of
+calling the trajectory once per tick (:func:`fbl.engine.reference_table`).  The reference carries the flat outputs of a
 multirotor (position and yaw) with their analytic derivatives up to snap, so
 the controller can feed forward desired attitude rates and accelerations
 without numerical differentiation.  Every array has a leading batch axis B
@@ -64,6 +67,15 @@ class Reference:
         return np.ascontiguousarray(np.concatenate(
             [self.p, self.v, self.a, self.j, self.s, self.psi[:, None], self.psi_dot[:, None],
              self.psi_ddot[:, None]], axis=1))
+
+    @classmethod
+    def from_packed(cls, row: np.ndarray) -> Reference:
+        """The Reference of a packed array (B, 18): the inverse of :meth:`packed` (fields are views of ``row``)."""
+        row = np.asarray(row, dtype=float)
+        if row.ndim != 2 or row.shape[1] != 18:
+            raise ValueError(f"a packed reference is a (B, 18) array, not {row.shape}")
+        return cls(row[:, 0:3], row[:, 3:6], row[:, 6:9], row[:, 9:12], row[:, 12:15], row[:, 15], row[:, 16],
+                   row[:, 17])
 
     def take(self, index: np.ndarray) -> Reference:
         """The batch members ``index`` (an index array or boolean mask)."""

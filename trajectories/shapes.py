@@ -2,6 +2,11 @@
 
 Every parameter broadcasts over the batch axis, so B helices of different
 radii (or rates) are one trajectory object.  Derivatives up to snap are exact.
+
+Each shape evaluates its equations once, in ``tabulate(times) -> (K, B, 18)``
+(the :meth:`~trajectories.reference.Reference.packed` rows at K times, one
+vectorised numpy call); ``__call__(t)`` is the one-row table, so the per-tick
+and the tabulated references are the same numbers.
 """
 
 from __future__ import annotations
@@ -12,6 +17,14 @@ from fbl.errors import ParameterError, check_finite, check_positive
 from trajectories.reference import Reference
 
 __all__ = ["Hover", "Helix", "Circle", "Lissajous", "helix_tilt"]
+
+
+def _times(times: np.ndarray | float) -> np.ndarray:
+    """``times`` [s] as a finite 1-D float array (K,)."""
+    t = np.atleast_1d(check_finite("times", times))
+    if t.ndim != 1:
+        raise ParameterError("times", t.shape, "a scalar or a 1-D array of times [s]")
+    return t
 
 
 def _batch(names: tuple[str, ...], *arrays: np.ndarray) -> int:
@@ -33,9 +46,16 @@ class Hover:
         self.psi = np.atleast_1d(check_finite("psi", psi))
         self.batch_size = max(self.centre.shape[0], self.psi.shape[0])
 
+    def tabulate(self, times: np.ndarray) -> np.ndarray:
+        """The packed references (K, B, 18) at ``times`` (K,) [s]."""
+        t = _times(times)
+        out = np.zeros((t.size, self.batch_size, 18))
+        out[:, :, 0:3] = self.centre
+        out[:, :, 15] = self.psi
+        return out
+
     def __call__(self, t: float) -> Reference:
-        B = self.batch_size
-        return Reference.stationary(np.broadcast_to(self.centre, (B, 3)).copy(), np.broadcast_to(self.psi, (B,)))
+        return Reference.from_packed(self.tabulate(t)[0])
 
 
 class Helix:
@@ -72,30 +92,31 @@ class Helix:
         self.batch_size = _batch(names, self.radius, self.rate, self.climb, self.phase, self.centre,
                                  *(() if isinstance(self.yaw, str) else (self.yaw,)))
 
-    def __call__(self, t: float) -> Reference:
+    def tabulate(self, times: np.ndarray) -> np.ndarray:
+        """The packed references (K, B, 18) at ``times`` (K,) [s]."""
+        t = _times(times)[:, None]
         B = self.batch_size
         r, w, c, ph = (np.broadcast_to(a, (B,)) for a in (self.radius, self.rate, self.climb, self.phase))
-        ang = w * t + ph
+        ang = w * t + ph  # (K, B)
         ca, sa = np.cos(ang), np.sin(ang)
-        zero = np.zeros(B)
-
-        def circ(k: int) -> np.ndarray:
-            # k-th derivative of r [cos, sin] is r w^k [cos(ang + k pi/2), sin(ang + k pi/2)]
+        out = np.zeros((t.size, B, 18))
+        # k-th derivative of r [cos, sin] is r w^k [cos(ang + k pi/2), sin(ang + k pi/2)]: p, v, a, j, s
+        for k, (cx, sy) in enumerate([(ca, sa), (-sa, ca), (-ca, -sa), (sa, -ca), (ca, sa)]):
             f = r * w**k
-            cs = [(ca, sa), (-sa, ca), (-ca, -sa), (sa, -ca), (ca, sa)][k]
-            return np.stack([f * cs[0], f * cs[1], zero], axis=-1)
-
-        p = circ(0) + np.broadcast_to(self.centre, (B, 3))
-        p[:, 2] += c * t
-        v = circ(1)
-        v[:, 2] += c
+            out[:, :, 3 * k] = f * cx
+            out[:, :, 3 * k + 1] = f * sy
+        out[:, :, 0:3] += np.broadcast_to(self.centre, (B, 3))
+        out[:, :, 2] += c * t
+        out[:, :, 5] += c
         if isinstance(self.yaw, str):
-            psi = ang + np.where(w >= 0, 0.5, -0.5) * np.pi
-            psi_dot = w.copy()
+            out[:, :, 15] = ang + np.where(w >= 0, 0.5, -0.5) * np.pi
+            out[:, :, 16] = w
         else:
-            psi = np.broadcast_to(self.yaw, (B,)).copy()
-            psi_dot = zero.copy()
-        return Reference(p, v, circ(2), circ(3), circ(4), psi, psi_dot, zero.copy())
+            out[:, :, 15] = np.broadcast_to(self.yaw, (B,))
+        return out
+
+    def __call__(self, t: float) -> Reference:
+        return Reference.from_packed(self.tabulate(t)[0])
 
 
 def Circle(radius: np.ndarray | float = 2.0, rate: np.ndarray | float = 1.0,
@@ -123,15 +144,24 @@ class Lissajous:
         self.psi = float(check_finite("psi", psi))
         self.batch_size = _batch(("amplitude", "rate", "centre"), self.amplitude, self.rate, self.centre)
 
-    def __call__(self, t: float) -> Reference:
+    def tabulate(self, times: np.ndarray) -> np.ndarray:
+        """The packed references (K, B, 18) at ``times`` (K,) [s]."""
+        t = _times(times)[:, None, None]
         B = self.batch_size
         A, w = np.broadcast_to(self.amplitude, (B, 3)), np.broadcast_to(self.rate, (B, 3))
-        ang = w * t + self.phase
+        ang = w * t + self.phase  # (K, B, 3)
         s, c = np.sin(ang), np.cos(ang)
-        p = np.broadcast_to(self.centre, (B, 3)) + A * s
-        zero = np.zeros(B)
-        return Reference(p, A * w * c, -A * w**2 * s, -A * w**3 * c, A * w**4 * s,
-                         np.full(B, self.psi), zero, zero.copy())
+        out = np.zeros((ang.shape[0], B, 18))
+        out[:, :, 0:3] = np.broadcast_to(self.centre, (B, 3)) + A * s
+        out[:, :, 3:6] = A * w * c
+        out[:, :, 6:9] = -A * w**2 * s
+        out[:, :, 9:12] = -A * w**3 * c
+        out[:, :, 12:15] = A * w**4 * s
+        out[:, :, 15] = self.psi
+        return out
+
+    def __call__(self, t: float) -> Reference:
+        return Reference.from_packed(self.tabulate(t)[0])
 
 
 def helix_tilt(radius: np.ndarray | float, rate: np.ndarray | float, gravity: float = 9.81) -> np.ndarray:

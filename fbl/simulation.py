@@ -184,7 +184,9 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
             if tabulated:  # the same references as the fused loop: blocks of fbl.engine.reference_table
                 if k % _REF_BLOCK == 0:
                     table = reference_table(trajectory, np.arange(k, min(k + _REF_BLOCK, n_ticks + 1)) * h)
-                ref = Reference.from_packed(table[k % _REF_BLOCK]).broadcast(B).take(active)
+                row = table[k % _REF_BLOCK]
+                ref = Reference.from_packed(np.broadcast_to(row, (active.size, 18)) if row.shape[0] == 1
+                                            else row[active])
             else:
                 ref = trajectory(t).broadcast(B).take(active)
             bad_state = ~np.all(np.isfinite(q), axis=1)

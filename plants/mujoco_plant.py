@@ -68,9 +68,11 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from fbl import kinematics as kin
 from fbl.errors import FblError, ParameterError, check_choice, check_finite
+from fbl.kinematics import _det3_k, _euler_k, _solve_W_k, _unwrap_near_k, _W_k
 from fbl.vehicle import Vehicle
 
 try:  # mujoco >= 4.0
@@ -366,21 +368,56 @@ def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
     return q * np.where(q[:, :1] < 0, -1.0, 1.0)
 
 
-def _matrix_from_quat(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices (B, 3, 3) of quaternions (w, x, y, z) (B, 4), normalised first."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    R = np.empty(q.shape[:1] + (3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - w * z)
-    R[:, 0, 2] = 2 * (x * z + w * y)
-    R[:, 1, 0] = 2 * (x * y + w * z)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - w * x)
-    R[:, 2, 0] = 2 * (x * z - w * y)
-    R[:, 2, 1] = 2 * (y * z + w * x)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+@njit(cache=True, error_model="numpy")
+def _matrix_from_quat_k(qw: float, qx: float, qy: float, qz: float):
+    """R (row tuples) of the quaternion (w, x, y, z), normalised first."""
+    n = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    w, x, y, z = qw / n, qx / n, qy / n, qz / n
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
+@njit(cache=True, error_model="numpy")
+def _finite_rows_b(qpos: np.ndarray, qvel: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(len(rows),) bool: every qpos and qvel entry of batch row rows[i] is finite."""
+    out = np.empty(rows.shape[0], dtype=np.bool_)
+    for i in range(rows.shape[0]):
+        ok = True
+        for j in range(qpos.shape[1]):
+            ok = ok and np.isfinite(qpos[rows[i], j])
+        for j in range(qvel.shape[1]):
+            ok = ok and np.isfinite(qvel[rows[i], j])
+        out[i] = ok
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _observe_b(qpos: np.ndarray, qvel: np.ndarray, rows: np.ndarray, near: np.ndarray, ax: np.ndarray,
+               det_eps: float, q: np.ndarray) -> None:
+    """q[i] = [p, p_dot, eta, eta_dot] of batch row rows[i] from MuJoCo's free joint (qpos, qvel).
+
+    eta is the Euler angles of the attitude quaternion with its first and last
+    angles within pi of near[i] (0 where near is not finite); eta_dot =
+    W(eta)^-1 omega (omega = qvel[3:6], body frame), NaN where |det W| < det_eps.
+    """
+    axt = (ax[0], ax[1], ax[2])
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        R = _matrix_from_quat_k(qpos[r, 3], qpos[r, 4], qpos[r, 5], qpos[r, 6])
+        nr = (near[i, 0], near[i, 1], near[i, 2])
+        nr = (nr[0] if np.isfinite(nr[0]) else 0.0, 0.0, nr[2] if np.isfinite(nr[2]) else 0.0)
+        eta = _unwrap_near_k(_euler_k(R, axt), nr)
+        Wm = _W_k(eta, axt)
+        if abs(_det3_k(Wm)) > det_eps:
+            eta_dot = _solve_W_k(Wm, (qvel[r, 3], qvel[r, 4], qvel[r, 5]), axt)
+        else:
+            eta_dot = (np.nan, np.nan, np.nan)
+        for j in range(3):
+            q[i, j] = qpos[r, j]
+            q[i, 3 + j] = qvel[r, j]
+            q[i, 6 + j] = eta[j]
+            q[i, 9 + j] = eta_dot[j]
 
 
 # --------------------------------------------------------------------- plant
@@ -657,7 +694,7 @@ class MujocoPlant:
         return np.array(self._batch.warning[:, self._warn_idx, 1])
 
     def _check_finite_state(self, rows: np.ndarray) -> None:
-        finite = np.all(np.isfinite(self._qpos[rows]), axis=1) & np.all(np.isfinite(self._qvel[rows]), axis=1)
+        finite = _finite_rows_b(self._qpos, self._qvel, np.ascontiguousarray(rows, dtype=np.int64))
         for r in rows[~finite & ~self._diverged[rows]]:
             self._messages[int(r)] = f"non-finite MuJoCo state at t = {self.time:.6g} s"
         self._diverged[rows[~finite]] = True
@@ -665,24 +702,14 @@ class MujocoPlant:
     def _read_state(self, rows: np.ndarray, near: np.ndarray) -> np.ndarray:
         """q (len(rows), 12) of batch rows ``rows``, NaN for diverged ones; eta unwrapped near ``near``."""
         self._check_finite_state(rows)
-        qpos, qvel = self._qpos[rows], self._qvel[rows]
         q = np.full((len(rows), 12), np.nan)
         ok = ~self._diverged[rows]
         if not ok.any():
             return q
-        R = _matrix_from_quat(qpos[ok, 3:7])
-        near_ok = np.where(np.isfinite(near[ok]), near[ok], 0.0)
-        eta = kin.euler_from_rotation(R, self.sequence, near=near_ok)
-        omega = qvel[ok, 3:6]
-        Wm = kin.W(eta, self.sequence)
-        reg = np.abs(np.linalg.det(Wm)) > _DET_EPS
-        eta_dot = np.full_like(omega, np.nan)
-        if reg.any():
-            eta_dot[reg] = np.linalg.solve(Wm[reg], omega[reg][..., None])[..., 0]
-        q[ok, 0:3] = qpos[ok, 0:3]
-        q[ok, 3:6] = qvel[ok, 0:3]
-        q[ok, 6:9] = eta
-        q[ok, 9:12] = eta_dot
+        q_ok = np.empty((int(ok.sum()), 12))
+        _observe_b(self._qpos, self._qvel, np.ascontiguousarray(rows[ok], dtype=np.int64),
+                   np.ascontiguousarray(near[ok], dtype=float), kin.axes(self.sequence), _DET_EPS, q_ok)
+        q[ok] = q_ok
         return q
 
 

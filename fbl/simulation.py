@@ -122,6 +122,24 @@ def _reason(code: str, t: float, seq: str, eta1: float = 0.0, value: float = 0.0
 _REF_BLOCK = 250
 
 
+#: the most memory [bytes] a flight may ask for its per-window envelope and per-tick records
+MEMORY_LIMIT = 4 * 2**30
+
+
+def _check_ticks(duration: float, h: float, B: int, detector: DetectorSettings, record: bool,
+                 record_every: int) -> int:
+    """The number of control ticks of a flight, after checking that its buffers fit in ``MEMORY_LIMIT``."""
+    tpw = max(1, int(round(detector.window / h)))
+    per_tick = B * 8 * (3 / tpw + ((3 + 12 + 3) / record_every if record else 0.0))  # bytes per tick flown
+    max_ticks = int(MEMORY_LIMIT / per_tick)
+    if duration / h > max_ticks:
+        raise ParameterError("duration", duration, f"a flight time in (0, {max_ticks * h:.6g}] s",
+                             f"{B} members x {duration / h:.3g} ticks of {h:g} s would need "
+                             f"{duration / h * per_tick / 2**30:.3g} GiB of envelope{' and records' if record else ''}"
+                             f" (limit {MEMORY_LIMIT / 2**30:g} GiB, fbl.simulation.MEMORY_LIMIT)")
+    return int(round(duration / h))
+
+
 def _can_fuse(plant: Plant, controller: Controller, record: bool) -> bool:
     from plants.analytic import AnalyticPlant
 
@@ -153,7 +171,9 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     h = controller.period
     if hasattr(plant, "step_size"):
         substeps(h, plant.step_size)  # validates that the control period is a multiple of the plant step
-    n_ticks = int(round(duration / h))
+    if isinstance(record_every, bool) or not isinstance(record_every, int | np.integer) or record_every < 1:
+        raise ParameterError("record_every", record_every, "an integer >= 1 (keep every k-th tick)")
+    n_ticks = _check_ticks(duration, h, B, detector, record, int(record_every))
     veh, seq = controller.vehicle, controller.sequence
     if q0 is None:
         q0 = initial_state(trajectory, veh.mass, veh.gravity, seq)

@@ -16,8 +16,11 @@ One run, one machine, one process:
 
 ``extra.analytic_closed_loop_pretabulated`` repeats (c) with the reference
 evaluated at every tick before the timing (``extra.reference_us_per_tick`` is
-what that evaluation costs per tick): the closed loop without the Python
-evaluation of the trajectory, i.e. what a vectorised ``tabulate`` would give.
+what that evaluation costs per tick; the built-in trajectories tabulate
+vectorised, so it is well under a microsecond): the closed loop without any
+reference evaluation.  ``extra.mujoco_sweep_raw_floor_s`` is the time raw
+``Batch`` stepping alone needs for the MuJoCo sweep's member-steps (at the best
+rate measured at B >= 64), the floor under (d) on MuJoCo before runs are dropped.
 
 (a)-(c) are simulated steps per second (members x ticks / wall time) at each
 batch size; every closed-loop member flies a stable gain (K_i = 8e3) so none
@@ -288,6 +291,11 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
             memory[f"sweep {kind}"] = _peak_rss_mib()
             say(f"sweep on {kind}: {sweep_wall[kind]:.1f} s")
 
+    # the floor under the MuJoCo sweep: its member-steps at the best raw Batch stepping rate measured (B >= 64),
+    # i.e. the physics alone with no controller and no run dropped
+    raw_big = [r for B, r in zip(s.batch_sizes, sps["mujoco_raw"], strict=True) if B >= 64 and r is not None]
+    if "mujoco" in sweeps and raw_big:
+        extra["mujoco_sweep_raw_floor_s"] = sweeps["mujoco"]["member_steps"] / max(raw_big)
     report = {
         "batch_sizes": list(s.batch_sizes),
         "steps_per_s": sps,
@@ -353,6 +361,9 @@ def format_report(r: dict) -> str:
     for kind, sw in r["sweeps"].items():
         lines.append(f"K_i sweep on {kind}: {sw['wall_s']:.1f} s for {sw['runs']} runs x "
                      f"{r['settings']['sweep_duration']:g} s; stable {sw['stable']}")
+    if r["extra"].get("mujoco_sweep_raw_floor_s") is not None:
+        lines.append(f"(raw MuJoCo Batch stepping alone needs {r['extra']['mujoco_sweep_raw_floor_s']:.1f} s for the "
+                     "sweep's member-steps at the best measured rate, before any run is dropped)")
     lines.append(f"peak memory {r['peak_memory_mib']:.0f} MiB; targets met: "
                  + ", ".join(f"{k}={v}" for k, v in r["meets"].items()))
     return "\n".join(lines)

@@ -226,14 +226,15 @@ def test_closed_loop_flies_or_fails_cleanly_and_shows_no_nan(vehicle, traj, seq,
     _json_clean({"stable": res.stable, "growth": res.growth_rate, "final": res.final_error, "max": res.max_error})
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="bug: fly(..., duration=1e300) raises numpy's ValueError 'Maximum allowed dimension "
-                          "exceeded' (and duration=1e12 a MemoryError for a 43.7 TiB envelope) from "
-                          "fbl.stability.Envelope instead of ParameterError")
-def test_fly_with_an_absurd_duration_is_a_parameter_error():
-    setup = FlightSetup(preset("paper-x"), Hover(), duration=1e300)
-    with pytest.raises(FblError):
+@pytest.mark.parametrize("duration", [1e300, 1e12, 1e9])
+def test_fly_with_an_absurd_duration_is_a_parameter_error(duration):
+    """A flight whose envelope would not fit in memory is refused up front, naming the duration and its bound."""
+    from fbl.errors import ParameterError
+
+    setup = FlightSetup(preset("paper-x"), Hover(), duration=duration)
+    with pytest.raises(ParameterError, match=r"duration = .* expected a flight time in \(0, .*\] s") as err:
         fly_gains(setup, Gains(), "cel")
+    assert err.value.name == "duration"
 
 
 def test_a_shared_gain_set_survives_a_diverged_member():

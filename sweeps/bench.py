@@ -61,6 +61,12 @@ TARGETS = {
 }
 
 
+#: sweep plants of the benchmark -> (plant, integrator): ``mujoco-euler`` is the MuJoCo plant on MuJoCo's
+#: semi-implicit Euler integrator, about 3.5x cheaper per step than RK4 but first order (its boundary is shown
+#: beside RK4's so that the bias can be read off)
+SWEEP_PLANTS = {"analytic": ("analytic", "rk4"), "mujoco": ("mujoco", "rk4"), "mujoco-euler": ("mujoco", "euler")}
+
+
 @dataclass
 class BenchSettings:
     """What to measure.
@@ -76,7 +82,7 @@ class BenchSettings:
     sweep_ki: int = 256
     sweep_range: tuple[float, float] = (8e3, 20e3)
     sweep_duration: float = 20.0
-    sweep_plants: tuple[str, ...] = ("analytic", "mujoco")
+    sweep_plants: tuple[str, ...] = ("analytic", "mujoco", "mujoco-euler")
     mujoco: bool = True
     vehicle: str = "paper-x"
     rate: float = 1000.0
@@ -92,6 +98,9 @@ class BenchSettings:
         if not bs or any(b < 1 for b in bs):
             raise ParameterError("batch_sizes", self.batch_sizes, "batch sizes >= 1")
         self.batch_sizes = bs
+        bad = [k for k in self.sweep_plants if k not in SWEEP_PLANTS]
+        if bad:
+            raise ParameterError("sweep_plants", bad, "plants among " + ", ".join(SWEEP_PLANTS))
         if self.sweep_ki < 0 or self.sweep_duration <= 0:
             raise ParameterError("sweep", (self.sweep_ki, self.sweep_duration), "sweep_ki >= 0 (0: no sweep) and a "
                                  "duration > 0 s")
@@ -216,8 +225,9 @@ def _sweep(kind: str, settings: BenchSettings, vehicle, trajectory) -> dict:
     from fbl.boundary import FlightSetup
     from sweeps.stability_map import stability_map
 
-    setup = FlightSetup(vehicle=vehicle, trajectory=trajectory, duration=settings.sweep_duration, plant=kind,
-                        rate=settings.rate)
+    plant, integrator = SWEEP_PLANTS[kind]
+    setup = FlightSetup(vehicle=vehicle, trajectory=trajectory, duration=settings.sweep_duration, plant=plant,
+                        rate=settings.rate, integrator=integrator)
     ki = np.linspace(*settings.sweep_range, settings.sweep_ki)
     with _Timer() as t:
         m = stability_map(setup, 400.0, ki, 40.0, ("el", "cel"))
@@ -283,13 +293,16 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
     sweeps: dict[str, dict] = {}
     if s.sweep_ki > 0:
         for kind in s.sweep_plants:
-            if kind == "mujoco" and not mj:
+            if kind.startswith("mujoco") and not mj:
                 continue
             say(f"sweep on {kind}: {s.sweep_ki} K_i x 2 compensations x {s.sweep_duration:g} s ...")
             sweeps[kind] = _sweep(kind, s, vehicle, traj)
-            sweep_wall[kind] = sweeps[kind]["wall_s"]
+            if kind in sweep_wall:
+                sweep_wall[kind] = sweeps[kind]["wall_s"]
+            else:  # the schema's sweep_wall_s holds the two plants of the targets
+                extra[f"sweep_wall_s_{kind.replace('-', '_')}"] = sweeps[kind]["wall_s"]
             memory[f"sweep {kind}"] = _peak_rss_mib()
-            say(f"sweep on {kind}: {sweep_wall[kind]:.1f} s")
+            say(f"sweep on {kind}: {sweeps[kind]['wall_s']:.1f} s")
 
     # the floor under the MuJoCo sweep: its member-steps at the best raw Batch stepping rate measured (B >= 64),
     # i.e. the physics alone with no controller and no run dropped

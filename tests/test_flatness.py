@@ -174,12 +174,23 @@ def test_body_x_projection_points_along_psi_when_the_tilt_is_across_the_heading(
         np.testing.assert_allclose(xx, 1.0, atol=20 * EPS)
 
 
-@pytest.mark.xfail(strict=True, reason="convention mismatch: Reference documents psi as the heading of x_body's "
-                   "horizontal projection (the ZYX yaw), but fbl.flatness builds x_b from x_c projected orthogonal "
-                   "to z_b (y_b . x_c = 0, the ZXY yaw); they differ when the tilt has a component along the heading")
-def test_body_x_projection_points_along_psi_on_a_lissajous_figure():
-    for dpsi, _, _ in _heading_check(TRAJECTORIES["lissajous"](), "ZYX"):
-        np.testing.assert_allclose(dpsi, 0.0, atol=1e-13)
+def test_heading_offset_of_the_body_x_projection_is_the_documented_closed_form():
+    """psi fixes x_c = [cos psi, sin psi, 0] in the body x-z plane (Reference's docstring), so the angle of
+    x_body's horizontal projection differs from psi by atan2(-(x_c.z_b)(y_c.z_b), 1 - (x_c.z_b)^2): zero when the
+    tilt is along or across the heading, not zero on a Lissajous figure, whose tilt has both components."""
+    traj = TRAJECTORIES["lissajous"]()
+    offsets = []
+    for t in TIMES:
+        r = traj(t)
+        d = _att(traj, t, "ZYX")
+        x_b, z_b = d.R[:, :, 0], d.R[:, :, 2]
+        x_c = np.stack([np.cos(r.psi), np.sin(r.psi), np.zeros_like(r.psi)], axis=-1)
+        y_c = np.stack([-np.sin(r.psi), np.cos(r.psi), np.zeros_like(r.psi)], axis=-1)
+        cx, cy = np.einsum("bi,bi->b", x_c, z_b), np.einsum("bi,bi->b", y_c, z_b)
+        measured = kin.wrap_angle(np.arctan2(x_b[:, 1], x_b[:, 0]) - r.psi)
+        np.testing.assert_allclose(measured, np.arctan2(-cx * cy, 1 - cx**2), rtol=0, atol=1e-13)
+        offsets.append(np.abs(measured).max())
+    assert max(offsets) > 1e-3  # the figure-eight does exercise the difference
 
 
 def test_level_attitude_at_zero_acceleration_and_heading_only_yaw():

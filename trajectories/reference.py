@@ -37,7 +37,13 @@ class Reference:
     p, v, a, j, s : ndarray (B, 3)
         Position [m], velocity [m/s], acceleration [m/s^2], jerk [m/s^3], snap [m/s^4], inertial frame.
     psi, psi_dot, psi_ddot : ndarray (B,)
-        Heading [rad] (direction of the body x axis projected on the horizontal plane) and its derivatives.
+        Heading [rad] and its derivatives.  The heading direction
+        ``x_c = [cos psi, sin psi, 0]`` lies in the body x-z plane (``y_b . x_c = 0``:
+        x_b is x_c made orthogonal to the thrust axis, as in Mellinger & Kumar's
+        flatness construction, :mod:`fbl.flatness`).  This is the angle of x_b's
+        horizontal projection when the tilt is along or across the heading (a
+        tangent-yaw helix); otherwise the two differ by
+        ``atan2(-(x_c . z_b)(y_c . z_b), 1 - (x_c . z_b)^2)``.
     """
 
     p: np.ndarray

@@ -158,6 +158,12 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     reference (:func:`initial_state`).  On the analytic plant with built-in
     compensations and nothing recorded, the whole flight runs in the fused
     kernel of :mod:`fbl.engine` (bit-identical, much faster); ``fused=False`` forces the step-by-step loop.
+
+    The step-by-step loop drops members that stop from ``plant`` and
+    ``controller`` (their ``keep``), so afterwards both may hold fewer members
+    than they started with: build fresh ones to fly the whole batch again.
+    ``duration`` is refused (:class:`ParameterError`) when the flight's
+    envelope and records would exceed ``MEMORY_LIMIT``.
     """
     detector = detector if detector is not None else DetectorSettings()
     duration = float(check_finite("duration", duration))

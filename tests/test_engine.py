@@ -128,3 +128,15 @@ def test_tabulate_of_the_wrong_shape_is_a_parameter_error():
 
     with pytest.raises(ParameterError, match="tabulate"):
         engine.reference_table(Bad(), np.arange(3) * 1e-3)
+
+
+def test_a_batch_of_different_helices_with_a_dropped_member_is_bit_identical():
+    """Per-member references (trajectory batch B): after a member is dropped, both loops still give every
+    survivor its own row of the table."""
+    traj = Helix(radius=[5.0, 4.0, 3.0], rate=[1.0, 1.2, 0.8])
+    slow, fast = _fly_both([8e3, 3e5, 12e3], ["cel", "el", "el"], duration=0.6, traj=traj)
+    _assert_identical(slow, fast)
+    assert slow.status[1] == "diverged" and slow.status[0] == slow.status[2] == "completed"
+    # and member 2 flew its own helix: alone on that helix it flies exactly the same
+    alone, _ = _fly_both([12e3], ["el"], duration=0.6, traj=Helix(radius=3.0, rate=0.8))
+    assert alone.max_error[0] == slow.max_error[2]

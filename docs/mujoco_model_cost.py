@@ -5,12 +5,9 @@ that :func:`plants.mujoco_plant.mjcf` generates and for variants made from it by
 
 * ``wrench actuators``: the four per-hub thrust/drag site actuators replaced by one thrust actuator at the
   centre-of-mass site and three body torques on the free joint (the same wrench about the centre of mass);
-* ``lumped rotor``: additionally only one spinning rotor body and its servo kept.  A lumped model would put
-  that one rotor at the centre of mass with ``n J_r`` about z and a servo of gain ``n kv`` commanded
-  ``mean(d_i w_i)``: for identical rotors spinning about parallel axes that is the same multibody dynamics
-  (the total rotor momentum and the servo reaction torque are sums of the same linear terms; an
-  axisymmetric rotor's transverse inertia does not change as it spins), but per-rotor speeds are no longer
-  observable.  Here only its cost is measured, so the kept body keeps rotor 0's hub and parameters;
+* ``mjcf(rotors="lumped")``: the package's lumped-rotor model (plant ``mujoco-lumped``): one spinning body
+  at the centre of mass with ``n J_r`` and one servo, the same dynamics for identical rotors;
+* ``lumped + wrench actuators``: both of the above;
 * ``no visual geoms``: additionally the arm, disc and blade geoms (collision is off anyway) removed;
 * ``free body``: no hinges and no actuators at all (the floor of any model of this airframe).
 
@@ -42,18 +39,24 @@ def steps_per_s(xml: str, B: int = 256, n: int = 300) -> float:
     return best
 
 
+def _wrench_actuators(xml: str) -> str:
+    """The per-hub thrust/drag motors replaced by one thrust at the centre of mass and three free-joint torques."""
+    axes = ("1 0 0", "0 1 0", "0 0 1")
+    torques = [f'    <motor name="tau{i}" joint="root" gear="0 0 0 {a}"/>' for i, a in enumerate(axes)]
+    return re.sub(r'    <motor [^>]*/>\n', '', xml).replace(
+        "<actuator>", "\n".join(["<actuator>", '    <motor name="T" site="com" gear="0 0 1 0 0 0"/>'] + torques))
+
+
 def variants(integrator: str) -> dict[str, str]:
     veh = preset("paper-x")
     x = mjcf(veh, integrator=integrator)
-    wrench = re.sub(r'    <motor [^>]*/>\n', '', x).replace("<actuator>", "<actuator>\n" + "\n".join(
-        ['    <motor name="T" site="com" gear="0 0 1 0 0 0"/>']
-        + [f'    <motor name="tau{i}" joint="root" gear="0 0 0 {" ".join("1" if j == i else "0" for j in range(3))}"/>'
-           for i in range(3)]))
-    lumped = re.sub(r'      <body name="rotor[1-9]".*?</body>\n', '', wrench, flags=re.S)
-    lumped = re.sub(r'    <velocity name="spin[1-9]"[^>]*/>\n', '', lumped)
-    no_geoms = re.sub(r'\s*<geom name="(disc|blade|arm)\d+"[^>]*/>', '', lumped)
+    wrench = _wrench_actuators(x)
+    lumped = mjcf(veh, integrator=integrator, rotors="lumped")
+    lumped_wrench = _wrench_actuators(lumped)
+    no_geoms = re.sub(r'\s*<geom name="(disc|blade|arm)\d+"[^>]*/>', '', lumped_wrench)
     free = re.sub(r'\s*<(motor|velocity) [^>]*/>', '', mjcf(preset("paper-x-jr0"), integrator=integrator))
-    return {"generated (plants.mujoco_plant.mjcf)": x, "wrench actuators": wrench, "+ lumped rotor": lumped,
+    return {"generated (plants.mujoco_plant.mjcf)": x, "wrench actuators": wrench,
+            "mjcf(rotors='lumped')": lumped, "lumped + wrench actuators": lumped_wrench,
             "+ no visual geoms": no_geoms, "free body (no hinges, no actuators)": free}
 
 

@@ -29,7 +29,8 @@ __all__ = ["BoundaryResult", "FlightSetup", "simulated_boundary", "fly_gains"]
 class FlightSetup:
     """Everything but the gains that defines a closed-loop experiment.
 
-    ``plant`` is ``"analytic"`` (N-E truth) or ``"mujoco"``; ``kick`` [rad] is
+    ``plant`` is ``"analytic"`` (N-E truth), ``"mujoco"`` or ``"mujoco-lumped"``
+    (:data:`plants.PLANTS`); ``kick`` [rad] is
     added to the initial attitude so that a run started on a relative
     equilibrium still excites its attitude modes.
     """

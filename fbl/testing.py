@@ -281,7 +281,8 @@ def _setup(setup: FlightSetup | None, vehicle, trajectory, plant, options: dict)
 def _describe(setup: FlightSetup, controller: Controller, plant: object) -> list[str]:
     v: Vehicle = setup.vehicle
     if isinstance(plant, str):
-        pl = {"analytic": "analytic (N-E truth)", "mujoco": "mujoco (multibody)"}.get(plant, plant)
+        pl = {"analytic": "analytic (N-E truth)", "mujoco": "mujoco (multibody)",
+              "mujoco-lumped": "mujoco (multibody, lumped rotors)"}.get(plant, plant)
         pl += f", {setup.integrator} step {setup.plant_step:g} s"
     else:
         pl = type(plant).__name__ + " (user plant)"

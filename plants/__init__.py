@@ -1,8 +1,10 @@
 """Plants: what the controller flies on.
 
 ``analytic``: the N-E model integrated with a fixed-step method (the truth
-plant); ``mujoco``: the multibody simulation generated from the same vehicle.
-Both implement :class:`plants.base.Plant`.
+plant); ``mujoco``: the multibody simulation generated from the same vehicle;
+``mujoco-lumped``: the same with the rotors' spin lumped into one equivalent
+body (same dynamics for identical rotors, about 30 % cheaper; no per-rotor
+speeds).  All implement :class:`plants.base.Plant`.
 """
 
 from __future__ import annotations
@@ -10,12 +12,12 @@ from __future__ import annotations
 from fbl.errors import check_choice
 from fbl.vehicle import Vehicle
 
-PLANTS = ("analytic", "mujoco")
+PLANTS = ("analytic", "mujoco", "mujoco-lumped")
 
 
 def make_plant(kind: str, vehicle: Vehicle, batch_size: int, sequence: str = "ZYX", step: float = 1e-3,
                integrator: str = "rk4"):
-    """A plant of ``kind`` (``analytic`` or ``mujoco``) for ``batch_size`` copies of ``vehicle``.
+    """A plant of ``kind`` (one of ``PLANTS``) for ``batch_size`` copies of ``vehicle``.
 
     ``step`` [s] is the integration step; ``integrator`` is a fixed-step method
     name (the MuJoCo plant takes ``rk4`` or ``euler``).
@@ -28,4 +30,5 @@ def make_plant(kind: str, vehicle: Vehicle, batch_size: int, sequence: str = "ZY
     from plants.mujoco_plant import MujocoPlant
 
     names = {"rk4": "RK4", "euler": "Euler"}
-    return MujocoPlant(vehicle, batch_size, sequence, timestep=step, integrator=names.get(integrator, integrator))
+    return MujocoPlant(vehicle, batch_size, sequence, timestep=step, integrator=names.get(integrator, integrator),
+                       rotors="lumped" if kind == "mujoco-lumped" else "each")

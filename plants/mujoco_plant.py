@@ -48,6 +48,18 @@ nowhere.)  The price is a first-order lag of the hinge speed, time constant
 * the reaction torque ``-J_r sum_i d_i dw_i/dt`` is real physics the N-E
   model of the paper omits.  An input with ``sum_i d_i w_i`` constant has none.
 
+Lumped rotors
+-------------
+``rotors="lumped"`` replaces the n spinning bodies by one at the centre of
+mass with ``n J_r`` about z and one servo of gain ``n J_r / tau_r`` commanded
+``mean(d_i w_i)``; the hub masses and the rotors' transverse inertia become
+part of the airframe (an axisymmetric rotor's inertia does not change as it
+spins).  Summed, the n hinge equations ``J_r (dw_z + dphi_i) = kv (d_i w_i - phi_i')``
+are exactly the lumped one, and the rotor momentum and reaction torque are
+those sums, so for identical rotors on parallel axes the airframe moves the
+same (a closed-loop flight agrees to rounding, ``tests/test_mujoco_plant.py``),
+at about 30 % less cost per step; per-rotor speeds are not simulated.
+
 Instability
 -----------
 MuJoCo does not raise on a diverging simulation: it warns
@@ -82,6 +94,7 @@ except ImportError:  # pragma: no cover - depends on the installed mujoco
 
 __all__ = [
     "INTEGRATORS",
+    "ROTOR_MODELS",
     "ROTOR_MASS_FRACTION",
     "ROTOR_RADIUS_FRACTION",
     "TIMESTEP_MAX",
@@ -93,6 +106,8 @@ __all__ = [
 
 #: MuJoCo integrators accepted by :func:`mjcf`.
 INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
+#: Rotor models of :func:`mjcf`: a spinning body per rotor, or one equivalent body.
+ROTOR_MODELS = ("each", "lumped")
 #: Explicit integrators, for which the rotor servo needs ``tau_r >= 2 timestep``.
 _EXPLICIT = ("Euler", "RK4")
 #: Largest accepted timestep [s]: multirotor attitude dynamics have time scales of
@@ -200,19 +215,22 @@ def _rotor_time_constant(tau: float | None, timestep: float, integrator: str) ->
     return t
 
 
-def _mass_split(vehicle: Vehicle) -> tuple[float, float, np.ndarray, np.ndarray, np.ndarray]:
-    """Rotor mass, airframe mass, airframe COM [m], airframe inertia about its COM, rotor inertia diag.
+def _mass_split(vehicle: Vehicle, lumped: bool = False) -> tuple[float, float, np.ndarray, np.ndarray, np.ndarray]:
+    """Rotor body mass, airframe mass, airframe COM [m], airframe inertia about its COM, rotor body inertia diag.
 
     ``J = J_a + m_a P(c_a) + sum_i (I_r + m_r P(r_i))`` about the total centre of
     mass with ``P(r) = |r|^2 I - r r^T`` and ``m_a c_a + m_r sum_i r_i = 0``.
+    ``lumped``: one rotor body at the centre of mass (``r = 0``) with mass
+    ``ROTOR_MASS_FRACTION m`` and inertia ``n diag(J_r/2, J_r/2, J_r)``.
     """
     n = vehicle.n_rotors
-    m_r = ROTOR_MASS_FRACTION * vehicle.mass / n
-    m_a = vehicle.mass - n * m_r
-    pos = vehicle.rotor_positions
-    c_a = -m_r * pos.sum(axis=0) / m_a
     j_r = vehicle.rotor_inertia
-    I_r = np.array([0.5 * j_r, 0.5 * j_r, j_r])
+    pos = np.zeros((1, 3)) if lumped else vehicle.rotor_positions
+    k = 1 if lumped else n
+    m_r = ROTOR_MASS_FRACTION * vehicle.mass / k
+    m_a = vehicle.mass - k * m_r
+    c_a = -m_r * pos.sum(axis=0) / m_a
+    I_r = (n / k) * np.array([0.5 * j_r, 0.5 * j_r, j_r])
     J_a = np.array(vehicle.inertia, dtype=float)
     for r in pos:
         J_a -= np.diag(I_r) + m_r * _parallel_axis(r)
@@ -239,6 +257,7 @@ def mjcf(
     offscreen: tuple[int, int] = (640, 480),
     rotor_radius: float | None = None,
     rotor_time_constant: float | None = None,
+    rotors: str = "each",
 ) -> str:
     """The MJCF XML of ``vehicle`` (see the module docstring for the model).
 
@@ -260,6 +279,16 @@ def mjcf(
         mass, raise :class:`ParameterError`.
     rotor_time_constant : float or None
         Rotor speed servo time constant tau_r [s]; default ``max(5 ms, 5 timestep)``.
+    rotors : str
+        ``"each"`` (default): one spinning body and servo per rotor, at its hub.
+        ``"lumped"``: one spinning body at the centre of mass with ``n J_r``
+        about z, one servo of gain ``n J_r / tau_r`` commanded the mean of
+        ``d_i w_i``; the rotors' hub masses and transverse inertia belong to the
+        airframe.  For identical rotors on parallel axes this is the same
+        multibody dynamics (total rotor momentum, servo reaction torque, mass
+        properties), about 30 % cheaper to step, but per-rotor speeds are not
+        simulated (``docs/mujoco_model_cost.py``).  Same as ``"each"`` without
+        rotor inertia.
 
     Raises
     ------
@@ -270,6 +299,7 @@ def mjcf(
         raise ParameterError("vehicle", vehicle, "an fbl.vehicle.Vehicle")
     ts = _check_timestep(timestep)
     check_choice("integrator", integrator, INTEGRATORS)
+    check_choice("rotors", rotors, ROTOR_MODELS)
     try:
         ow, oh = (int(offscreen[0]), int(offscreen[1]))
         ok = len(offscreen) == 2 and ow > 0 and oh > 0
@@ -280,9 +310,10 @@ def mjcf(
     radius = resolve_rotor_radius(vehicle, rotor_radius)
     _check_layout(vehicle, radius)
     tau = _rotor_time_constant(rotor_time_constant, ts, integrator)
-    m_r, m_a, c_a, J_a, I_r = _mass_split(vehicle)
     j_r = vehicle.rotor_inertia
     spin = j_r > 0
+    lumped = spin and rotors == "lumped"
+    m_r, m_a, c_a, J_a, I_r = _mass_split(vehicle, lumped)
     kf, km = vehicle.k_f, vehicle.k_m
     arm = float(np.median(vehicle.arm_lengths()))
     hub = 0.25 * arm
@@ -331,8 +362,15 @@ def mjcf(
             f'      <geom name="arm{i}" type="capsule" fromto="0 0 0 {_v(r)}" size="{_f(0.08 * hub)}" '
             f'rgba="0.3 0.3 0.3 1" contype="{contact}" conaffinity="{contact}"/>',
             f'      <site name="rotor{i}" pos="{_v(r)}" size="{_f(0.1 * hub)}"/>',
-            f'      <body name="rotor{i}" pos="{_v(r)}">',
         ]
+        if lumped:  # the rotor is part of the airframe: its geometry only
+            L += [f'      <geom name="disc{i}" type="cylinder" pos="{_v(r)}" size="{_f(radius)} {_f(0.02 * radius)}" '
+                  f'rgba="{colour}" contype="0" conaffinity="0"/>',
+                  f'      <geom name="blade{i}" type="box" pos="{_v(r)}" '
+                  f'size="{_v([radius, 0.08 * radius, 0.03 * radius])}" rgba="0.1 0.1 0.1 1" contype="0" '
+                  'conaffinity="0"/>']
+            continue
+        L.append(f'      <body name="rotor{i}" pos="{_v(r)}">')
         if spin:
             L.append(f'        <joint name="spin{i}" type="hinge" axis="0 0 1"/>')
         L += [
@@ -344,10 +382,17 @@ def mjcf(
             'rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0"/>',
             "      </body>",
         ]
+    if lumped:
+        L += ['      <body name="rotors" pos="0 0 0">',
+              '        <joint name="spin" type="hinge" axis="0 0 1"/>',
+              f'        <inertial pos="0 0 0" mass="{_f(m_r)}" diaginertia="{_v(I_r)}"/>',
+              "      </body>"]
     L += ["    </body>", "  </worldbody>", "  <actuator>"]
     for i, d in enumerate(vehicle.rotor_directions):
         L.append(f'    <motor name="thrust{i}" site="rotor{i}" gear="0 0 1 0 0 {_f(-d * km / kf)}"/>')
-    if spin:
+    if lumped:
+        L.append(f'    <velocity name="spin" joint="spin" kv="{_f(vehicle.n_rotors * j_r / tau)}"/>')
+    elif spin:
         kv = j_r / tau
         for i in range(vehicle.n_rotors):
             L.append(f'    <velocity name="spin{i}" joint="spin{i}" kv="{_f(kv)}"/>')
@@ -442,6 +487,8 @@ class MujocoPlant:
         Ground plane with contacts (off by default).
     rotor_radius, rotor_time_constant : float or None
         Passed to :func:`mjcf`.
+    rotors : str
+        ``"each"`` or ``"lumped"`` (one equivalent spinning body), passed to :func:`mjcf`.
 
     Attributes
     ----------
@@ -475,6 +522,7 @@ class MujocoPlant:
         *,
         rotor_radius: float | None = None,
         rotor_time_constant: float | None = None,
+        rotors: str = "each",
     ) -> None:
         if _mjbatch is None:  # pragma: no cover
             raise FblError(f"MujocoPlant needs mujoco >= 4.0 (mujoco.batch); installed: {mujoco.__version__}")
@@ -488,7 +536,8 @@ class MujocoPlant:
         self.timestep = _check_timestep(timestep)
         self.step_size = self.timestep
         self.xml = mjcf(vehicle, timestep=self.timestep, integrator=integrator, ground=ground,
-                        rotor_radius=rotor_radius, rotor_time_constant=rotor_time_constant)
+                        rotor_radius=rotor_radius, rotor_time_constant=rotor_time_constant, rotors=rotors)
+        self.rotors = rotors
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.integrator = integrator
         spin = vehicle.rotor_inertia > 0
@@ -511,6 +560,7 @@ class MujocoPlant:
         n = vehicle.n_rotors
         self._n = n
         self._spin = spin
+        self._lumped = spin and rotors == "lumped"
         self._dirs = np.asarray(vehicle.rotor_directions, dtype=float)
         self._warn_idx = np.array([int(w) for w in _BAD_WARNINGS])
         # per batch row (nsim); the members are the rows self._rows, in order
@@ -558,7 +608,7 @@ class MujocoPlant:
         self._qpos[rows, 7:] = 0.0
         self._qvel[rows, 0:3] = q0[:, 3:6]
         self._qvel[rows, 3:6] = omega
-        self._qvel[rows, 6:] = w0 * self._dirs if self._spin else 0.0
+        self._qvel[rows, 6:] = self._spin_command(w0) if self._spin else 0.0
         self._diverged[rows] = False
         for r in rows:
             self._messages.pop(int(r), None)
@@ -658,17 +708,21 @@ class MujocoPlant:
 
         ``d_i x hinge velocity``: lags the command by the servo time constant.
         Without rotor inertia (no spinning bodies) the commanded speeds.  NaN for diverged members.
+        With ``rotors="lumped"`` there are no per-rotor bodies: raises :class:`FblError`.
         """
+        if self._lumped:
+            raise FblError("rotor_speeds_actual: rotors='lumped' simulates one equivalent spinning body, not the "
+                           "rotors one by one; build the plant with rotors='each' to observe per-rotor speeds")
         rows = self._rows
         w = self._qvel[rows, 6:] * self._dirs if self._spin else self._w_cmd[rows].copy()
         return np.where(self._diverged[rows, None], np.nan, w)
 
     def qpos(self) -> np.ndarray:
-        """MuJoCo qpos (B, nq) (a copy): free joint (p, quaternion w x y z), then the rotor angles."""
+        """MuJoCo qpos (B, nq) (a copy): free joint (p, quaternion w x y z), then the rotor angles (one if lumped)."""
         return np.array(self._qpos[self._rows])
 
     def qvel(self) -> np.ndarray:
-        """MuJoCo qvel (B, nv) (a copy): world velocity, body-frame rate omega, rotor hinge speeds."""
+        """MuJoCo qvel (B, nv) (a copy): world velocity, body-frame rate omega, rotor hinge speeds (one if lumped)."""
         return np.array(self._qvel[self._rows])
 
     # -------------------------------------------------------------- private
@@ -683,12 +737,17 @@ class MujocoPlant:
                                            "(within 1e-9 s)")
         return int(k)
 
+    def _spin_command(self, w: np.ndarray) -> np.ndarray:
+        """Hinge speeds (B, n) or, lumped, (B, 1) [rad/s] that rotor speeds w (B, n) ask of the servos."""
+        dw = w * self._dirs
+        return dw.mean(axis=1, keepdims=True) if self._lumped else dw
+
     def _set_ctrl(self, rows: np.ndarray, w: np.ndarray) -> None:
         n = self._n
         self._w_cmd[rows] = w
         self._ctrl[rows, :n] = self.vehicle.k_f * w**2
         if self._spin:
-            self._ctrl[rows, n:2 * n] = w * self._dirs
+            self._ctrl[rows, n:] = self._spin_command(w)
 
     def _warnings(self) -> np.ndarray:
         return np.array(self._batch.warning[:, self._warn_idx, 1])

@@ -63,8 +63,10 @@ TARGETS = {
 
 #: sweep plants of the benchmark -> (plant, integrator): ``mujoco-euler`` is the MuJoCo plant on MuJoCo's
 #: semi-implicit Euler integrator, about 3.5x cheaper per step than RK4 but first order (its boundary is shown
-#: beside RK4's so that the bias can be read off)
-SWEEP_PLANTS = {"analytic": ("analytic", "rk4"), "mujoco": ("mujoco", "rk4"), "mujoco-euler": ("mujoco", "euler")}
+#: beside RK4's so that the bias can be read off); ``mujoco-lumped`` the MuJoCo plant with one equivalent
+#: spinning body instead of one per rotor (the same dynamics, cheaper)
+SWEEP_PLANTS = {"analytic": ("analytic", "rk4"), "mujoco": ("mujoco", "rk4"), "mujoco-euler": ("mujoco", "euler"),
+                "mujoco-lumped": ("mujoco-lumped", "rk4")}
 
 
 @dataclass
@@ -82,7 +84,7 @@ class BenchSettings:
     sweep_ki: int = 256
     sweep_range: tuple[float, float] = (8e3, 20e3)
     sweep_duration: float = 20.0
-    sweep_plants: tuple[str, ...] = ("analytic", "mujoco", "mujoco-euler")
+    sweep_plants: tuple[str, ...] = ("analytic", "mujoco", "mujoco-lumped", "mujoco-euler")
     mujoco: bool = True
     vehicle: str = "paper-x"
     rate: float = 1000.0

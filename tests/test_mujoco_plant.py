@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from fbl import kinematics as kin
-from fbl.errors import ParameterError
+from fbl.errors import FblError, ParameterError
 from fbl.integrators import rk4_step
 from fbl.models import NewtonEuler
 from fbl.vehicle import Vehicle, preset
@@ -72,10 +72,11 @@ def _compiled_mass_properties(model: mujoco.MjModel) -> tuple[float, np.ndarray,
 
 
 # ------------------------------------------------------------ mass properties
+@pytest.mark.parametrize("rotors", ["each", "lumped"])
 @pytest.mark.parametrize("name", list(VEHICLES))
-def test_compiled_mass_properties_equal_the_vehicle(name: str) -> None:
+def test_compiled_mass_properties_equal_the_vehicle(name: str, rotors: str) -> None:
     v = VEHICLES[name]()
-    model = mujoco.MjModel.from_xml_string(mjcf(v))
+    model = mujoco.MjModel.from_xml_string(mjcf(v, rotors=rotors))
     m, c, J = _compiled_mass_properties(model)
     # The MJCF writes every number with repr (exact round trip); the only rounding is
     # the split m = m_a + n m_r, the parallel-axis subtractions and, for fullinertia,
@@ -449,3 +450,34 @@ def test_render_frames_without_a_gl_backend_raises_fbl_error() -> None:
     env = {k: val for k, val in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
     out = _run_render(env)
     assert "FBLERROR" in out and "MUJOCO_GL=egl" in out
+
+
+# ------------------------------------------------------------- lumped rotors
+def test_lumped_rotors_fly_the_same_closed_loop_as_one_body_per_rotor() -> None:
+    """One equivalent spinning body (n J_r, servo gain n kv, command mean(d_i w_i)) is the same multibody ODE as
+    n identical rotors on parallel axes: total rotor momentum, servo reaction torque and mass properties are
+    sums of the same linear terms.  Only rounding separates the two (measured 2e-13 over a 2 s flight)."""
+    from fbl.controller import Controller, Gains
+    from fbl.simulation import fly, initial_state
+    from plants import make_plant
+    from trajectories.shapes import Helix
+
+    v, traj = preset("paper-x"), Helix()
+    q0 = initial_state(traj, v.mass, v.gravity, kick=(0.02, 0.02, 0.02))
+    res = {}
+    for kind in ("mujoco", "mujoco-lumped"):
+        ctrl = Controller(v, Gains(ki=np.array([8e3, 15.5e3, 16.5e3])), ["el", "el", "cel"])
+        res[kind] = fly(make_plant(kind, v, 3), ctrl, traj, 1.0, q0, record=True)
+    a, b = res["mujoco"], res["mujoco-lumped"]
+    assert a.status == b.status == ["completed"] * 3
+    np.testing.assert_allclose(b.q, a.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.e_eta, a.e_eta, rtol=0, atol=1e-11)
+    plant = make_plant("mujoco-lumped", v, 1)
+    assert plant.model.nv == 7 and plant.model.nu == v.n_rotors + 1  # free joint + one hinge; one servo
+    with pytest.raises(FblError, match="lumped"):
+        plant.rotor_speeds_actual()
+
+
+def test_unknown_rotor_model_is_refused() -> None:
+    with pytest.raises(ParameterError, match="rotors"):
+        mjcf(preset("paper-x"), rotors="some")

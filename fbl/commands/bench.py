@@ -23,9 +23,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="member-steps per throughput measurement (a batch of B flies work/B ticks)")
     p.add_argument("--sweep-ki", type=int, default=None, help="K_i values in the sweep (0: no sweep; default 256)")
     p.add_argument("--sweep-duration", type=float, default=None, help="flight time of the sweep [s] (default 20)")
-    p.add_argument("--sweep-plants", nargs="+", choices=("analytic", "mujoco", "mujoco-euler"), default=None,
-                   help="plants to time the sweep on (default all three; mujoco-euler: MuJoCo's first-order "
-                        "Euler integrator, faster, its boundary shown beside RK4's)")
+    p.add_argument("--sweep-plants", nargs="+", choices=("analytic", "mujoco", "mujoco-lumped", "mujoco-euler"),
+                   default=None, help="plants to time the sweep on (default all four; mujoco-lumped: one equivalent "
+                   "spinning body, same dynamics; mujoco-euler: MuJoCo's first-order Euler integrator, faster, its "
+                   "boundary shown beside RK4's)")
     p.add_argument("--no-mujoco", action="store_true", help="skip everything MuJoCo")
     p.add_argument("--vehicle", default="paper-x", help="preset name or vehicle .toml file")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")

@@ -309,19 +309,26 @@ def _solve3_k(A, b):
 
 
 @njit(cache=True, error_model="numpy")
+def _W_minor_k(Wm, ax):
+    """(k, r, s, D) of W = W(eta) for :func:`_solve_W_k` / :func:`_solve_WT_k`: k = ax[2] the row of
+    column 0's unit entry, r < s the other two rows, D = W[r][1] W[s][2] - W[s][1] W[r][2] (det W = (-1)^k D)."""
+    k = ax[2]
+    r = 1 if k == 0 else 0
+    s = 1 if k == 2 else 2
+    return k, r, s, Wm[r][1] * Wm[s][2] - Wm[s][1] * Wm[r][2]
+
+
+@njit(cache=True, error_model="numpy")
 def _solve_W_k(Wm, b, ax):
     """W^-1 b for W = W(eta) of :func:`_W_cs_k` (any sequence ``ax``), using its structure.
 
     Column 0 of W is e_k (k = ax[2]) and column 1 has a zero in row k (a row of
     R_k), so W x = b splits into the 2 x 2 system of the other two rows r < s
     for (x1, x2) and then ``x0 = b_k - W[k][2] x2``: 8 multiplications and 2
-    divisions instead of Cramer's rule on 3 x 3.  ``D`` is the minor of
-    (k, 0), i.e. det W = (-1)^k D; inf/nan where W is singular.
+    divisions instead of Cramer's rule on 3 x 3 (:func:`_W_minor_k`); inf/nan
+    where W is singular.
     """
-    k = ax[2]
-    r = 1 if k == 0 else 0
-    s = 1 if k == 2 else 2
-    D = Wm[r][1] * Wm[s][2] - Wm[s][1] * Wm[r][2]
+    k, r, s, D = _W_minor_k(Wm, ax)
     x1 = (b[r] * Wm[s][2] - b[s] * Wm[r][2]) / D
     x2 = (Wm[r][1] * b[s] - Wm[s][1] * b[r]) / D
     return (b[k] - Wm[k][2] * x2, x1, x2)
@@ -334,12 +341,9 @@ def _solve_WT_k(Wm, b, ax):
     Row 0 of W^T is e_k^T, so y_k = b_0; rows 1 and 2 then leave a 2 x 2
     system in (y_r, y_s) (row 1 of W^T has no y_k term).
     """
-    k = ax[2]
-    r = 1 if k == 0 else 0
-    s = 1 if k == 2 else 2
+    k, r, s, D = _W_minor_k(Wm, ax)
     yk = b[0]
     c = b[2] - Wm[k][2] * yk
-    D = Wm[r][1] * Wm[s][2] - Wm[s][1] * Wm[r][2]
     yr = (b[1] * Wm[s][2] - c * Wm[s][1]) / D
     ys = (Wm[r][1] * c - Wm[r][2] * b[1]) / D
     if k == 0:

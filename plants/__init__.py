@@ -3,7 +3,7 @@
 ``analytic``: the N-E model integrated with a fixed-step method (the truth
 plant); ``mujoco``: the multibody simulation generated from the same vehicle;
 ``mujoco-lumped``: the same with the rotors' spin lumped into one equivalent
-body (same dynamics for identical rotors, about 30 % cheaper; no per-rotor
+body (same dynamics for identical rotors, about 20 % cheaper; no per-rotor
 speeds).  All implement :class:`plants.base.Plant`.
 """
 

@@ -58,7 +58,7 @@ spins).  Summed, the n hinge equations ``J_r (dw_z + dphi_i) = kv (d_i w_i - phi
 are exactly the lumped one, and the rotor momentum and reaction torque are
 those sums, so for identical rotors on parallel axes the airframe moves the
 same (a closed-loop flight agrees to rounding, ``tests/test_mujoco_plant.py``),
-at about 30 % less cost per step; per-rotor speeds are not simulated.
+at about 20 % less cost per step; per-rotor speeds are not simulated.
 
 Instability
 -----------
@@ -286,7 +286,7 @@ def mjcf(
         ``d_i w_i``; the rotors' hub masses and transverse inertia belong to the
         airframe.  For identical rotors on parallel axes this is the same
         multibody dynamics (total rotor momentum, servo reaction torque, mass
-        properties), about 30 % cheaper to step, but per-rotor speeds are not
+        properties), about 20 % cheaper to step, but per-rotor speeds are not
         simulated (``docs/mujoco_model_cost.py``).  Same as ``"each"`` without
         rotor inertia.
 
@@ -364,24 +364,14 @@ def mjcf(
             f'      <site name="rotor{i}" pos="{_v(r)}" size="{_f(0.1 * hub)}"/>',
         ]
         if lumped:  # the rotor is part of the airframe: its geometry only
-            L += [f'      <geom name="disc{i}" type="cylinder" pos="{_v(r)}" size="{_f(radius)} {_f(0.02 * radius)}" '
-                  f'rgba="{colour}" contype="0" conaffinity="0"/>',
-                  f'      <geom name="blade{i}" type="box" pos="{_v(r)}" '
-                  f'size="{_v([radius, 0.08 * radius, 0.03 * radius])}" rgba="0.1 0.1 0.1 1" contype="0" '
-                  'conaffinity="0"/>']
+            L += _rotor_geoms(i, radius, colour, "      ", r)
             continue
         L.append(f'      <body name="rotor{i}" pos="{_v(r)}">')
         if spin:
             L.append(f'        <joint name="spin{i}" type="hinge" axis="0 0 1"/>')
-        L += [
-            f'        <inertial pos="0 0 0" mass="{_f(m_r)}" diaginertia="{_v(I_r)}"/>' if spin else
-            f'        <inertial pos="0 0 0" mass="{_f(m_r)}" diaginertia="0 0 0"/>',
-            f'        <geom name="disc{i}" type="cylinder" size="{_f(radius)} {_f(0.02 * radius)}" '
-            f'rgba="{colour}" contype="0" conaffinity="0"/>',
-            f'        <geom name="blade{i}" type="box" size="{_v([radius, 0.08 * radius, 0.03 * radius])}" '
-            'rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0"/>',
-            "      </body>",
-        ]
+        L.append(f'        <inertial pos="0 0 0" mass="{_f(m_r)}" diaginertia="{_v(I_r)}"/>' if spin else
+                 f'        <inertial pos="0 0 0" mass="{_f(m_r)}" diaginertia="0 0 0"/>')
+        L += _rotor_geoms(i, radius, colour, "        ") + ["      </body>"]
     if lumped:
         L += ['      <body name="rotors" pos="0 0 0">',
               '        <joint name="spin" type="hinge" axis="0 0 1"/>',
@@ -398,6 +388,15 @@ def mjcf(
             L.append(f'    <velocity name="spin{i}" joint="spin{i}" kv="{_f(kv)}"/>')
     L += ["  </actuator>", "</mujoco>", ""]
     return "\n".join(L)
+
+
+def _rotor_geoms(i: int, radius: float, colour: str, indent: str, pos: np.ndarray | None = None) -> list[str]:
+    """The disc and blade geoms of rotor i (visual only), at ``pos`` in their body (its origin if None)."""
+    at = "" if pos is None else f' pos="{_v(pos)}"'
+    return [f'{indent}<geom name="disc{i}" type="cylinder"{at} size="{_f(radius)} {_f(0.02 * radius)}" '
+            f'rgba="{colour}" contype="0" conaffinity="0"/>',
+            f'{indent}<geom name="blade{i}" type="box"{at} size="{_v([radius, 0.08 * radius, 0.03 * radius])}" '
+            'rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0"/>']
 
 
 def _xml_attr(s: str) -> str:

@@ -36,7 +36,20 @@ def _batch(names: tuple[str, ...], *arrays: np.ndarray) -> int:
     return sizes.pop() if sizes else 1
 
 
-class Hover:
+class _Tabulated:
+    """A shape whose ``tabulate(times)`` holds its equations; ``__call__`` is the one-row table."""
+
+    batch_size: int
+
+    def tabulate(self, times: np.ndarray) -> np.ndarray:  # pragma: no cover - every shape defines it
+        raise NotImplementedError
+
+    def __call__(self, t: float) -> Reference:
+        """The reference at time ``t`` [s]."""
+        return Reference.from_packed(self.tabulate(t)[0])
+
+
+class Hover(_Tabulated):
     """Hold a point ``centre`` (B, 3) [m] at heading ``psi`` [rad]."""
 
     def __init__(self, centre: np.ndarray | tuple = (0.0, 0.0, 0.0), psi: np.ndarray | float = 0.0) -> None:
@@ -54,11 +67,8 @@ class Hover:
         out[:, :, 15] = self.psi
         return out
 
-    def __call__(self, t: float) -> Reference:
-        return Reference.from_packed(self.tabulate(t)[0])
 
-
-class Helix:
+class Helix(_Tabulated):
     """A vertical helix (paper Fig. 2).
 
     ``p(t) = centre + [r cos(W t + phase), r sin(W t + phase), c t]`` with
@@ -115,9 +125,6 @@ class Helix:
             out[:, :, 15] = np.broadcast_to(self.yaw, (B,))
         return out
 
-    def __call__(self, t: float) -> Reference:
-        return Reference.from_packed(self.tabulate(t)[0])
-
 
 def Circle(radius: np.ndarray | float = 2.0, rate: np.ndarray | float = 1.0,
            centre: np.ndarray | tuple = (0.0, 0.0, 0.0), phase: np.ndarray | float = 0.0,
@@ -126,7 +133,7 @@ def Circle(radius: np.ndarray | float = 2.0, rate: np.ndarray | float = 1.0,
     return Helix(radius=radius, rate=rate, climb=0.0, centre=centre, phase=phase, yaw=yaw)
 
 
-class Lissajous:
+class Lissajous(_Tabulated):
     """Figure-eight / Lissajous curve ``p = centre + [Ax sin(wx t), Ay sin(wy t + phase_y), Az sin(wz t)]``.
 
     The default (wy = 2 wx) is a figure-eight; heading is constant ``psi``.
@@ -159,9 +166,6 @@ class Lissajous:
         out[:, :, 12:15] = A * w**4 * s
         out[:, :, 15] = self.psi
         return out
-
-    def __call__(self, t: float) -> Reference:
-        return Reference.from_packed(self.tabulate(t)[0])
 
 
 def helix_tilt(radius: np.ndarray | float, rate: np.ndarray | float, gravity: float = 9.81) -> np.ndarray:

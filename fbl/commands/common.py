@@ -68,16 +68,20 @@ def add_output_options(p: argparse.ArgumentParser) -> None:
     o.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
+def yaw_from_args(args: argparse.Namespace) -> str | float:
+    """``--yaw``: ``'tangent'`` or a heading [rad]."""
+    if args.yaw == "tangent":
+        return "tangent"
+    try:
+        return float(args.yaw)
+    except ValueError as exc:
+        raise ParameterError("--yaw", args.yaw, "'tangent' or a heading in radians") from exc
+
+
 def trajectory_from_args(args: argparse.Namespace):
     if args.trajectory == "hover":
         return Hover()
-    yaw: str | float = args.yaw
-    if yaw != "tangent":
-        try:
-            yaw = float(yaw)
-        except ValueError as exc:
-            raise ParameterError("--yaw", args.yaw, "'tangent' or a heading in radians") from exc
-    return Helix(radius=args.radius, rate=args.helix_rate, climb=args.climb, yaw=yaw)
+    return Helix(radius=args.radius, rate=args.helix_rate, climb=args.climb, yaw=yaw_from_args(args))
 
 
 def setup_from_args(args: argparse.Namespace) -> FlightSetup:

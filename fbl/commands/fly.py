@@ -16,6 +16,7 @@ from fbl.commands.common import (
     output_dir,
     progress_bar,
     setup_from_args,
+    yaw_from_args,
 )
 from fbl.errors import ParameterError
 
@@ -56,13 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _trajectory(args: argparse.Namespace):
     from sweeps.flight import make_trajectory
 
-    yaw: str | float = args.yaw
-    if yaw != "tangent":
-        try:
-            yaw = float(yaw)
-        except ValueError as exc:
-            raise ParameterError("--yaw", args.yaw, "'tangent' or a heading in radians") from exc
-    return make_trajectory(args.trajectory, args.radius, args.helix_rate, args.climb, yaw)
+    return make_trajectory(args.trajectory, args.radius, args.helix_rate, args.climb, yaw_from_args(args))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fbl import kinematics as kin
-from fbl.controller import Controller, Gains
-from fbl.errors import FblError, ParameterError, check_positive
+from fbl.controller import ALLOCATIONS, Controller, Gains
+from fbl.errors import FblError, ParameterError, check_choice, check_positive
 from fbl.simulation import FlightResult, fly, initial_state
 from fbl.stability import DetectorSettings
 from fbl.vehicle import Vehicle
@@ -29,10 +29,13 @@ __all__ = ["BoundaryResult", "FlightSetup", "simulated_boundary", "fly_gains"]
 class FlightSetup:
     """Everything but the gains that defines a closed-loop experiment.
 
-    ``plant`` is ``"analytic"`` (N-E truth), ``"mujoco"`` or ``"mujoco-lumped"``
-    (:data:`plants.PLANTS`); ``kick`` [rad] is
+    ``plant`` is ``"analytic"`` (the paper's N-E truth), ``"analytic-rotors"`` (N-E with rotor
+    dynamics), ``"mujoco"`` or ``"mujoco-lumped"`` (:data:`plants.PLANTS`); ``kick`` [rad] is
     added to the initial attitude so that a run started on a relative
-    equilibrium still excites its attitude modes.
+    equilibrium still excites its attitude modes.  ``allocation`` is the controller's
+    (:data:`fbl.controller.ALLOCATIONS`) or ``"auto"``: ``reaction`` on a plant whose rotors carry
+    momentum (:data:`plants.ROTOR_DYNAMICS`) when the vehicle has J_r > 0, ``static`` otherwise
+    (:attr:`allocation_mode`).
     """
 
     vehicle: Vehicle
@@ -46,11 +49,25 @@ class FlightSetup:
     start: str = "reference"
     kick: tuple[float, float, float] = (0.02, 0.02, 0.02)
     detector: DetectorSettings = field(default_factory=DetectorSettings)
+    allocation: str = "auto"
+
+    def __post_init__(self) -> None:
+        check_choice("allocation", self.allocation, ("auto",) + ALLOCATIONS)
+
+    @property
+    def allocation_mode(self) -> str:
+        """The controller's allocation with ``"auto"`` resolved (see the class docstring)."""
+        from plants import ROTOR_DYNAMICS
+
+        if self.allocation != "auto":
+            return self.allocation
+        return "reaction" if self.plant in ROTOR_DYNAMICS and self.vehicle.rotor_inertia > 0 else "static"
 
     def as_dict(self) -> dict:
         return {"vehicle": self.vehicle.name, "duration_s": self.duration, "plant": self.plant, "rate_hz": self.rate,
                 "plant_step_s": self.plant_step, "integrator": self.integrator, "sequence": self.sequence,
-                "start": self.start, "kick_rad": list(self.kick), "detector": self.detector.__dict__}
+                "start": self.start, "kick_rad": list(self.kick), "detector": self.detector.__dict__,
+                "allocation": self.allocation_mode}
 
 
 def fly_gains(setup: FlightSetup, gains: Gains, compensation: str | list, record: bool = False,
@@ -58,7 +75,7 @@ def fly_gains(setup: FlightSetup, gains: Gains, compensation: str | list, record
     """Fly one batch: gains (B) x compensation (1 or B) on ``setup``."""
     from plants import make_plant
 
-    ctrl = Controller(setup.vehicle, gains, compensation, setup.sequence, setup.rate)
+    ctrl = Controller(setup.vehicle, gains, compensation, setup.sequence, setup.rate, allocation=setup.allocation)
     plant = make_plant(setup.plant, setup.vehicle, ctrl.batch_size, setup.sequence, setup.plant_step,
                        setup.integrator)
     q0 = initial_state(setup.trajectory, setup.vehicle.mass, setup.vehicle.gravity, setup.sequence,

@@ -17,9 +17,13 @@ Per control tick (period h = 1 / rate, zero-order hold on the output):
    ``xi <- xi + h e`` (the integral includes the current sample) and
    ``v = eta_ddot_d + K_p e + K_i xi + K_d e_dot``, the desired eta_ddot.
 3. A compensation (:mod:`fbl.compensation`) turns v into body torque M; the
-   gyroscopic term uses the rotor speeds commanded at the previous tick.
-4. Allocation: ``w^2 = A^+ [T, M]`` (the vehicle's allocation matrix), clipped
-   to optional speed limits (clipped ticks are counted); negative ``w^2`` is always clipped to 0.
+   gyroscopic term uses the rotor speeds of the previous tick (the commanded ones, or with the
+   reaction allocation the controller's model of the actual ones).
+4. Allocation (``allocation=``): ``static``, ``w^2 = A^+ [T, M]`` (the vehicle's allocation matrix), or
+   ``reaction``, the same with the yaw row corrected for the rotors' reaction torque
+   ``-J_r sum_i d_i dw_i/dt`` (and the motor lag), so that the yaw torque the plant realises over the tick
+   equals M_3 to first order (:func:`_allocate_k`).  Clipped to the speed limits (default
+   ``[0, vehicle.max_rotor_speed]``; clipped ticks are counted); negative ``w^2`` is always clipped to 0.
 
 Gains may differ per batch member, and so may the compensation (a list of B
 names or callables).  The tick for built-in compensations is one numba kernel
@@ -43,7 +47,10 @@ from fbl.models import _coriolis_k, _rotor_momentum_k
 from fbl.vehicle import Vehicle
 from trajectories.reference import Reference
 
-__all__ = ["Gains", "Controller", "ControlOutput"]
+__all__ = ["Gains", "Controller", "ControlOutput", "ALLOCATIONS"]
+
+#: Allocation modes of :class:`Controller` (kernel codes 0, 1).
+ALLOCATIONS = ("static", "reaction")
 
 _GAIN_NAMES = ("kp", "ki", "kd", "kp_pos", "kd_pos")
 
@@ -162,9 +169,67 @@ def _command_b(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.nd
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _allocate_k(T: float, M, A_pinv: np.ndarray, dirs: np.ndarray, lo: float, hi: float, limit: bool, act,
+                s: np.ndarray, w: np.ndarray) -> bool:
+    """Rotor speeds w (n,) [rad/s] realising thrust T [N] and body torque M (3-tuple) [N m]; returns clipped.
+
+    ``act = (mode, a_r, gamma, b, k_m)`` (:meth:`Controller.actuator_constants`).  ``mode`` 0, static
+    allocation: ``w^2 = A^+ [T, M]`` and ``s`` becomes the command (the previous tick's speeds, for the
+    gyroscopic term).  ``mode`` 1, reaction allocation: ``s`` is the controller's model of the rotor
+    speeds that carry the rotors' momentum (a first-order servo, ``s <- a_r s + (1 - a_r) w`` per tick,
+    ``a_r = exp(-h / tau_r)``).  A speed change then puts the reaction torque
+    ``-J_r sum_i d_i ds_i/dt`` on the yaw axis beside the drag share ``D = -k_m sum_i d_i w_i^2``.
+    Linearised (``w_i - s_i = (w_i^2 - s_i^2) / (w_i + s_i)`` with ``w_i + s_i ~ 2 mean(s)``), the yaw torque
+    realised over the tick is ``D_s + (gamma + beta) (D - D_s)`` with ``D_s = -k_m sum_i d_i s_i^2``,
+    ``beta = b / mean(s)``, ``b = J_r (1 - a_r) / (2 h k_m)`` and ``gamma`` the tick-averaged share of a
+    drag change the motor lag lets through (1 for an ideal motor).  The allocation asks for the drag share
+    ``D = D_s + (M_3 - D_s) / (gamma + beta)`` that makes it equal ``M_3``: with ``beta`` ~ 80-200 on
+    paper-x, a low-pass filter on the drag while the reaction torque carries the fast part.
+    """
+    mode, a_r, gam, b, k_m = act
+    M3 = M[2]
+    n = w.shape[0]
+    if mode == 1:
+        Ds = 0.0
+        sbar = 0.0
+        for i in range(n):
+            Ds -= k_m * dirs[i] * s[i] * s[i]
+            sbar += s[i]
+        sbar /= n
+        beta = b / sbar if sbar > 0.0 else 0.0
+        M3 = Ds + (M3 - Ds) / (gam + beta)
+    lo2, hi2 = (lo * lo, hi * hi) if limit else (0.0, np.inf)
+    clip = False
+    for i in range(n):
+        w2 = A_pinv[i, 0] * T + A_pinv[i, 1] * M[0] + A_pinv[i, 2] * M[1] + A_pinv[i, 3] * M3
+        if w2 < lo2:
+            w2 = lo2
+            clip = True
+        elif w2 > hi2:
+            w2 = hi2
+            clip = True
+        w[i] = np.sqrt(w2)
+    if mode == 1:
+        for i in range(n):
+            s[i] = a_r * s[i] + (1.0 - a_r) * w[i]
+    else:
+        for i in range(n):
+            s[i] = w[i]
+    return clip
+
+
+@njit(cache=True, error_model="numpy")
+def _allocate_b(T: np.ndarray, M: np.ndarray, A_pinv: np.ndarray, dirs: np.ndarray, lo: float, hi: float,
+                limit: bool, act, s: np.ndarray, w: np.ndarray, clipped: np.ndarray) -> None:
+    """:func:`_allocate_k` for every member (the path of user compensations)."""
+    for b in range(T.shape[0]):
+        clipped[b] = _allocate_k(T[b], (M[b, 0], M[b, 1], M[b, 2]), A_pinv, dirs, lo, hi, limit, act, s[b], w[b])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _control_rw_k(q, ref: np.ndarray, kp, ki, kd, kp_pos, kd_pos, xi: np.ndarray, last_w: np.ndarray, comp: int,
                   h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,
-                  dirs: np.ndarray, ax, lo: float, hi: float, limit: bool, w: np.ndarray,
+                  dirs: np.ndarray, ax, lo: float, hi: float, limit: bool, act, w: np.ndarray,
                   e: np.ndarray, v: np.ndarray, R, Wm) -> tuple[float, bool]:
     """:func:`_control_k` with R(eta) and W(eta) of the measured attitude already evaluated."""
     eta, eta_dot = (q[6], q[7], q[8]), (q[9], q[10], q[11])
@@ -180,26 +245,13 @@ def _control_rw_k(q, ref: np.ndarray, kp, ki, kd, kp_pos, kd_pos, xi: np.ndarray
     Jm = _m3(J)
     tau_g = _neg3(_cross_k(_mv3(Wm, eta_dot), _rotor_momentum_k(j_r, dirs, last_w)))
     M = _torque_k(comp, Wm, _coriolis_k(Wm, eta_dot, Jm), tau_g, Jm, (v[0], v[1], v[2]), ax)
-    lo2, hi2 = (lo * lo, hi * hi) if limit else (0.0, np.inf)
-    clip = False
-    for i in range(w.shape[0]):
-        w2 = A_pinv[i, 0] * T + A_pinv[i, 1] * M[0] + A_pinv[i, 2] * M[1] + A_pinv[i, 3] * M[2]
-        if w2 < lo2:
-            w2 = lo2
-            clip = True
-        elif w2 > hi2:
-            w2 = hi2
-            clip = True
-        w[i] = np.sqrt(w2)
-    for i in range(w.shape[0]):
-        last_w[i] = w[i]
-    return T, clip
+    return T, _allocate_k(T, M, A_pinv, dirs, lo, hi, limit, act, last_w, w)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _control_k(q, ref: np.ndarray, kp, ki, kd, kp_pos, kd_pos, xi: np.ndarray, last_w: np.ndarray, comp: int,
                h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,
-               dirs: np.ndarray, ax, lo: float, hi: float, limit: bool, w: np.ndarray,
+               dirs: np.ndarray, ax, lo: float, hi: float, limit: bool, act, w: np.ndarray,
                e: np.ndarray, v: np.ndarray) -> tuple[float, bool]:
     """One tick of one vehicle: fills w (rotor speeds), e, v; updates xi and last_w; returns (T, clipped).
 
@@ -209,14 +261,14 @@ def _control_k(q, ref: np.ndarray, kp, ki, kd, kp_pos, kd_pos, xi: np.ndarray, l
     """
     R, Wm = _RW_k((q[6], q[7], q[8]), ax)
     return _control_rw_k(q, ref, kp, ki, kd, kp_pos, kd_pos, xi, last_w, comp, h, mass, g, J, A_pinv, j_r, dirs,
-                         ax, lo, hi, limit, w, e, v, R, Wm)
+                         ax, lo, hi, limit, act, w, e, v, R, Wm)
 
 
 @njit(cache=True, error_model="numpy")
 def _control_b(q: np.ndarray, ref: np.ndarray, kp: np.ndarray, ki: np.ndarray, kd: np.ndarray,
                kp_pos: np.ndarray, kd_pos: np.ndarray, xi: np.ndarray, last_w: np.ndarray, comp: np.ndarray,
                h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,
-               dirs: np.ndarray, ax: np.ndarray, lo: float, hi: float, limit: bool,
+               dirs: np.ndarray, ax: np.ndarray, lo: float, hi: float, limit: bool, act,
                w_out: np.ndarray, e_out: np.ndarray, v_out: np.ndarray, T_out: np.ndarray,
                clipped: np.ndarray) -> None:
     """:func:`_control_k` for every member of the batch."""
@@ -224,7 +276,7 @@ def _control_b(q: np.ndarray, ref: np.ndarray, kp: np.ndarray, ki: np.ndarray, k
     for b in range(q.shape[0]):
         T_out[b], clipped[b] = _control_k(q[b], ref[b], kp[b], ki[b], kd[b], kp_pos[b], kd_pos[b], xi[b],
                                           last_w[b], comp[b], h, mass, g, J, A_pinv, j_r, dirs, axt, lo, hi,
-                                          limit, w_out[b], e_out[b], v_out[b])
+                                          limit, act, w_out[b], e_out[b], v_out[b])
 
 
 class Controller:
@@ -242,14 +294,29 @@ class Controller:
     rate : float
         Control rate [Hz]; the output is held between ticks.
     speed_limits : (w_min, w_max) or None
-        Rotor speed limits [rad/s]; None (default) leaves the speeds unclipped
-        (except that a negative ``w^2`` becomes 0, which is counted as clipping).
+        Rotor speed limits [rad/s]; None (default) takes ``(0, vehicle.max_rotor_speed)``
+        where the vehicle has a maximum, else leaves the speeds unclipped (except that a
+        negative ``w^2`` becomes 0, which is counted as clipping).
+    allocation : {"auto", "static", "reaction"}
+        ``static``: ``w^2 = A^+ [T, M]``, the paper's inversion (exact on a plant without rotor
+        dynamics).  ``reaction``: the yaw row also inverts the rotors' reaction torque
+        ``-J_r sum_i d_i dw_i/dt`` and the motor lag's share of the drag (see :func:`_allocate_k`);
+        the right inversion for a plant whose rotors carry momentum (the MuJoCo plant, ``analytic-rotors``).
+        The motor lag of thrust and roll/pitch torque is not inverted (it would need a lead of gain
+        ``1 / (1 - exp(-h / tau_m))``, 5-50 for 5-50 ms at 1 kHz).  ``auto`` (default): decided by
+        :meth:`match_plant` (which :func:`fbl.simulation.fly` calls): ``reaction`` on a plant with a rotor
+        servo (``plant.rotor_time_constant > 0``) when the vehicle has J_r > 0, else ``static``.
+    rotor_time_constant : float or None
+        tau_r [s], the time constant with which the plant's rotor momentum follows a speed command;
+        None: the plant's (:meth:`match_plant`), before that ``vehicle.motor_time_constant`` (0: at once).
+        Used by the reaction allocation only.
     """
 
     def __init__(self, vehicle: Vehicle, gains: Gains | None = None,
                  compensation: str | Compensation | Sequence[str | Compensation] = "cel",
                  sequence: str = kin.DEFAULT_SEQUENCE, rate: float = 1000.0,
-                 speed_limits: tuple[float, float] | None = None) -> None:
+                 speed_limits: tuple[float, float] | None = None, allocation: str = "auto",
+                 rotor_time_constant: float | None = None) -> None:
         self.vehicle = vehicle
         self.gains = gains if gains is not None else Gains()
         self.sequence = kin.check_sequence(sequence)
@@ -264,7 +331,19 @@ class Controller:
             if not 0 <= lo < hi:
                 raise ParameterError("speed_limits", speed_limits, "0 <= w_min < w_max [rad/s]")
             speed_limits = (lo, hi)
+        elif vehicle.max_rotor_speed is not None:
+            speed_limits = (0.0, vehicle.max_rotor_speed)
         self.speed_limits = speed_limits
+        if allocation not in ("auto", *ALLOCATIONS):
+            raise ParameterError("allocation", allocation, "one of auto, " + ", ".join(ALLOCATIONS))
+        self.allocation = allocation
+        if rotor_time_constant is not None:
+            rotor_time_constant = float(check_finite("rotor_time_constant", rotor_time_constant))
+            if rotor_time_constant < 0:
+                raise ParameterError("rotor_time_constant", rotor_time_constant, "a time constant >= 0 s")
+        self._tau_r_given = rotor_time_constant
+        self.allocation_mode = "static" if allocation == "auto" else allocation
+        self.rotor_time_constant = vehicle.motor_time_constant if rotor_time_constant is None else rotor_time_constant
         if isinstance(compensation, str) or callable(compensation):
             comps = [compensation]
         elif isinstance(compensation, (list, tuple)):
@@ -285,7 +364,34 @@ class Controller:
                                  dtype=np.int64)
         # writable copies: a read-only broadcast view would make numba compile the kernels a second time
         self._full_gains = tuple(np.array(g, dtype=float, order="C") for g in self.gains.full(self.batch_size))
+        self._act = self.actuator_constants()
         self.reset()
+
+    def match_plant(self, plant: object) -> None:
+        """Invert the actuator ``plant`` has: resolve ``allocation="auto"`` and take its rotor servo's tau_r.
+
+        A plant says it has rotor dynamics by a ``rotor_time_constant`` [s] > 0 (the MuJoCo plant with
+        spinning rotors, :class:`plants.rotors.RotorPlant`).  Called by :func:`fbl.simulation.fly`.
+        """
+        tau_p = float(getattr(plant, "rotor_time_constant", 0.0) or 0.0)
+        if self.allocation == "auto":
+            self.allocation_mode = "reaction" if tau_p > 0 and self.vehicle.rotor_inertia > 0 else "static"
+        if self._tau_r_given is None and tau_p > 0:
+            self.rotor_time_constant = tau_p
+        self._act = self.actuator_constants()
+
+    def actuator_constants(self) -> tuple[int, float, float, float, float]:
+        """``(mode, a_r, gamma, b, k_m)`` of the allocation kernel :func:`_allocate_k`.
+
+        ``a_r = exp(-h / tau_r)`` (0 for tau_r = 0), ``gamma = 1 - (tau_m / h)(1 - exp(-h / tau_m))``
+        (1 for an ideal motor, tau_m = ``vehicle.motor_time_constant``), ``b = J_r (1 - a_r) / (2 h k_m)``.
+        """
+        veh, h = self.vehicle, self.period
+        tau_r, tau_m = self.rotor_time_constant, veh.motor_time_constant
+        a_r = float(np.exp(-h / tau_r)) if tau_r > 0 else 0.0
+        gam = float(1.0 - (tau_m / h) * -np.expm1(-h / tau_m)) if tau_m > 0 else 1.0
+        b = veh.rotor_inertia * (1.0 - a_r) / (2.0 * h * veh.k_m)
+        return (ALLOCATIONS.index(self.allocation_mode), a_r, gam, float(b), float(veh.k_m))
 
     def reset(self, xi: np.ndarray | None = None) -> None:
         """Zero (or set) the integral state xi (B, 3) [rad s] and the previous rotor speeds (hover)."""
@@ -333,7 +439,7 @@ class Controller:
                    self.period, veh.mass, veh.gravity, np.ascontiguousarray(veh.inertia),
                    np.ascontiguousarray(veh._allocation_pinv), veh.rotor_inertia,
                    np.ascontiguousarray(veh.rotor_directions), self._ax, lo, hi, self.speed_limits is not None,
-                   w, e, v, T, clipped)
+                   self._act, w, e, v, T, clipped)
         custom = np.flatnonzero(self._comp_id < 0)
         if custom.size:
             self._custom(q, custom, v, T, w, clipped)
@@ -357,9 +463,10 @@ class Controller:
             bad = idx[~np.all(np.isfinite(M), axis=1)][0]
             raise ParameterError("compensation", self.compensation_names[bad],
                                  "a callable returning finite torques (B, 3) [N m]")
-        w2 = veh.rotor_speeds_squared(T[idx], M)
         lo, hi = self.speed_limits if self.speed_limits is not None else (0.0, np.inf)
-        w2c = np.clip(w2, lo * lo, hi * hi)
-        clipped[idx] = np.any(w2c != w2, axis=1)
-        w[idx] = np.sqrt(w2c)
-        self._last_w[idx] = w[idx]
+        s, w_c, clip_c = np.ascontiguousarray(self._last_w[idx]), np.empty((idx.size, veh.n_rotors)), np.empty(
+            idx.size, np.bool_)
+        _allocate_b(np.ascontiguousarray(T[idx]), np.ascontiguousarray(M), np.ascontiguousarray(veh._allocation_pinv),
+                    np.ascontiguousarray(veh.rotor_directions), lo, hi, self.speed_limits is not None, self._act,
+                    s, w_c, clip_c)
+        w[idx], clipped[idx], self._last_w[idx] = w_c, clip_c, s

@@ -47,13 +47,14 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
 
     ``gains`` = (kp, ki, kd, kp_pos, kd_pos), each (B, 3); ``veh`` = (J, A, A_pinv,
     J_r, mass, g); ``cfg`` = (h, nsub, lo, hi, limit, singular_tol, error_bound,
-    ticks per window); ``outs`` = (status, stop_tick, stop_value, envelope,
+    ticks per window, the five allocation constants); ``outs`` = (status, stop_tick, stop_value, envelope,
     max_err, final_err, clipped), written for member b.
     """
     status, stop_tick, stop_value, env, max_err, final_err, clipped = outs
     kp, ki, kd, kp_pos, kd_pos = gains
     J, A, A_pinv, j_r, mass, g = veh
-    h, nsub, lo, hi, limit, singular_tol, error_bound, tpw = cfg
+    h, nsub, lo, hi, limit, singular_tol, error_bound, tpw, mode, a_r, gam, b_r, k_m = cfg
+    act = (mode, a_r, gam, b_r, k_m)
     nb = refs.shape[0]
     shared_ref = refs.shape[1] == 1
     n = last_w.shape[1]
@@ -82,7 +83,7 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
             break
         if k < n_ticks:
             _, clip = _control_rw_k(q, ref, kpb, kib, kdb, kppb, kdpb, xib, lwb, cb, h, mass, g, J, A_pinv, j_r,
-                                    dirs, axt, lo, hi, limit, w, e, v, R, Wm)
+                                    dirs, axt, lo, hi, limit, act, w, e, v, R, Wm)
         else:
             eta_d = _command_rw_k(q, ref, kppb, kdpb, mass, g, axt, R, Wm)[2]
             for i in range(3):
@@ -192,7 +193,7 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     vehicle = (_plain(veh.inertia), _plain(veh.allocation), _plain(veh._allocation_pinv), float(veh.rotor_inertia),
                float(veh.mass), float(veh.gravity))
     cfg = (float(h), int(nsub), float(lo), float(hi), controller.speed_limits is not None, float(kin.SINGULAR_TOL),
-           float(detector.error_bound), int(tpw))
+           float(detector.error_bound), int(tpw)) + controller._act
     outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped)
     method = integrators.METHOD_ID[plant.integrator]
     comp, dirs = controller._comp_id, _plain(veh.rotor_directions)

@@ -184,6 +184,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     if q0 is None:
         q0 = initial_state(trajectory, veh.mass, veh.gravity, seq)
     plant.reset(np.broadcast_to(q0, (B, 12)))
+    controller.match_plant(plant)  # the allocation inverts the actuator this plant has
     controller.reset()
     if fused and _can_fuse(plant, controller, record):
         return _fly_fused(plant, controller, trajectory, n_ticks, np.broadcast_to(q0, (B, 12)), detector, progress)

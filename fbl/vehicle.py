@@ -26,10 +26,15 @@ import numpy as np
 
 from fbl.errors import ParameterError, check_finite, check_positive
 
-__all__ = ["Vehicle", "preset", "PRESETS", "load_vehicle"]
+__all__ = ["Vehicle", "preset", "PRESETS", "load_vehicle", "IDEAL_SERVO_STEPS"]
 
 #: Relative tolerance used when validating inertia symmetry.
 _SYM_RTOL = 1e-9
+
+#: Plant steps of the rotor servo that simulates an ideal motor (``motor_time_constant = 0``) in the
+#: plants with rotor dynamics: the stiffest first-order servo the explicit integrators take
+#: (h / tau = 0.5, inside Euler's real stability limit 2 and RK4's 2.79).
+IDEAL_SERVO_STEPS = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,6 +66,16 @@ class Vehicle:
         Free text: where the numbers come from (assumed values say so).
     hover_speed_documented : float or None
         The hover speed [rad/s] the preset documents, checked by the tests.
+    motor_time_constant : float
+        tau_m [s], >= 0: first-order response of each rotor's speed to its command,
+        ``dw/dt = (w_cmd - w) / tau_m``.  0 (default) is an ideal speed-controlled motor,
+        as the paper assumes: the speed equals the command at once.
+    motor_torque_max : float or None
+        The largest torque [N m] a motor can apply to accelerate or brake its rotor (beyond
+        holding its drag torque k_m w^2); None: unlimited.
+    max_rotor_speed : float or None
+        The largest rotor speed [rad/s]; the controller clips its commands to
+        [0, max_rotor_speed] (clipped ticks are counted).  None: unlimited.
     """
 
     name: str
@@ -74,6 +89,9 @@ class Vehicle:
     gravity: float = 9.81
     notes: str = ""
     hover_speed_documented: float | None = None
+    motor_time_constant: float = 0.0
+    motor_torque_max: float | None = None
+    max_rotor_speed: float | None = None
     _allocation: np.ndarray = field(init=False, repr=False)
     _allocation_pinv: np.ndarray = field(init=False, repr=False)
 
@@ -88,6 +106,13 @@ class Vehicle:
         if self.hover_speed_documented is not None:
             hover = float(check_positive("hover_speed", self.hover_speed_documented))
             object.__setattr__(self, "hover_speed_documented", hover)
+        tau_m = float(check_positive("motor_time_constant", self.motor_time_constant, allow_zero=True))
+        if tau_m > 1.0:
+            raise ParameterError("motor_time_constant", tau_m, "a motor time constant in [0, 1] s")
+        object.__setattr__(self, "motor_time_constant", tau_m)
+        for name in ("motor_torque_max", "max_rotor_speed"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, float(check_positive(name, getattr(self, name))))
         inertia = _validate_inertia(self.inertia)
         pos = check_finite("rotor_positions", self.rotor_positions)
         if pos.ndim != 2 or pos.shape[1] != 3:
@@ -122,6 +147,9 @@ class Vehicle:
         pinv.setflags(write=False)
         object.__setattr__(self, "_allocation", A)
         object.__setattr__(self, "_allocation_pinv", pinv)
+        if self.max_rotor_speed is not None and np.max(self.hover_speeds()) >= self.max_rotor_speed:
+            raise ParameterError("max_rotor_speed", self.max_rotor_speed,
+                                 f"a speed above the hover speeds {np.max(self.hover_speeds()):.6g} rad/s")
         for arr in (inertia, pos, dirs):
             arr.setflags(write=False)
 
@@ -170,6 +198,23 @@ class Vehicle:
         """Rotor speeds [rad/s], shape (n,), that give T = m g and M = 0."""
         return self.rotor_speeds(np.array([self.weight]), np.zeros((1, 3)))[0]
 
+    def servo_time_constant(self, step: float) -> float:
+        """tau_r [s] of the rotor servo of a plant integrated with ``step`` [s].
+
+        ``motor_time_constant`` for a motor with a lag; for an ideal motor (0) the stiffest servo the
+        integrator takes, ``IDEAL_SERVO_STEPS * step``.  A lag shorter than that cannot be integrated at
+        this step: :class:`ParameterError`.
+        """
+        tau_min = IDEAL_SERVO_STEPS * float(step)
+        tau = self.motor_time_constant
+        if tau == 0.0:
+            return tau_min
+        if tau < tau_min:
+            raise ParameterError("motor_time_constant", tau,
+                                 f"0 (ideal motor) or >= {tau_min:.4g} s ({IDEAL_SERVO_STEPS:g} plant steps of "
+                                 f"{step:g} s: a faster lag cannot be integrated at this step)")
+        return tau
+
     def arm_lengths(self) -> np.ndarray:
         """Distance of each rotor hub from the z_body axis [m], shape (n,)."""
         return np.hypot(self.rotor_positions[:, 0], self.rotor_positions[:, 1])
@@ -187,7 +232,12 @@ class Vehicle:
             f"k_f = {_num(self.k_f)}             # N s^2: each rotor's thrust is k_f w^2 along +z_body",
             f"k_m = {_num(self.k_m)}             # N m s^2: each rotor's drag torque is k_m w^2",
             f"rotor_inertia = {_num(self.rotor_inertia)}        # kg m^2, about the spin axis",
+            f"motor_time_constant = {_num(self.motor_time_constant)}  # s: rotor speed lag (0 = ideal motor)",
         ]
+        if self.motor_torque_max is not None:
+            lines.append(f"motor_torque_max = {_num(self.motor_torque_max)}  # N m, accelerating torque limit")
+        if self.max_rotor_speed is not None:
+            lines.append(f"max_rotor_speed = {_num(self.max_rotor_speed)}  # rad/s")
         if self.hover_speed_documented is not None:
             lines.append(f"hover_speed = {_num(self.hover_speed_documented)}  # rad/s, documented hover speed")
         if self.notes:
@@ -213,7 +263,7 @@ class Vehicle:
     def from_dict(cls, data: dict, *, source: str = "<dict>") -> Vehicle:
         """Build a vehicle from the dictionary form of the TOML file."""
         known = {"name", "mass", "gravity", "inertia", "k_f", "k_m", "rotor_inertia", "rotor",
-                 "notes", "hover_speed"}
+                 "notes", "hover_speed", "motor_time_constant", "motor_torque_max", "max_rotor_speed"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ParameterError(f"{source}: field {unknown[0]}", data[unknown[0]],
@@ -250,6 +300,9 @@ class Vehicle:
                 rotor_inertia=data.get("rotor_inertia", 0.0),
                 notes=str(data.get("notes", "")),
                 hover_speed_documented=data.get("hover_speed"),
+                motor_time_constant=data.get("motor_time_constant", 0.0),
+                motor_torque_max=data.get("motor_torque_max"),
+                max_rotor_speed=data.get("max_rotor_speed"),
             )
         except ParameterError as exc:
             raise ParameterError(f"{source}: {exc.name}", exc.value, exc.valid) from exc
@@ -261,6 +314,8 @@ class Vehicle:
             rotor_positions=np.array(self.rotor_positions), rotor_directions=np.array(self.rotor_directions),
             k_f=self.k_f, k_m=self.k_m, rotor_inertia=self.rotor_inertia, gravity=self.gravity,
             notes=self.notes, hover_speed_documented=self.hover_speed_documented,
+            motor_time_constant=self.motor_time_constant, motor_torque_max=self.motor_torque_max,
+            max_rotor_speed=self.max_rotor_speed,
         )
         fields.update(changes)
         return Vehicle(**fields)  # type: ignore[arg-type]
@@ -270,7 +325,8 @@ class Vehicle:
         return {
             "name": self.name, "mass": self.mass, "gravity": self.gravity,
             "inertia": self.inertia.tolist(), "k_f": self.k_f, "k_m": self.k_m,
-            "rotor_inertia": self.rotor_inertia,
+            "rotor_inertia": self.rotor_inertia, "motor_time_constant": self.motor_time_constant,
+            "motor_torque_max": self.motor_torque_max, "max_rotor_speed": self.max_rotor_speed,
             "rotor": [{"position": p.tolist(), "direction": int(d)}
                       for p, d in zip(self.rotor_positions, self.rotor_directions, strict=True)],
         }

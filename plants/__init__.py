@@ -1,7 +1,10 @@
 """Plants: what the controller flies on.
 
-``analytic``: the N-E model integrated with a fixed-step method (the truth
-plant); ``mujoco``: the multibody simulation generated from the same vehicle;
+``analytic``: the paper's N-E model integrated with a fixed-step method (no rotor
+states: the truth plant of the paper); ``analytic-rotors``: the same airframe with the rotors' spin
+dynamics (rotor speeds as states, motor lag, reaction and gyroscopic torque from the actual speeds),
+the physics the MuJoCo plant has (:mod:`plants.rotors`); ``mujoco``: the multibody simulation
+generated from the same vehicle;
 ``mujoco-lumped``: the same with the rotors' spin lumped into one equivalent
 body (same dynamics for identical rotors, about 20 % cheaper; no per-rotor
 speeds).  All implement :class:`plants.base.Plant`.
@@ -12,7 +15,11 @@ from __future__ import annotations
 from fbl.errors import check_choice
 from fbl.vehicle import Vehicle
 
-PLANTS = ("analytic", "mujoco", "mujoco-lumped")
+PLANTS = ("analytic", "analytic-rotors", "mujoco", "mujoco-lumped")
+
+#: Plants whose rotors carry momentum (a speed change puts a reaction torque on the airframe): the
+#: controller's ``allocation="auto"`` picks the reaction allocation on them when J_r > 0.
+ROTOR_DYNAMICS = ("analytic-rotors", "mujoco", "mujoco-lumped")
 
 
 def make_plant(kind: str, vehicle: Vehicle, batch_size: int, sequence: str = "ZYX", step: float = 1e-3,
@@ -27,6 +34,10 @@ def make_plant(kind: str, vehicle: Vehicle, batch_size: int, sequence: str = "ZY
         from plants.analytic import AnalyticPlant
 
         return AnalyticPlant(vehicle, batch_size, "ne", sequence, step, integrator)
+    if kind == "analytic-rotors":
+        from plants.rotors import RotorPlant
+
+        return RotorPlant(vehicle, batch_size, sequence, step, integrator)
     from plants.mujoco_plant import MujocoPlant
 
     names = {"rk4": "RK4", "euler": "Euler"}

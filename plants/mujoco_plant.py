@@ -24,7 +24,12 @@ Rotor ``i`` drives one site actuator at its hub on the airframe with
 ``ctrl = k_f w_i^2`` [N] and ``gear = (0, 0, 1, 0, 0, -d_i k_m / k_f)``: a
 thrust ``k_f w^2`` along ``+z_site = +z_body`` and a drag torque
 ``-d_i k_m w^2`` about ``z_body``, re-evaluated in the moving frame at every
-integrator stage.  Thrust and drag use the *commanded* speed, instantly.
+integrator stage.  For an ideal motor (``vehicle.motor_time_constant == 0``) thrust and drag use
+the *commanded* speed, instantly.  For a motor with a lag tau_m the actuator is a first-order filter
+(``dyntype="filterexact"``, time constant tau_m) of ``k_f w_cmd^2``, and at every control tick its
+state is set to ``k_f w^2`` of the simulated rotor (hinge) speed, so thrust, drag and rotor momentum
+follow one rotor speed (within a tick the filter and ``k_f w^2`` differ by ``k_f (w_cmd - w)^2 h / tau_m``,
+second order in the speed change).
 
 Rotor spin
 ----------
@@ -36,17 +41,21 @@ acts between rotor and airframe, so the reaction torque
 inertia, are MuJoCo's, and nothing is injected from outside.  (Writing the
 hinge ``qvel`` directly each tick, the alternative, adds angular momentum from
 nowhere.)  The price is a first-order lag of the hinge speed, time constant
-``tau_r`` (default ``max(5 ms, 5 timestep)``; explicit integrators need
-``tau_r >= 2 timestep`` for stability).  Its effects:
+``tau_r``: the motor's time constant where the vehicle has one, and for an ideal
+motor the stiffest servo the integrator takes, ``IDEAL_SERVO_STEPS = 2`` timesteps
+(:meth:`fbl.vehicle.Vehicle.servo_time_constant`; explicit integrators need ``tau_r >= 2 timestep``).
+``vehicle.motor_torque_max`` limits the servo torque (``forcerange``).  Its effects, for an ideal motor:
 
 * thrust and drag torque are **not** delayed (they use the command);
 * the rotor momentum lags the command by ``tau_r``: an error of about
   ``J_r tau_r |sum_i d_i dw_i/dt|`` in ``h_r``, and during an airframe yaw
   acceleration the hinges slip by ``-tau_r d(omega_z)/dt`` each,
   so the yaw rate runs ahead by ``n J_r tau_r d(omega_z)/dt / J_zz`` (paper vehicle,
-  1 rad/s^2 yaw acceleration, tau_r = 5 ms: 5e-5 rad/s);
+  1 rad/s^2 yaw acceleration, tau_r = 2 ms: 2e-5 rad/s);
 * the reaction torque ``-J_r sum_i d_i dw_i/dt`` is real physics the N-E
-  model of the paper omits.  An input with ``sum_i d_i w_i`` constant has none.
+  model of the paper omits.  An input with ``sum_i d_i w_i`` constant has none.  The controller's
+  ``allocation="reaction"`` inverts it (:func:`fbl.controller._allocate_k`); the analytic plant
+  ``analytic-rotors`` (:mod:`plants.rotors`) models the same rotor physics in closed form.
 
 Lumped rotors
 -------------
@@ -123,9 +132,6 @@ ROTOR_MASS_FRACTION = 1e-3
 ROTOR_RADIUS_FRACTION = 0.35
 #: Minimum rotor time constant in timesteps for the explicit integrators.
 _TAU_MIN_STEPS = 2.0
-#: Default rotor servo time constant [s] and in timesteps (the larger is used).
-_TAU_DEFAULT_S = 0.005
-_TAU_DEFAULT_STEPS = 5.0
 #: |det W| below this counts as exactly singular in observe(): eta_dot is NaN there.
 _DET_EPS = 1e-12
 _BAD_WARNINGS = (
@@ -203,9 +209,9 @@ def _check_layout(vehicle: Vehicle, radius: float) -> None:
                 )
 
 
-def _rotor_time_constant(tau: float | None, timestep: float, integrator: str) -> float:
+def _rotor_time_constant(tau: float | None, timestep: float, integrator: str, vehicle: Vehicle) -> float:
     if tau is None:
-        return max(_TAU_DEFAULT_S, _TAU_DEFAULT_STEPS * timestep)
+        return vehicle.servo_time_constant(timestep)
     t = float(check_finite("rotor_time_constant", tau))
     lo = _TAU_MIN_STEPS * timestep if integrator in _EXPLICIT else 0.0
     if t <= 0 or t < lo:
@@ -278,7 +284,9 @@ def mjcf(
         Hubs closer than two radii, or closer than one radius to the centre of
         mass, raise :class:`ParameterError`.
     rotor_time_constant : float or None
-        Rotor speed servo time constant tau_r [s]; default ``max(5 ms, 5 timestep)``.
+        Rotor speed servo time constant tau_r [s]; default ``vehicle.servo_time_constant(timestep)``:
+        the motor's time constant, or for an ideal motor the stiffest servo the integrator takes
+        (``fbl.vehicle.IDEAL_SERVO_STEPS`` timesteps).
     rotors : str
         ``"each"`` (default): one spinning body and servo per rotor, at its hub.
         ``"lumped"``: one spinning body at the centre of mass with ``n J_r``
@@ -309,7 +317,8 @@ def mjcf(
         raise ParameterError("offscreen", offscreen, "a (width, height) pair of positive integers [px]")
     radius = resolve_rotor_radius(vehicle, rotor_radius)
     _check_layout(vehicle, radius)
-    tau = _rotor_time_constant(rotor_time_constant, ts, integrator)
+    tau = _rotor_time_constant(rotor_time_constant, ts, integrator, vehicle)
+    tau_m = vehicle.motor_time_constant
     j_r = vehicle.rotor_inertia
     spin = j_r > 0
     lumped = spin and rotors == "lumped"
@@ -379,13 +388,20 @@ def mjcf(
               "      </body>"]
     L += ["    </body>", "  </worldbody>", "  <actuator>"]
     for i, d in enumerate(vehicle.rotor_directions):
-        L.append(f'    <motor name="thrust{i}" site="rotor{i}" gear="0 0 1 0 0 {_f(-d * km / kf)}"/>')
+        if tau_m > 0:  # thrust (and drag) follow the lagged rotor speed: a first-order filter of k_f w_cmd^2
+            L.append(f'    <general name="thrust{i}" site="rotor{i}" gear="0 0 1 0 0 {_f(-d * km / kf)}" '
+                     f'dyntype="filterexact" dynprm="{_f(tau_m)}" gainprm="1"/>')
+        else:
+            L.append(f'    <motor name="thrust{i}" site="rotor{i}" gear="0 0 1 0 0 {_f(-d * km / kf)}"/>')
+    u_max = vehicle.motor_torque_max
     if lumped:
-        L.append(f'    <velocity name="spin" joint="spin" kv="{_f(vehicle.n_rotors * j_r / tau)}"/>')
+        limit = "" if u_max is None else f' forcerange="{_f(-vehicle.n_rotors * u_max)} {_f(vehicle.n_rotors * u_max)}"'
+        L.append(f'    <velocity name="spin" joint="spin" kv="{_f(vehicle.n_rotors * j_r / tau)}"{limit}/>')
     elif spin:
         kv = j_r / tau
+        limit = "" if u_max is None else f' forcerange="{_f(-u_max)} {_f(u_max)}"'
         for i in range(vehicle.n_rotors):
-            L.append(f'    <velocity name="spin{i}" joint="spin{i}" kv="{_f(kv)}"/>')
+            L.append(f'    <velocity name="spin{i}" joint="spin{i}" kv="{_f(kv)}"{limit}/>')
     L += ["  </actuator>", "</mujoco>", ""]
     return "\n".join(L)
 
@@ -540,8 +556,9 @@ class MujocoPlant:
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.integrator = integrator
         spin = vehicle.rotor_inertia > 0
-        self.rotor_time_constant = (_rotor_time_constant(rotor_time_constant, self.timestep, integrator)
+        self.rotor_time_constant = (_rotor_time_constant(rotor_time_constant, self.timestep, integrator, vehicle)
                                     if spin else 0.0)
+        self._thrust_lag = vehicle.motor_time_constant > 0
         if nthread is None:
             try:
                 ncpu = len(os.sched_getaffinity(0))
@@ -556,6 +573,7 @@ class MujocoPlant:
         self._qpos = self._batch.bind("qpos")
         self._qvel = self._batch.bind("qvel")
         self._ctrl = self._batch.bind("ctrl")
+        self._act = self._batch.bind("act") if vehicle.motor_time_constant > 0 else None
         n = vehicle.n_rotors
         self._n = n
         self._spin = spin
@@ -612,6 +630,8 @@ class MujocoPlant:
         for r in rows:
             self._messages.pop(int(r), None)
         self._set_ctrl(rows, w0)
+        if self._act is not None:
+            self._act[rows, :n] = self.vehicle.k_f * w0**2
         self._warn0 = self._warnings()
         self._nsteps = 0
         self.time = 0.0
@@ -638,6 +658,8 @@ class MujocoPlant:
         alive = ~self._diverged[rows]
         ids = rows[alive]
         self._set_ctrl(ids, w[alive])
+        if self._act is not None and self._spin and not self._lumped:  # thrust state = k_f w^2 of the rotor
+            self._act[ids, :n] = self.vehicle.k_f * self._qvel[ids, 6:] ** 2
         if len(ids):
             try:
                 self._batch.step(ids=None if len(ids) == self._batch.nsim else ids, nstep=nstep)

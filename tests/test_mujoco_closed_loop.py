@@ -4,10 +4,10 @@ Findings these tests pin down (docs/mujoco_agreement.md has the numbers):
 
 * With spinning rotors (paper-x, J_r = 6e-5 kg m^2) the MuJoCo plant has the
   rotor reaction torque ``-J_r sum_i d_i dw_i/dt`` that the N-E model (and the
-  paper's) omits.  On the yaw axis it outweighs the drag torque at the attitude
-  loop's frequencies and stabilises the E-L loop's coupled pitch/yaw mode on
-  the helix, so the E-L instability at K_i = 15.5e3 of the paper's Fig. 3 does
-  not appear there (strict xfail below).
+  paper's) omits.  The controller's reaction allocation (``allocation="auto"``
+  picks it on this plant) inverts it, and the paper's Fig. 3 pattern holds there.
+  The static allocation (the ablation) does not: on an ideal motor the realised
+  yaw torque is up to ~100x the commanded one in the first ticks of a change.
 * Without rotor inertia the two plants are the same physics and the Fig. 3
   pattern holds on MuJoCo.
 * At hover the boundaries agree within 1 % either way (0.2 %).
@@ -35,9 +35,9 @@ KI = np.array([8e3, 15.5e3, 16e3] * 2)
 COMPS = ["el"] * 3 + ["cel"] * 3
 
 
-def _fig3_batch(vehicle, duration: float = 3.0):
+def _fig3_batch(vehicle, duration: float = 3.0, allocation: str = "auto"):
     setup = FlightSetup(vehicle, Helix(radius=5.0, rate=1.0, climb=0.5, yaw="tangent"), duration=duration,
-                        plant="mujoco")
+                        plant="mujoco", allocation=allocation)
     return fly_gains(setup, Gains(kp=400.0, ki=KI, kd=40.0, kp_pos=4.0, kd_pos=4.0), COMPS)
 
 
@@ -54,14 +54,18 @@ def test_fig3_pattern_on_mujoco_without_rotor_inertia() -> None:
     _assert_fig3_pattern(_fig3_batch(preset("paper-x").replace(rotor_inertia=0.0, name="paper-x-jr0")))
 
 
-@pytest.mark.xfail(strict=True, reason="rotor reaction torque -J_r sum d_i dw_i/dt (absent from the paper's and the "
-                                       "N-E model) stabilises the E-L loop on MuJoCo: E-L helix boundary 16283 on "
-                                       "MuJoCo vs 14579 on the analytic plant; see docs/mujoco_agreement.md")
 def test_fig3_pattern_on_mujoco_with_spinning_rotors() -> None:
-    res = _fig3_batch(preset("paper-x"))
-    # what holds: c-E-L and the low gain are stable as on the analytic plant
-    assert res.stable[3] and res.stable[4] and res.stable[5] and res.stable[0]
-    _assert_fig3_pattern(res)
+    """The reaction allocation (the default on this plant) inverts what the rotors do: the paper's pattern."""
+    _assert_fig3_pattern(_fig3_batch(preset("paper-x")))
+
+
+def test_static_allocation_is_the_ablation_that_fails_on_spinning_rotors() -> None:
+    """Without the reaction torque in the inversion, a change of rotor speed puts an impulse of
+    ``J_r sum d_i dw_i`` on the yaw axis (T_y / h ~ 205 times the commanded yaw torque in one tick, spread over
+    the servo's 2 ms): every member, even K_i = 8e3 with c-E-L, leaves the small-signal regime at once."""
+    res = _fig3_batch(preset("paper-x"), duration=1.0, allocation="static")
+    assert not np.any(res.stable), [res.summary(i) for i in range(res.batch_size)]
+    assert np.all(res.clipped_ticks > 0)
 
 
 def test_hover_boundary_agrees_with_the_analytic_plant_within_one_percent() -> None:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from fbl import kinematics as kin
 from fbl.boundary import FlightSetup
+from fbl.controller import ALLOCATIONS
 from fbl.errors import ParameterError
 from fbl.results import results_dir, to_jsonable
 from fbl.stability import DetectorSettings
@@ -25,7 +26,12 @@ def add_flight_options(p: argparse.ArgumentParser, *, plant: str = "analytic", d
     g = p.add_argument_group("vehicle and plant")
     g.add_argument("--vehicle", default="paper-x", help="preset name or vehicle .toml file")
     g.add_argument("--plant", choices=PLANTS, default=plant,
-                   help="analytic: N-E truth plant; mujoco: multibody simulation of the same vehicle")
+                   help="analytic: the paper's N-E truth plant; analytic-rotors: N-E with rotor dynamics "
+                        "(reaction torque, motor lag); mujoco: multibody simulation of the same vehicle")
+    g.add_argument("--allocation", choices=("auto", *ALLOCATIONS), default="auto",
+                   help="rotor allocation: static (w^2 = A^+ [T, M], the paper's), reaction (also inverts the "
+                        "rotors' reaction torque and the motor lag's share of the yaw torque); auto: reaction on "
+                        "the plants with rotor dynamics when J_r > 0, static otherwise")
     g.add_argument("--sequence", default=kin.DEFAULT_SEQUENCE, help="Euler sequence of eta")
     g.add_argument("--rate", type=float, default=1000.0, help="controller rate [Hz] (zero-order hold)")
     g.add_argument("--plant-step", type=float, default=1e-3, help="plant integration step [s]")
@@ -95,6 +101,7 @@ def setup_from_args(args: argparse.Namespace) -> FlightSetup:
         plant=args.plant, rate=args.rate, plant_step=args.plant_step, integrator=args.integrator,
         sequence=kin.check_sequence(args.sequence), start=args.start, kick=tuple(args.kick),
         detector=DetectorSettings(window=args.window, sigma_tol=args.sigma_tol, error_bound=args.error_bound),
+        allocation=getattr(args, "allocation", "auto"),
     )
 
 

@@ -1,0 +1,244 @@
+"""The analytic plant with rotor dynamics: N-E airframe plus the rotors' spin as states.
+
+``RotorPlant`` (plant kind ``analytic-rotors``) models the same physics as the MuJoCo
+plant (:mod:`plants.mujoco_plant`), in closed form:
+
+* state per member ``x = [p, v_body, eta, omega, s_1 .. s_n]``: the N-E state (eqs. 2-3) and the
+  rotors' spin speeds relative to the airframe ``s_i = d_i w_i`` [rad/s] (signed about ``+z_body``);
+* each rotor is spun by a speed servo that acts between rotor and airframe, torque
+  ``u_i = (J_r / tau_r) (d_i w_cmd,i - s_i)`` [N m], limited to ``+-vehicle.motor_torque_max``
+  where given (the motor's accelerating torque beyond holding the drag);
+* the airframe feels its reaction ``-sum_i u_i e3``, so with ``J`` the vehicle's total inertia,
+  ``J_a = J - n J_r e3 e3^T`` (airframe plus the rotors' transverse inertia) and the rotors'
+  momentum ``h_r = J_r sum_i s_i e3``:
+  ``J_a omega_dot = M - e3 sum_i u_i - omega x (J omega + h_r)`` and, each rotor's absolute spin obeying
+  ``J_r (omega_z + s_i)' = u_i``, ``s_i_dot = u_i / J_r - omega_z_dot``.  Summed, the yaw torque on the
+  airframe is the drag plus the reaction torque ``-J_r sum_i d_i dw_i/dt`` the paper's models leave out,
+  and the gyroscopic torque uses the actual rotor speeds;
+* thrust and drag torque ``[T, M] = A w^2`` use the commanded speeds for an ideal motor
+  (``vehicle.motor_time_constant == 0``: the speed is the command at once, the servo only carries the
+  rotor momentum) and the simulated speeds ``w_i = d_i s_i`` for a motor with a lag, so that thrust, drag
+  and momentum then follow one rotor speed.
+
+``tau_r`` is :meth:`fbl.vehicle.Vehicle.servo_time_constant` of the plant step: the motor's time
+constant, or for an ideal motor the stiffest servo the integrator takes (``IDEAL_SERVO_STEPS`` steps),
+exactly as the MuJoCo plant builds it.  Without rotor inertia there is no momentum and no reaction: the
+rotor speeds are a first-order lag ``s_i_dot = (d_i w_cmd,i - s_i) / tau_r`` (which matters only for a
+lagged motor).  Integrated with fixed-step RK4 (or Euler / ode3).  Implements :class:`plants.base.Plant`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fbl import integrators
+from fbl import kinematics as kin
+from fbl.errors import FblError, ParameterError, check_finite
+from fbl.kinematics import _add3, _cross_k, _m3, _mv3, _RW_k, _solve3_k, _solve_W_k, _sub3
+from fbl.vehicle import Vehicle
+from plants.analytic import substeps
+
+__all__ = ["RotorPlant"]
+
+#: Butcher tableaus (A rows, b) of the fixed-step methods, by fbl.integrators.METHOD_ID.
+_TABLEAUS = tuple((tuple(tuple(float(a) for a in row) for row in integrators.TABLEAUS[m][0]),
+                   tuple(float(b) for b in integrators.TABLEAUS[m][1])) for m in integrators.INTEGRATORS)
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: float, J, Ja, A: np.ndarray,
+                 j_r: float, dirs: np.ndarray, tau_r: float, u_max: float, ax, dx: np.ndarray) -> None:
+    """dx/dt of one member (see the module docstring) written into dx (12 + n)."""
+    n = dirs.shape[0]
+    eta = (x[6], x[7], x[8])
+    v = (x[3], x[4], x[5])
+    omega = (x[9], x[10], x[11])
+    R, Wm = _RW_k(eta, ax)
+    T = M0 = M1 = M2 = 0.0
+    hs = 0.0
+    for i in range(n):
+        wi = w_cmd[i] if ideal else dirs[i] * x[12 + i]
+        w2 = wi * wi
+        T += A[0, i] * w2
+        M0 += A[1, i] * w2
+        M1 += A[2, i] * w2
+        M2 += A[3, i] * w2
+        hs += x[12 + i]
+    H = _add3(_mv3(J, omega), (0.0, 0.0, j_r * hs))
+    torque = _sub3((M0, M1, M2), _cross_k(omega, H))
+    if j_r > 0.0:
+        kv = j_r / tau_r
+        Q = 0.0
+        for i in range(n):
+            u = kv * (dirs[i] * w_cmd[i] - x[12 + i])
+            if u_max > 0.0:
+                u = min(max(u, -u_max), u_max)
+            dx[12 + i] = u / j_r
+            Q += u
+        omega_dot = _solve3_k(Ja, (torque[0], torque[1], torque[2] - Q))
+        for i in range(n):
+            dx[12 + i] -= omega_dot[2]
+    else:
+        omega_dot = _solve3_k(J, torque)
+        for i in range(n):
+            dx[12 + i] = (dirs[i] * w_cmd[i] - x[12 + i]) / tau_r
+    p_dot = _mv3(R, v)
+    ov = _cross_k(omega, v)
+    eta_dot = _solve_W_k(Wm, omega, ax)
+    dx[0], dx[1], dx[2] = p_dot
+    dx[3] = -ov[0] - g * R[2][0]
+    dx[4] = -ov[1] - g * R[2][1]
+    dx[5] = (-ov[2] - g * R[2][2]) + T / mass
+    dx[6], dx[7], dx[8] = eta_dot
+    dx[9], dx[10], dx[11] = omega_dot
+
+
+@njit(cache=True, error_model="numpy")
+def _advance_rotor_b(tab, x: np.ndarray, w: np.ndarray, h: float, nsub: int, ideal: bool, mass: float,
+                     g: float, J: np.ndarray, Ja: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray,
+                     tau_r: float, u_max: float, ax: np.ndarray) -> None:
+    """``nsub`` explicit Runge-Kutta steps of size h (tableau ``tab``) for every member, in place."""
+    a_rows, b = tab
+    s = len(b)
+    m = x.shape[1]
+    axt = (ax[0], ax[1], ax[2])
+    Jt, Jat = _m3(J), _m3(Ja)
+    k = np.empty((s, m))
+    xs = np.empty(m)
+    for mb in range(x.shape[0]):
+        xb = x[mb]
+        for _ in range(nsub):
+            for st in range(s):
+                for j in range(m):
+                    acc = xb[j]
+                    for r in range(st):
+                        acc += h * a_rows[st][r] * k[r, j]
+                    xs[j] = acc
+                _rhs_rotor_k(xs, w[mb], ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max, axt, k[st])
+            for j in range(m):
+                acc = 0.0
+                for st in range(s):
+                    acc += b[st] * k[st, j]
+                xb[j] += h * acc
+
+
+@njit(cache=True, error_model="numpy")
+def _observe_rotor_b(x: np.ndarray, ax: np.ndarray, out: np.ndarray) -> None:
+    """q = [p, p_dot, eta, eta_dot] (B, 12) of the N-E part of x (eqs. 9-10)."""
+    axt = (ax[0], ax[1], ax[2])
+    for b in range(x.shape[0]):
+        R, Wm = _RW_k((x[b, 6], x[b, 7], x[b, 8]), axt)
+        p_dot = _mv3(R, (x[b, 3], x[b, 4], x[b, 5]))
+        eta_dot = _solve_W_k(Wm, (x[b, 9], x[b, 10], x[b, 11]), axt)
+        for i in range(3):
+            out[b, i] = x[b, i]
+            out[b, 3 + i] = p_dot[i]
+            out[b, 6 + i] = x[b, 6 + i]
+            out[b, 9 + i] = eta_dot[i]
+
+
+class RotorPlant:
+    """A batch of B vehicles: N-E airframe plus rotor spin dynamics (module docstring).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Its ``rotor_inertia``, ``motor_time_constant`` and ``motor_torque_max`` set the rotor physics.
+    batch_size : int
+    sequence : str
+        Euler sequence of the observation.
+    step : float
+        Integration step [s] (default 1 ms).
+    integrator : {"euler", "ode3", "rk4"}
+
+    Attributes
+    ----------
+    rotor_time_constant : float
+        tau_r [s], the servo's time constant (what a controller's reaction allocation must know).
+    """
+
+    def __init__(self, vehicle: Vehicle, batch_size: int = 1, sequence: str = kin.DEFAULT_SEQUENCE,
+                 step: float = 1e-3, integrator: str = "rk4") -> None:
+        if not isinstance(vehicle, Vehicle):
+            raise ParameterError("vehicle", vehicle, "an fbl.vehicle.Vehicle")
+        self.vehicle = vehicle
+        self.sequence = kin.check_sequence(sequence)
+        if isinstance(batch_size, bool) or not isinstance(batch_size, int | np.integer) or batch_size < 1:
+            raise ParameterError("batch_size", batch_size, "an integer >= 1")
+        self.batch_size = int(batch_size)
+        step = float(check_finite("step", step))
+        if not 0 < step <= 0.05:
+            raise ParameterError("step", step, "a plant step in (0, 0.05] s")
+        self.step_size = step
+        integrators.step(integrator)  # validates the name
+        self.integrator = integrator
+        self.rotor_time_constant = vehicle.servo_time_constant(step)
+        n = vehicle.n_rotors
+        self._dirs = np.ascontiguousarray(vehicle.rotor_directions, dtype=float)
+        self._J = np.ascontiguousarray(vehicle.inertia, dtype=float)
+        Ja = self._J.copy()
+        Ja[2, 2] -= n * vehicle.rotor_inertia
+        if np.linalg.eigvalsh(Ja)[0] <= 0:
+            raise ParameterError("rotor_inertia", vehicle.rotor_inertia,
+                                 f"less than J_zz / n = {self._J[2, 2] / n:.4g} kg m^2 (the airframe's own inertia "
+                                 "must stay positive)")
+        self._Ja = Ja
+        self._A = np.ascontiguousarray(vehicle.allocation, dtype=float)
+        self._u_max = float(vehicle.motor_torque_max or 0.0)
+        self._ideal = vehicle.motor_time_constant == 0.0
+        self._ax = kin.axes(self.sequence)
+        self._tab = _TABLEAUS[integrators.METHOD_ID[integrator]]
+        self.time = 0.0
+        self.x = np.zeros((self.batch_size, 12 + n))
+
+    def reset(self, q0: np.ndarray, rotor_speeds: np.ndarray | None = None) -> None:
+        """Generalized state q0 (B, 12) (or (12,)); rotors at ``rotor_speeds`` (default the hover speeds)."""
+        B, n = self.batch_size, self.vehicle.n_rotors
+        q0 = check_finite("q0", q0)
+        try:
+            q0 = np.broadcast_to(q0, (B, 12))
+        except ValueError as exc:
+            raise ParameterError("q0", q0.shape, f"shape ({B}, 12): [p, p_dot, eta, eta_dot] per vehicle") from exc
+        w0 = self.vehicle.hover_speeds() if rotor_speeds is None else check_finite("rotor_speeds", rotor_speeds)
+        try:
+            w0 = np.broadcast_to(w0, (B, n))
+        except ValueError as exc:
+            raise ParameterError("rotor_speeds", np.shape(w0), f"shape ({B}, {n}) or ({n},) [rad/s]") from exc
+        eta = q0[:, 6:9]
+        x = np.zeros((B, 12 + n))
+        x[:, 0:3] = q0[:, 0:3]
+        x[:, 3:6] = np.einsum("bji,bj->bi", kin.rotation(eta, self.sequence), q0[:, 3:6])
+        x[:, 6:9] = eta
+        x[:, 9:12] = np.einsum("bij,bj->bi", kin.W(eta, self.sequence), q0[:, 9:12])
+        x[:, 12:] = w0 * self._dirs
+        self.x = x
+        self.time = 0.0
+
+    def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
+        """Advance by ``dt`` [s] (a whole number of plant steps) holding the commanded ``rotor_speeds`` (B, n)."""
+        nsub = substeps(dt, self.step_size)
+        w = np.ascontiguousarray(np.broadcast_to(rotor_speeds, (self.batch_size, self.vehicle.n_rotors)),
+                                 dtype=float)
+        veh = self.vehicle
+        _advance_rotor_b(self._tab, self.x, w, dt / nsub, nsub, self._ideal, veh.mass, veh.gravity, self._J,
+                         self._Ja, self._A, veh.rotor_inertia, self._dirs, self.rotor_time_constant, self._u_max,
+                         self._ax)
+        self.time += dt
+
+    def observe(self) -> np.ndarray:
+        out = np.empty((self.batch_size, 12))
+        with np.errstate(all="ignore"):
+            _observe_rotor_b(np.ascontiguousarray(self.x), self._ax, out)
+        return out
+
+    def rotor_speeds_actual(self) -> np.ndarray:
+        """The simulated rotor speeds ``w_i = d_i s_i`` [rad/s], (B, n), signed as the commands."""
+        return self.x[:, 12:] * self._dirs
+
+    def keep(self, index: np.ndarray) -> None:
+        """Drop every member not in ``index`` (used to stop stepping diverged runs)."""
+        self.x = np.ascontiguousarray(self.x[np.asarray(index)])
+        self.batch_size = int(self.x.shape[0])
+        if self.batch_size < 1:
+            raise FblError("RotorPlant.keep: no members left")

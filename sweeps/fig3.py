@@ -84,6 +84,10 @@ def plot_fig3(result: Fig3Result):
                          + ("stable" if fl.stable[i] else "unstable"), fontsize=9)
             ax.set_ylabel("attitude error [rad]")
             ax.grid(alpha=0.3)
+            if fl.status[i] != "completed":  # where and why the run was stopped
+                ax.axvline(fl.t_end[i], color="red", ls="--", lw=1.0)
+                ax.annotate(f"{fl.status[i]} at t = {fl.t_end[i]:.2f} s", xy=(fl.t_end[i], 0.0),
+                            xytext=(-4, 4), textcoords="offset points", color="red", fontsize=8, ha="right")
             lim = min(1.05 * np.nanmax(np.abs(fl.e_eta[:, i, :])), 1.0) if np.isfinite(fl.e_eta[:, i, :]).any() else 1
             ax.set_ylim(-lim, lim)
             if k == n - 1:

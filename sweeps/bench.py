@@ -21,6 +21,9 @@ vectorised, so it is well under a microsecond): the closed loop without any
 reference evaluation.  ``extra.mujoco_sweep_raw_floor_s`` is the time raw
 ``Batch`` stepping alone needs for the MuJoCo sweep's member-steps (at the best
 rate measured at B >= 64), the floor under (d) on MuJoCo before runs are dropped.
+``extra.analytic_rotors_closed_loop`` is (c) on the analytic plant with rotor dynamics
+(:mod:`plants.rotors`, plant kind ``analytic-rotors``, reaction allocation), which runs the step-by-step
+loop (at most 2000 ticks per batch size).
 
 (a)-(c) are simulated steps per second (members x ticks / wall time) at each
 batch size; every closed-loop member flies a stable gain (K_i = 8e3) so none
@@ -258,10 +261,12 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
     n = len(s.batch_sizes)
     sps = {"mujoco_raw": [None] * n, "mujoco_closed_loop": [None] * n, "analytic_closed_loop": [None] * n}
     extra = {"mujoco_raw_one_call": [None] * n, "cpu_per_wall": {k: [None] * n for k in sps}, "ticks": [],
-             "analytic_closed_loop_pretabulated": [None] * n, "reference_us_per_tick": None}
+             "analytic_closed_loop_pretabulated": [None] * n, "reference_us_per_tick": None,
+             "analytic_rotors_closed_loop": [None] * n}
 
     # warm-up: numba's compiled kernels and MuJoCo's model, outside every timing
     _closed_loop("analytic", vehicle, 2, 5, q0, traj, s.rate)
+    _closed_loop("analytic-rotors", vehicle, 2, 5, q0, traj, s.rate)
     if mj:
         _closed_loop("mujoco", vehicle, 2, 5, q0, traj, s.rate)
     for i, B in enumerate(s.batch_sizes):
@@ -274,6 +279,10 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
         rp = _closed_loop("analytic", vehicle, B, ticks, q0, pre, s.rate)
         extra["analytic_closed_loop_pretabulated"][i] = rp["steps_per_s"]
         extra["reference_us_per_tick"] = pre.us_per_tick
+        # the analytic plant with rotor dynamics (step-by-step loop: its rotor states are not in the fused kernel)
+        rr = _closed_loop("analytic-rotors", vehicle, B, min(ticks, 2000), q0, traj, s.rate)
+        extra["analytic_rotors_closed_loop"][i] = rr["steps_per_s"]
+        say(f"B={B:5d} analytic-rotors closed loop {rr['steps_per_s']:12.4g} steps/s")
         say(f"B={B:5d} analytic closed loop {r['steps_per_s']:12.4g} steps/s ({ticks} ticks); reference "
             f"tabulated in advance {rp['steps_per_s']:12.4g}")
         if mj:
@@ -370,7 +379,8 @@ def format_report(r: dict) -> str:
         lines.append(f"{B:6d} {_fmt(sps['mujoco_raw'][i], '12.4g')} {_fmt(sps['mujoco_closed_loop'][i], '12.4g')} "
                      f"{_fmt(rat['mujoco_closed_loop'][i], '6.2f')} {_fmt(sps['analytic_closed_loop'][i], '14.4g')} "
                      f"{_fmt(rat['analytic_closed_loop'][i], '7.1f')} "
-                     f"{_fmt(r['extra']['analytic_closed_loop_pretabulated'][i], '28.4g')}")
+                     f"{_fmt(r['extra']['analytic_closed_loop_pretabulated'][i], '28.4g')}"
+                     f" rotor plant {_fmt(r['extra']['analytic_rotors_closed_loop'][i], '10.4g')}")
     lines.append("(simulated steps per second; ratios to raw MuJoCo batch stepping; the reference costs "
                  f"{_fmt(r['extra']['reference_us_per_tick'], '.0f')} us per tick to evaluate)")
     for kind, sw in r["sweeps"].items():

@@ -32,6 +32,8 @@ def test_bench_quick_json_has_the_documented_keys(mujoco, capsys):
         assert r["steps_per_s"]["mujoco_raw"] == [None, None] and r["sweep_wall_s"]["mujoco"] is None
     assert set(r["sweep_wall_s"]) == {"analytic", "mujoco"} and r["sweep_wall_s"]["analytic"] > 0
     assert len(r["extra"]["analytic_closed_loop_pretabulated"]) == 2 and r["extra"]["reference_us_per_tick"] > 0
+    rotors = r["extra"]["analytic_rotors_closed_loop"]
+    assert len(rotors) == 2 and all(x > 0 for x in rotors)
     assert r["peak_memory_mib"] > 0
     assert isinstance(r["cpu"], str) and r["cpu"]
     assert isinstance(r["threads"], int) and r["threads"] >= 1

@@ -28,7 +28,8 @@ from fbl.kinematics import _add3, _m3, _mtv3, _mv3, _solve_WT_k, _store_v3, _sub
 from fbl.models import coriolis, gyroscopic_torque
 from fbl.vehicle import Vehicle
 
-__all__ = ["CompensationInputs", "Compensation", "COMPENSATIONS", "COMPENSATION_ID", "el", "cel", "none", "resolve"]
+__all__ = ["CompensationInputs", "Compensation", "COMPENSATIONS", "COMPENSATION_ID", "el", "cel", "none", "resolve",
+           "el_inertia_error", "el_coriolis_error"]
 
 COMPENSATION_ID = {"el": 0, "cel": 1, "none": 2}
 """Integer codes of the built-in compensations inside the kernels."""
@@ -117,6 +118,28 @@ def cel(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
 def none(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
     """Inertia-only inversion ``M = J W v`` (no Coriolis or gyroscopic compensation)."""
     return _apply("none", ctx, v)
+
+
+def _solve_WT(ctx: CompensationInputs, b: np.ndarray) -> np.ndarray:
+    return np.linalg.solve(np.swapaxes(ctx.W, -1, -2), b[..., None])[..., 0]
+
+
+def el_inertia_error(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
+    """E-L's error in the inertia term only: ``M = J_R v + W^-T C eta_dot - tau_g`` (an ablation).
+
+    The commanded eta_ddot is mapped as E-L maps it (the plant realises ``G v``, ``G = W^-1 J^-1 W^T J W``,
+    a rotation by the tilt in the pitch-yaw plane on a yaw-tangent helix), the Coriolis term as c-E-L does.
+    With :func:`el_coriolis_error` it splits E-L's loss of stability margin into its two sources.
+    """
+    v = np.asarray(v, dtype=float)
+    return np.einsum("bij,bj->bi", ctx.J_R, v) + _solve_WT(ctx, ctx.C_eta_dot) - ctx.tau_g
+
+
+def el_coriolis_error(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
+    """E-L's error in the Coriolis term only: ``M = W^-T J_R v + C eta_dot - tau_g`` (an ablation; see
+    :func:`el_inertia_error`)."""
+    v = np.asarray(v, dtype=float)
+    return _solve_WT(ctx, np.einsum("bij,bj->bi", ctx.J_R, v)) + ctx.C_eta_dot - ctx.tau_g
 
 
 COMPENSATIONS: dict[str, Compensation] = {"el": el, "cel": cel, "none": none}

@@ -51,6 +51,7 @@ __all__ = [
     "closed_loop_linearization",
     "linear_boundary",
     "el_gain_matrix",
+    "rotated_axis_boundary",
 ]
 
 
@@ -118,11 +119,44 @@ def sampled_boundary(kp: float, kd: float, rate: float, rtol: float = 1e-6) -> f
                    1e-3 * theory, 1.5 * theory, rtol)
 
 
+def rotated_axis_boundary(kp: float, kd: float, rate: float, angle: float, rtol: float = 1e-6) -> float:
+    """Largest stable K_i of the sampled axis loop (:func:`axis_loop`) when the plant realises ``e^{i angle} v``.
+
+    The modal form of E-L's inertia error: on a yaw-tangent helix tilted by ``angle`` [rad] the matrix
+    ``G`` (:func:`el_gain_matrix`) has eigenvalues ``{1, e^{+-i angle}}``, so in G's eigenbasis each mode is
+    one axis loop whose commanded acceleration is turned by ``angle`` in the complex plane (a rotation of
+    the commanded eta_ddot in the pitch-yaw plane, not a gain reduction).  ``angle = 0`` is
+    :func:`sampled_boundary`.  State ``[eta, eta_dot, xi_{k-1}]``, as :func:`axis_loop`; bisection on the
+    spectral radius (complex, so in numpy rather than python-control).
+    """
+    kp, kd = float(check_positive("kp", kp)), float(check_positive("kd", kd))
+    h = 1.0 / float(check_positive("rate", rate))
+    angle = float(angle)
+    if not (np.isfinite(angle) and abs(angle) < np.pi / 2):
+        raise ParameterError("angle", angle, "a rotation |angle| < pi/2 rad")
+    lam = np.exp(1j * angle)
+    Ad = np.array([[1.0, h], [0.0, 1.0]])
+    Bd = np.array([0.5 * h * h, h])
+
+    def stable(ki: float) -> bool:
+        # v = K_p e + K_i xi_k + K_d e_dot with e = -eta, xi_k = xi_{k-1} + h e
+        K = lam * np.array([-(kp + ki * h), -kd, ki])
+        A = np.zeros((3, 3), complex)
+        A[0:2, 0:2] = Ad
+        A[0:2, :] += np.outer(Bd, K)
+        A[2] = (-h, 0.0, 1.0)
+        return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
+
+    theory = routh_hurwitz_boundary(kp, kd)
+    return _bisect(stable, 1e-3 * theory, 1.5 * theory, rtol)
+
+
 def el_gain_matrix(eta: np.ndarray, J: np.ndarray, sequence: str = kin.DEFAULT_SEQUENCE) -> np.ndarray:
     """G = W^-1 J^-1 W^T J W: with E-L compensation the plant turns the desired v into ``eta'' = G v + ...``.
 
-    (c-E-L gives G = I.)  At a tilted attitude G != I, so the E-L loop's gains
-    are effectively G K_p, G K_i, G K_d: the source of its lower boundary.
+    (c-E-L gives G = I.)  At a tilted attitude G != I: on a yaw-tangent helix its eigenvalues are
+    ``{1, e^{+-i tilt}}``, a rotation of the commanded eta_ddot in the pitch-yaw plane (not a gain
+    reduction); :func:`rotated_axis_boundary` is what that alone does to the boundary.
     """
     Wm = kin.W(eta, sequence)
     return np.linalg.solve(Wm, np.linalg.solve(J, np.swapaxes(Wm, -1, -2) @ J @ Wm))

@@ -7,7 +7,13 @@ there (:func:`fbl.theory.linear_boundary`) and its K_i boundary found; some
 tilts can be checked by simulation (:func:`fbl.boundary.simulated_boundary`).
 With E-L compensation the plant realises ``eta'' = G v + ...`` with
 ``G = W^-1 J^-1 W^T J W`` (:func:`fbl.theory.el_gain_matrix`), not ``v``; the
-eigenvalues of G at the tilted attitude are reported alongside.
+eigenvalues of G at the tilted attitude are reported alongside: ``{1, e^{+-i tilt}}``, a rotation.
+
+``decompose=True`` splits E-L's loss into its sources, each a linearised boundary of the whole loop:
+``el_inertia_error`` (E-L's map of the commanded eta_ddot, c-E-L's Coriolis term) and
+``el_coriolis_error`` (the reverse), from :mod:`fbl.compensation`; and ``rotation_modal``, the sampled
+axis loop with its commanded acceleration turned by the tilt (:func:`fbl.theory.rotated_axis_boundary`):
+what the rotation alone does with nothing else of the loop (no outer position loop, no Coriolis terms).
 """
 
 from __future__ import annotations
@@ -38,10 +44,12 @@ class TiltStudy:
     kp: float = 400.0
     kd: float = 40.0
     rate: float = 1000.0
+    decomposition: dict[str, np.ndarray] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return {"tilt_deg": self.tilt_deg, "helix_rate_rad_s": self.helix_rate, "radius_m": self.radius,
                 "linear_boundary": self.linear, "kp": self.kp, "kd": self.kd, "rate_hz": self.rate,
+                "decomposition": self.decomposition,
                 "simulated_boundary": {c: [{"tilt_deg": t, "ki": v} for t, v in d.items()]
                                        for c, d in self.simulated.items()},
                 "el_gain_eigenvalues_real": None if self.gain_eigenvalues is None else self.gain_eigenvalues.real,
@@ -52,12 +60,23 @@ class TiltStudy:
 def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, climb: float = 0.5, kp: float = 400.0,
                kd: float = 40.0, kp_pos: float = 4.0, kd_pos: float = 4.0, rate: float = 1000.0,
                comps: tuple[str, ...] = ("el", "cel"), simulate_at: tuple[float, ...] = (),
-               sim_duration: float = 4.0, rtol: float = 1e-4) -> TiltStudy:
-    """Linearised (and optionally simulated) K_i boundary against helix tilt [deg]."""
+               sim_duration: float = 4.0, rtol: float = 1e-4, decompose: bool = False) -> TiltStudy:
+    """Linearised (and optionally simulated) K_i boundary against helix tilt [deg] (``decompose``: see above)."""
+    from fbl.compensation import el_coriolis_error, el_inertia_error
+
     tilt_deg = np.asarray(tilt_deg, dtype=float)
     W = np.sqrt(vehicle.gravity * np.tan(np.radians(tilt_deg)) / radius)
-    linear = {c: np.array([theory.linear_boundary(vehicle, c, Helix(radius, w, climb), kp, kd, kp_pos, kd_pos, rate,
-                                                  rtol=rtol) for w in W]) for c in comps}
+
+    def curve(comp) -> np.ndarray:
+        return np.array([theory.linear_boundary(vehicle, comp, Helix(radius, w, climb), kp, kd, kp_pos, kd_pos, rate,
+                                                rtol=rtol) for w in W])
+
+    linear = {c: curve(c) for c in comps}
+    dec: dict[str, np.ndarray] = {}
+    if decompose:
+        dec["el_inertia_error"] = curve(el_inertia_error)
+        dec["el_coriolis_error"] = curve(el_coriolis_error)
+        dec["rotation_modal"] = np.array([theory.rotated_axis_boundary(kp, kd, rate, np.radians(t)) for t in tilt_deg])
     eig = []
     for w in W:
         r = Helix(radius, w, climb)(0.0)
@@ -69,7 +88,7 @@ def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, clim
         setup = FlightSetup(vehicle, Helix(radius, w, climb), duration=sim_duration, rate=rate)
         for c in comps:
             sim[c][float(t)] = simulated_boundary(setup, c, kp, kd, kp_pos, kd_pos, rtol=1e-3).ki_boundary
-    return TiltStudy(tilt_deg, W, float(radius), linear, sim, np.array(eig), kp, kd, rate)
+    return TiltStudy(tilt_deg, W, float(radius), linear, sim, np.array(eig), kp, kd, rate, dec)
 
 
 def plot_tilt(s: TiltStudy):
@@ -81,6 +100,13 @@ def plot_tilt(s: TiltStudy):
         if s.simulated.get(c):
             t, v = zip(*sorted(s.simulated[c].items()), strict=True)
             ax.plot(t, v, "o", color=line.get_color(), label=f"{c}: simulated (bisection)")
+    styles = {"el_inertia_error": ("--", "E-L inertia error only (linearised loop)"),
+              "el_coriolis_error": (":", "E-L Coriolis error only (linearised loop)"),
+              "rotation_modal": ("-.", r"rotation $e^{i\,\mathrm{tilt}}$ of the commanded $\ddot\eta$ alone "
+                                       "(axis loop)")}
+    for key, vals in s.decomposition.items():
+        ls, label = styles[key]
+        ax.plot(s.tilt_deg, vals, ls, lw=1.2, label=label)
     ax.axhline(s.kp * s.kd, color="gray", ls="--", lw=0.8, label=r"Routh-Hurwitz $K_p K_d$")
     ax.set_xlabel("helix tilt [deg]  (atan(r W$^2$/g), yaw along the path)")
     ax.set_ylabel(r"largest stable $K_i$ [1/s$^3$]")

@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=1000.0, help="controller rate [Hz]")
     p.add_argument("--simulate", type=float, nargs="*", default=[],
                    help="tilts [deg] at which to check the linear boundary by simulated bisection")
+    p.add_argument("--decompose", action="store_true",
+                   help="also split E-L's loss into the inertia (rotation of the commanded eta_ddot) and Coriolis "
+                        "errors, and the rotation's modal prediction for the axis loop alone")
     add_output_options(p)
     p.set_defaults(func=run)
 
@@ -35,16 +38,18 @@ def run(args: argparse.Namespace) -> int:
     from sweeps.tilt import tilt_study, write_tilt
 
     s = tilt_study(load_vehicle(args.vehicle), np.array(args.tilts), args.radius, args.climb, args.kp, args.kd,
-                   args.kp_pos, args.kd_pos, args.rate, simulate_at=tuple(args.simulate))
+                   args.kp_pos, args.kd_pos, args.rate, simulate_at=tuple(args.simulate), decompose=args.decompose)
     out = output_dir(args, "tilt")
     if out is not None:
         write_tilt(s, out, config_of(args))
     if args.json:
         emit_json(s.as_dict() | {"out": str(out) if out else None})
     else:
-        print(" tilt [deg]   el boundary   cel boundary")
+        keys = list(s.decomposition)
+        print(" tilt [deg]   el boundary   cel boundary" + "".join(f"  {k:>18}" for k in keys))
         for i, t in enumerate(s.tilt_deg):
-            print(f"{t:10.1f}  {s.linear['el'][i]:12.6g}  {s.linear['cel'][i]:12.6g}")
+            print(f"{t:10.1f}  {s.linear['el'][i]:12.6g}  {s.linear['cel'][i]:12.6g}"
+                  + "".join(f"  {s.decomposition[k][i]:18.6g}" for k in keys))
         if out is not None:
             print(f"wrote {out}/tilt.png, tilt.json")
     return 0

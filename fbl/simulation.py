@@ -41,7 +41,8 @@ class FlightResult:
     max_error : (B,) [rad] max over the run of ``||e_eta||_inf``
     final_error : (B,) [rad] ``||e_eta||_2`` at the end (NaN if stopped)
     envelope : (B, 3, W) [rad] windowed max of ``|e_eta|`` per axis; window [s]
-    clipped_ticks : (B,) number of ticks whose rotor speeds were clipped
+    clipped_ticks : (B,) number of ticks whose rotor speeds were clipped, or in which a rotor servo
+        (``plant.last_step_saturated``) was at its torque limit
     t, e_eta, q, p_ref : recorded series when ``record=True`` ((K,), (K, B, 3), (K, B, 12), (K, B, 3)); NaN after a stop
     """
 
@@ -260,6 +261,9 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
                 controller.keep(keep)
                 w = w[keep]
             plant.step(w, h)
+            sat = getattr(plant, "last_step_saturated", None)  # a rotor servo at its torque limit
+            if sat is not None:
+                clipped[active] += np.asarray(sat, bool)
             if progress is not None:
                 progress.update(1)
     stable, sigma = classify(env.values, tpw * h, diverged, detector)

@@ -517,6 +517,8 @@ class MujocoPlant:
         The MuJoCo timestep [s] (``step_size`` is the name the closed loop checks).
     rotor_time_constant : float
         The rotor servo time constant tau_r [s] (0 if ``rotor_inertia == 0``: no spinning bodies).
+    last_step_saturated : (B,) bool
+        Members whose rotor servo torque was at ``vehicle.motor_torque_max`` at the end of the last step.
 
     Notes
     -----
@@ -574,6 +576,11 @@ class MujocoPlant:
         self._qvel = self._batch.bind("qvel")
         self._ctrl = self._batch.bind("ctrl")
         self._act = self._batch.bind("act") if vehicle.motor_time_constant > 0 else None
+        limited = spin and vehicle.motor_torque_max is not None
+        self._force = self._batch.bind("actuator_force") if limited else None
+        self._force_limit = (vehicle.motor_torque_max * (vehicle.n_rotors if rotors == "lumped" else 1)
+                             if limited else np.inf)
+        self.last_step_saturated = np.zeros(batch_size, bool)
         n = vehicle.n_rotors
         self._n = n
         self._spin = spin
@@ -637,6 +644,7 @@ class MujocoPlant:
         self.time = 0.0
         self._q[rows] = self._read_state(rows, near=eta)
         self._fresh = True
+        self.last_step_saturated = np.zeros(B, bool)
 
     def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
         """Advance by ``dt`` [s] (a whole number of timesteps) holding ``rotor_speeds`` (B, n) [rad/s].
@@ -679,6 +687,11 @@ class MujocoPlant:
         self._warn0 = warn
         self._check_finite_state(ids)
         self._fresh = False
+        sat = np.zeros(self.batch_size, bool)
+        if self._force is not None and len(ids):  # servo torque at its limit (after the step: the last substep's)
+            at = np.abs(self._force[rows, n:]) >= self._force_limit * (1.0 - 1e-9)
+            sat = np.any(at, axis=1) & alive
+        self.last_step_saturated = sat
 
     def observe(self) -> np.ndarray:
         """q = [p, p_dot, eta, eta_dot] (B, 12); rows of diverged members are NaN.
@@ -712,6 +725,7 @@ class MujocoPlant:
         if not self._fresh:  # unwrap the kept members' eta across the cut
             self.observe()
         self._rows = self._rows[idx]
+        self.last_step_saturated = self.last_step_saturated[idx]
         self.batch_size = int(len(idx))
 
     # --------------------------------------------------------------- extras

@@ -49,7 +49,8 @@ _TABLEAUS = tuple((tuple(tuple(float(a) for a in row) for row in integrators.TAB
 @njit(cache=True, error_model="numpy")
 def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: float, J, Ja, A: np.ndarray,
                  j_r: float, dirs: np.ndarray, tau_r: float, u_max: float, ax, dx: np.ndarray) -> None:
-    """dx/dt of one member (see the module docstring) written into dx (12 + n)."""
+    """dx/dt of one member (see the module docstring) written into dx (12 + n); ``dx[12 + n]`` is set to 1 where
+    a servo torque is limited to ``u_max``."""
     n = dirs.shape[0]
     eta = (x[6], x[7], x[8])
     v = (x[3], x[4], x[5])
@@ -72,8 +73,9 @@ def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: 
         Q = 0.0
         for i in range(n):
             u = kv * (dirs[i] * w_cmd[i] - x[12 + i])
-            if u_max > 0.0:
-                u = min(max(u, -u_max), u_max)
+            if u_max > 0.0 and abs(u) > u_max:
+                u = u_max if u > 0.0 else -u_max
+                dx[12 + n] = 1.0  # saturation flag (not a state)
             dx[12 + i] = u / j_r
             Q += u
         omega_dot = _solve3_k(Ja, (torque[0], torque[1], torque[2] - Q))
@@ -97,14 +99,15 @@ def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: 
 @njit(cache=True, error_model="numpy")
 def _advance_rotor_b(tab, x: np.ndarray, w: np.ndarray, h: float, nsub: int, ideal: bool, mass: float,
                      g: float, J: np.ndarray, Ja: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray,
-                     tau_r: float, u_max: float, ax: np.ndarray) -> None:
-    """``nsub`` explicit Runge-Kutta steps of size h (tableau ``tab``) for every member, in place."""
+                     tau_r: float, u_max: float, ax: np.ndarray, saturated: np.ndarray) -> None:
+    """``nsub`` explicit Runge-Kutta steps of size h (tableau ``tab``) for every member, in place; ``saturated``
+    (B,) is set where a servo torque hit ``u_max`` at some stage."""
     a_rows, b = tab
     s = len(b)
     m = x.shape[1]
     axt = (ax[0], ax[1], ax[2])
     Jt, Jat = _m3(J), _m3(Ja)
-    k = np.empty((s, m))
+    k = np.zeros((s, m + 1))  # the extra column is the servo-saturation flag of the stage
     xs = np.empty(m)
     for mb in range(x.shape[0]):
         xb = x[mb]
@@ -115,7 +118,10 @@ def _advance_rotor_b(tab, x: np.ndarray, w: np.ndarray, h: float, nsub: int, ide
                     for r in range(st):
                         acc += h * a_rows[st][r] * k[r, j]
                     xs[j] = acc
+                k[st, m] = 0.0
                 _rhs_rotor_k(xs, w[mb], ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max, axt, k[st])
+                if k[st, m] != 0.0:
+                    saturated[mb] = True
             for j in range(m):
                 acc = 0.0
                 for st in range(s):
@@ -156,6 +162,8 @@ class RotorPlant:
     ----------
     rotor_time_constant : float
         tau_r [s], the servo's time constant (what a controller's reaction allocation must know).
+    last_step_saturated : (B,) bool
+        Members whose servo torque hit ``vehicle.motor_torque_max`` during the last :meth:`step`.
     """
 
     def __init__(self, vehicle: Vehicle, batch_size: int = 1, sequence: str = kin.DEFAULT_SEQUENCE,
@@ -191,6 +199,7 @@ class RotorPlant:
         self._tab = _TABLEAUS[integrators.METHOD_ID[integrator]]
         self.time = 0.0
         self.x = np.zeros((self.batch_size, 12 + n))
+        self.last_step_saturated = np.zeros(self.batch_size, np.bool_)
 
     def reset(self, q0: np.ndarray, rotor_speeds: np.ndarray | None = None) -> None:
         """Generalized state q0 (B, 12) (or (12,)); rotors at ``rotor_speeds`` (default the hover speeds)."""
@@ -214,6 +223,7 @@ class RotorPlant:
         x[:, 12:] = w0 * self._dirs
         self.x = x
         self.time = 0.0
+        self.last_step_saturated = np.zeros(B, np.bool_)
 
     def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
         """Advance by ``dt`` [s] (a whole number of plant steps) holding the commanded ``rotor_speeds`` (B, n)."""
@@ -221,9 +231,11 @@ class RotorPlant:
         w = np.ascontiguousarray(np.broadcast_to(rotor_speeds, (self.batch_size, self.vehicle.n_rotors)),
                                  dtype=float)
         veh = self.vehicle
+        sat = np.zeros(self.batch_size, np.bool_)
         _advance_rotor_b(self._tab, self.x, w, dt / nsub, nsub, self._ideal, veh.mass, veh.gravity, self._J,
                          self._Ja, self._A, veh.rotor_inertia, self._dirs, self.rotor_time_constant, self._u_max,
-                         self._ax)
+                         self._ax, sat)
+        self.last_step_saturated = sat
         self.time += dt
 
     def observe(self) -> np.ndarray:
@@ -239,6 +251,7 @@ class RotorPlant:
     def keep(self, index: np.ndarray) -> None:
         """Drop every member not in ``index`` (used to stop stepping diverged runs)."""
         self.x = np.ascontiguousarray(self.x[np.asarray(index)])
+        self.last_step_saturated = self.last_step_saturated[np.asarray(index)]
         self.batch_size = int(self.x.shape[0])
         if self.batch_size < 1:
             raise FblError("RotorPlant.keep: no members left")

@@ -224,3 +224,22 @@ def test_helix_boundaries_agree_between_mujoco_and_the_rotor_plant() -> None:
         setup = FlightSetup(preset("paper-x"), Helix(5.0, 1.0, 0.5), duration=3.0, plant=kind)
         found[kind] = simulated_boundary(setup, "el", rtol=5e-3, bracket=(13e3, 16e3)).ki_boundary
     assert abs(found["mujoco"] / found["analytic-rotors"] - 1.0) < 5e-3, found
+
+
+@pytest.mark.parametrize("kind", ["analytic-rotors", "mujoco"])
+def test_servo_torque_limit_bounds_the_rotor_acceleration_and_is_reported(kind: str) -> None:
+    """A uniform speed step (no net yaw: the airframe does not turn) with ``motor_torque_max`` = u: each rotor
+    accelerates at exactly u / J_r while limited, so after t its speed has grown by u t / J_r (RK4 integrates a
+    constant exactly; MuJoCo's servo sees the same constant torque).  The plant reports the saturation."""
+    u = 1e-3  # N m
+    v = preset("paper-x").replace(motor_torque_max=u)
+    plant = make_plant(kind, v, 1, step=H)
+    plant.reset(_level_hover_q())
+    w0 = v.hover_speeds()
+    n = 5
+    for _ in range(n):
+        plant.step((w0 + 50.0)[None, :], H)  # 50 rad/s above hover: the unlimited servo would need 1.5 N m
+        assert plant.last_step_saturated.tolist() == [True]
+    np.testing.assert_allclose(plant.rotor_speeds_actual()[0], w0 + u * n * H / v.rotor_inertia, rtol=1e-9)
+    plant.step(plant.rotor_speeds_actual(), H)  # commanded what it has: no torque needed
+    assert plant.last_step_saturated.tolist() == [False]

@@ -19,7 +19,7 @@ from fbl.controller import Controller
 from fbl.engine import reference_table
 from fbl.errors import ParameterError, check_finite
 from fbl.flatness import desired_attitude
-from fbl.stability import DetectorSettings, Envelope, classify
+from fbl.stability import DetectorSettings, Envelope, judge
 from plants.analytic import substeps
 from plants.base import Plant
 from trajectories.reference import Reference, Trajectory
@@ -33,7 +33,10 @@ class FlightResult:
 
     Attributes
     ----------
-    stable : (B,) bool
+    verdict : list of B str, one of :data:`fbl.stability.VERDICTS`: ``"stable"``, ``"unstable"`` (diverged
+        outright or growing), ``"limit cycle"`` (a large envelope that does not decay) or ``"undetermined"``
+        (too short to fit a growth rate)
+    stable : (B,) bool, True only where the verdict is ``"stable"``
     growth_rate : (B,) float [1/s] (NaN where it could not be fitted)
     status : list of B str: ``"completed"``, ``"diverged"``, ``"non-finite state"``, ``"singular attitude"``
     reason : list of B str, human-readable
@@ -41,7 +44,8 @@ class FlightResult:
     max_error : (B,) [rad] max over the run of ``||e_eta||_inf``
     final_error : (B,) [rad] ``||e_eta||_2`` at the end (NaN if stopped)
     envelope : (B, 3, W) [rad] windowed max of ``|e_eta|`` per axis; window [s]
-    clipped_ticks : (B,) number of ticks whose rotor speeds were clipped
+    clipped_ticks : (B,) number of ticks whose rotor speeds were clipped (w^2 < 0 to 0, or to the speed limits)
+    saturated : (B,) bool, any clipped tick (the flight left the actuators' linear range)
     t, e_eta, q, p_ref : recorded series when ``record=True`` ((K,), (K, B, 3), (K, B, 12), (K, B, 3)); NaN after a stop
     """
 
@@ -55,25 +59,49 @@ class FlightResult:
     envelope: np.ndarray
     window: float
     clipped_ticks: np.ndarray
+    verdict: list[str] | None = None
     t: np.ndarray | None = None
     e_eta: np.ndarray | None = None
     q: np.ndarray | None = None
     p_ref: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        if self.verdict is None:  # built without one (older callers): stable or unstable, from ``stable``
+            self.verdict = ["stable" if s else "unstable" for s in np.asarray(self.stable, bool)]
+        else:
+            self.verdict = [str(v) for v in self.verdict]
+
     @property
     def batch_size(self) -> int:
         return int(self.stable.shape[0])
 
+    @property
+    def saturated(self) -> np.ndarray:
+        """(B,) bool: the controller clipped the rotor speeds on at least one tick."""
+        return np.asarray(self.clipped_ticks) > 0
+
     def summary(self, i: int) -> str:
-        """One line for member i: "stable, growth rate ..." or "unstable, growth rate ..., at t = ..."."""
+        """One line for member i, led by its verdict: "stable, growth rate ...", "limit cycle: ...",
+        "undetermined: ..." or "unstable, growth rate ..., at t = ..." (", saturated on N ticks" where clipped)."""
+        line = self._summary(i)
+        if self.clipped_ticks[i]:
+            line += f"; rotor speeds clipped on {int(self.clipped_ticks[i])} ticks"
+        return line
+
+    def _summary(self, i: int) -> str:
         sigma = self.growth_rate[i]
         rate = "n/a" if not np.isfinite(sigma) else f"{sigma:+.4g} 1/s"
-        if self.stable[i]:
+        v = self.verdict[i]
+        if v == "stable":
             return f"stable, growth rate {rate}, max attitude error {self.max_error[i]:.3g} rad"
-        if self.status[i] == "completed" and not np.isfinite(sigma):
+        if v == "undetermined":
             return (f"undetermined: the run is too short to fit a growth rate (fewer than 3 windows of "
                     f"{self.window:g} s); attitude error {self.final_error[i]:.3g} rad at t = {self.t_end[i]:.3f} s")
+        if v == "limit cycle":
+            last = np.nanmax(self.envelope[i][:, -1]) if np.isfinite(self.envelope[i][:, -1]).any() else np.nan
+            return (f"limit cycle (not stable): the attitude-error envelope stays at {last:.3g} rad without "
+                    f"decaying (growth rate {rate}) up to t = {self.t_end[i]:.3f} s")
         if self.status[i] == "completed":
             return (f"unstable, growth rate {rate}, attitude error {self.final_error[i]:.3g} rad "
                     f"at t = {self.t_end[i]:.3f} s")
@@ -261,8 +289,9 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
             plant.step(w, h)
             if progress is not None:
                 progress.update(1)
-    stable, sigma = classify(env.values, tpw * h, diverged, detector)
-    res = FlightResult(stable, sigma, status, reason, t_end, max_err, final_err, env.values, tpw * h, clipped)
+    verdict, sigma = judge(env.values, tpw * h, diverged, detector)
+    res = FlightResult(np.asarray(verdict == "stable", bool), sigma, status, reason, t_end, max_err, final_err,
+                       env.values, tpw * h, clipped, list(verdict))
     if record:
         res.t, res.e_eta, res.q, res.p_ref = rec_t, rec_e, rec_q, rec_p
     return res
@@ -281,6 +310,7 @@ def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_t
     reason = ["" if c == 0 else _reason(STATUS[int(c)], t_end[i], seq, q_stop[i, 7], out["stop_value"][i],
                                         detector.error_bound) for i, c in enumerate(code)]
     diverged = code != 0
-    stable, sigma = classify(out["envelope"], out["tpw"] * h, diverged, detector)
-    return FlightResult(stable, sigma, status, reason, np.where(diverged, t_end, n_ticks * h), out["max_error"],
-                        out["final_error"], out["envelope"], out["tpw"] * h, out["clipped"].astype(int))
+    verdict, sigma = judge(out["envelope"], out["tpw"] * h, diverged, detector)
+    return FlightResult(np.asarray(verdict == "stable", bool), sigma, status, reason,
+                        np.where(diverged, t_end, n_ticks * h), out["max_error"], out["final_error"], out["envelope"],
+                        out["tpw"] * h, out["clipped"].astype(int), list(verdict))

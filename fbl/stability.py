@@ -15,13 +15,43 @@ dominant mode is ``exp(sigma t)`` with |sigma| of a few 1e-3 1/s, so a
 threshold on the error alone, on a short horizon, would call such runs stable;
 the slope does not.
 
-A run is **unstable** when it diverged outright (non-finite state, singular
-attitude, attitude error above ``error_bound``) or when ``sigma > sigma_tol``
-while the envelope is above the numerical floor ``floor``.  A run whose
-envelope has decayed below ``floor`` is stable whatever its slope (it is
-rounding noise).  A run too short to fit a slope (fewer than 3 whole windows)
-whose error has not decayed below the floor is *not* called stable: there is
-no evidence either way (:meth:`fbl.simulation.FlightResult.summary` says "undetermined").
+Each run gets one of four verdicts (:data:`VERDICTS`, :func:`judge`):
+
+* **unstable**: it diverged outright (non-finite state, singular attitude,
+  attitude error above ``error_bound``), or ``sigma > sigma_tol`` on an axis
+  whose envelope is above the numerical floor ``floor``.
+* **limit cycle**: not growing, but on some axis the envelope of the last
+  window is above ``amplitude`` and does not decay (``sigma >= -decay_tol``).
+  A sustained large oscillation is not stability: it is what a saturating or
+  otherwise nonlinear loop does when its small-signal equilibrium is unstable
+  (a linear loop cannot sustain an oscillation unless it sits exactly on its
+  boundary).  Counted as not stable.
+* **undetermined**: too short to fit a slope (fewer than 3 whole windows) and
+  not decayed below the floor: no evidence either way.  Not stable.
+* **stable**: everything else, i.e. a fitted growth rate ``<= sigma_tol`` with
+  the envelope in the small-signal range (or decaying out of it), or every axis
+  decayed below ``floor`` (rounding noise, whatever its slope).
+
+Why ``amplitude = 0.1 rad`` and ``decay_tol = 0.05 1/s`` (the defaults):
+
+* The experiments kick the attitude by 0.02 rad (``FlightSetup.kick``) or less.
+  The kick-driven response of a loop in its small-signal range stays of the
+  order of the kick: after exact inversion each axis error obeys the cubic
+  ``e^(3) + K_d e^(2) + K_p e^(1) + K_i e = 0`` from ``e(0) = -kick`` (zero
+  rates), whose envelope never exceeds ``|e(0)|`` by much, and the helix's
+  tracking error adds ~1e-3 rad.  An envelope still above 5x the kick at the
+  end of a run is not that transient.
+* 0.1 rad is where the attitude kinematics stop being small-signal: W(eta)
+  departs from its value at the equilibrium by terms of relative size
+  |eta| (10 %), so an oscillation held there is a nonlinear phenomenon, not the
+  marginal mode of the linearised loop that a stability boundary is about.
+* It is ten times below ``error_bound`` (1 rad): a limit cycle is told apart
+  from outright divergence.
+* 0.05 1/s: an envelope that decays more slowly falls by less than e^-1 over
+  20 s, the longest horizon the package flies by default (``fbl fig3``); such
+  a run does not return to the small-signal range within the experiment.  A
+  slowly decaying run of small amplitude (below ``amplitude``), the normal case
+  just inside the boundary, is not affected by this rule.
 """
 
 from __future__ import annotations
@@ -32,7 +62,10 @@ import numpy as np
 
 from fbl.errors import ParameterError
 
-__all__ = ["DetectorSettings", "Envelope", "growth_rate", "classify", "detect"]
+__all__ = ["VERDICTS", "DetectorSettings", "Envelope", "growth_rate", "judge", "classify", "detect", "detect_verdict"]
+
+#: the verdicts of :func:`judge`; only ``"stable"`` is stable
+VERDICTS = ("stable", "unstable", "limit cycle", "undetermined")
 
 
 @dataclass(frozen=True)
@@ -42,7 +75,10 @@ class DetectorSettings:
     window : envelope window [s]; fit_from : fraction of the run after which the
     slope is fitted; sigma_tol : growth rate [1/s] above which a run is unstable;
     floor : envelope [rad] below which a run is stable; error_bound : attitude
-    error [rad] at which a run is stopped as diverged.
+    error [rad] at which a run is stopped as diverged; amplitude : envelope
+    [rad] of the last window above which a run that does not decay is a limit
+    cycle; decay_tol : decay rate [1/s] such a run must exceed (``sigma <
+    -decay_tol``) to count as decaying.  The module docstring argues the defaults.
     """
 
     window: float = 0.5
@@ -50,6 +86,8 @@ class DetectorSettings:
     sigma_tol: float = 1e-3
     floor: float = 1e-9
     error_bound: float = 1.0
+    amplitude: float = 0.1
+    decay_tol: float = 0.05
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.window) and self.window > 0):
@@ -58,6 +96,11 @@ class DetectorSettings:
             raise ParameterError("fit_from", self.fit_from, "a fraction in [0, 1)")
         if not (np.isfinite(self.error_bound) and self.error_bound > 0):
             raise ParameterError("error_bound", self.error_bound, "an attitude error bound > 0 rad")
+        if not (np.isfinite(self.amplitude) and 0 < self.amplitude <= self.error_bound):
+            raise ParameterError("amplitude", self.amplitude,
+                                 f"a limit-cycle amplitude in (0, error_bound = {self.error_bound:g}] rad")
+        if not (np.isfinite(self.decay_tol) and self.decay_tol >= 0):
+            raise ParameterError("decay_tol", self.decay_tol, "a decay rate >= 0 1/s")
 
 
 class Envelope:
@@ -112,9 +155,10 @@ def growth_rate(envelope: np.ndarray, window: float, fit_from: float = 0.5) -> n
     return np.where(n >= 3, slope, np.nan).reshape(lead)
 
 
-def classify(envelope: np.ndarray, window: float, diverged: np.ndarray,
-             settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
-    """(stable (B,) bool, growth rate (B,) [1/s]) from the envelope (B, 3, W) and the outright-divergence flags."""
+def judge(envelope: np.ndarray, window: float, diverged: np.ndarray,
+          settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
+    """(verdict (B,) str array, one of :data:`VERDICTS`; growth rate (B,) [1/s]) from the envelope (B, 3, W)
+    and the outright-divergence flags (rules in the module docstring)."""
     env = np.asarray(envelope, dtype=float)
     sigma = growth_rate(env, window, settings.fit_from)  # (B, 3)
     finite = np.isfinite(env)
@@ -125,20 +169,26 @@ def classify(envelope: np.ndarray, window: float, diverged: np.ndarray,
     growing = np.any(live & (sigma > settings.sigma_tol), axis=-1)
     sigma_run = np.where(live & np.isfinite(sigma), sigma, -np.inf).max(axis=-1)
     sigma_run = np.where(np.isfinite(sigma_run), sigma_run, np.nan)
+    # a large envelope at the end that does not decay: a sustained oscillation outside the small-signal range
+    cycling = np.any((last > settings.amplitude) & np.isfinite(sigma) & (sigma >= -settings.decay_tol), axis=-1)
     # stability needs evidence: a fitted growth rate on some live axis, or every axis decayed below the floor
     fitted = np.any(live & np.isfinite(sigma), axis=-1)
     decayed = np.all(~live & has, axis=-1)
-    stable = ~np.asarray(diverged, bool) & ~growing & (fitted | decayed)
-    return stable, sigma_run
+    unstable = np.asarray(diverged, bool) | growing
+    verdict = np.where(unstable, "unstable", np.where(cycling, "limit cycle",
+                                                      np.where(fitted | decayed, "stable", "undetermined")))
+    return verdict.astype(object), sigma_run
 
 
-def detect(t: np.ndarray, e: np.ndarray,
-           settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
-    """Classify recorded error series: ``t`` (K,) uniform [s], ``e`` (K, B, 3) [rad].
+def classify(envelope: np.ndarray, window: float, diverged: np.ndarray,
+             settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
+    """(stable (B,) bool, growth rate (B,) [1/s]): :func:`judge`, stable only where the verdict is "stable"."""
+    verdict, sigma = judge(envelope, window, diverged, settings)
+    return np.asarray(verdict == "stable", bool), sigma
 
-    Returns (stable (B,), growth rate (B,) [1/s]), exactly as the streaming
-    detector inside :func:`fbl.simulation.fly` would.
-    """
+
+def _envelope_of(t: np.ndarray, e: np.ndarray, settings: DetectorSettings) -> tuple[np.ndarray, float, np.ndarray]:
+    """(envelope (B, 3, W), window [s], diverged (B,)) of recorded series, as the streaming detector builds them."""
     t = np.asarray(t, dtype=float)
     e = np.asarray(e, dtype=float)
     if e.ndim != 3 or e.shape[2] != 3:
@@ -152,4 +202,20 @@ def detect(t: np.ndarray, e: np.ndarray,
         bad = ~np.all(np.isfinite(e[k]), axis=1) | (np.max(np.abs(e[k]), axis=1) > settings.error_bound)
         diverged |= bad
         env.add(np.where(bad[:, None], np.nan, e[k]), active)
-    return classify(env.values, env.tpw * h, diverged, settings)
+    return env.values, env.tpw * h, diverged
+
+
+def detect(t: np.ndarray, e: np.ndarray,
+           settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
+    """Classify recorded error series: ``t`` (K,) uniform [s], ``e`` (K, B, 3) [rad].
+
+    Returns (stable (B,), growth rate (B,) [1/s]), exactly as the streaming
+    detector inside :func:`fbl.simulation.fly` would.
+    """
+    return classify(*_envelope_of(t, e, settings), settings)
+
+
+def detect_verdict(t: np.ndarray, e: np.ndarray,
+                   settings: DetectorSettings = DetectorSettings()) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`detect`, but (verdict (B,) str array of :data:`VERDICTS`, growth rate (B,) [1/s])."""
+    return judge(*_envelope_of(t, e, settings), settings)

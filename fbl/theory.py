@@ -254,11 +254,21 @@ def linear_boundary(vehicle: Vehicle, compensation: str, trajectory: Trajectory,
                     kd: float = 40.0, kp_pos: float = 4.0, kd_pos: float = 4.0, rate: float = 1000.0,
                     plant_step: float = 1e-3, integrator: str = "rk4", sequence: str = kin.DEFAULT_SEQUENCE,
                     rtol: float = 1e-4) -> float:
-    """Largest K_i at which :func:`closed_loop_linearization` is stable (bisection on the spectral radius)."""
+    """Largest K_i at which :func:`closed_loop_linearization` is stable (bisection on the spectral radius).
+
+    The bracket starts at [0.05, 1.2] K_p K_d; if its bottom is unstable it widens downward (K_i / 4 at a
+    time) to 1e-4 K_p K_d, and if no K_i there is stable the answer is 0.0 (the loop has no stable K_i > 0:
+    E-L on a tilted helix at some high K_p, whose linearisation grows even as K_i -> 0).
+    """
     def stable(ki: float) -> bool:
         g = Gains(kp=kp, ki=ki, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos)
         return closed_loop_linearization(vehicle, compensation, g, trajectory, rate, plant_step, integrator,
                                          sequence).stable
 
     theory = routh_hurwitz_boundary(kp, kd)
-    return _bisect(stable, 0.05 * theory, 1.2 * theory, rtol)
+    lo, hi = 0.05 * theory, 1.2 * theory
+    while not stable(lo):
+        if lo <= 1e-4 * theory:
+            return 0.0
+        lo, hi = max(lo / 4, 1e-4 * theory), lo
+    return _bisect(stable, lo, hi, rtol)

@@ -122,8 +122,8 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
     where its verdict (:func:`fbl.stability.judge`) is ``"stable"``.
 
     * **Bracket.**  ``bracket`` defaults to [0.25, 1.5] K_p K_d.  It widens upward (doubling) while its
-      top is stable, and downward while its bottom is not: one batch of K_i = lo / 4^k down to
-      ``MIN_KI_FRACTION`` K_p K_d; if none of those is stable the result is ``status = "no stable K_i"``
+      top is stable, and downward while its bottom is not: one batch of K_i = 0.9 lo, 0.5 lo, lo / 4^k
+      down to ``MIN_KI_FRACTION`` K_p K_d; if none of those is stable the result is ``status = "no stable K_i"``
       with boundary 0 (not an error).
     * **Saturation.**  The boundary is that of the linearised loop only if the flights that decide it stay
       in the actuators' range.  When a flight at an end of the converged bracket (or the bottom of the
@@ -131,8 +131,11 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
       kick ``setup.kick`` is halved and the bracket re-flown, re-widened and re-bisected, until neither end
       saturates (``lower_kick=False`` turns this off).  Below ``MIN_KICK`` it gives up and reports
       ``status = "saturated"``.  The kick used is in the result.
-    * **Horizon.**  With ``check_horizon`` the two ends of the converged bracket are flown again for twice
-      the horizon; if either verdict changes, the horizon is doubled and the bisection resumed from
+    * **Horizon.**  With ``check_horizon``, K_i = b (1 -+ rtol / 2) around the converged boundary b (a
+      tolerance apart, just outside the bracket, which is narrower) are flown again for twice the horizon;
+      they must be stable and unstable.  Closer to b than the tolerance the growth rate is within the
+      detector's resolution (~1e-3 1/s) and its sign may move with the fitted stretch of the record.
+      If either verdict changes, the horizon is doubled and the bisection resumed from
       there, until the verdicts agree or the horizon would exceed ``max_duration`` (default 8 x
       ``setup.duration``; then ``status = "horizon not resolved"``).  The result reports the horizon
       the final bisection used and the longer one that confirmed it.
@@ -196,7 +199,7 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
         if not known[lo][0]:
             # (a saturated, unstable bottom is not yet a reason to lower the kick: far above the boundary an
             # unstable run saturates by growing; the ends of the converged bracket are checked below)
-            ladder = []
+            ladder = [0.9 * lo, 0.5 * lo]
             k = lo / 4
             while k > ki_floor:
                 ladder.append(k)
@@ -237,7 +240,11 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
         if 2 * duration > max_duration:
             status = "horizon not resolved"
             break
-        longer = fly_kis(np.array([lo, hi]), 2 * duration)
+        # the verdicts a tolerance apart around the boundary, mid (1 -+ rtol / 2) (outside the converged bracket,
+        # which is narrower): stable and unstable with twice the horizon too, or the boundary moved with it
+        mid = 0.5 * (lo + hi)
+        c_lo, c_hi = min(lo, mid * (1 - 0.5 * rtol)), max(hi, mid * (1 + 0.5 * rtol))
+        longer = fly_kis(np.array([c_lo, c_hi]), 2 * duration)
         if longer[0][0] and not longer[1][0] and not (longer[0][1] or longer[1][1]):
             checked = 2 * duration
             break
@@ -246,6 +253,7 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
         # a verdict changed with the horizon: bisect again with the longer flights (already flown at both ends)
         duration *= 2
         known.clear()
+        lo, hi = c_lo, c_hi
         known[lo], known[hi] = longer
     sat = bool(known.get(lo, (False, False))[1] or known.get(hi, (False, False))[1])
     return BoundaryResult(0.5 * (lo + hi) if status != "no stable K_i" else 0.0, float(lo), float(hi), rtol,

@@ -142,12 +142,12 @@ class StabilityReport:
     @property
     def undetermined(self) -> np.ndarray:
         """(B,) bool: runs that completed but were too short to fit a growth rate (neither stable nor unstable)."""
-        completed = np.array([s == "completed" for s in self.result.status], bool)
-        return ~self.stable & completed & ~np.isfinite(self.growth_rate)
+        return np.array([v == "undetermined" for v in self.result.verdict], bool)
 
     @property
     def unstable(self) -> np.ndarray:
-        """(B,) bool: runs that diverged or whose attitude error grows."""
+        """(B,) bool: runs that diverged, whose attitude error grows, or that hold a limit cycle (not stable,
+        and not undetermined)."""
         return ~self.stable & ~self.undetermined
 
     @property
@@ -169,6 +169,8 @@ class StabilityReport:
         if self.undetermined[i]:
             word = (f"UNDETERMINED (too short to fit a growth rate: fewer than 3 windows of {r.window:g} s; "
                     "fly longer)")
+        elif r.verdict[i] == "limit cycle":
+            word = "LIMIT CYCLE (not stable: a large attitude-error envelope that does not decay)"
         else:
             word = "stable" if self.stable[i] else "UNSTABLE"
         out = [f"verdict    : {word}",

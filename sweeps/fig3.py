@@ -41,16 +41,21 @@ class Fig3Result:
         return COMPS.index(comp) * len(self.ki) + k
 
     def summary(self) -> dict:
-        """The JSON summary: stability and max attitude error per compensation and K_i."""
+        """The JSON summary per compensation and K_i: ``stable`` (bool), ``verdict`` (one of
+        :data:`fbl.stability.VERDICTS`), ``summary`` (the verdict in words), ``saturated``, max attitude error
+        and growth rate."""
         fl = self.flights
         out: dict = {"kp": self.kp, "kd": self.kd, "ki": list(self.ki), "stable": {}, "max_error_rad": {},
-                     "growth_rate_per_s": {}, "verdict": {}, "plant": self.setup.plant}
+                     "growth_rate_per_s": {}, "verdict": {}, "summary": {}, "saturated": {},
+                     "plant": self.setup.plant}
         for c in COMPS:
             idx = [self.member(c, k) for k in range(len(self.ki))]
             out["stable"][c] = [bool(fl.stable[i]) for i in idx]
             out["max_error_rad"][c] = [float(fl.max_error[i]) for i in idx]
             out["growth_rate_per_s"][c] = [to_jsonable(fl.growth_rate[i]) for i in idx]
-            out["verdict"][c] = [fl.summary(i) for i in idx]
+            out["verdict"][c] = [fl.verdict[i] for i in idx]
+            out["summary"][c] = [fl.summary(i) for i in idx]
+            out["saturated"][c] = [bool(fl.saturated[i]) for i in idx]
         return out
 
 
@@ -80,8 +85,7 @@ def plot_fig3(result: Fig3Result):
             i = result.member(c, k)
             for a in range(3):
                 ax.plot(fl.t, fl.e_eta[:, i, a], lw=0.8, label=labels[a])
-            ax.set_title(f"{titles[c]}, $K_i$ = {result.ki[k]:.4g}: "
-                         + ("stable" if fl.stable[i] else "unstable"), fontsize=9)
+            ax.set_title(f"{titles[c]}, $K_i$ = {result.ki[k]:.4g}: {fl.verdict[i]}", fontsize=9)
             ax.set_ylabel("attitude error [rad]")
             ax.grid(alpha=0.3)
             lim = min(1.05 * np.nanmax(np.abs(fl.e_eta[:, i, :])), 1.0) if np.isfinite(fl.e_eta[:, i, :]).any() else 1
@@ -133,7 +137,7 @@ def write_fig3(result: Fig3Result, out: str | Path, config: dict) -> list[Path]:
     fl = result.flights
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["comp", "ki", "t", "e_phi", "e_theta", "e_psi", "x", "y", "z", "phi", "theta", "psi",
+    w.writerow(["comp", "ki", "verdict", "t", "e_phi", "e_theta", "e_psi", "x", "y", "z", "phi", "theta", "psi",
                 "x_ref", "y_ref", "z_ref"])
     for c in COMPS:
         for k, ki in enumerate(result.ki):
@@ -141,7 +145,7 @@ def write_fig3(result: Fig3Result, out: str | Path, config: dict) -> list[Path]:
             for r in range(fl.t.size):
                 if not np.isfinite(fl.e_eta[r, i, 0]):
                     break
-                w.writerow([c, f"{ki:g}", f"{fl.t[r]:.6g}", *(f"{v:.9g}" for v in fl.e_eta[r, i]),
+                w.writerow([c, f"{ki:g}", fl.verdict[i], f"{fl.t[r]:.6g}", *(f"{v:.9g}" for v in fl.e_eta[r, i]),
                             *(f"{v:.9g}" for v in fl.q[r, i, 0:3]), *(f"{v:.9g}" for v in fl.q[r, i, 6:9]),
                             *(f"{v:.9g}" for v in fl.p_ref[r, i])])
     paths.append(atomic_write(out / "runs.csv", buf.getvalue()))

@@ -139,7 +139,8 @@ class Flight:
                 "stable": bool(r.stable[0]), "growth_rate_per_s": to_jsonable(r.growth_rate[0]),
                 "status": r.status[0], "reason": r.reason[0], "t_end_s": float(r.t_end[0]),
                 "max_error_rad": float(r.max_error[0]), "final_error_rad": to_jsonable(r.final_error[0]),
-                "clipped_ticks": int(r.clipped_ticks[0]), "verdict": r.summary(0)}
+                "clipped_ticks": int(r.clipped_ticks[0]), "saturated": bool(r.saturated[0]),
+                "verdict": r.verdict[0], "summary": r.summary(0)}
 
 
 def fly_one(setup: FlightSetup, comp: str, kp: float = 400.0, ki: float = 8e3, kd: float = 40.0,

@@ -189,7 +189,8 @@ class SweepSpec:
 
 
 def fly_chunk(spec: SweepSpec, i: int, progress: object | None = None) -> dict[str, np.ndarray]:
-    """Fly chunk i of ``spec`` as one batch: stable, growth_rate, max_error, t_end, status per run."""
+    """Fly chunk i of ``spec`` as one batch: stable, growth_rate, max_error, t_end, status, verdict, saturated
+    per run."""
     plant, start, stop = spec.chunk(i)
     flat = np.arange(start, stop)
     P, K = spec.kp.size, spec.ki.size
@@ -199,14 +200,17 @@ def fly_chunk(spec: SweepSpec, i: int, progress: object | None = None) -> dict[s
     res = fly_gains(setup, gains, [spec.comps[j] for j in c], progress=progress)
     return {"stable": np.asarray(res.stable, bool), "growth_rate": np.asarray(res.growth_rate, float),
             "max_error": np.asarray(res.max_error, float), "t_end": np.asarray(res.t_end, float),
-            "status": np.asarray(res.status, dtype=str)}
+            "status": np.asarray(res.status, dtype=str), "verdict": np.asarray(res.verdict, dtype=str),
+            "saturated": np.asarray(res.saturated, bool)}
 
 
 _UNITS = {"stable": ("", "verdict of the growth-rate detector (fbl.stability)"),
           "growth_rate": ("1/s", "attitude-error growth rate (NaN where it could not be fitted)"),
           "max_error": ("rad", "max over the flight of ||e_eta||_inf"),
           "t_end": ("s", "time the run flew to (earlier than the duration if it was stopped)"),
-          "status": ("", "completed, diverged, non-finite state or singular attitude")}
+          "status": ("", "completed, diverged, non-finite state or singular attitude"),
+          "verdict": ("", "stable, unstable, limit cycle or undetermined (fbl.stability.VERDICTS)"),
+          "saturated": ("", "the controller clipped the rotor speeds on at least one tick")}
 
 
 def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd: float = 40.0,

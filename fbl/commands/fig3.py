@@ -43,12 +43,13 @@ def run(args: argparse.Namespace) -> int:
     if out is not None:
         write_fig3(result, out, config_of(args))
     if args.json:
-        emit_json({k: summary[k] for k in ("kp", "kd", "ki", "stable", "max_error_rad", "plant")}
+        emit_json({k: summary[k] for k in ("kp", "kd", "ki", "stable", "verdict", "saturated", "max_error_rad",
+                                           "plant")}
                   | {"growth_rate_per_s": summary["growth_rate_per_s"], "out": str(out) if out else None})
     else:
         for c in ("el", "cel"):
-            for ki, verdict in zip(summary["ki"], summary["verdict"][c], strict=True):
-                print(f"{c:>3}  K_i = {ki:>8g}: {verdict}")
+            for ki, line in zip(summary["ki"], summary["summary"][c], strict=True):
+                print(f"{c:>3}  K_i = {ki:>8g}: {line}")
         if out is not None:
             print(f"wrote {out}/fig3.png, fig2.png, runs.csv, summary.json")
     return 0

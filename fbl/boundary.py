@@ -136,7 +136,7 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
       they must be stable and unstable.  Closer to b than the tolerance the growth rate is within the
       detector's resolution (~1e-3 1/s) and its sign may move with the fitted stretch of the record.
       If either verdict changes, the horizon is doubled and the bisection resumed from
-      there, until the verdicts agree or the horizon would exceed ``max_duration`` (default 8 x
+      there, until the verdicts agree or the horizon would exceed ``max_duration`` (default 16 x
       ``setup.duration``; then ``status = "horizon not resolved"``).  The result reports the horizon
       the final bisection used and the longer one that confirmed it.
     """
@@ -148,7 +148,7 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
         raise ParameterError("setup.duration", setup.duration,
                              f"a flight time >= {3 * setup.detector.window:g} s (3 detector windows, the fewest "
                              "the growth rate is fitted over)")
-    max_duration = 8.0 * setup.duration if max_duration is None else float(check_positive("max_duration",
+    max_duration = 16.0 * setup.duration if max_duration is None else float(check_positive("max_duration",
                                                                                         max_duration))
     kpkd = kp * kd
     lo, hi = bracket if bracket is not None else (0.25 * kpkd, 1.5 * kpkd)

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from fbl.errors import ParameterError
-from fbl.stability import DetectorSettings, Envelope, detect, growth_rate
+from fbl.stability import DetectorSettings, Envelope, detect, detect_verdict, growth_rate
 
 DT = 1e-3
 T_END = 10.0
@@ -145,3 +145,50 @@ def test_a_trailing_partial_window_does_not_bias_the_fit():
     stable, rate = detect(t, e)
     assert not stable[0]
     assert rate[0] == pytest.approx(0.01, rel=0.10)
+
+
+# ----------------------------------------------------------------- verdicts (issue 10)
+def test_a_sustained_large_oscillation_is_a_limit_cycle_not_stable():
+    # 0.3 rad at 20 rad/s for 10 s, constant envelope: its growth rate is ~0 (below sigma_tol), so the slope
+    # alone would call it stable; 0.3 rad is 3x the amplitude threshold and it does not decay
+    e = _series(_mode(0.0, amp=0.3))
+    stable, rate = detect(T, e)
+    verdict, rate_v = detect_verdict(T, e)
+    assert abs(rate[0]) < SETTINGS.sigma_tol  # the slope alone does not see it
+    assert not stable[0] and verdict[0] == "limit cycle"
+    assert rate_v[0] == rate[0]
+
+
+def test_the_amplitude_rule_separates_small_and_large_and_decaying_from_sustained():
+    # the same sustained oscillation at a tenth of the threshold is the small-signal case: stable
+    small = _series(_mode(0.0, amp=0.1 * SETTINGS.amplitude))
+    # large but decaying faster than decay_tol (2x), still above the threshold at the end: stable
+    decaying = _series(_mode(-2 * SETTINGS.decay_tol, amp=5 * SETTINGS.amplitude))
+    # large and decaying slower than decay_tol (a third of it): a limit cycle for the experiment
+    slow = _series(_mode(-SETTINGS.decay_tol / 3, amp=3 * SETTINGS.amplitude))
+    assert np.abs(decaying[-500:]).max() > SETTINGS.amplitude  # still above the threshold at the end
+    verdict, _ = detect_verdict(T, np.concatenate([small, decaying, slow], axis=1))
+    assert list(verdict) == ["stable", "stable", "limit cycle"]
+
+
+def test_a_run_too_short_to_fit_is_undetermined_and_not_stable():
+    t = T[:int(2.5 * SETTINGS.window / DT)]  # 2.5 windows: fewer than 3 whole windows to fit
+    e = np.zeros((t.size, 1, 3))
+    e[:, 0, 0] = A * np.sin(W * t)
+    stable, rate = detect(t, e)
+    verdict, _ = detect_verdict(t, e)
+    assert verdict[0] == "undetermined" and not stable[0] and np.isnan(rate[0])
+
+
+def test_growth_wins_over_limit_cycle_and_divergence_is_unstable():
+    grow = _series(_mode(0.05, amp=0.3))  # large and growing: unstable, not a limit cycle
+    nan = _series(_mode(-0.5))
+    nan[T.size // 2, 0, 0] = np.nan
+    verdict, _ = detect_verdict(T, np.concatenate([grow, nan], axis=1))
+    assert list(verdict) == ["unstable", "unstable"]
+
+
+def test_detector_settings_refuse_a_bad_amplitude_or_decay_rate():
+    for kw in ({"amplitude": 0.0}, {"amplitude": 2.0}, {"amplitude": np.nan}, {"decay_tol": -1.0}):
+        with pytest.raises(ParameterError):
+            DetectorSettings(**kw)

@@ -48,9 +48,16 @@ def run(args: argparse.Namespace) -> int:
         th["linearized"] = None
         th["linearized_error"] = str(exc)
     ref = th["linearized"] if th["linearized"] is not None else th["sampled_axis"]
-    obj = {"comp": args.comp, "kp": args.kp, "kd": args.kd, "ki_boundary": res.ki_boundary,
+    if ref > 0:
+        gap = res.ki_boundary / ref - 1.0
+    else:  # the theory has no stable K_i either: no gap if the simulation agrees, else none defined
+        gap = 0.0 if res.ki_boundary == 0.0 else None
+    obj = {"comp": args.comp, "kp": args.kp, "kd": args.kd, "ki_boundary": res.ki_boundary, "status": res.status,
            "tolerance": args.tolerance, "theory": ref, "theories": th, "bracket": [res.ki_stable, res.ki_unstable],
-           "relative_gap_to_theory": res.ki_boundary / ref - 1.0, "plant": args.plant, "flights": res.flights}
+           "relative_gap_to_theory": gap, "plant": args.plant, "flights": res.flights,
+           "kick_rad": list(res.kick), "saturated": res.saturated, "horizon_s": res.horizon,
+           "horizon_checked_s": res.horizon_checked,
+           "verdict": {"ki_stable": _verdict_at(res, res.ki_stable), "ki_unstable": _verdict_at(res, res.ki_unstable)}}
     out = output_dir(args, "boundary")
     if out is not None:
         write_json(out / "boundary.json", obj | {"history": res.history, "config": config_of(args),
@@ -58,8 +65,28 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(obj)
     else:
-        print(f"{args.comp}: K_i boundary {res.ki_boundary:.6g} (bracket {res.ki_stable:.6g} .. {res.ki_unstable:.6g},"
-              f" {res.flights} flights on the {args.plant} plant)")
+        if res.status == "no stable K_i":
+            print(f"{args.comp}: no stable K_i: unstable at every K_i flown, down to {res.ki_unstable:.6g} "
+                  f"({res.flights} flights on the {args.plant} plant); K_i boundary 0")
+        else:
+            print(f"{args.comp}: K_i boundary {res.ki_boundary:.6g} (bracket {res.ki_stable:.6g} .. "
+                  f"{res.ki_unstable:.6g}, {res.flights} flights on the {args.plant} plant)")
+        print(f"  kick {res.kick[0]:g}, {res.kick[1]:g}, {res.kick[2]:g} rad; horizon {res.horizon:g} s"
+              + (f", verdicts confirmed with {res.horizon_checked:g} s flights" if res.horizon_checked else ""))
+        if res.status == "saturated":
+            print("  WARNING: the rotors still clipped near the boundary at the smallest kick tried: this is the "
+                  "boundary of a saturating loop, not the small-signal boundary")
+        elif res.status == "horizon not resolved":
+            print("  WARNING: the verdicts near the boundary still changed at the longest horizon tried")
         print(f"  theory: Routh-Hurwitz {th['routh_hurwitz']:.6g}, sampled axis loop {th['sampled_axis']:.6g}, "
               f"linearised closed loop {th['linearized']}")
     return 0
+
+
+def _verdict_at(res, ki: float) -> str | None:
+    """The verdict of the last flight at ``ki`` in the bisection's history (None if K_i was not flown)."""
+    for entry in reversed(res.history):
+        for k, v in zip(entry["ki"], entry["verdict"], strict=True):
+            if k == ki:
+                return v
+    return None

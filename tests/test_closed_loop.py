@@ -21,6 +21,8 @@ K_d = 40 (K_p K_d = 16 000), position PD 4, 4; 1 kHz controller, RK4 plant with 
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import control as ct
 import numpy as np
 import pytest
@@ -139,8 +141,9 @@ def test_on_the_helix_el_boundary_is_below_cel_and_is_the_linear_prediction():
     predicted = theory.linear_boundary(VEHICLE, "el", HELIX, KP, KD, rate=RATE, rtol=1e-4)
     # 2 %: bisection (0.2 %) + detector bias on a 4 s horizon; the linearisation is about the same loop
     assert el.ki_boundary == pytest.approx(predicted, rel=0.02)
-    # strictly below cel's: at el's first unstable K_i the cel loop is stable (same setup, one batch)
-    res = fly_gains(setup, Gains(kp=KP, ki=el.ki_unstable, kd=KD), ["el", "cel"])
+    # strictly below cel's: at el's first unstable K_i the cel loop is stable (same setup and the horizon
+    # the bisection settled on, one batch)
+    res = fly_gains(replace(setup, duration=el.horizon), Gains(kp=KP, ki=el.ki_unstable, kd=KD), ["el", "cel"])
     assert not res.stable[0] and res.stable[1]
     assert el.ki_unstable < theory.linear_boundary(VEHICLE, "cel", HELIX, KP, KD, rate=RATE, rtol=1e-3)
 

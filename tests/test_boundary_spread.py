@@ -171,3 +171,23 @@ def test_the_boundary_extends_its_horizon_where_short_flights_mislead():
     assert abs(short.ki_boundary / th - 1.0) > 0.1  # 4 s flights alone mislead (measured: 70 % below)
     assert res.status == "ok" and res.horizon > 4.0 and res.horizon_checked == 2 * res.horizon
     assert abs(res.ki_boundary / th - 1.0) <= WITHIN, (res.as_dict(), th)
+
+
+# LEAD: check after merging the rotor physics and the reaction-torque allocation (issue 10, parts 1-2), then
+# drop the xfail mark.  On the plant before those changes E-L at 15.5e3 on MuJoCo sits just inside its
+# boundary: its yaw envelope has a notch (a fast mode decaying past a slow one, near 3.5 s, at ~2e-5 rad
+# beside ~1e-2 rad of roll), whose rise the 6 s and 8 s fits read as growth (verdicts measured with
+# a528733's plant: stable, unstable, unstable, stable, stable).  With the reaction torque compensated E-L
+# there should be unstable at every horizon (boundary ~14.5e3).
+@pytest.mark.xfail(strict=True, reason="pre-merge MuJoCo plant (no reaction-torque allocation): E-L at 15.5e3 is "
+                                       "marginal and its verdict flips with the horizon; LEAD: remove after merge")
+def test_mujoco_verdicts_at_the_papers_ki_do_not_depend_on_the_horizon():
+    kp, kd = 400.0, 40.0
+    kis, comps = np.array([15.5e3, 16e3]), ["el", "cel"]
+    verdicts = []
+    for duration in (4.0, 6.0, 8.0, 10.0, 20.0):
+        res = fly_gains(FlightSetup(VEHICLE, HELIX, duration=duration, plant="mujoco"),
+                        Gains(kp=kp, ki=kis, kd=kd), comps)
+        verdicts.append(res.verdict)
+    assert all(v == verdicts[0] for v in verdicts), verdicts
+    assert verdicts[0] == ["unstable", "stable"], verdicts  # the paper's Fig. 3 pattern

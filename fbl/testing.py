@@ -210,11 +210,19 @@ class BoundaryReport:
     theory_name: str
     lines: list[str]
     history: list[dict]
+    status: str = "ok"
+    kick: tuple[float, ...] = (0.02, 0.02, 0.02)
+    horizon: float = float("nan")
+    horizon_checked: float | None = None
 
     @property
     def relative_gap(self) -> float | None:
-        """``ki_boundary / theory - 1`` (None without a theory)."""
-        return None if self.theory is None else self.ki_boundary / self.theory - 1.0
+        """``ki_boundary / theory - 1`` (None without a theory; 0 where both are 0, "no stable K_i")."""
+        if self.theory is None:
+            return None
+        if self.theory == 0.0:
+            return 0.0 if self.ki_boundary == 0.0 else float("inf")
+        return self.ki_boundary / self.theory - 1.0
 
     def _bracket_rates(self) -> tuple[float | None, float | None]:
         lo = hi = None
@@ -234,7 +242,10 @@ class BoundaryReport:
 
         out = [f"K_i boundary : {_num(self.ki_boundary)} (stable at {_num(self.ki_stable)}, growth rate {fmt(lo)}; "
                f"unstable at {_num(self.ki_unstable)}, growth rate {fmt(hi)}; {self.flights} flights, "
-               f"bisection rtol {self.rtol:g})"]
+               f"bisection rtol {self.rtol:g})",
+               f"status       : {self.status}; kick {tuple(float(k) for k in self.kick)} rad; horizon "
+               f"{self.horizon:g} s" + (f", confirmed with {self.horizon_checked:g} s flights"
+                                        if self.horizon_checked else "")]
         if self.theory is not None:
             gap = 100.0 * self.relative_gap
             out.append(f"theory       : {self.theory_name} = {_num(self.theory)}; the boundary is "
@@ -407,7 +418,7 @@ def ki_boundary(compensation: str = "cel", *, kp: float = 400.0, kd: float = 40.
     lines = _describe(fs, ctrl, plant) + [f"gains      : K_p = {_num(kp)}, K_d = {_num(kd)}; position K_p = "
                                           f"{_num(kp_pos)}, K_d = {_num(kd_pos)}"]
     return BoundaryReport(res.ki_boundary, res.ki_stable, res.ki_unstable, res.flights, res.rtol, th, th_name,
-                          lines, res.history)
+                          lines, res.history, res.status, res.kick, res.horizon, res.horizon_checked)
 
 
 def assert_ki_boundary(compensation: str = "cel", *, theory: object = "sampled", within_percent: float = 1.0,

@@ -96,9 +96,9 @@ class DetectorSettings:
             raise ParameterError("fit_from", self.fit_from, "a fraction in [0, 1)")
         if not (np.isfinite(self.error_bound) and self.error_bound > 0):
             raise ParameterError("error_bound", self.error_bound, "an attitude error bound > 0 rad")
-        if not (np.isfinite(self.amplitude) and 0 < self.amplitude <= self.error_bound):
-            raise ParameterError("amplitude", self.amplitude,
-                                 f"a limit-cycle amplitude in (0, error_bound = {self.error_bound:g}] rad")
+        # (above error_bound the rule never applies: such a run is stopped as diverged first)
+        if not (np.isfinite(self.amplitude) and self.amplitude > 0):
+            raise ParameterError("amplitude", self.amplitude, "a limit-cycle amplitude > 0 rad")
         if not (np.isfinite(self.decay_tol) and self.decay_tol >= 0):
             raise ParameterError("decay_tol", self.decay_tol, "a decay rate >= 0 1/s")
 

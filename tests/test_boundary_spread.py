@@ -48,7 +48,7 @@ slow = pytest.mark.skipif(not os.environ.get("FBL_SLOW"), reason="slow (helix sp
 #: (K_p [1/s^2], K_d [1/s], run by default?)
 PAIRS = [(100, 10), (100, 80), (200, 40), (400, 20), (400, 40), (400, 80), (900, 30), (900, 60),
          (1600, 20), (1600, 50), (2500, 25), (2500, 80)]
-FAST_HELIX = {(400, 40), (1600, 20), (2500, 80)}
+FAST_HELIX = {(400, 40), (1600, 20)}
 
 
 def _theory(comp: str, tname: str, kp: float, kd: float) -> float:

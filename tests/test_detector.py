@@ -189,6 +189,6 @@ def test_growth_wins_over_limit_cycle_and_divergence_is_unstable():
 
 
 def test_detector_settings_refuse_a_bad_amplitude_or_decay_rate():
-    for kw in ({"amplitude": 0.0}, {"amplitude": 2.0}, {"amplitude": np.nan}, {"decay_tol": -1.0}):
+    for kw in ({"amplitude": 0.0}, {"amplitude": -0.1}, {"amplitude": np.nan}, {"decay_tol": -1.0}):
         with pytest.raises(ParameterError):
             DetectorSettings(**kw)

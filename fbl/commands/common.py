@@ -47,6 +47,11 @@ def add_flight_options(p: argparse.ArgumentParser, *, plant: str = "analytic", d
                    help="growth rate [1/s] above which a run is unstable")
     d.add_argument("--error-bound", type=float, default=DetectorSettings.error_bound,
                    help="attitude error [rad] at which a run is stopped as diverged")
+    d.add_argument("--amplitude", type=float, default=DetectorSettings.amplitude,
+                   help="attitude-error envelope [rad] above which a run that does not decay is a limit cycle "
+                        "(not stable)")
+    d.add_argument("--decay-tol", type=float, default=DetectorSettings.decay_tol,
+                   help="decay rate [1/s] a run above --amplitude must exceed to count as decaying")
 
 
 def add_gain_options(p: argparse.ArgumentParser, *, ki: bool = False) -> None:
@@ -94,7 +99,8 @@ def setup_from_args(args: argparse.Namespace) -> FlightSetup:
         vehicle=load_vehicle(args.vehicle), trajectory=trajectory_from_args(args), duration=args.duration,
         plant=args.plant, rate=args.rate, plant_step=args.plant_step, integrator=args.integrator,
         sequence=kin.check_sequence(args.sequence), start=args.start, kick=tuple(args.kick),
-        detector=DetectorSettings(window=args.window, sigma_tol=args.sigma_tol, error_bound=args.error_bound),
+        detector=DetectorSettings(window=args.window, sigma_tol=args.sigma_tol, error_bound=args.error_bound,
+                                  amplitude=args.amplitude, decay_tol=args.decay_tol),
     )
 
 

@@ -38,8 +38,8 @@ Why ``amplitude = 0.1 rad`` and ``decay_tol = 0.05 1/s`` (the defaults):
   The kick-driven response of a loop in its small-signal range stays of the
   order of the kick: after exact inversion each axis error obeys the cubic
   ``e^(3) + K_d e^(2) + K_p e^(1) + K_i e = 0`` from ``e(0) = -kick`` (zero
-  rates), whose envelope never exceeds ``|e(0)|`` by much, and the helix's
-  tracking error adds ~1e-3 rad.  An envelope still above 5x the kick at the
+  rates), whose peak is ``|e(0)|`` itself (checked for K_p 100-2500, K_d 10-80,
+  K_i up to 0.999 K_p K_d), and the helix's tracking error adds ~1e-3 rad.  An envelope still above 5x the kick at the
   end of a run is not that transient.
 * 0.1 rad is where the attitude kinematics stop being small-signal: W(eta)
   departs from its value at the equilibrium by terms of relative size

@@ -49,7 +49,7 @@ def _setup(traj, duration, kick=KICK) -> FlightSetup:
 
 def _assert_same_flights(a, b, ia, ib, exact=True):
     """Member ia of result a is member ib of result b (bit for bit if exact)."""
-    assert a.stable[ia] == b.stable[ib]
+    assert a.stable[ia] == b.stable[ib] and a.verdict[ia] == b.verdict[ib]
     assert a.status[ia] == b.status[ib] and a.reason[ia] == b.reason[ib]
     assert a.clipped_ticks[ia] == b.clipped_ticks[ib]
     pairs = [(a.growth_rate[ia], b.growth_rate[ib]), (a.t_end[ia], b.t_end[ib]), (a.max_error[ia], b.max_error[ib]),

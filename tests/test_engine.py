@@ -44,6 +44,7 @@ def _assert_identical(a, b):
         assert x.shape == y.shape, f
         assert np.array_equal(x, y, equal_nan=True), f"{f}: {x} != {y}"
     assert a.status == b.status
+    assert a.verdict == b.verdict
     assert a.reason == b.reason
     assert a.window == b.window
 

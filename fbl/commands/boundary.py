@@ -20,10 +20,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("boundary", help="find the K_i stability boundary by bisection, with theory",
                        formatter_class=Formatter,
                        description="Bisection on K_i (candidates flown as one batch per round) with the growth-rate "
-                                   "detector; reports the Routh-Hurwitz, sampled-data and linearised boundaries too.")
+                                   "detector; the bracket widens both ways, the kick is halved while flights at "
+                                   "its ends clip their rotor speeds, and the bracket is confirmed with flights "
+                                   "twice as long (the horizon extended until the verdicts agree).  Reports the "
+                                   "Routh-Hurwitz, sampled-data and linearised boundaries too.")
     p.add_argument("--comp", choices=("el", "cel", "none"), default="cel", help="compensation")
     p.add_argument("--tolerance", type=float, default=1e-3, help="relative tolerance of the bisection")
     p.add_argument("--candidates", type=int, default=8, help="K_i values flown per bisection round")
+    p.add_argument("--keep-kick", action="store_true",
+                   help="do not halve the kick when flights at the bracket's ends clip their rotor speeds (the "
+                        "result is then marked 'saturated' instead)")
+    p.add_argument("--no-horizon-check", action="store_true",
+                   help="do not confirm the bracket with flights twice as long (nor extend the horizon)")
+    p.add_argument("--max-duration", type=float, default=None,
+                   help="longest flight [s] the horizon check may use (default 16 x --duration)")
     add_gain_options(p)
     add_flight_options(p, plant="analytic", duration=8.0)
     add_output_options(p)
@@ -37,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
 
     setup = setup_from_args(args)
     res = simulated_boundary(setup, args.comp, args.kp, args.kd, args.kp_pos, args.kd_pos, rtol=args.tolerance,
-                             candidates=args.candidates)
+                             candidates=args.candidates, lower_kick=not args.keep_kick,
+                             check_horizon=not args.no_horizon_check, max_duration=args.max_duration)
     th = {"routh_hurwitz": theory.routh_hurwitz_boundary(args.kp, args.kd),
           "sampled_axis": theory.sampled_boundary(args.kp, args.kd, args.rate)}
     try:
@@ -74,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  kick {res.kick[0]:g}, {res.kick[1]:g}, {res.kick[2]:g} rad; horizon {res.horizon:g} s"
               + (f", verdicts confirmed with {res.horizon_checked:g} s flights" if res.horizon_checked else ""))
         if res.status == "saturated":
-            print("  WARNING: the rotors still clipped near the boundary at the smallest kick tried: this is the "
+            print("  WARNING: flights at the bracket's ends clipped their rotor speeds at the kick used: this is the "
                   "boundary of a saturating loop, not the small-signal boundary")
         elif res.status == "horizon not resolved":
             print("  WARNING: the verdicts near the boundary still changed at the longest horizon tried")

@@ -68,15 +68,18 @@ class StabilityMap:
     growth_rate: np.ndarray
     max_error: np.ndarray
     setup: FlightSetup
+    #: [comp, kp, ki] str, one of fbl.stability.VERDICTS (None for a map built without one)
+    verdict: np.ndarray | None = None
 
     def boundary(self) -> np.ndarray:
         """Largest stable K_i on the grid [comp, kp] below the first unstable one (NaN if none stable)."""
         return grid_boundary(self.stable, self.ki)
 
     def as_dict(self) -> dict:
-        return {"comps": list(self.comps), "kp": self.kp, "ki": self.ki, "kd": self.kd, "stable": self.stable,
-                "growth_rate_per_s": self.growth_rate, "max_error_rad": self.max_error,
-                "grid_boundary_ki": self.boundary(), "plant": self.setup.plant}
+        out = {"comps": list(self.comps), "kp": self.kp, "ki": self.ki, "kd": self.kd, "stable": self.stable,
+               "growth_rate_per_s": self.growth_rate, "max_error_rad": self.max_error,
+               "grid_boundary_ki": self.boundary(), "plant": self.setup.plant}
+        return out if self.verdict is None else out | {"verdict": self.verdict}
 
     @classmethod
     def from_dataset(cls, ds: Dataset, plant: str | None = None, setup: FlightSetup | None = None) -> StabilityMap:
@@ -97,8 +100,9 @@ class StabilityMap:
                                     as_dict=lambda: dict(info, plant=plant))
         else:
             setup = dataclasses.replace(setup, plant=plant)
+        verdict = ds["verdict"][p] if "verdict" in ds.data_vars else None  # (datasets written before it: none)
         return cls(tuple(ds["comp"].tolist()), ds["kp"], ds["ki"], float(ds.attrs["kd"]), ds["stable"][p],
-                   ds["growth_rate"][p], ds["max_error"][p], setup)
+                   ds["growth_rate"][p], ds["max_error"][p], setup, verdict)
 
 
 def _describe(obj: Any) -> Any:

@@ -192,3 +192,32 @@ def test_detector_settings_refuse_a_bad_amplitude_or_decay_rate():
     for kw in ({"amplitude": 0.0}, {"amplitude": -0.1}, {"amplitude": np.nan}, {"decay_tol": -1.0}):
         with pytest.raises(ParameterError):
             DetectorSettings(**kw)
+
+
+def test_flight_summaries_follow_the_verdict():
+    from fbl.simulation import FlightResult
+
+    env = np.stack([np.full((3, 20), 0.3), np.full((3, 20), 1e-3)])  # (2, 3, 20): a held 0.3 rad, a small one
+    res = FlightResult(np.array([False, True]), np.array([0.0, -0.5]), ["completed"] * 2, ["", ""],
+                       np.array([10.0, 10.0]), np.array([0.3, 0.02]), np.array([0.3, 1e-3]), env, 0.5,
+                       np.array([0, 7]), ["limit cycle", "stable"])
+    assert res.summary(0).startswith("limit cycle (not stable)") and "0.3 rad" in res.summary(0)
+    assert res.summary(1).startswith("stable") and "clipped on 7 ticks" in res.summary(1)
+    assert list(res.saturated) == [False, True]
+    # built without verdicts (older callers): stable / unstable from ``stable``
+    old = FlightResult(np.array([False, True]), np.array([0.2, -0.5]), ["completed"] * 2, ["", ""],
+                       np.array([10.0, 10.0]), np.array([0.3, 0.02]), np.array([0.3, 1e-3]), env, 0.5,
+                       np.array([0, 0]))
+    assert old.verdict == ["unstable", "stable"]
+
+
+def test_fly_json_reports_an_undetermined_run_as_undetermined(capsys):
+    import json
+
+    from fbl.cli import main
+
+    # 1.2 s: two whole 0.5 s windows, one fewer than a growth rate needs
+    assert main(["fly", "--plant", "analytic", "--duration", "1.2", "--json", "--no-files", "--quiet"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    assert obj["verdict"] == "undetermined" and obj["stable"] is False and obj["growth_rate_per_s"] is None
+    assert obj["summary"].startswith("undetermined") and obj["saturated"] is False

@@ -256,6 +256,6 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
         lo, hi = c_lo, c_hi
         known[lo], known[hi] = longer
     sat = bool(known.get(lo, (False, False))[1] or known.get(hi, (False, False))[1])
-    return BoundaryResult(0.5 * (lo + hi) if status != "no stable K_i" else 0.0, float(lo), float(hi), rtol,
+    return BoundaryResult(0.5 * (lo + hi) if lo > 0 else 0.0, float(lo), float(hi), rtol,
                           len(history), flights, history, status, tuple(float(k) for k in kick), sat, duration,
                           checked)

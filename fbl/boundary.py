@@ -195,7 +195,7 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
     status, checked = "ok", None
     while True:
         fly_known([lo, hi])
-        # widen downward: one batch lo / 4, lo / 16, ... down to the floor
+        # widen downward: one batch 0.9 lo, 0.5 lo, lo / 4, lo / 16, ... down to the floor
         if not known[lo][0]:
             # (a saturated, unstable bottom is not yet a reason to lower the kick: far above the boundary an
             # unstable run saturates by growing; the ends of the converged bracket are checked below)

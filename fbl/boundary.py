@@ -212,7 +212,7 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
     status, checked = "ok", None
     while True:
         fly_known([lo, hi])
-        # widen downward: one batch lo / 4, lo / 16, ... down to the floor
+        # widen downward: one batch 0.9 lo, 0.5 lo, lo / 4, lo / 16, ... down to the floor
         if not known[lo][0]:
             # (a saturated, unstable bottom is not yet a reason to lower the kick: far above the boundary an
             # unstable run saturates by growing; the ends of the converged bracket are checked below)
@@ -273,6 +273,6 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
         lo, hi = c_lo, c_hi
         known[lo], known[hi] = longer
     sat = bool(known.get(lo, (False, False))[1] or known.get(hi, (False, False))[1])
-    return BoundaryResult(0.5 * (lo + hi) if status != "no stable K_i" else 0.0, float(lo), float(hi), rtol,
+    return BoundaryResult(0.5 * (lo + hi) if lo > 0 else 0.0, float(lo), float(hi), rtol,
                           len(history), flights, history, status, tuple(float(k) for k in kick), sat, duration,
                           checked)

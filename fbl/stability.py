@@ -20,6 +20,12 @@ Each run gets one of four verdicts (:data:`VERDICTS`, :func:`judge`):
 * **unstable**: it diverged outright (non-finite state, singular attitude,
   attitude error above ``error_bound``), or ``sigma > sigma_tol`` on an axis
   whose envelope is above the numerical floor ``floor``.
+* **unstable** also: a run that would be a limit cycle (below) but whose envelope grew
+  there, its peak more than ``growth_factor`` (2) times its first window's (the
+  kick's response): its small-signal equilibrium is unstable and saturation or
+  another nonlinearity bounds the growth.  Which of the two the fit of the last
+  part of the run sees (growth, or the plateau) depends on the horizon; this rule
+  gives the same verdict at every horizon (``tests/test_boundary_spread.py``).
 * **limit cycle**: not growing, but on some axis the envelope of the last
   window is above ``amplitude`` and does not decay (``sigma >= -decay_tol``).
   A sustained large oscillation is not stability: it is what a saturating or
@@ -78,7 +84,9 @@ class DetectorSettings:
     error [rad] at which a run is stopped as diverged; amplitude : envelope
     [rad] of the last window above which a run that does not decay is a limit
     cycle; decay_tol : decay rate [1/s] such a run must exceed (``sigma <
-    -decay_tol``) to count as decaying.  The module docstring argues the defaults.
+    -decay_tol``) to count as decaying; growth_factor : a would-be limit cycle
+    whose envelope peak exceeds this multiple of its first window's grew into it
+    and is unstable.  The module docstring argues the defaults.
     """
 
     window: float = 0.5
@@ -88,6 +96,7 @@ class DetectorSettings:
     error_bound: float = 1.0
     amplitude: float = 0.1
     decay_tol: float = 0.05
+    growth_factor: float = 2.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.window) and self.window > 0):
@@ -101,6 +110,8 @@ class DetectorSettings:
             raise ParameterError("amplitude", self.amplitude, "a limit-cycle amplitude > 0 rad")
         if not (np.isfinite(self.decay_tol) and self.decay_tol >= 0):
             raise ParameterError("decay_tol", self.decay_tol, "a decay rate >= 0 1/s")
+        if not (np.isfinite(self.growth_factor) and self.growth_factor > 1):
+            raise ParameterError("growth_factor", self.growth_factor, "a factor > 1")
 
 
 class Envelope:
@@ -170,11 +181,16 @@ def judge(envelope: np.ndarray, window: float, diverged: np.ndarray,
     sigma_run = np.where(live & np.isfinite(sigma), sigma, -np.inf).max(axis=-1)
     sigma_run = np.where(np.isfinite(sigma_run), sigma_run, np.nan)
     # a large envelope at the end that does not decay: a sustained oscillation outside the small-signal range
-    cycling = np.any((last > settings.amplitude) & np.isfinite(sigma) & (sigma >= -settings.decay_tol), axis=-1)
+    cycling_axis = (last > settings.amplitude) & np.isfinite(sigma) & (sigma >= -settings.decay_tol)
+    cycling = np.any(cycling_axis, axis=-1)
     # stability needs evidence: a fitted growth rate on some live axis, or every axis decayed below the floor
     fitted = np.any(live & np.isfinite(sigma), axis=-1)
     decayed = np.all(~live & has, axis=-1)
-    unstable = np.asarray(diverged, bool) | growing
+    # ... unless it grew into it from the kick's response: then the equilibrium is unstable
+    with np.errstate(invalid="ignore"):
+        peak = np.max(np.where(finite, env, -np.inf), axis=-1)
+        grew = np.any(cycling_axis & (peak > settings.growth_factor * env[..., 0]), axis=-1)
+    unstable = np.asarray(diverged, bool) | growing | grew
     verdict = np.where(unstable, "unstable", np.where(cycling, "limit cycle",
                                                       np.where(fitted | decayed, "stable", "undetermined")))
     return verdict.astype(object), sigma_run

@@ -173,14 +173,10 @@ def test_the_boundary_extends_its_horizon_where_short_flights_mislead():
     assert abs(res.ki_boundary / th - 1.0) <= WITHIN, (res.as_dict(), th)
 
 
-# LEAD: check after merging the rotor physics and the reaction-torque allocation (issue 10, parts 1-2), then
-# drop the xfail mark.  On the plant before those changes E-L at 15.5e3 on MuJoCo sits just inside its
-# boundary: its yaw envelope has a notch (a fast mode decaying past a slow one, near 3.5 s, at ~2e-5 rad
-# beside ~1e-2 rad of roll), whose rise the 6 s and 8 s fits read as growth (verdicts measured with
-# a528733's plant: stable, unstable, unstable, stable, stable).  With the reaction torque compensated E-L
-# there should be unstable at every horizon (boundary ~14.5e3).
-@pytest.mark.xfail(strict=True, reason="pre-merge MuJoCo plant (no reaction-torque allocation): E-L at 15.5e3 is "
-                                       "marginal and its verdict flips with the horizon; LEAD: remove after merge")
+# With the reaction-torque allocation (the default on MuJoCo) E-L at 15.5e3 is outside its boundary (~14.6e3): it
+# grows from the kick and, at 0.12 rad, saturates into a limit cycle.  The growth-rate fit of the last half sees
+# the growth at 4-10 s and the plateau at 20 s; the detector's growth_factor rule calls both unstable.  (Before
+# the rotor physics merge the verdicts flipped: stable, unstable, unstable, stable, stable.)
 def test_mujoco_verdicts_at_the_papers_ki_do_not_depend_on_the_horizon():
     kp, kd = 400.0, 40.0
     kis, comps = np.array([15.5e3, 16e3]), ["el", "cel"]

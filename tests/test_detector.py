@@ -188,7 +188,25 @@ def test_growth_wins_over_limit_cycle_and_divergence_is_unstable():
     assert list(verdict) == ["unstable", "unstable"]
 
 
+def test_a_limit_cycle_grown_from_the_kick_is_unstable_at_every_horizon():
+    """0.02 rad growing at 0.5 1/s, saturating at 0.12 rad (tanh-shaped envelope, as E-L at 15.5e3 on MuJoCo):
+    the last-half fit sees growth on a short record and a plateau on a long one; both are unstable (the peak is
+    6x the first window's, above growth_factor = 2).  A cycle that starts at its amplitude stays a limit cycle."""
+    verdicts = []
+    for t_end in (4.0, 10.0, 30.0):
+        t = np.arange(int(round(t_end / DT))) * DT
+        amp = 0.12 / (1.0 + (0.12 / 0.02 - 1.0) * np.exp(-0.5 * 2.0 * t)) ** 0.5  # logistic in amp^2
+        e = np.zeros((t.size, 1, 3))
+        e[:, 0, 1] = amp * np.sin(W * t)
+        verdicts.append(detect_verdict(t, e)[0][0])
+    assert verdicts == ["unstable"] * 3
+    steady = _series(_mode(0.0, amp=0.12))
+    assert detect_verdict(T, steady)[0][0] == "limit cycle"
+
+
 def test_detector_settings_refuse_a_bad_amplitude_or_decay_rate():
+    with pytest.raises(ParameterError, match="growth_factor"):
+        DetectorSettings(growth_factor=1.0)
     for kw in ({"amplitude": 0.0}, {"amplitude": -0.1}, {"amplitude": np.nan}, {"decay_tol": -1.0}):
         with pytest.raises(ParameterError):
             DetectorSettings(**kw)

@@ -13,6 +13,9 @@ import sys
 from fbl.config import add_config_option, parse_args
 from fbl.errors import FblError
 
+#: Exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
+INTERRUPTED = 130
+
 #: Modules that register subcommands, in the order ``fbl --help`` lists them.
 COMMAND_MODULES = [
     "fbl.commands.vehicle",
@@ -32,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="fbl",
         description="Feedback-linearization control of multirotors: E-L versus corrected E-L (Martini et al. 2024).",
     )
+    parser.add_argument("--version", action="version", version=_version_line())
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
@@ -40,13 +44,46 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _version_line() -> str:
+    from fbl.results import build_info
+
+    info = build_info()
+    commit = f" (commit {info['commit'][:12]}{', modified' if info.get('dirty') else ''})" if info["commit"] else ""
+    return f"fbl {info['version']}{commit}"
+
+
+def interrupted_message(args: argparse.Namespace) -> str:
+    """The one line printed when Ctrl-C stops a command: what was kept and how to continue.
+
+    Commands that keep partial work (``fbl sweep``'s chunk files) print their own line and
+    return :data:`INTERRUPTED`; every other command writes its files only at the end, each one
+    atomically, so an interrupted run leaves no partial file and earlier results untouched.
+    """
+    out = getattr(args, "out", None)
+    where = f" in {out}" if out else ""
+    return (f"fbl {args.command}: interrupted: nothing partial was kept{where} (result files are written whole, "
+            "at the end; earlier results are untouched); run the same command again to redo it")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parse_args(parser, argv)  # argv with --config FILE.toml merged in (flags override the file)
+    try:
+        args = parse_args(parser, argv)  # argv with --config FILE.toml merged in (flags override the file)
+    except KeyboardInterrupt:
+        print("fbl: interrupted before any work started; nothing was written", file=sys.stderr)
+        return INTERRUPTED
     try:
         return int(args.func(args) or 0)
     except FblError as exc:
         print(f"fbl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(interrupted_message(args), file=sys.stderr)
+        return INTERRUPTED
+    except OSError as exc:  # a file the command had to read or write (checked paths give FblError first)
+        what = exc.strerror or str(exc)
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"fbl {args.command}: error: {what}{where}", file=sys.stderr)
         return 2
 
 

@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-from fbl.config import add_config_option, parse_args
+from fbl.config import HelpFormatter, add_config_option, parse_args
 from fbl.errors import FblError
 
 #: Exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
         importlib.import_module(name).register(sub)
     for command_parser in sub.choices.values():  # every command reads a TOML file (fbl.config)
         add_config_option(command_parser)
+        command_parser.formatter_class = HelpFormatter  # defaults shown as typed, never "(default: None)"
     return parser
 
 

@@ -21,6 +21,12 @@ top level::
     [boundary]
     comp = "el"
 
+A table named after another command is not used by this one (one file can
+configure several commands).  When the file has tables for other commands but
+none for the command being run, the command says so on stderr (``note: ...
+table [sweep] applies to 'fbl sweep' only``), so a table meant for it but
+named after another command is never ignored silently.
+
 Flags given on the command line override the file.  The merged
 configuration is what a command sees as its options, so it is what the
 commands write next to their results (``config`` in their JSON, with
@@ -41,7 +47,8 @@ from typing import Any
 
 from fbl.errors import FblError
 
-__all__ = ["ConfigError", "load_config", "config_for", "parse_args", "add_config_option", "load_result", "line_of"]
+__all__ = ["ConfigError", "load_config", "config_for", "parse_args", "add_config_option", "load_result", "line_of",
+           "HelpFormatter"]
 
 
 class ConfigError(FblError, ValueError):
@@ -101,6 +108,31 @@ def line_of(text: str, key: str, table: str | None = None) -> int | None:
 
 
 # ------------------------------------------------------------ argparse side
+def _shown(value: Any) -> str:
+    """A default as a user would type it: ``0.0``, not ``np.float64(0.0)``; lists space-separated."""
+    if isinstance(value, (list, tuple)):
+        return " ".join(_shown(v) for v in value)
+    if isinstance(value, Path):
+        return str(value)
+    if hasattr(value, "item") and not isinstance(value, str):  # numpy scalars
+        value = value.item()
+    return str(value)
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows ``(default: X)`` only where it says something: not for None, False or help that states its default."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (default is None or default is False or default is argparse.SUPPRESS or "default" in text
+                or isinstance(default, (list, tuple)) and not default):
+            return text
+        if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction, argparse._HelpAction,
+                               argparse._VersionAction)):
+            return text
+        return text + " (default: " + _shown(default).replace("%", "%%") + ")"
+
 def add_config_option(parser: argparse.ArgumentParser) -> None:
     """Add ``--config FILE.toml`` to a (sub)command's parser."""
     if any("--config" in a.option_strings for a in parser._actions):
@@ -230,6 +262,18 @@ def config_for(path: str | Path, command: str, parser: argparse.ArgumentParser,
     return out
 
 
+def other_tables_note(path: str | Path, command: str, commands: dict[str, argparse.ArgumentParser]) -> str | None:
+    """A note when the file has tables for other commands and none for ``command`` (else None)."""
+    data = load_config(path)
+    others = [k for k, v in data.items() if isinstance(v, dict) and k != command and k in commands]
+    if not others or isinstance(data.get(command), dict):
+        return None
+    tables = ", ".join(f"[{k}]" for k in others)
+    return (f"{path}: no [{command}] table; {tables} {'applies' if len(others) == 1 else 'apply'} only to "
+            + ", ".join(f"'fbl {k}'" for k in others) + f" and {'is' if len(others) == 1 else 'are'} not used here "
+            f"(top-level keys apply to every command)")
+
+
 def _table_line(text: str, table: str) -> int | None:
     for i, raw in enumerate(text.splitlines(), start=1):
         if re.match(r"^\s*\[\s*[\"']?" + re.escape(table) + r"[\"']?\s*\]", raw):
@@ -268,6 +312,9 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None = None) -
         values = config_for(known.config, command, sub, subs)
     except ConfigError as exc:
         sub.exit(2, f"{sub.prog}: error: {exc}\n")
+    note = other_tables_note(known.config, command, subs)
+    if note:
+        print(f"{sub.prog}: note: {note}", file=sys.stderr)
     saved_defaults = dict(sub._defaults)
     saved = [(a, a.default, a.required) for a in sub._actions]
     try:

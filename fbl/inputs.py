@@ -302,9 +302,14 @@ def read_rotor_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     path = Path(path)
     src = str(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ParameterError(f"{src}", "<unreadable>", "a readable CSV file", str(exc)) from exc
+        raise ParameterError(f"{src}", "<unreadable>", "a readable CSV file", exc.strerror or str(exc)) from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{src}", f"<byte {exc.object[exc.start]:#04x} at offset {exc.start}>",
+                             "a text CSV file (UTF-8)", "it looks binary or is in another encoding") from None
+    if "\0" in text:
+        raise ParameterError(f"{src}", "<NUL byte>", "a text CSV file (UTF-8)", "it looks binary") from None
     rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines())) if any(f.strip() for f in r)]
     if not rows:
         raise ParameterError(f"{src}: line 1", "<empty file>", "a header line 't,<rotor 1>,...'")

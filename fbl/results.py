@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_write", "write_json", "provenance", "build_info", "results_dir", "to_jsonable", "save_figure"]
+__all__ = ["atomic_write", "write_json", "provenance", "build_info", "results_dir", "to_jsonable", "save_figure",
+           "writable_dir", "writable_file"]
 
 _DEPENDENCIES = ("numpy", "scipy", "control", "mujoco", "matplotlib", "numba")
 
@@ -157,6 +158,50 @@ def provenance() -> dict:
     }
 
 
+def writable_dir(path: str | Path, name: str = "--out") -> Path:
+    """Make directory ``path`` (with its parents) and prove a file can be written in it, before any work starts.
+
+    Raises :class:`fbl.errors.ParameterError` naming ``name`` and the path when the
+    directory cannot be made or written (read-only file system, a regular file on
+    the way, ``/proc``, no permission): a run that could not keep its results
+    fails in a second, not after the work.
+    """
+    from fbl.errors import ParameterError
+
+    path = Path(path)
+    valid = "a directory that can be created and written"
+    if path.exists() and not path.is_dir():
+        raise ParameterError(name, str(path), valid, "it is an existing file, not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".fbl-write-test.", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ParameterError(name, str(path), valid, exc.strerror or str(exc)) from None
+    return path
+
+
+def writable_file(path: str | Path, name: str = "--out") -> Path:
+    """Check, before any work starts, that file ``path`` can be written (atomically) later.
+
+    Its folder is made if needed and must take a file; ``path`` itself must not be a directory.
+    """
+    from fbl.errors import ParameterError
+
+    path = Path(path)
+    if path.is_dir():
+        raise ParameterError(name, str(path), "a file path", "it is an existing directory")
+    try:
+        writable_dir(path.parent, name)
+    except ParameterError as exc:
+        raise ParameterError(name, str(path), "a file in a directory that can be created and written",
+                             f"{path.parent}: {exc.args[0].split('(', 1)[-1].rstrip(')')}") from None
+    if path.exists() and not os.access(path, os.W_OK) and not os.access(path.parent, os.W_OK):
+        raise ParameterError(name, str(path), "a file that can be written", "permission denied")
+    return path
+
+
 def results_dir(base: str | Path, label: str) -> Path:
     """A new directory ``base/label-YYYYmmdd-HHMMSS[-N]`` that did not exist before."""
     base = Path(base)
@@ -165,9 +210,14 @@ def results_dir(base: str | Path, label: str) -> Path:
         path = base / (f"{label}-{stamp}" + (f"-{n}" if n else ""))
         try:
             path.mkdir(parents=True, exist_ok=False)
-            return path
         except FileExistsError:
             continue
+        except OSError as exc:
+            from fbl.errors import ParameterError
+
+            raise ParameterError("--out", str(base), "a results folder that can be created (or give --out DIR)",
+                                 exc.strerror or str(exc)) from None
+        return writable_dir(path)
     raise FileExistsError(f"could not make a fresh results directory under {base}")
 
 

@@ -221,6 +221,9 @@ class Vehicle:
         for key in ("name", "mass", "inertia", "k_f", "k_m", "rotor"):
             if key not in data:
                 raise ParameterError(f"{source}: field {key}", "<missing>", "present")
+        for key in ("mass", "gravity", "k_f", "k_m", "rotor_inertia", "hover_speed"):  # TOML true is not 1.0
+            if key in data and (isinstance(data[key], bool) or not isinstance(data[key], (int, float))):
+                raise ParameterError(f"{source}: field {key}", data[key], "a number (not a string or true/false)")
         rotors = data["rotor"]
         if not isinstance(rotors, list) or not all(isinstance(r, dict) for r in rotors):
             raise ParameterError(f"{source}: field rotor", rotors, "an array of [[rotor]] tables")
@@ -231,6 +234,10 @@ class Vehicle:
             extra = sorted(set(r) - {"position", "direction"})
             if extra:
                 raise ParameterError(f"{source}: rotor[{i}].{extra[0]}", r[extra[0]], "one of direction, position")
+            pos = r["position"]
+            if not (isinstance(pos, list) and len(pos) == 3
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pos)):
+                raise ParameterError(f"{source}: rotor[{i}].position", pos, "3 numbers [x, y, z] in metres")
         try:
             positions = np.array([r["position"] for r in rotors], dtype=float)
             directions = np.array([r["direction"] for r in rotors], dtype=float)
@@ -238,7 +245,7 @@ class Vehicle:
         except (TypeError, ValueError) as exc:
             raise ParameterError(f"{source}: rotor/inertia", "<array>", "numeric arrays", str(exc)) from exc
         try:
-            return cls(
+            vehicle = cls(
                 name=str(data["name"]),
                 mass=data["mass"],
                 gravity=data.get("gravity", 9.81),
@@ -253,6 +260,16 @@ class Vehicle:
             )
         except ParameterError as exc:
             raise ParameterError(f"{source}: {exc.name}", exc.value, exc.valid) from exc
+        if vehicle.hover_speed_documented is not None:  # a documented hover speed must agree with m, g and k_f
+            implied = vehicle.hover_speeds()
+            hover = vehicle.hover_speed_documented
+            if not np.allclose(implied, hover, rtol=HOVER_RTOL, atol=0.0):
+                lo, hi = float(np.min(implied)), float(np.max(implied))
+                shown = f"{lo:.6g}" if np.isclose(lo, hi, rtol=1e-9) else f"{lo:.6g} .. {hi:.6g}"
+                raise ParameterError(f"{source}: field hover_speed", hover,
+                                     f"the hover speed that mass, gravity and k_f imply, {shown} rad/s, within "
+                                     f"{HOVER_RTOL:.0%} (or no hover_speed field)")
+        return vehicle
 
     def replace(self, **changes: object) -> Vehicle:
         """A copy with some fields changed (validated again)."""
@@ -274,6 +291,11 @@ class Vehicle:
             "rotor": [{"position": p.tolist(), "direction": int(d)}
                       for p, d in zip(self.rotor_positions, self.rotor_directions, strict=True)],
         }
+
+
+#: Relative tolerance between a TOML file's documented ``hover_speed`` and the one its mass, gravity and k_f imply
+#: (a documented value is rounded to a few digits; a 1 % difference in speed is a 2 % difference in thrust).
+HOVER_RTOL = 0.01
 
 
 def _num(v: float) -> str:
@@ -399,5 +421,10 @@ def load_vehicle(spec: str | Path | Vehicle) -> Vehicle:
         if not path.is_file():
             raise ParameterError("vehicle", text,
                                  "a preset name (" + ", ".join(PRESETS) + ") or an existing .toml file")
-        return Vehicle.from_toml(path.read_text(), source=str(path))
+        try:
+            content = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            why = exc.strerror if isinstance(exc, OSError) else "it looks binary or is in another encoding"
+            raise ParameterError("vehicle", text, "a readable UTF-8 TOML vehicle file", why) from None
+        return Vehicle.from_toml(content, source=str(path))
     return preset(text)

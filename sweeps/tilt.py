@@ -19,6 +19,7 @@ import numpy as np
 
 from fbl import theory
 from fbl.boundary import FlightSetup, simulated_boundary
+from fbl.errors import ParameterError, check_finite, check_positive
 from fbl.flatness import desired_attitude
 from fbl.results import provenance, save_figure, write_json
 from fbl.vehicle import Vehicle
@@ -49,12 +50,27 @@ class TiltStudy:
                 "sampled_axis": theory.sampled_boundary(self.kp, self.kd, self.rate)}
 
 
+def check_tilts(name: str, tilts: object) -> np.ndarray:
+    """``tilts`` [deg] as a float array, each in [0, 90); else :class:`ParameterError` naming ``name``."""
+    arr = np.atleast_1d(check_finite(name, tilts))
+    bad = (arr < 0) | (arr >= 90)
+    if np.any(bad):
+        raise ParameterError(name, float(arr[bad][0]), "helix tilts in [0, 90) deg (tilt = atan(r W^2 / g))")
+    return arr
+
+
 def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, climb: float = 0.5, kp: float = 400.0,
                kd: float = 40.0, kp_pos: float = 4.0, kd_pos: float = 4.0, rate: float = 1000.0,
                comps: tuple[str, ...] = ("el", "cel"), simulate_at: tuple[float, ...] = (),
                sim_duration: float = 4.0, rtol: float = 1e-4) -> TiltStudy:
-    """Linearised (and optionally simulated) K_i boundary against helix tilt [deg]."""
-    tilt_deg = np.asarray(tilt_deg, dtype=float)
+    """Linearised (and optionally simulated) K_i boundary against helix tilt [deg].
+
+    Tilts (``tilt_deg`` and ``simulate_at``) must lie in [0, 90) deg: the tilt of a
+    level helix is ``atan(r W^2 / g)``, 90 deg only in the limit W -> infinity.
+    """
+    tilt_deg = check_tilts("tilt_deg", tilt_deg)
+    check_tilts("simulate_at", simulate_at)
+    check_positive("radius", radius)
     W = np.sqrt(vehicle.gravity * np.tan(np.radians(tilt_deg)) / radius)
     linear = {c: np.array([theory.linear_boundary(vehicle, c, Helix(radius, w, climb), kp, kd, kp_pos, kd_pos, rate,
                                                   rtol=rtol) for w in W]) for c in comps}

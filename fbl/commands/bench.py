@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from fbl.commands.common import Formatter, emit_json
-from fbl.results import provenance, write_json
+from fbl.results import provenance, writable_file, write_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from sweeps.bench import BenchSettings, format_report, run_bench
 
+    if args.out:
+        writable_file(args.out, "--out")  # before the measurements
+
     over = {k: v for k, v in {"batch_sizes": tuple(args.batch_sizes) if args.batch_sizes else None,
                               "work": args.work, "sweep_ki": args.sweep_ki, "sweep_duration": args.sweep_duration,
                               "sweep_plants": tuple(args.sweep_plants) if args.sweep_plants else None}.items()
@@ -49,7 +52,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         write_json(args.out, report | {"provenance": provenance()})
     if args.json:
-        emit_json(report)
+        emit_json(report | {"out": args.out})
     else:
         print(format_report(report))
+        if args.out:
+            print(f"wrote {args.out}")
     return 0

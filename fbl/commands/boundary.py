@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from fbl.results import provenance, write_json
 
     setup = setup_from_args(args)
+    out = output_dir(args, "boundary")  # made and checked writable before the flights
     res = simulated_boundary(setup, args.comp, args.kp, args.kd, args.kp_pos, args.kd_pos, rtol=args.tolerance,
                              candidates=args.candidates)
     th = {"routh_hurwitz": theory.routh_hurwitz_boundary(args.kp, args.kd),
@@ -51,7 +52,6 @@ def run(args: argparse.Namespace) -> int:
     obj = {"comp": args.comp, "kp": args.kp, "kd": args.kd, "ki_boundary": res.ki_boundary,
            "tolerance": args.tolerance, "theory": ref, "theories": th, "bracket": [res.ki_stable, res.ki_unstable],
            "relative_gap_to_theory": res.ki_boundary / ref - 1.0, "plant": args.plant, "flights": res.flights}
-    out = output_dir(args, "boundary")
     if out is not None:
         write_json(out / "boundary.json", obj | {"history": res.history, "config": config_of(args),
                                                  "setup": setup.as_dict(), "provenance": provenance()})
@@ -62,4 +62,6 @@ def run(args: argparse.Namespace) -> int:
               f" {res.flights} flights on the {args.plant} plant)")
         print(f"  theory: Routh-Hurwitz {th['routh_hurwitz']:.6g}, sampled axis loop {th['sampled_axis']:.6g}, "
               f"linearised closed loop {th['linearized']}")
+        if out is not None:
+            print(f"wrote {out}/boundary.json")
     return 0

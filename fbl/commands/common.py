@@ -10,14 +10,15 @@ from pathlib import Path
 
 from fbl import kinematics as kin
 from fbl.boundary import FlightSetup
+from fbl.config import HelpFormatter
 from fbl.errors import ParameterError
-from fbl.results import results_dir, to_jsonable
+from fbl.results import results_dir, to_jsonable, writable_dir
 from fbl.stability import DetectorSettings
 from fbl.vehicle import load_vehicle
 from plants import PLANTS
 from trajectories.shapes import Helix, Hover
 
-Formatter = argparse.ArgumentDefaultsHelpFormatter
+Formatter = HelpFormatter
 
 
 def add_flight_options(p: argparse.ArgumentParser, *, plant: str = "analytic", duration: float = 20.0) -> None:
@@ -104,21 +105,59 @@ def config_of(args: argparse.Namespace) -> dict:
 
 
 def output_dir(args: argparse.Namespace, label: str) -> Path | None:
+    """The command's output directory, made and checked writable now (call it before the work starts).
+
+    ``--out DIR`` or a fresh ``results/<label>-<time>`` folder; None with ``--no-files``.  A
+    directory that cannot be made or written raises :class:`ParameterError` naming ``--out``.
+    """
     if args.no_files:
         return None
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        return args.out
+        return writable_dir(args.out, "--out")
     return results_dir("results", label)
 
 
-def progress_bar(args: argparse.Namespace, total: int, desc: str):
-    """A tqdm bar on stderr, or None when --quiet, --json or not on a terminal."""
-    if args.quiet or args.json or not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
+COMPILING = "compiling kernels (first run only)"
 
-    return tqdm(total=total, desc=desc, unit="tick", leave=False)
+
+def progress_bar(args: argparse.Namespace, total: int, desc: str):
+    """A tqdm bar on stderr, or None with --quiet or when stderr is not a terminal.
+
+    ``--json`` keeps it: the bar goes to stderr, the JSON to stdout.  Until the first tick
+    completes the bar says :data:`COMPILING` (numba compiles the kernels on a first run, which
+    can take a minute) and shows no rate; its clock starts at the first tick.
+    """
+    if args.quiet or not sys.stderr.isatty():
+        return None
+    return TickBar(total=total, desc=desc)
+
+
+class TickBar:
+    """A tqdm bar whose description reads "compiling kernels" until the first update."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        from tqdm import tqdm
+
+        self.desc = desc
+        self.started = False
+        self.bar = tqdm(total=total, desc=f"{desc}: {COMPILING}", unit="tick", leave=False,
+                        bar_format="{desc} {elapsed}")
+
+    def update(self, n: int = 1) -> None:
+        if not self.started:
+            self.started = True
+            from tqdm import tqdm
+
+            total = self.bar.total
+            self.bar.close()  # a fresh bar: its clock and rate start now, after the compilation
+            self.bar = tqdm(total=total, desc=self.desc, unit="tick", leave=False)
+        self.bar.update(n)
+
+    def close(self) -> None:
+        self.bar.close()
+
+    def __getattr__(self, name: str):
+        return getattr(self.bar, name)
 
 
 def emit_json(obj: object) -> None:

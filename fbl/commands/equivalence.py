@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from fbl.equivalence import (
@@ -28,7 +27,7 @@ from fbl.equivalence import (
 from fbl.inputs import INPUTS
 from fbl.integrators import INTEGRATORS
 from fbl.kinematics import SEQUENCES
-from fbl.results import atomic_write, provenance, to_jsonable
+from fbl.results import atomic_write, provenance, to_jsonable, writable_dir
 from fbl.vehicle import PRESETS
 
 DEFAULT_STEPS = (0.01, 0.001)
@@ -58,6 +57,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="write equivalence.md, .csv, .json and .png into DIR")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="accepted for symmetry with the other commands "
+                   "(this command prints no progress)")
     p.set_defaults(func=run)
 
 
@@ -85,6 +86,8 @@ def _readable(summary: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.out is not None:
+        writable_dir(args.out, "--out")  # before the integration: a path that cannot be written fails now
     steps = tuple(args.step) if args.step else DEFAULT_STEPS
     result = run_equivalence(args.vehicle, args.input, args.horizon, steps, args.integrator, args.sequence,
                              reference=args.reference)
@@ -98,10 +101,10 @@ def run(args: argparse.Namespace) -> int:
         record = to_jsonable(summary | {"config": config, "provenance": provenance()})
         atomic_write(out / "equivalence.json", json.dumps(record, indent=2, allow_nan=False) + "\n")
         atomic_write(out / "equivalence.png", plot_trajectories(result))
-        if not args.json:
-            print(f"wrote {out}/equivalence.md, .csv, .json, .png", file=sys.stderr)
     if args.json:
-        print(json.dumps(summary, allow_nan=False))
+        print(json.dumps(summary | {"out": str(args.out) if args.out is not None else None}, allow_nan=False))
     else:
         print(_readable(summary))
+        if args.out is not None:
+            print(f"wrote {args.out}/equivalence.md, .csv, .json, .png")
     return 0

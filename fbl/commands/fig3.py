@@ -33,13 +33,13 @@ def run(args: argparse.Namespace) -> int:
     from sweeps.fig3 import run_fig3, write_fig3
 
     setup = setup_from_args(args)
+    out = output_dir(args, "fig3")  # made and checked writable before the flight
     n_ticks = int(round(setup.duration * setup.rate))
     bar = progress_bar(args, n_ticks, "fig3")
     result = run_fig3(setup, args.kp, args.kd, tuple(args.ki), args.kp_pos, args.kd_pos, progress=bar)
     if bar is not None:
         bar.close()
     summary = result.summary()
-    out = output_dir(args, "fig3")
     if out is not None:
         write_fig3(result, out, config_of(args))
     if args.json:

@@ -77,11 +77,15 @@ def run(args: argparse.Namespace) -> int:
         setup = with_trajectory(setup_from_args(args), traj)
     finally:
         args.trajectory = name
+    out = output_dir(args, "fly")  # made and checked writable before the flight
+    if args.video is not None:
+        from fbl.results import writable_file
+
+        writable_file(args.video if args.video.is_absolute() or out is None else out / args.video, "--video")
     bar = progress_bar(args, int(round(setup.duration * setup.rate)), "fly")
     flight = fly_one(setup, args.comp, args.kp, args.ki, args.kd, args.kp_pos, args.kd_pos, name, progress=bar)
     if bar is not None:
         bar.close()
-    out = output_dir(args, "fly")
     summary = flight.summary()
     files: list[str] = []
     if out is not None:

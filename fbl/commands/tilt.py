@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="For yaw-tangent helices of growing tilt atan(r W^2/g), linearise the sampled "
                                    "closed loop at its relative equilibrium and find the K_i boundary.")
     p.add_argument("--vehicle", default="paper-x", help="preset name or vehicle .toml file")
-    p.add_argument("--tilts", type=float, nargs="+", default=list(np.arange(0.0, 46.0, 5.0)),
+    p.add_argument("--tilts", type=float, nargs="+", default=[float(t) for t in np.arange(0.0, 46.0, 5.0)],
                    help="helix tilts [deg]")
     p.add_argument("--radius", type=float, default=5.0, help="helix radius [m]")
     p.add_argument("--climb", type=float, default=0.5, help="helix climb rate [m/s]")
@@ -32,11 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sweeps.tilt import tilt_study, write_tilt
+    from sweeps.tilt import check_tilts, tilt_study, write_tilt
 
+    check_tilts("--tilts", args.tilts)
+    check_tilts("--simulate", args.simulate)
+    out = output_dir(args, "tilt")  # made and checked writable before the study
     s = tilt_study(load_vehicle(args.vehicle), np.array(args.tilts), args.radius, args.climb, args.kp, args.kd,
                    args.kp_pos, args.kd_pos, args.rate, simulate_at=tuple(args.simulate))
-    out = output_dir(args, "tilt")
     if out is not None:
         write_tilt(s, out, config_of(args))
     if args.json:

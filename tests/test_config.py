@@ -40,9 +40,12 @@ def test_help_of_every_command_shows_the_defaults(command, capsys):
     for action in sub._actions:
         if action.help in (None, argparse.SUPPRESS) or isinstance(action, argparse._HelpAction):
             continue
-        if action.option_strings or action.nargs in ("?", "*"):
-            assert "%(default)" in formatter._get_help_string(action), (command, action.dest)
+        shown = formatter._get_help_string(action)
+        if action.default not in (None, False, []) and "default" not in action.help:  # a default worth showing
+            assert "(default: " in shown, (command, action.dest)
+        assert shown.count("default") <= 1, (command, action.dest, shown)  # never "(default: X) (default: None)"
     assert "(default:" in text
+    assert "np.float64" not in text and "(default: None)" not in text
 
 
 # ---------------------------------------------------------------- --config
@@ -161,10 +164,10 @@ def preset_toml() -> str:
 
 
 # -------------------------------------------------------------- progress bars
-def test_progress_bars_are_quiet_with_quiet_json_or_no_terminal():
+def test_progress_bars_are_quiet_with_quiet_or_no_terminal():
     ns = argparse.Namespace(quiet=True, json=False)
     assert progress_bar(ns, 10, "x") is None
-    ns = argparse.Namespace(quiet=False, json=True)
+    ns = argparse.Namespace(quiet=False, json=True)  # pytest captures stderr: not a terminal
     assert progress_bar(ns, 10, "x") is None
-    ns = argparse.Namespace(quiet=False, json=False)  # pytest captures stderr: not a terminal
+    ns = argparse.Namespace(quiet=False, json=False)
     assert progress_bar(ns, 10, "x") is None

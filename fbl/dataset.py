@@ -21,12 +21,25 @@ non-finite float becomes ``null`` (JSON has no NaN), as in every other fbl
 result file.  Loading checks every field against the header and raises
 :class:`DatasetError` naming the file and the field.
 
-xarray users: :meth:`Dataset.to_xarray` converts (xarray is not a dependency of fbl).
+Elsewhere: :meth:`Dataset.to_xarray` converts to an :class:`xarray.Dataset` and
+:meth:`Dataset.to_netcdf` writes netCDF (xarray is optional: ``pip install "fbl[xarray]"``;
+netCDF-3 through scipy, netCDF-4 with h5netcdf or netCDF4 installed), so a sweep opens
+in xarray, MATLAB, R or Julia::
+
+    import xarray as xr
+    ds = xr.open_dataset("results/sweep/stability.nc")
+    ds.stable.sel(plant="analytic", comp="cel").plot()
+
+Attributes that netCDF cannot hold (dicts, lists, None, booleans) are stored as their
+JSON text.  :meth:`Dataset.to_csv` writes one row per element over chosen dimensions
+(one row per run of a sweep) with every coordinate, constant and variable as a column.
 """
 
 from __future__ import annotations
 
+import csv
 import io
+import itertools
 import json
 import zipfile
 from collections.abc import Iterator, Mapping
@@ -213,15 +226,103 @@ class Dataset:
         return atomic_write(path, self.to_bytes())
 
     def to_xarray(self):
-        """The same dataset as an :class:`xarray.Dataset` (needs xarray installed)."""
+        """The same dataset as an :class:`xarray.Dataset` (needs xarray: ``pip install "fbl[xarray]"``).
+
+        Attribute values netCDF cannot store (dict, list, None, bool) become their JSON text,
+        so ``to_xarray().to_netcdf(...)`` always works; ``json.loads`` gives them back.
+        """
         try:
             import xarray as xr
         except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise FblError("to_xarray needs xarray: pip install xarray") from exc
-        return xr.Dataset({k: (v.dims, v.data, v.attrs) for k, v in self.data_vars.items()},
-                          coords={k: (v.dims, v.data, v.attrs) for k, v in self.coords.items()},
-                          attrs={k: json.dumps(to_jsonable(a)) if isinstance(a, (dict, list)) else a
-                                 for k, a in self.attrs.items()})
+            raise FblError('to_xarray needs xarray: pip install "fbl[xarray]" (or pip install xarray)') from exc
+        return xr.Dataset({k: (v.dims, v.data, _nc_attrs(v.attrs)) for k, v in self.data_vars.items()},
+                          coords={k: (v.dims, v.data, _nc_attrs(v.attrs)) for k, v in self.coords.items()},
+                          attrs=_nc_attrs(self.attrs))
+
+    def to_netcdf(self, path: str | Path, engine: str | None = None) -> Path:
+        """Write the dataset as netCDF through xarray, atomically; returns the path.
+
+        ``engine`` as in :meth:`xarray.Dataset.to_netcdf`; by default netCDF-3 with scipy
+        (a dependency of fbl), which any netCDF reader opens.
+        """
+        xds = self.to_xarray()
+        if engine in (None, "scipy"):
+            return atomic_write(path, bytes(xds.to_netcdf(engine="scipy")))
+        import os
+        import tempfile
+
+        path = Path(path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        try:
+            xds.to_netcdf(tmp, engine=engine)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        return path
+
+    def to_csv(self, path: str | Path | None, dims: tuple[str, ...], constants: Mapping[str, Any] | None = None,
+               first: tuple[str, ...] = ()) -> str:
+        """One row per element of the grid over ``dims`` (C order), as CSV text; written atomically to ``path``
+        when given.
+
+        Columns: the coordinates of ``dims``, then ``constants`` (name -> scalar, the same in every row:
+        gains held fixed, the flight setup), then every data variable whose dims are among ``dims``
+        (broadcast over the others), ``first`` of them leading.  Non-finite floats are written as
+        ``nan``/``inf``; booleans as ``true``/``false``.
+        """
+        unknown = [d for d in dims if d not in self.coords]
+        if unknown:
+            raise DatasetError(f"to_csv: no dimension {unknown[0]!r} (dims {list(self.dims)})")
+        names = [k for k in first if k in self.data_vars]
+        names += [k for k, v in self.data_vars.items() if k not in names and set(v.dims) <= set(dims)]
+        consts = dict(constants or {})
+        header = list(dims) + list(consts) + names
+        sizes = [self.dims[d] for d in dims]
+        cols = []
+        for k in names:
+            v = self.data_vars[k]
+            order = [v.dims.index(d) for d in dims if d in v.dims]
+            arr = np.transpose(v.data, order) if order else v.data
+            shape = [n if d in v.dims else 1 for d, n in zip(dims, sizes, strict=True)]
+            cols.append(np.broadcast_to(arr.reshape(shape), sizes).reshape(-1))
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(header)
+        const_cells = [_cell(v) for v in consts.values()]
+        for n, idx in enumerate(itertools.product(*(range(s) for s in sizes))):
+            row = [_cell(self.coords[d].data[i]) for d, i in zip(dims, idx, strict=True)]
+            w.writerow(row + const_cells + [_cell(c[n]) for c in cols])
+        text = buf.getvalue()
+        if path is not None:
+            atomic_write(path, text)
+        return text
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if v is None:
+        return ""
+    return str(v)
+
+
+def _nc_attrs(attrs: Mapping) -> dict:
+    """Attributes netCDF can hold: str, int, float (and 1-D numeric arrays); anything else as JSON text."""
+    out = {}
+    for k, a in attrs.items():
+        if isinstance(a, (str, int, float, np.integer, np.floating)) and not isinstance(a, (bool, np.bool_)):
+            out[k] = a
+        elif isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype.kind in "iuf":
+            out[k] = a
+        else:
+            out[k] = json.dumps(to_jsonable(a), allow_nan=False)
+    return out
 
 
 def _json(obj: Any, indent: int | None = None, sort_keys: bool = True) -> str:

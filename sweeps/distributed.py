@@ -43,8 +43,8 @@ from fbl.dataset import Dataset, DatasetError, load_dataset
 from fbl.errors import FblError, ParameterError
 from fbl.results import provenance, to_jsonable, write_json
 
-__all__ = ["ChunkRun", "CheckpointError", "config_hash", "run_chunks", "connect", "chunk_path", "MANIFEST",
-           "worker_info", "DEFAULT_CHUNK_SIZE"]
+__all__ = ["ChunkRun", "CheckpointError", "config_hash", "run_chunks", "connect", "connect_scheduler_file",
+           "chunk_path", "MANIFEST", "worker_info", "DEFAULT_CHUNK_SIZE"]
 
 MANIFEST = "manifest.json"
 #: runs per chunk (one batched flight, one Dask task, one checkpoint file) unless told otherwise
@@ -198,6 +198,30 @@ def connect(scheduler: Any, timeout: float = 20.0):
         return Client(scheduler, timeout=timeout), True
     except (OSError, TimeoutError) as exc:
         raise FblError(f"could not connect to the Dask scheduler at {scheduler}: {exc}") from None
+
+
+def connect_scheduler_file(path: str | Path, timeout: float = 20.0):
+    """A ``dask.distributed.Client`` to the scheduler described by ``path``.
+
+    ``path`` is the JSON file ``dask scheduler --scheduler-file PATH`` (or a
+    dask-jobqueue cluster) writes; its ``address`` field names the scheduler.
+    """
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise FblError('a Dask scheduler needs the optional dask extra: pip install "fbl[dask]" '
+                       "(dask and distributed)") from exc
+    path = Path(path)
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+        address = info["address"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ParameterError("--scheduler-file", str(path), "the JSON file a Dask scheduler wrote "
+                             "(dask scheduler --scheduler-file FILE), with its address", str(exc)) from None
+    try:
+        return Client(scheduler_file=str(path), timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        raise FblError(f"could not connect to the Dask scheduler at {address} (from {path}): {exc}") from None
 
 
 def run_chunks(task: Callable[[Any, int], dict[str, np.ndarray]], payload: Any, n_chunks: int, *,

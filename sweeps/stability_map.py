@@ -38,9 +38,12 @@ from plants import PLANTS
 from sweeps.distributed import DEFAULT_CHUNK_SIZE
 
 __all__ = ["StabilityMap", "SweepSpec", "stability_map", "stability_dataset", "fly_chunk", "plot_stability_map",
-           "write_stability_dataset", "write_stability_map", "grid_boundary", "DEFAULT_CHUNK_SIZE", "DATASET_FILE"]
+           "write_stability_dataset", "write_stability_map", "grid_boundary", "DEFAULT_CHUNK_SIZE", "DATASET_FILE",
+           "NETCDF_FILE", "RUNS_FILE", "run_constants"]
 
 DATASET_FILE = "stability.npz"
+NETCDF_FILE = "stability.nc"  #: the same dataset for xarray / any netCDF reader (written when xarray is installed)
+RUNS_FILE = "runs.csv"  #: one row per run: every parameter and the verdict
 COMPS = ("el", "cel", "none")
 
 
@@ -276,8 +279,15 @@ def stability_map(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd
     return StabilityMap.from_dataset(ds, setup.plant, setup)
 
 
-def plot_stability_map(m: StabilityMap):
-    """Growth rate against K_i (one K_p) or a K_p x K_i stability map per compensation, theory on top."""
+def plot_stability_map(m: StabilityMap, ax: Any = None):
+    """Growth rate against K_i (one K_p) or a K_p x K_i stability map per compensation, theory on top.
+
+    Returns the matplotlib Figure.  With one K_p the chart is one panel and ``ax`` (a matplotlib
+    Axes) draws it into an existing figure.  Unstable runs with a fitted growth rate are marked
+    x at that rate; runs stopped as diverged before a rate could be fitted have no rate to show
+    and are drawn as triangles in a band along the top labelled "diverged" (never at rate 0,
+    which would read as marginal).
+    """
 
     import matplotlib.pyplot as plt
 
@@ -286,13 +296,31 @@ def plot_stability_map(m: StabilityMap):
     C = len(m.comps)
     rate = m.setup.rate
     if m.kp.size == 1:
-        fig, ax = plt.subplots(figsize=(8, 4.5))
+        own = ax is None
+        if own:
+            fig, ax = plt.subplots(figsize=(8, 4.5))
+        else:
+            fig = ax.figure
         kp = float(m.kp[0])
+        band = ax.get_xaxis_transform()  # x in data, y in axes fraction: the "diverged" band at the top
+        any_diverged = False
         for c, comp in enumerate(m.comps):
             g = m.growth_rate[c, 0]
-            ax.plot(m.ki, np.where(np.isfinite(g), g, np.nan), ".-", label=f"{comp}: growth rate")
+            fitted = np.isfinite(g)
+            line, = ax.plot(m.ki, np.where(fitted, g, np.nan), ".-", label=f"{comp}: growth rate")
             bad = ~m.stable[c, 0]
-            ax.plot(m.ki[bad], np.nan_to_num(g[bad], nan=0.0), "x", color=ax.lines[-1].get_color())
+            ax.plot(m.ki[bad & fitted], g[bad & fitted], "x", color=line.get_color())
+            diverged = bad & ~fitted
+            if diverged.any():
+                any_diverged = True
+                ax.plot(m.ki[diverged], np.full(int(diverged.sum()), 0.955 - 0.03 * c), "^", ms=6, ls="none",
+                        color=line.get_color(), transform=band, clip_on=False,
+                        label=f"{comp}: diverged (stopped, no fitted rate)")
+        if any_diverged:
+            from matplotlib.patches import Rectangle
+
+            ax.add_patch(Rectangle((0.0, 0.925), 1.0, 0.075, transform=ax.transAxes, color="0.92", zorder=0))
+            ax.text(0.005, 0.99, "diverged", transform=ax.transAxes, fontsize=7, va="top", color="0.3")
         ax.axhline(0.0, color="k", lw=0.6)
         ax.axvline(theory.routh_hurwitz_boundary(kp, m.kd), color="gray", ls="--",
                    label=r"Routh-Hurwitz $K_i = K_p K_d$")
@@ -304,8 +332,12 @@ def plot_stability_map(m: StabilityMap):
                      "x: unstable", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
+        if own:
+            fig.tight_layout()
         return fig
+    if ax is not None:
+        raise ParameterError("ax", ax, "None for a K_p x K_i map (one panel per compensation; ax= draws the "
+                                       "one-panel chart of a single K_p)")
     fig, axes = plt.subplots(1, C, figsize=(5.5 * C, 4.5), sharey=True, squeeze=False)
     kp_line = np.linspace(m.kp.min(), m.kp.max(), 50)
     sampled = [theory.sampled_boundary(k, m.kd, rate, rtol=1e-4) for k in kp_line]
@@ -324,13 +356,56 @@ def plot_stability_map(m: StabilityMap):
     return fig
 
 
+def _flat(prefix: str, value: Any, out: dict) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flat(f"{prefix}.{k}" if prefix else str(k), v, out)
+    elif isinstance(value, (list, tuple)):
+        if all(isinstance(v, (int, float, str, bool)) for v in value):
+            out[prefix] = " ".join(str(v) for v in value)
+    elif value is None or isinstance(value, (int, float, str, bool, np.integer, np.floating)):
+        out[prefix] = value
+
+
+def run_constants(ds: Dataset) -> dict[str, Any]:
+    """The parameters every run of a sweep shares (gains held fixed, the flight setup, vehicle and
+    trajectory), as flat ``name -> scalar`` columns for :data:`RUNS_FILE`."""
+    out: dict[str, Any] = {}
+    for k in ("kd", "kp_pos", "kd_pos"):
+        if k in ds.attrs:
+            out[k] = ds.attrs[k]
+    setup = dict(ds.attrs.get("setup") or {})
+    vehicle = setup.pop("vehicle", None)
+    if isinstance(vehicle, dict):
+        out["vehicle"] = vehicle.get("name")
+    elif vehicle is not None:
+        out["vehicle"] = vehicle
+    _flat("", setup, out)
+    out["config_hash"] = ds.attrs.get("config_hash")
+    return out
+
+
 def write_stability_dataset(ds: Dataset, out: str | Path, setup: FlightSetup | None = None) -> list[Path]:
-    """Write ``out/stability.npz`` (the dataset) and the charts: ``stability.png``/``.pdf`` for one plant,
-    ``stability-<plant>.png``/``.pdf`` for each of several."""
+    """Write the dataset and the charts into ``out``.
+
+    ``stability.npz`` (:func:`fbl.dataset.load_dataset`), ``stability.nc`` (netCDF for xarray
+    and any netCDF reader; only when xarray is installed), ``runs.csv`` (one row per run: plant,
+    comp, kp, ki, the shared parameters, the verdict and the detector's numbers) and
+    ``stability.png``/``.pdf`` for one plant, ``stability-<plant>.png``/``.pdf`` for each of several.
+    """
     import matplotlib.pyplot as plt
 
     out = Path(out)
     paths = [ds.save(out / DATASET_FILE)]
+    ds.to_csv(out / RUNS_FILE, ("plant", "comp", "kp", "ki"), run_constants(ds),
+              first=("verdict", "stable", "status", "growth_rate"))
+    paths.append(out / RUNS_FILE)
+    try:
+        import xarray  # noqa: F401 - optional (the xarray extra)
+    except ImportError:
+        pass
+    else:
+        paths.append(ds.to_netcdf(out / NETCDF_FILE))
     plants = ds["plant"].tolist()
     for plant in plants:
         fig = plot_stability_map(StabilityMap.from_dataset(ds, plant, setup))

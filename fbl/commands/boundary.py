@@ -37,6 +37,8 @@ def run(args: argparse.Namespace) -> int:
 
     setup = setup_from_args(args)
     out = output_dir(args, "boundary")  # made and checked writable before the flights
+    from sweeps.boundary_study import boundary_dataset, write_boundary_dataset
+
     res = simulated_boundary(setup, args.comp, args.kp, args.kd, args.kp_pos, args.kd_pos, rtol=args.tolerance,
                              candidates=args.candidates)
     th = {"routh_hurwitz": theory.routh_hurwitz_boundary(args.kp, args.kd),
@@ -52,16 +54,19 @@ def run(args: argparse.Namespace) -> int:
     obj = {"comp": args.comp, "kp": args.kp, "kd": args.kd, "ki_boundary": res.ki_boundary,
            "tolerance": args.tolerance, "theory": ref, "theories": th, "bracket": [res.ki_stable, res.ki_unstable],
            "relative_gap_to_theory": res.ki_boundary / ref - 1.0, "plant": args.plant, "flights": res.flights}
+    written = []
     if out is not None:
-        write_json(out / "boundary.json", obj | {"history": res.history, "config": config_of(args),
-                                                 "setup": setup.as_dict(), "provenance": provenance()})
+        written = [write_json(out / "boundary.json", obj | {"history": res.history, "config": config_of(args),
+                                                            "setup": setup.as_dict(), "provenance": provenance()})]
+        written += write_boundary_dataset(boundary_dataset(res, setup, args.comp, args.kp, args.kd, args.kp_pos,
+                                                           args.kd_pos, th, config_of(args)), out)
     if args.json:
-        emit_json(obj)
+        emit_json(obj | {"out": str(out) if out else None, "files": [str(p) for p in written]})
     else:
         print(f"{args.comp}: K_i boundary {res.ki_boundary:.6g} (bracket {res.ki_stable:.6g} .. {res.ki_unstable:.6g},"
               f" {res.flights} flights on the {args.plant} plant)")
         print(f"  theory: Routh-Hurwitz {th['routh_hurwitz']:.6g}, sampled axis loop {th['sampled_axis']:.6g}, "
               f"linearised closed loop {th['linearized']}")
         if out is not None:
-            print(f"wrote {out}/boundary.json")
+            print(f"wrote {out}/" + ", ".join(p.name for p in written))
     return 0

@@ -47,6 +47,22 @@ class FlightSetup:
     kick: tuple[float, float, float] = (0.02, 0.02, 0.02)
     detector: DetectorSettings = field(default_factory=DetectorSettings)
 
+    def __repr__(self) -> str:
+        """What would be flown: vehicle, plant, trajectory, timing and detector, in one readable block."""
+        traj = self.trajectory
+        params = {k: v for k, v in vars(traj).items() if not k.startswith("_")} if hasattr(traj, "__dict__") else {}
+        params = {k: (float(np.ravel(v)[0]) if isinstance(v, np.ndarray) and v.size == 1 else v)
+                  for k, v in params.items() if k != "batch_size"}
+        shown = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items()
+                          if isinstance(v, (int, float, str)) and not isinstance(v, bool))
+        d = self.detector
+        return (f"FlightSetup(vehicle {self.vehicle.name!r} ({self.vehicle.n_rotors} rotors, "
+                f"{self.vehicle.mass:g} kg) on the {self.plant} plant,\n"
+                f"  trajectory {type(traj).__name__}({shown}), start {self.start}, kick {tuple(self.kick)} rad,\n"
+                f"  {self.duration:g} s at {self.rate:g} Hz control, plant step {self.plant_step:g} s "
+                f"({self.integrator}), sequence {self.sequence},\n"
+                f"  detector: window {d.window:g} s, sigma_tol {d.sigma_tol:g} 1/s, error bound {d.error_bound:g} rad)")
+
     def as_dict(self) -> dict:
         return {"vehicle": self.vehicle.name, "duration_s": self.duration, "plant": self.plant, "rate_hz": self.rate,
                 "plant_step_s": self.plant_step, "integrator": self.integrator, "sequence": self.sequence,

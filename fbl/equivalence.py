@@ -75,6 +75,7 @@ __all__ = [
     "markdown_table",
     "csv_table",
     "plot_trajectories",
+    "trajectories_figure",
 ]
 
 #: Compared quantities and their slices of q = [p, p_dot, eta, eta_dot].
@@ -440,7 +441,19 @@ def csv_table(summary: dict) -> str:
 
 
 def plot_trajectories(result: EquivalenceResult, step_index: int = -1) -> bytes:
-    """PNG (bytes) of p, eta, their rates and the error norms against the reference, at one step (default last)."""
+    """PNG (bytes) of :func:`trajectories_figure` (what ``fbl equivalence --out`` writes)."""
+    import matplotlib.pyplot as plt
+
+    fig = trajectories_figure(result, step_index)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def trajectories_figure(result: EquivalenceResult, step_index: int = -1):
+    """The matplotlib Figure of p, eta, their rates and the error norms against the reference, at one step
+    (default the last): six panels (so no ``ax=``)."""
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
@@ -487,7 +500,4 @@ def plot_trajectories(result: EquivalenceResult, step_index: int = -1) -> bytes:
     fig.suptitle(f"{s['vehicle']}, input {s['input']}, {s['integrator']} h = {rt.step:g} s "
                  f"(c-E-L lies on N-E; E-L departs)")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return fig

@@ -65,6 +65,23 @@ class FlightResult:
     def batch_size(self) -> int:
         return int(self.stable.shape[0])
 
+    def __repr__(self) -> str:
+        """What was flown and each member's verdict (for a big batch: the counts and a few members)."""
+        B = self.batch_size
+        t_end = float(np.max(self.t_end)) if B else 0.0
+        rec = f", recorded {len(self.t)} samples" if self.t is not None else ""
+        head = f"<FlightResult: {B} flight{'s' if B != 1 else ''}, flown up to t = {t_end:g} s{rec}"
+        verdicts = getattr(self, "verdict", None)  # explicit per-member verdicts where the detector gives them
+        words = [str(verdicts[i]) if verdicts is not None else self.summary(i).split(",")[0].split(":")[0]
+                 for i in range(B)]
+        counts = {w: words.count(w) for w in dict.fromkeys(words)}
+        head += "; " + ", ".join(f"{n} {w}" for w, n in counts.items()) + ">"
+        shown = list(range(B)) if B <= 8 else [0, 1, 2, None, B - 2, B - 1]
+        lines = [head]
+        for i in shown:
+            lines.append("  ..." if i is None else f"  [{i}] {self.summary(i)}")
+        return "\n".join(lines)
+
     def summary(self, i: int) -> str:
         """One line for member i: "stable, growth rate ..." or "unstable, growth rate ..., at t = ..."."""
         sigma = self.growth_rate[i]

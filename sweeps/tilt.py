@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -88,10 +89,16 @@ def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, clim
     return TiltStudy(tilt_deg, W, float(radius), linear, sim, np.array(eig), kp, kd, rate)
 
 
-def plot_tilt(s: TiltStudy):
+def plot_tilt(s: TiltStudy, ax: Any = None):
+    """Linearised (and simulated) K_i boundary against tilt, both compensations; returns the Figure
+    (``ax``: draw into these matplotlib Axes instead of a new figure)."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    else:
+        fig = ax.figure
     for c, vals in s.linear.items():
         line = ax.plot(s.tilt_deg, vals, "-", label=f"{c}: linearised closed loop")[0]
         if s.simulated.get(c):
@@ -104,7 +111,8 @@ def plot_tilt(s: TiltStudy):
                  fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
+    if own:
+        fig.tight_layout()
     return fig
 
 

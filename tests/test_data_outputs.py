@@ -115,15 +115,16 @@ def test_boundary_writes_netcdf_and_one_row_per_flight(tmp_path, capsys):
     stable_ki = [float(r["ki"]) for r in rows if r["stable"] == "true"]
     unstable_ki = [float(r["ki"]) for r in rows if r["stable"] == "false"]
     # the bracket is made of flights in the table: its ends are the largest stable and smallest unstable K_i flown
-    assert max(stable_ki) == obj["bracket"][0] and min(k for k in unstable_ki if k > max(stable_ki)) == obj["bracket"][1]
+    assert max(stable_ki) == obj["bracket"][0]
+    assert min(k for k in unstable_ki if k > max(stable_ki)) == obj["bracket"][1]
     assert {r["kp"] for r in rows} == {"400.0"} and {r["duration_s"] for r in rows} == {"0.5"}
 
 
 @pytest.fixture(scope="module")
 def dask_cluster():
     distributed = pytest.importorskip("distributed", reason="the dask extra is not installed")
-    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
-                                       dashboard_address="127.0.0.1:0", silence_logs=40)
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                                       host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=40)
     yield cluster
     cluster.close()
 

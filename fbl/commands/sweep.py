@@ -41,9 +41,11 @@ from fbl.results import write_json
 from plants import PLANTS
 from sweeps.distributed import DEFAULT_CHUNK_SIZE, MANIFEST
 
-#: Default runs per chunk when a MuJoCo plant is swept: a chunk of the 20 s default flight takes seconds, not
-#: minutes, so an interrupt loses little (a smaller batch costs some throughput; raise it on a big machine).
-MUJOCO_CHUNK_SIZE = 64
+#: Default runs per chunk when a MuJoCo plant is swept, so that Ctrl-C loses one chunk of seconds, not the whole
+#: sweep.  Measured here (fly_gains, 1 s flights, 2 shared cores): a chunk costs about 0.35 s CPU per simulated
+#: second plus 0.013 s per run, so 128 runs keep the fixed cost near 15 % (64: about 30 %); raise it on a big
+#: machine (docs/dask.md).
+MUJOCO_CHUNK_SIZE = 128
 OPTIONS_FILE = "options.json"
 #: Options not restored by --resume: where and how this run goes, not what it computes.
 _NOT_RESTORED = {"out", "resume", "no_files", "json", "quiet", "scheduler", "scheduler_file", "config", "command"}

@@ -133,8 +133,10 @@ def test_ctrl_c_exits_130_with_one_line(command, tmp_path, monkeypatch, capsys):
     assert err.count("\n") == 1 and "interrupted" in err, err
     if command == "sweep":
         assert "--resume" in err  # what was kept, and how to continue
+        assert (tmp_path / "out" / "options.json").exists()  # kept: --resume DIR alone continues
     else:
         assert "run the same command again" in err
+        assert not (tmp_path / "out").exists()  # the empty output directory made for the run is gone
 
 
 def test_sigint_in_a_real_process_exits_130_without_traceback(tmp_path):

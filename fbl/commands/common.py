@@ -101,7 +101,8 @@ def setup_from_args(args: argparse.Namespace) -> FlightSetup:
 
 def config_of(args: argparse.Namespace) -> dict:
     """The merged configuration of a command, for the result files."""
-    return {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if k != "func"}
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
+            if k != "func" and not k.startswith("_")}
 
 
 def output_dir(args: argparse.Namespace, label: str) -> Path | None:
@@ -113,8 +114,13 @@ def output_dir(args: argparse.Namespace, label: str) -> Path | None:
     if args.no_files:
         return None
     if args.out is not None:
-        return writable_dir(args.out, "--out")
-    return results_dir("results", label)
+        existed = args.out.is_dir()
+        path = writable_dir(args.out, "--out")
+    else:
+        existed, path = False, results_dir("results", label)
+    if not existed:  # made for this run: removed again if the run fails before writing anything (fbl.cli)
+        args._made_out = path
+    return path
 
 
 COMPILING = "compiling kernels (first run only)"

@@ -87,6 +87,8 @@ def _readable(summary: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     if args.out is not None:
+        if not args.out.is_dir():
+            args._made_out = args.out  # removed again if the run fails before writing (fbl.cli)
         writable_dir(args.out, "--out")  # before the integration: a path that cannot be written fails now
     steps = tuple(args.step) if args.step else DEFAULT_STEPS
     result = run_equivalence(args.vehicle, args.input, args.horizon, steps, args.integrator, args.sequence,
@@ -97,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         atomic_write(out / "equivalence.md", markdown_table(summary))
         atomic_write(out / "equivalence.csv", csv_table(summary))
         config = {k: (str(v) if not isinstance(v, (int, float, str, bool, list, type(None))) else v)
-                  for k, v in vars(args).items() if k != "func"}
+                  for k, v in vars(args).items() if k != "func" and not k.startswith("_")}
         record = to_jsonable(summary | {"config": config, "provenance": provenance()})
         atomic_write(out / "equivalence.json", json.dumps(record, indent=2, allow_nan=False) + "\n")
         atomic_write(out / "equivalence.png", plot_trajectories(result))

@@ -223,7 +223,7 @@ class Vehicle:
                 raise ParameterError(f"{source}: field {key}", "<missing>", "present")
         for key in ("mass", "gravity", "k_f", "k_m", "rotor_inertia", "hover_speed"):  # TOML true is not 1.0
             if key in data and (isinstance(data[key], bool) or not isinstance(data[key], (int, float))):
-                raise ParameterError(f"{source}: field {key}", data[key], "a number (not a string or true/false)")
+                raise ParameterError(f"{source}: field {key}", data[key], "a real number (not a string or true/false)")
         rotors = data["rotor"]
         if not isinstance(rotors, list) or not all(isinstance(r, dict) for r in rotors):
             raise ParameterError(f"{source}: field rotor", rotors, "an array of [[rotor]] tables")
@@ -237,7 +237,7 @@ class Vehicle:
             pos = r["position"]
             if not (isinstance(pos, list) and len(pos) == 3
                     and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pos)):
-                raise ParameterError(f"{source}: rotor[{i}].position", pos, "3 numbers [x, y, z] in metres")
+                raise ParameterError(f"{source}: rotor[{i}].position", pos, "3 numeric values [x, y, z] in metres")
         try:
             positions = np.array([r["position"] for r in rotors], dtype=float)
             directions = np.array([r["direction"] for r in rotors], dtype=float)

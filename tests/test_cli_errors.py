@@ -190,8 +190,8 @@ def test_tilt_outside_its_range_is_a_parameter_error_without_warnings(tilts, cap
 
 
 VEHICLE_MISTAKES = [
-    ("mass = 1.2", "mass = true", "field mass = True is invalid: expected a number"),
-    ("mass = 1.2", 'mass = "1.2"', "field mass = '1.2' is invalid: expected a number"),
+    ("mass = 1.2", "mass = true", "field mass = True is invalid: expected a real number"),
+    ("mass = 1.2", 'mass = "1.2"', "field mass = '1.2' is invalid: expected a real number"),
     ("hover_speed = 476.05", "hover_speed = 100.0", "field hover_speed = 100.0 is invalid: expected the hover "
                                                      "speed that mass, gravity and k_f imply, 476.05 rad/s"),
 ]
@@ -216,7 +216,7 @@ def test_rotor_position_of_the_wrong_length_names_the_rotor(tmp_path, capsys):
     f.write_text("\n".join(lines) + "\n")
     assert main(["vehicle", str(f)]) == 2
     err = capsys.readouterr().err
-    assert "rotor[2].position = [0.1, 0.2] is invalid: expected 3 numbers" in err and "inhomogeneous" not in err
+    assert "rotor[2].position = [0.1, 0.2] is invalid: expected 3 numeric values" in err and "inhomogeneous" not in err
 
 
 # --------------------------------------------------------------------------------------- conventions

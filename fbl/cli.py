@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
 
 from fbl.config import HelpFormatter, add_config_option, parse_args
 from fbl.errors import FblError
@@ -61,7 +62,7 @@ def interrupted_message(args: argparse.Namespace) -> str:
     atomically, so an interrupted run leaves no partial file and earlier results untouched.
     """
     out = getattr(args, "out", None)
-    where = f" in {out}" if out else ""
+    where = f" in {out}" if out and Path(out).exists() else ""
     return (f"fbl {args.command}: interrupted: nothing partial was kept{where} (result files are written whole, "
             "at the end; earlier results are untouched); run the same command again to redo it")
 

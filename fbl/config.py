@@ -68,8 +68,11 @@ def _read(path: str | Path) -> str:
     p = Path(path)
     try:
         return p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(p, f"cannot be read ({exc})") from exc
+    except OSError as exc:
+        raise ConfigError(p, f"cannot be read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(p, f"cannot be read as UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                             f"{exc.start}): it looks binary or is in another encoding") from None
 
 
 _TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")

@@ -318,7 +318,8 @@ def test_simulate_round_trip(tmp_path, model):
     q0 = [float(s) for s in init.split(",")]
     ref = integrate(make_model(model, v), table_input(t, w), q0, 0.5, 0.001, "rk4")
     np.testing.assert_array_equal(data[:, 1:13], ref.q[:, 0])
-    assert sorted(os.listdir(tmp_path)) == ["rotors.csv", "traj.csv"]  # atomic: no temp file left
+    # atomic: no temp file left; traj.json is the run's configuration (fbl simulate writes one, like every command)
+    assert sorted(os.listdir(tmp_path)) == ["rotors.csv", "traj.csv", "traj.json"]
 
 
 def test_simulate_errors(tmp_path, capsys):

@@ -140,15 +140,16 @@ def test_ctrl_c_exits_130_with_one_line(command, tmp_path, monkeypatch, capsys):
 
 
 def test_sigint_in_a_real_process_exits_130_without_traceback(tmp_path):
-    """SIGINT delivered to a running `fbl equivalence` (a long open-loop integration)."""
+    """SIGINT delivered to a running `fbl tilt` (forty linearised boundary searches: seconds of Python work)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     code = "import sys; from fbl.cli import main; print('ready', flush=True); sys.exit(main())"
-    proc = subprocess.Popen([sys.executable, "-c", code, "equivalence", "--horizon", "100000", "--step", "0.001"],
+    tilts = [str(t) for t in range(0, 80, 2)]
+    proc = subprocess.Popen([sys.executable, "-c", code, "tilt", "--no-files", "--tilts", *tilts],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
     assert proc.stdout.readline() == "ready\n"  # main is running from here on: a SIGINT lands inside it
     time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    out, err = proc.communicate(timeout=60)
     assert proc.returncode == INTERRUPTED, err
     assert "Traceback" not in err and "interrupted" in err
 

@@ -55,10 +55,12 @@ def test_the_commit_recorded_at_build_time_is_used(user_project):
 
 
 def test_a_checkout_of_fbl_itself_records_its_commit():
+    import fbl
     from fbl.results import build_info, fbl_checkout
 
-    if not fbl_checkout(ROOT) or (ROOT / "fbl" / "_build_info.py").exists():
-        pytest.skip("not running from a git checkout of fbl")
+    here = Path(fbl.__file__).resolve().parent
+    if here != ROOT / "fbl" or not fbl_checkout(ROOT) or (here / "_build_info.py").exists():
+        pytest.skip("fbl is not imported from a git checkout of fbl")
     info = build_info()
     assert info["source"] == "checkout" and info["commit"] == _git(ROOT, "rev-parse", "HEAD")
 

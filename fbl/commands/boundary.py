@@ -12,6 +12,7 @@ from fbl.commands.common import (
     config_of,
     emit_json,
     output_dir,
+    progress_bar,
     setup_from_args,
 )
 
@@ -39,8 +40,20 @@ def run(args: argparse.Namespace) -> int:
     out = output_dir(args, "boundary")  # made and checked writable before the flights
     from sweeps.boundary_study import boundary_dataset, write_boundary_dataset
 
-    res = simulated_boundary(setup, args.comp, args.kp, args.kd, args.kp_pos, args.kd_pos, rtol=args.tolerance,
-                             candidates=args.candidates)
+    bar = progress_bar(args, None, "boundary", unit="round")  # on stderr, also with --json (a terminal only)
+
+    def on_round(entry: dict) -> None:
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"{sum(entry['stable'])}/{len(entry['stable'])} stable at K_i "
+                                f"{min(entry['ki']):.6g} .. {max(entry['ki']):.6g}")
+
+    try:
+        res = simulated_boundary(setup, args.comp, args.kp, args.kd, args.kp_pos, args.kd_pos,
+                                 rtol=args.tolerance, candidates=args.candidates, on_round=on_round)
+    finally:
+        if bar is not None:
+            bar.close()
     th = {"routh_hurwitz": theory.routh_hurwitz_boundary(args.kp, args.kd),
           "sampled_axis": theory.sampled_boundary(args.kp, args.kd, args.rate)}
     try:

@@ -126,7 +126,7 @@ def output_dir(args: argparse.Namespace, label: str) -> Path | None:
 COMPILING = "compiling kernels (first run only)"
 
 
-def progress_bar(args: argparse.Namespace, total: int, desc: str):
+def progress_bar(args: argparse.Namespace, total: int | None, desc: str, unit: str = "tick"):
     """A tqdm bar on stderr, or None with --quiet or when stderr is not a terminal.
 
     ``--json`` keeps it: the bar goes to stderr, the JSON to stdout.  Until the first tick
@@ -135,18 +135,19 @@ def progress_bar(args: argparse.Namespace, total: int, desc: str):
     """
     if args.quiet or not sys.stderr.isatty():
         return None
-    return TickBar(total=total, desc=desc)
+    return TickBar(total=total, desc=desc, unit=unit)
 
 
 class TickBar:
     """A tqdm bar whose description reads "compiling kernels" until the first update."""
 
-    def __init__(self, total: int, desc: str) -> None:
+    def __init__(self, total: int | None, desc: str, unit: str = "tick") -> None:
         from tqdm import tqdm
 
         self.desc = desc
+        self.unit = unit
         self.started = False
-        self.bar = tqdm(total=total, desc=f"{desc}: {COMPILING}", unit="tick", leave=False,
+        self.bar = tqdm(total=total, desc=f"{desc}: {COMPILING}", unit=unit, leave=False,
                         bar_format="{desc} {elapsed}")
 
     def update(self, n: int = 1) -> None:
@@ -156,7 +157,8 @@ class TickBar:
 
             total = self.bar.total
             self.bar.close()  # a fresh bar: its clock and rate start now, after the compilation
-            self.bar = tqdm(total=total, desc=self.desc, unit="tick", leave=False)
+            fmt = None if total is not None else "{desc}: {n} {unit}(s) in {elapsed}{postfix}"  # no rate, no total
+            self.bar = tqdm(total=total, desc=self.desc, unit=self.unit, leave=False, bar_format=fmt)
         self.bar.update(n)
 
     def close(self) -> None:

@@ -276,3 +276,34 @@ def test_progress_bar_says_compiling_until_the_first_tick_and_stays_on_with_json
     assert bar.bar.desc == "fly" and bar.bar.n == 1
     bar.close()
     assert progress_bar(argparse.Namespace(quiet=True, json=True), 10, "fly") is None
+
+
+def test_bars_stay_on_with_json_when_stderr_is_a_terminal(tmp_path):
+    """`fbl boundary --json` on a terminal: one JSON object on stdout, progress on stderr (a pty here)."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))  # tqdm needs a width
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from fbl.cli import main; sys.exit(main())",
+                             "boundary", "--duration", "0.5", "--window", "0.05", "--tolerance", "0.05",
+                             "--no-files", "--json"], stdout=subprocess.PIPE, stderr=slave, env=env, cwd=tmp_path)
+    os.close(slave)
+    err = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not chunk:
+            break
+        err += chunk
+    out = proc.stdout.read()
+    assert proc.wait(timeout=60) == 0
+    os.close(master)
+    assert "ki_boundary" in json.loads(out)
+    text = err.decode(errors="replace")
+    assert "boundary: compiling kernels (first run only)" in text and "round(s)" in text

@@ -20,11 +20,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from fbl import theory
 from fbl.boundary import FlightSetup, simulated_boundary
+from fbl.errors import ParameterError, check_finite, check_positive
 from fbl.flatness import desired_attitude
 from fbl.results import provenance, save_figure, write_json
 from fbl.vehicle import Vehicle
@@ -57,14 +59,29 @@ class TiltStudy:
                 "sampled_axis": theory.sampled_boundary(self.kp, self.kd, self.rate)}
 
 
+def check_tilts(name: str, tilts: object) -> np.ndarray:
+    """``tilts`` [deg] as a float array, each in [0, 90); else :class:`ParameterError` naming ``name``."""
+    arr = np.atleast_1d(check_finite(name, tilts))
+    bad = (arr < 0) | (arr >= 90)
+    if np.any(bad):
+        raise ParameterError(name, float(arr[bad][0]), "helix tilts in [0, 90) deg (tilt = atan(r W^2 / g))")
+    return arr
+
+
 def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, climb: float = 0.5, kp: float = 400.0,
                kd: float = 40.0, kp_pos: float = 4.0, kd_pos: float = 4.0, rate: float = 1000.0,
                comps: tuple[str, ...] = ("el", "cel"), simulate_at: tuple[float, ...] = (),
                sim_duration: float = 4.0, rtol: float = 1e-4, decompose: bool = False) -> TiltStudy:
-    """Linearised (and optionally simulated) K_i boundary against helix tilt [deg] (``decompose``: see above)."""
+    """Linearised (and optionally simulated) K_i boundary against helix tilt [deg] (``decompose``: see above).
+
+    Tilts (``tilt_deg`` and ``simulate_at``) must lie in [0, 90) deg: the tilt of a
+    level helix is ``atan(r W^2 / g)``, 90 deg only in the limit W -> infinity.
+    """
     from fbl.compensation import el_coriolis_error, el_inertia_error
 
-    tilt_deg = np.asarray(tilt_deg, dtype=float)
+    tilt_deg = check_tilts("tilt_deg", tilt_deg)
+    check_tilts("simulate_at", simulate_at)
+    check_positive("radius", radius)
     W = np.sqrt(vehicle.gravity * np.tan(np.radians(tilt_deg)) / radius)
 
     def curve(comp) -> np.ndarray:
@@ -91,10 +108,16 @@ def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, clim
     return TiltStudy(tilt_deg, W, float(radius), linear, sim, np.array(eig), kp, kd, rate, dec)
 
 
-def plot_tilt(s: TiltStudy):
+def plot_tilt(s: TiltStudy, ax: Any = None):
+    """Linearised (and simulated) K_i boundary against tilt, both compensations; returns the Figure
+    (``ax``: draw into these matplotlib Axes instead of a new figure)."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    else:
+        fig = ax.figure
     for c, vals in s.linear.items():
         line = ax.plot(s.tilt_deg, vals, "-", label=f"{c}: linearised closed loop")[0]
         if s.simulated.get(c):
@@ -114,7 +137,8 @@ def plot_tilt(s: TiltStudy):
                  fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
+    if own:
+        fig.tight_layout()
     return fig
 
 

@@ -12,6 +12,7 @@ from fbl.commands.common import (
     config_of,
     emit_json,
     output_dir,
+    progress_bar,
     setup_from_args,
 )
 
@@ -46,9 +47,24 @@ def run(args: argparse.Namespace) -> int:
     from fbl.results import provenance, write_json
 
     setup = setup_from_args(args)
-    res = simulated_boundary(setup, args.comp, args.kp, args.kd, args.kp_pos, args.kd_pos, rtol=args.tolerance,
-                             candidates=args.candidates, lower_kick=not args.keep_kick,
-                             check_horizon=not args.no_horizon_check, max_duration=args.max_duration)
+    out = output_dir(args, "boundary")  # made and checked writable before the flights
+    from sweeps.boundary_study import boundary_dataset, write_boundary_dataset
+
+    bar = progress_bar(args, None, "boundary", unit="round")  # on stderr, also with --json (a terminal only)
+
+    def on_round(entry: dict) -> None:
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"{sum(entry['stable'])}/{len(entry['stable'])} stable at K_i "
+                                f"{min(entry['ki']):.6g} .. {max(entry['ki']):.6g}")
+
+    try:
+        res = simulated_boundary(setup, args.comp, args.kp, args.kd, args.kp_pos, args.kd_pos, rtol=args.tolerance,
+                                 candidates=args.candidates, on_round=on_round, lower_kick=not args.keep_kick,
+                                 check_horizon=not args.no_horizon_check, max_duration=args.max_duration)
+    finally:
+        if bar is not None:
+            bar.close()
     th = {"routh_hurwitz": theory.routh_hurwitz_boundary(args.kp, args.kd),
           "sampled_axis": theory.sampled_boundary(args.kp, args.kd, args.rate)}
     try:
@@ -69,12 +85,14 @@ def run(args: argparse.Namespace) -> int:
            "kick_rad": list(res.kick), "saturated": res.saturated, "horizon_s": res.horizon,
            "horizon_checked_s": res.horizon_checked,
            "verdict": {"ki_stable": _verdict_at(res, res.ki_stable), "ki_unstable": _verdict_at(res, res.ki_unstable)}}
-    out = output_dir(args, "boundary")
+    written = []
     if out is not None:
-        write_json(out / "boundary.json", obj | {"history": res.history, "config": config_of(args),
-                                                 "setup": setup.as_dict(), "provenance": provenance()})
+        written = [write_json(out / "boundary.json", obj | {"history": res.history, "config": config_of(args),
+                                                            "setup": setup.as_dict(), "provenance": provenance()})]
+        written += write_boundary_dataset(boundary_dataset(res, setup, args.comp, args.kp, args.kd, args.kp_pos,
+                                                           args.kd_pos, th, config_of(args)), out)
     if args.json:
-        emit_json(obj)
+        emit_json(obj | {"out": str(out) if out else None, "files": [str(p) for p in written]})
     else:
         if res.status == "no stable K_i":
             print(f"{args.comp}: no stable K_i: unstable at every K_i flown, down to {res.ki_unstable:.6g} "
@@ -91,6 +109,8 @@ def run(args: argparse.Namespace) -> int:
             print("  WARNING: the verdicts near the boundary still changed at the longest horizon tried")
         print(f"  theory: Routh-Hurwitz {th['routh_hurwitz']:.6g}, sampled axis loop {th['sampled_axis']:.6g}, "
               f"linearised closed loop {th['linearized']}")
+        if out is not None:
+            print(f"wrote {out}/" + ", ".join(p.name for p in written))
     return 0
 
 

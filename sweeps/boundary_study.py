@@ -40,8 +40,12 @@ def boundary_dataset(res: BoundaryResult, setup: FlightSetup, comp: str, kp: flo
         n = len(entry["ki"])
         columns["round"] += [r] * n
         for key, values in entry.items():
-            if isinstance(values, list) and len(values) == n:
+            if key == "kick_rad":  # the round's kick (3,): one column per flight, its largest component
+                columns.setdefault(key, []).extend([float(np.max(np.abs(values)))] * n)
+            elif isinstance(values, list) and len(values) == n:
                 columns.setdefault(key, []).extend(values)
+            elif isinstance(values, (int, float)) and not isinstance(values, bool):  # the round's flight time, ...
+                columns.setdefault(key, []).extend([values] * n)
     n_flights = len(columns["round"])
     data: dict[str, Any] = {}
     for key, values in columns.items():

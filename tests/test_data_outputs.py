@@ -112,12 +112,16 @@ def test_boundary_writes_netcdf_and_one_row_per_flight(tmp_path, capsys):
     rows = _rows(out / "boundary_runs.csv")
     assert x.sizes["flight"] == len(rows) == obj["flights"]
     assert x.attrs["ki_boundary"] == obj["ki_boundary"] and x.attrs["comp"] == "cel"
-    stable_ki = [float(r["ki"]) for r in rows if r["stable"] == "true"]
-    unstable_ki = [float(r["ki"]) for r in rows if r["stable"] == "false"]
-    # the bracket is made of flights in the table: its ends are the largest stable and smallest unstable K_i flown
+    # every flight carries its own flight time and kick (the bisection lengthens the horizon and lowers the kick)
+    assert {r["kp"] for r in rows} == {"400.0"} and "0.5" in {r["duration_s"] for r in rows}
+    final = [r for r in rows if float(r["duration_s"]) == obj["horizon_s"]
+             and float(r["kick_rad"]) == max(obj["kick_rad"])]
+    stable_ki = [float(r["ki"]) for r in final if r["stable"] == "true"]
+    unstable_ki = [float(r["ki"]) for r in final if r["stable"] == "false"]
+    # the bracket is made of flights in the table: at the final horizon and kick its ends are the largest stable and
+    # smallest unstable K_i flown
     assert max(stable_ki) == obj["bracket"][0]
     assert min(k for k in unstable_ki if k > max(stable_ki)) == obj["bracket"][1]
-    assert {r["kp"] for r in rows} == {"400.0"} and {r["duration_s"] for r in rows} == {"0.5"}
 
 
 @pytest.fixture(scope="module")

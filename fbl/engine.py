@@ -24,11 +24,14 @@ from fbl.errors import ParameterError
 from fbl.integrators import _advance_rw_into_k
 from fbl.kinematics import _det3_k, _RW_k, _wrap_k
 from fbl.models import _convert_b, _to_generalized_rw_t
+from fbl.stability import _early_k
 
-__all__ = ["run_fused", "reference_table", "STATUS"]
+__all__ = ["run_fused", "reference_table", "STATUS", "EARLY"]
 
 #: status codes of the kernel -> FlightResult.status strings
-STATUS = {0: "completed", 1: "non-finite state", 2: "singular attitude", 3: "diverged"}
+STATUS = {0: "completed", 1: "non-finite state", 2: "singular attitude", 3: "diverged", 4: "completed"}
+#: the status code of a member stopped by the early-verdict rule (:func:`fbl.stability.early_decision`)
+EARLY = 4
 
 
 @njit(cache=True, error_model="numpy")
@@ -47,14 +50,17 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
 
     ``gains`` = (kp, ki, kd, kp_pos, kd_pos), each (B, 3); ``veh`` = (J, A, A_pinv,
     J_r, mass, g); ``cfg`` = (h, nsub, lo, hi, limit, singular_tol, error_bound,
-    ticks per window, the five allocation constants); ``outs`` = (status, stop_tick, stop_value, envelope,
+    ticks per window, the five allocation constants, the nine early-verdict constants); ``outs`` =
+    (status, stop_tick, stop_value, envelope,
     max_err, final_err, clipped), written for member b.
     """
     status, stop_tick, stop_value, env, max_err, final_err, clipped = outs
     kp, ki, kd, kp_pos, kd_pos = gains
     J, A, A_pinv, j_r, mass, g = veh
-    h, nsub, lo, hi, limit, singular_tol, error_bound, tpw, mode, a_r, gam, b_r, k_m = cfg
+    (h, nsub, lo, hi, limit, singular_tol, error_bound, tpw, mode, a_r, gam, b_r, k_m,
+     early, e_n, e_decay, e_margin, e_z, e_fit, e_floor, e_amp, e_sig) = cfg
     act = (mode, a_r, gam, b_r, k_m)
+    ec = (early, e_n, e_decay, e_margin, e_z, e_fit, e_floor, e_amp, e_sig)
     nb = refs.shape[0]
     shared_ref = refs.shape[1] == 1
     n = last_w.shape[1]
@@ -105,6 +111,11 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
         if k == n_ticks:
             final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
             break
+        if early and (k + 1) % tpw == 0 and (k + 1) // tpw <= env.shape[2]:
+            if _early_k(env[b], (k + 1) // tpw, h * tpw, ec) != 0:  # the verdict is certain: stop here
+                status[b], stop_tick[b] = 4, k
+                final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+                break
         if clip:
             clipped[b] += 1
         _advance_rw_into_k(method, model, xb, R, Wm, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
@@ -193,7 +204,7 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     vehicle = (_plain(veh.inertia), _plain(veh.allocation), _plain(veh._allocation_pinv), float(veh.rotor_inertia),
                float(veh.mass), float(veh.gravity))
     cfg = (float(h), int(nsub), float(lo), float(hi), controller.speed_limits is not None, float(kin.SINGULAR_TOL),
-           float(detector.error_bound), int(tpw)) + controller._act
+           float(detector.error_bound), int(tpw)) + controller._act + detector.early_constants()
     outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped)
     method = integrators.METHOD_ID[plant.integrator]
     comp, dirs = controller._comp_id, _plain(veh.rotor_directions)

@@ -19,7 +19,7 @@ from fbl.controller import Controller
 from fbl.engine import reference_table
 from fbl.errors import ParameterError, check_finite
 from fbl.flatness import desired_attitude
-from fbl.stability import DetectorSettings, Envelope, judge
+from fbl.stability import DetectorSettings, Envelope, early_decision, judge
 from plants.analytic import substeps
 from plants.base import Plant
 from trajectories.reference import Reference, Trajectory
@@ -47,6 +47,8 @@ class FlightResult:
     clipped_ticks : (B,) number of ticks whose rotor speeds were clipped (w^2 < 0 to 0, or to the speed limits),
         or in which a rotor servo (``plant.last_step_saturated``) was at its torque limit
     saturated : (B,) bool, any clipped tick (the flight left the actuators' linear range)
+    decided_early : (B,) bool, members stopped by the early-verdict rule (``DetectorSettings.early``) once
+        their verdict was certain (``t_end`` is when)
     t, e_eta, q, p_ref : recorded series when ``record=True`` ((K,), (K, B, 3), (K, B, 12), (K, B, 3)); NaN after a stop
     """
 
@@ -66,8 +68,11 @@ class FlightResult:
     q: np.ndarray | None = None
     p_ref: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+    decided_early: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.decided_early is None:
+            self.decided_early = np.zeros(np.asarray(self.stable).shape[0], bool)
         if self.verdict is None:  # built without one (older callers): stable or unstable, from ``stable``
             self.verdict = ["stable" if s else "unstable" for s in np.asarray(self.stable, bool)]
         else:
@@ -103,6 +108,8 @@ class FlightResult:
         """One line for member i, led by its verdict: "stable, growth rate ...", "limit cycle: ...",
         "undetermined: ..." or "unstable, growth rate ..., at t = ..." (", saturated on N ticks" where clipped)."""
         line = self._summary(i)
+        if self.decided_early[i]:
+            line += f" (decided early, at t = {self.t_end[i]:.3f} s)"
         if self.clipped_ticks[i]:
             line += f"; rotor speeds clipped on {int(self.clipped_ticks[i])} ticks"
         return line
@@ -244,6 +251,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     final_err = np.full(B, np.nan)
     clipped = np.zeros(B, int)
     diverged = np.zeros(B, bool)
+    early = np.zeros(B, bool)
     n_rec = n_ticks // record_every + 1 if record else 0
     rec_t = np.full(n_rec, np.nan)
     rec_e = np.full((n_rec, B, 3), np.nan) if record else None
@@ -279,6 +287,15 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
                 rec_e[r, active] = np.where(stop[:, None], np.nan, e)
                 rec_q[r, active] = np.where(stop[:, None], np.nan, q)
                 rec_p[r, active] = ref.p
+            # early verdicts (detector.early): at the end of each window, members whose verdict is certain stop
+            decided = np.zeros_like(stop)
+            if detector.early and out is not None and (k + 1) % tpw == 0:
+                dec = early_decision(env.values, active, (k + 1) // tpw, tpw * h, detector)
+                decided = (dec != 0) & ~stop
+                for j in np.flatnonzero(decided):
+                    early[active[j]] = True
+                    t_end[active[j]] = t
+                    final_err[active[j]] = norm2[j]
             for j in np.flatnonzero(stop):
                 i = active[j]
                 diverged[i] = True
@@ -295,6 +312,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
             if out is None:
                 final_err[active] = np.where(stop, np.nan, norm2)
                 break
+            stop |= decided
             clipped[active] += out.clipped & ~stop
             w = out.rotor_speeds
             if np.any(stop):
@@ -313,7 +331,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
                 progress.update(1)
     verdict, sigma = judge(env.values, tpw * h, diverged, detector)
     res = FlightResult(np.asarray(verdict == "stable", bool), sigma, status, reason, t_end, max_err, final_err,
-                       env.values, tpw * h, clipped, list(verdict))
+                       env.values, tpw * h, clipped, list(verdict), decided_early=early)
     if record:
         res.t, res.e_eta, res.q, res.p_ref = rec_t, rec_e, rec_q, rec_p
     return res
@@ -321,7 +339,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
 
 def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_ticks: int, q0: np.ndarray,
                detector: DetectorSettings, progress: object | None) -> FlightResult:
-    from fbl.engine import STATUS, run_fused
+    from fbl.engine import EARLY, STATUS, run_fused
 
     out = run_fused(plant, controller, trajectory, n_ticks, q0, detector, progress=progress)
     h, seq = controller.period, controller.sequence
@@ -329,10 +347,11 @@ def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_t
     t_end = out["stop_tick"] * h
     status = [STATUS[int(c)] for c in code]
     q_stop = plant.observe()
-    reason = ["" if c == 0 else _reason(STATUS[int(c)], t_end[i], seq, q_stop[i, 7], out["stop_value"][i],
+    reason = ["" if c in (0, EARLY) else _reason(STATUS[int(c)], t_end[i], seq, q_stop[i, 7], out["stop_value"][i],
                                         detector.error_bound) for i, c in enumerate(code)]
-    diverged = code != 0
+    early = code == EARLY
+    diverged = (code != 0) & ~early
     verdict, sigma = judge(out["envelope"], out["tpw"] * h, diverged, detector)
     return FlightResult(np.asarray(verdict == "stable", bool), sigma, status, reason,
-                        np.where(diverged, t_end, n_ticks * h), out["max_error"], out["final_error"], out["envelope"],
-                        out["tpw"] * h, out["clipped"].astype(int), list(verdict))
+                        np.where(code != 0, t_end, n_ticks * h), out["max_error"], out["final_error"], out["envelope"],
+                        out["tpw"] * h, out["clipped"].astype(int), list(verdict), decided_early=early)

@@ -38,6 +38,25 @@ Each run gets one of four verdicts (:data:`VERDICTS`, :func:`judge`):
   the envelope in the small-signal range (or decaying out of it), or every axis
   decayed below ``floor`` (rounding noise, whatever its slope).
 
+**Early verdicts** (``DetectorSettings.early``, off by default; the sweeps turn it on): a member of a
+batched flight stops as soon as its verdict is certain, checked at the end of every window from the
+``early_windows``-th on (:func:`early_decision`, one numba kernel shared by both closed loops):
+
+* **certainly stable**: on every axis the envelope of the window just completed is below ``floor``, or
+  it has fallen to ``early_decay`` (1 %) of the axis's peak *and* the upper confidence bound of the
+  fitted growth rate, ``sigma + early_z * SE(sigma)`` (``early_z = 4`` standard errors of the slope, from
+  the residuals of the log-envelope fit over the same windows as the final fit), is below
+  ``-early_margin`` (0.2 1/s);
+* **certainly unstable**: on some axis the envelope has left the small-signal range (above ``amplitude``)
+  and is growing, ``sigma - early_z * SE(sigma) > sigma_tol``; its final verdict would be ``unstable``
+  (it diverges, or grows into a cycle: the ``growth_factor`` rule).
+
+Both are conservative near the boundary: there |sigma| is of order 0.01-0.1 1/s, the envelope does not fall
+100-fold within a sweep's horizon and the bound does not clear 0.2 1/s, so those members fly the whole
+horizon and get the same verdict as without the rule.  A member far inside the boundary (K_i = 8e3 at
+400/40: sigma ~ -2 1/s) is decided after ~3 s of a 20 s flight.  The final verdict of an early-stopped
+member is :func:`judge`'s on the windows it flew (``FlightResult.decided_early`` marks it).
+
 Why ``amplitude = 0.1 rad`` and ``decay_tol = 0.05 1/s`` (the defaults):
 
 * The experiments kick the attitude by 0.02 rad (``FlightSetup.kick``) or less.
@@ -65,10 +84,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from fbl.errors import ParameterError
 
-__all__ = ["VERDICTS", "DetectorSettings", "Envelope", "growth_rate", "judge", "classify", "detect", "detect_verdict"]
+__all__ = ["VERDICTS", "DetectorSettings", "Envelope", "growth_rate", "judge", "classify", "detect", "detect_verdict",
+           "early_decision"]
 
 #: the verdicts of :func:`judge`; only ``"stable"`` is stable
 VERDICTS = ("stable", "unstable", "limit cycle", "undetermined")
@@ -86,7 +107,9 @@ class DetectorSettings:
     cycle; decay_tol : decay rate [1/s] such a run must exceed (``sigma <
     -decay_tol``) to count as decaying; growth_factor : a would-be limit cycle
     whose envelope peak exceeds this multiple of its first window's grew into it
-    and is unstable.  The module docstring argues the defaults.
+    and is unstable.  early, early_windows, early_decay, early_margin [1/s], early_z:
+    the early-verdict rule (stop a member once its verdict is certain).  The module
+    docstring argues the defaults.
     """
 
     window: float = 0.5
@@ -97,6 +120,11 @@ class DetectorSettings:
     amplitude: float = 0.1
     decay_tol: float = 0.05
     growth_factor: float = 2.0
+    early: bool = False
+    early_windows: int = 6
+    early_decay: float = 1e-2
+    early_margin: float = 0.2
+    early_z: float = 4.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.window) and self.window > 0):
@@ -112,6 +140,20 @@ class DetectorSettings:
             raise ParameterError("decay_tol", self.decay_tol, "a decay rate >= 0 1/s")
         if not (np.isfinite(self.growth_factor) and self.growth_factor > 1):
             raise ParameterError("growth_factor", self.growth_factor, "a factor > 1")
+        if isinstance(self.early_windows, bool) or not isinstance(self.early_windows, int | np.integer) \
+                or self.early_windows < 3:
+            raise ParameterError("early_windows", self.early_windows, "an integer >= 3 (windows before a decision)")
+        if not (np.isfinite(self.early_decay) and 0 < self.early_decay < 1):
+            raise ParameterError("early_decay", self.early_decay, "a fraction in (0, 1) of the envelope's peak")
+        for name in ("early_margin", "early_z"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ParameterError(name, getattr(self, name), "a finite value >= 0")
+
+    def early_constants(self) -> tuple:
+        """The flat tuple :func:`early_decision` takes (``early`` first)."""
+        return (bool(self.early), int(self.early_windows), float(self.early_decay), float(self.early_margin),
+                float(self.early_z), float(self.fit_from), float(self.floor), float(self.amplitude),
+                float(self.sigma_tol))
 
 
 class Envelope:
@@ -136,6 +178,76 @@ class Envelope:
             cur = self.values[active, :, w]
             self.values[active, :, w] = np.where(np.isnan(cur), a, np.fmax(cur, a))
         self._k += 1
+
+
+@njit(cache=True, error_model="numpy")
+def _early_k(env: np.ndarray, n: int, window: float, c) -> int:
+    """The early decision for one member: 0 fly on, 1 certainly stable, 2 certainly unstable.
+
+    ``env`` (3, W) its envelope with windows 0 .. n-1 complete; ``c`` = :meth:`DetectorSettings.early_constants`.
+    The fit is :func:`growth_rate`'s (windows from ``floor(fit_from n)``, at least the last 3, positive ones only)
+    with the slope's standard error from its residuals.
+    """
+    early, n_min, decay, margin, z, fit_from, floor, amplitude, sigma_tol = c
+    if not early or n < n_min:
+        return 0
+    stable_axes = 0
+    for i in range(3):
+        last = env[i, n - 1]
+        if not np.isfinite(last):
+            return 0
+        if last <= floor:
+            stable_axes += 1
+            continue
+        start = min(int(np.floor(fit_from * n)), max(n - 3, 0))
+        m = 0
+        st = 0.0
+        sy = 0.0
+        peak = 0.0
+        for w in range(n):
+            peak = max(peak, env[i, w])
+            if w >= start and env[i, w] > 0:
+                m += 1
+                st += (w + 0.5) * window
+                sy += np.log(env[i, w])
+        if m < 3:
+            return 0
+        tm, ym = st / m, sy / m
+        sxx = 0.0
+        sxy = 0.0
+        for w in range(start, n):
+            if env[i, w] > 0:
+                dt = (w + 0.5) * window - tm
+                sxx += dt * dt
+                sxy += dt * (np.log(env[i, w]) - ym)
+        slope = sxy / sxx
+        res = 0.0
+        for w in range(start, n):
+            if env[i, w] > 0:
+                r = np.log(env[i, w]) - ym - slope * ((w + 0.5) * window - tm)
+                res += r * r
+        se = np.sqrt(res / max(m - 2, 1) / sxx)
+        if last > amplitude and slope - z * se > sigma_tol:
+            return 2
+        if last <= decay * peak and slope + z * se < -margin:
+            stable_axes += 1
+    return 1 if stable_axes == 3 else 0
+
+
+@njit(cache=True, error_model="numpy")
+def _early_b(env: np.ndarray, rows: np.ndarray, n: int, window: float, c, out: np.ndarray) -> None:
+    for j in range(rows.shape[0]):
+        out[j] = _early_k(env[rows[j]], n, window, c)
+
+
+def early_decision(envelope: np.ndarray, rows: np.ndarray, n_windows: int, window: float,
+                   settings: DetectorSettings) -> np.ndarray:
+    """Early decisions (len(rows),) int: 0 fly on, 1 certainly stable, 2 certainly unstable (module docstring),
+    for the members ``rows`` of ``envelope`` (B, 3, W) whose windows 0 .. n_windows - 1 are complete."""
+    out = np.zeros(len(rows), np.int64)
+    _early_b(np.ascontiguousarray(envelope, dtype=float), np.ascontiguousarray(rows, dtype=np.int64),
+             int(n_windows), float(window), settings.early_constants(), out)
+    return out
 
 
 def growth_rate(envelope: np.ndarray, window: float, fit_from: float = 0.5) -> np.ndarray:

@@ -21,6 +21,11 @@ vectorised, so it is well under a microsecond): the closed loop without any
 reference evaluation.  ``extra.mujoco_sweep_raw_floor_s`` is the time raw
 ``Batch`` stepping alone needs for the MuJoCo sweep's member-steps (at the best
 rate measured at B >= 64), the floor under (d) on MuJoCo before runs are dropped.
+(d) flies with early verdicts (:func:`fbl.stability.early_decision`; members stop once their verdict is
+certain) and, on MuJoCo, the lumped-rotor model, as ``fbl sweep`` does; ``extra.sweep_wall_s_<plant>_full_horizon``
+is the same sweep flown in full (and per rotor), ``extra.sweep_verdict_differences_<plant>`` the number of runs
+whose verdicts differ between the two (must be 0) and ``extra.sweep_member_steps_flown_fraction_<plant>`` the
+share of the member-steps the early verdicts left to fly.
 ``extra.analytic_rotors_closed_loop`` is (c) on the analytic plant with rotor dynamics
 (:mod:`plants.rotors`, plant kind ``analytic-rotors``, reaction allocation), which runs the step-by-step
 loop (at most 2000 ticks per batch size).
@@ -226,7 +231,7 @@ def _closed_loop(kind: str, vehicle, B: int, ticks: int, q0: np.ndarray, traject
             "completed": int(sum(s == "completed" for s in res.status))}
 
 
-def _sweep(kind: str, settings: BenchSettings, vehicle, trajectory) -> dict:
+def _sweep(kind: str, settings: BenchSettings, vehicle, trajectory, early: bool = True, lumped: bool = True) -> dict:
     from fbl.boundary import FlightSetup
     from sweeps.stability_map import stability_map
 
@@ -235,12 +240,23 @@ def _sweep(kind: str, settings: BenchSettings, vehicle, trajectory) -> dict:
                         rate=settings.rate, integrator=integrator)
     ki = np.linspace(*settings.sweep_range, settings.sweep_ki)
     with _Timer() as t:
-        m = stability_map(setup, 400.0, ki, 40.0, ("el", "cel"))
+        m = stability_map(setup, 400.0, ki, 40.0, ("el", "cel"), early=early, lumped=lumped)
     b = m.boundary()
-    return {"wall_s": t.wall, "cpu_per_wall": t.cpu / t.wall, "runs": int(2 * ki.size),
-            "member_steps": int(2 * ki.size * round(settings.sweep_duration * settings.rate)),
+    runs = int(2 * ki.size)
+    return {"wall_s": t.wall, "cpu_per_wall": t.cpu / t.wall, "runs": runs, "early": early, "lumped": lumped,
+            "member_steps": int(runs * round(settings.sweep_duration * settings.rate)),
+            "member_steps_flown_fraction": float(np.sum(m.t_end) / (runs * settings.sweep_duration)),
+            "decided_early": int(np.sum(m.decided_early)) if m.decided_early is not None else 0,
             "stable": {c: int(m.stable[i, 0].sum()) for i, c in enumerate(m.comps)},
-            "grid_boundary_ki": {c: float(b[i, 0]) for i, c in enumerate(m.comps)}}
+            "grid_boundary_ki": {c: float(b[i, 0]) for i, c in enumerate(m.comps)},
+            "verdict": np.asarray(m.verdict).ravel().tolist() if m.verdict is not None else None}
+
+
+def _differences(a: dict, b: dict) -> int | None:
+    """Runs whose verdicts differ between two sweeps of the same grid."""
+    if a.get("verdict") is None or b.get("verdict") is None:
+        return None
+    return int(sum(x != y for x, y in zip(a["verdict"], b["verdict"], strict=True)))
 
 
 def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
@@ -313,7 +329,17 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
             else:  # the schema's sweep_wall_s holds the two plants of the targets
                 extra[f"sweep_wall_s_{kind.replace('-', '_')}"] = sweeps[kind]["wall_s"]
             memory[f"sweep {kind}"] = _peak_rss_mib()
-            say(f"sweep on {kind}: {sweeps[kind]['wall_s']:.1f} s")
+            say(f"sweep on {kind}: {sweeps[kind]['wall_s']:.1f} s, "
+                f"{100 * sweeps[kind]['member_steps_flown_fraction']:.1f} % of the member-steps flown")
+            if kind in ("analytic", "mujoco"):  # the same sweep without early verdicts (and, MuJoCo, per rotor)
+                full = _sweep(kind, s, vehicle, traj, early=False, lumped=False)
+                diff = _differences(sweeps[kind], full)
+                extra[f"sweep_wall_s_{kind}_full_horizon"] = full["wall_s"]
+                extra[f"sweep_verdict_differences_{kind}"] = diff
+                extra[f"sweep_member_steps_flown_fraction_{kind}"] = sweeps[kind]["member_steps_flown_fraction"]
+                sweeps[f"{kind}-full-horizon"] = full
+                say(f"sweep on {kind}, full horizon{' and per rotor' if kind == 'mujoco' else ''}: "
+                    f"{full['wall_s']:.1f} s; verdicts that differ: {diff}")
 
     # the floor under the MuJoCo sweep: its member-steps at the best raw Batch stepping rate measured (B >= 64),
     # i.e. the physics alone with no controller and no run dropped

@@ -73,6 +73,9 @@ class StabilityMap:
     setup: FlightSetup
     #: [comp, kp, ki] str, one of fbl.stability.VERDICTS (None for a map built without one)
     verdict: np.ndarray | None = None
+    #: [comp, kp, ki] time each run flew to [s], and whether the early-verdict rule stopped it (None: not stored)
+    t_end: np.ndarray | None = None
+    decided_early: np.ndarray | None = None
 
     def boundary(self) -> np.ndarray:
         """Largest stable K_i on the grid [comp, kp] below the first unstable one (NaN if none stable)."""
@@ -103,9 +106,12 @@ class StabilityMap:
                                     as_dict=lambda: dict(info, plant=plant))
         else:
             setup = dataclasses.replace(setup, plant=plant)
-        verdict = ds["verdict"][p] if "verdict" in ds.data_vars else None  # (datasets written before it: none)
+        def opt(name: str) -> np.ndarray | None:  # (datasets written before it: none)
+            return ds[name][p] if name in ds.data_vars else None
+
         return cls(tuple(ds["comp"].tolist()), ds["kp"], ds["ki"], float(ds.attrs["kd"]), ds["stable"][p],
-                   ds["growth_rate"][p], ds["max_error"][p], setup, verdict)
+                   ds["growth_rate"][p], ds["max_error"][p], setup, opt("verdict"), opt("t_end"),
+                   opt("decided_early"))
 
 
 def _describe(obj: Any) -> Any:
@@ -132,6 +138,7 @@ class SweepSpec:
     kp_pos: float = 4.0
     kd_pos: float = 4.0
     chunk_size: int = DEFAULT_CHUNK_SIZE
+    lumped: bool = True
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki"):
@@ -173,6 +180,15 @@ class SweepSpec:
     def n_ticks(self) -> int:
         return int(round(self.setup.duration * self.setup.rate))
 
+    def plant_model(self, plant: str) -> str:
+        """The plant kind a sweep flies for ``plant``: ``mujoco`` becomes ``mujoco-lumped`` (one equivalent
+        spinning body, the same multibody dynamics for the vehicle's identical rotors on parallel axes, ~20 %
+        cheaper; ``tests/test_mujoco_plant.py``) where ``lumped`` and the motor is ideal (with a motor lag the
+        per-rotor thrust state follows each rotor's own speed, which the lumped body does not simulate)."""
+        if plant == "mujoco" and self.lumped and self.setup.vehicle.motor_time_constant == 0:
+            return "mujoco-lumped"
+        return plant
+
     def chunk(self, i: int) -> tuple[int, int, int]:
         """(plant index, start, stop) of chunk i, start/stop within the plant's flattened comp x kp x ki grid."""
         if not 0 <= i < self.n_chunks:
@@ -192,7 +208,7 @@ class SweepSpec:
         return {"sweep": "stability_map", "fbl_version": __version__, "plants": list(self.plants),
                 "comps": list(self.comps), "kp": self.kp.tolist(), "ki": self.ki.tolist(), "kd": float(self.kd),
                 "kp_pos": float(self.kp_pos), "kd_pos": float(self.kd_pos), "chunk_size": self.chunk_size,
-                "setup": setup}
+                "plant_models": {p: self.plant_model(p) for p in self.plants}, "setup": setup}
 
 
 def fly_chunk(spec: SweepSpec, i: int, progress: object | None = None) -> dict[str, np.ndarray]:
@@ -202,13 +218,13 @@ def fly_chunk(spec: SweepSpec, i: int, progress: object | None = None) -> dict[s
     flat = np.arange(start, stop)
     P, K = spec.kp.size, spec.ki.size
     c, p, k = flat // (P * K), (flat // K) % P, flat % K
-    setup = dataclasses.replace(spec.setup, plant=spec.plants[plant])
+    setup = dataclasses.replace(spec.setup, plant=spec.plant_model(spec.plants[plant]))
     gains = Gains(kp=spec.kp[p], ki=spec.ki[k], kd=spec.kd, kp_pos=spec.kp_pos, kd_pos=spec.kd_pos)
     res = fly_gains(setup, gains, [spec.comps[j] for j in c], progress=progress)
     return {"stable": np.asarray(res.stable, bool), "growth_rate": np.asarray(res.growth_rate, float),
             "max_error": np.asarray(res.max_error, float), "t_end": np.asarray(res.t_end, float),
             "status": np.asarray(res.status, dtype=str), "verdict": np.asarray(res.verdict, dtype=str),
-            "saturated": np.asarray(res.saturated, bool)}
+            "saturated": np.asarray(res.saturated, bool), "decided_early": np.asarray(res.decided_early, bool)}
 
 
 _UNITS = {"stable": ("", "verdict of the growth-rate detector (fbl.stability)"),
@@ -217,7 +233,8 @@ _UNITS = {"stable": ("", "verdict of the growth-rate detector (fbl.stability)"),
           "t_end": ("s", "time the run flew to (earlier than the duration if it was stopped)"),
           "status": ("", "completed, diverged, non-finite state or singular attitude"),
           "verdict": ("", "stable, unstable, limit cycle or undetermined (fbl.stability.VERDICTS)"),
-          "saturated": ("", "the controller clipped the rotor speeds on at least one tick")}
+          "saturated": ("", "the controller clipped the rotor speeds on at least one tick"),
+          "decided_early": ("", "stopped by the early-verdict rule once its verdict was certain (t_end: when)")}
 
 
 def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd: float = 40.0,
@@ -225,7 +242,7 @@ def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray
                       plants: tuple[str, ...] | None = None, *, chunk_size: int = DEFAULT_CHUNK_SIZE,
                       client: Any = None, checkpoint: str | Path | None = None, resume: bool = False,
                       on_chunk: Any = None, progress: object | None = None, config: dict | None = None,
-                      threads: int | None = None) -> Dataset:
+                      threads: int | None = None, early: bool = True, lumped: bool = True) -> Dataset:
     """Fly the sweep and return it as a labelled :class:`~fbl.dataset.Dataset`.
 
     ``plants`` defaults to ``(setup.plant,)``.  ``client``: None (here), a
@@ -233,13 +250,17 @@ def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray
     ``checkpoint``: directory for the chunk files (``resume=True`` continues
     one).  ``on_chunk(i, arrays)`` runs after each finished chunk; ``progress``
     (``update(n)``) counts ticks (a chunk is ``duration * rate`` ticks);
-    ``config`` (e.g. the command line) is stored in the attributes as given.
+    ``config`` (e.g. the command line) is stored in the attributes as given.  ``early``: members stop once
+    their verdict is certain (:func:`fbl.stability.early_decision`; the verdicts are those of full-length
+    flights, ``tests/test_early_verdicts.py``, and ``t_end`` says when each stopped); ``lumped``: MuJoCo
+    sweeps fly the lumped-rotor model (:meth:`SweepSpec.plant_model`).  Both are in the configuration.
     """
     from fbl import theory  # here, not at import: the workers that unpickle a SweepSpec need no python-control
     from sweeps.distributed import run_chunks
 
+    setup = dataclasses.replace(setup, detector=dataclasses.replace(setup.detector, early=bool(early)))
     spec = SweepSpec(setup, kp, ki, float(kd), tuple(comps), tuple(plants) if plants else (setup.plant,),
-                     kp_pos, kd_pos, chunk_size)
+                     kp_pos, kd_pos, chunk_size, bool(lumped))
     cfg = spec.config()
     run = run_chunks(fly_chunk, spec, spec.n_chunks, config=cfg, client=client, checkpoint=checkpoint,
                      resume=resume, on_chunk=on_chunk, threads=threads, progress=progress,

@@ -96,7 +96,7 @@ def test_merged_configuration_is_written_next_to_the_result(tmp_path, capsys):
     ("[fig3]\nduratoin = 2\n", 2, "field 'fig3.duratoin': unknown option of 'fbl fig3'"),
     ("plant_stepp = 1e-3\n", 1, "field 'plant_stepp': unknown option: no fbl command has it"),
     ("[fgi3]\nkp = 1.0\n", 1, "unknown table [fgi3]"),
-    ('\n[fig3]\nplant = "gazebo"\n', 3, "expected one of analytic, mujoco"),
+    ('\n[fig3]\nplant = "gazebo"\n', 3, "expected one of analytic, analytic-rotors, mujoco"),
     ("[fig3]\nkick = [0.1, 0.2]\n", 2, "exactly 3 values, got 2"),
     ('json = "yes"\n', 1, "expected true or false"),
 ])

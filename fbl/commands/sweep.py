@@ -69,6 +69,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plants", nargs="+", default=None, choices=PLANTS,
                    help="sweep several plants (a dimension of the result) instead of --plant")
     add_flight_options(p, plant="analytic", duration=8.0)
+    e = p.add_argument_group("work per run")
+    e.add_argument("--full-horizon", action="store_true",
+                   help="fly every run the whole duration (default: a run stops once its verdict is certain, "
+                        "fbl.stability.early_decision; the verdicts are the same)")
+    e.add_argument("--per-rotor", action="store_true",
+                   help="MuJoCo: one spinning body per rotor (default: the lumped-rotor model, the same dynamics "
+                        "for identical rotors, about 20 %% cheaper)")
     add_output_options(p)
     d = p.add_argument_group("chunks, Dask and resuming")
     d.add_argument("--chunk-size", type=int, default=None,
@@ -180,7 +187,8 @@ def run(args: argparse.Namespace) -> int:
         ds = stability_dataset(setup, kp, ki, args.kd, tuple(args.comps), args.kp_pos, args.kd_pos, plants,
                                chunk_size=args.chunk_size, client=client, checkpoint=checkpoint,
                                resume=args.resume is not None, on_chunk=lambda i, _: done.append(i),
-                               progress=bar, config=config_of(args))
+                               progress=bar, config=config_of(args), early=not args.full_horizon,
+                               lumped=not args.per_rotor)
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()

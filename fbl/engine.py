@@ -1,8 +1,8 @@
 """The fused closed loop: controller, analytic plant and detector in one numba kernel.
 
 :func:`fbl.simulation.fly` uses it automatically when the plant is an
-:class:`~plants.analytic.AnalyticPlant` and every compensation is built in, and
-nothing per tick is recorded.  It runs the same per-vehicle kernels as the
+:class:`~plants.analytic.AnalyticPlant` and every compensation is built in (the per-tick
+records of ``record=True`` are written by the kernel too).  It runs the same per-vehicle kernels as the
 step-by-step loop (:func:`fbl.controller._control_k`,
 :func:`fbl.integrators._advance_rw_into_k`, the conversions of :mod:`fbl.models`)
 in the same order, so the two paths give bit-identical results; it only
@@ -50,15 +50,15 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
 
     ``gains`` = (kp, ki, kd, kp_pos, kd_pos), each (B, 3); ``veh`` = (J, A, A_pinv,
     J_r, mass, g); ``cfg`` = (h, nsub, lo, hi, limit, singular_tol, error_bound,
-    ticks per window, the five allocation constants, the nine early-verdict constants); ``outs`` =
-    (status, stop_tick, stop_value, envelope,
-    max_err, final_err, clipped), written for member b.
+    ticks per window, the five allocation constants, the nine early-verdict constants, record_every (0: no
+    records)); ``outs`` = (status, stop_tick, stop_value, envelope, max_err, final_err, clipped, and the
+    records e_eta (K, B, 3), q (K, B, 12), p_ref (K, B, 3)), written for member b.
     """
-    status, stop_tick, stop_value, env, max_err, final_err, clipped = outs
+    status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p = outs
     kp, ki, kd, kp_pos, kd_pos = gains
     J, A, A_pinv, j_r, mass, g = veh
     (h, nsub, lo, hi, limit, singular_tol, error_bound, tpw, mode, a_r, gam, b_r, k_m,
-     early, e_n, e_decay, e_margin, e_z, e_fit, e_floor, e_amp, e_sig) = cfg
+     early, e_n, e_decay, e_margin, e_z, e_fit, e_floor, e_amp, e_sig, rec_every) = cfg
     act = (mode, a_r, gam, b_r, k_m)
     ec = (early, e_n, e_decay, e_margin, e_z, e_fit, e_floor, e_amp, e_sig)
     nb = refs.shape[0]
@@ -80,6 +80,9 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
         R, Wm = _RW_k((xb[6], xb[7], xb[8]), axt)
         q = _to_generalized_rw_t(model, xb, R, Wm, axt)
         ref = refs[kk, 0] if shared_ref else refs[kk, b]
+        if rec_every > 0 and k % rec_every == 0:  # the reference is recorded also on the tick a member stops
+            for i in range(3):
+                rec_p[k // rec_every, b, i] = ref[i]
         if not _finite12(q):
             status[b], stop_tick[b] = 1, k
             break
@@ -108,6 +111,12 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
                 cur = env[b, i, win]
                 env[b, i, win] = a if np.isnan(cur) else max(cur, a)
         max_err[b] = max(max_err[b], err)
+        if rec_every > 0 and k % rec_every == 0:  # the recorded series, as the step-by-step loop keeps them
+            r = k // rec_every
+            for i in range(3):
+                rec_e[r, b, i] = e[i]
+            for i in range(12):
+                rec_q[r, b, i] = q[i]
         if k == n_ticks:
             final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
             break
@@ -175,7 +184,7 @@ def reference_table(trajectory, times: np.ndarray) -> np.ndarray:
 
 
 def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detector, block: int = 1000,
-              progress: object | None = None) -> dict:
+              progress: object | None = None, record_every: int = 0) -> dict:
     """Run the whole flight in the fused kernel; returns the arrays :func:`fbl.simulation.fly` summarises."""
     from fbl import integrators
     from fbl import kinematics as kin
@@ -204,8 +213,11 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     vehicle = (_plain(veh.inertia), _plain(veh.allocation), _plain(veh._allocation_pinv), float(veh.rotor_inertia),
                float(veh.mass), float(veh.gravity))
     cfg = (float(h), int(nsub), float(lo), float(hi), controller.speed_limits is not None, float(kin.SINGULAR_TOL),
-           float(detector.error_bound), int(tpw)) + controller._act + detector.early_constants()
-    outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped)
+           float(detector.error_bound), int(tpw)) + controller._act + detector.early_constants() + (int(record_every),)
+    n_rec = n_ticks // record_every + 1 if record_every > 0 else 0
+    rec_e, rec_q, rec_p = (np.full((n_rec, B, 3), np.nan), np.full((n_rec, B, 12), np.nan),
+                           np.full((n_rec, B, 3), np.nan))
+    outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p)
     method = integrators.METHOD_ID[plant.integrator]
     comp, dirs = controller._comp_id, _plain(veh.rotor_directions)
     for k0 in range(0, n_ticks + 1, block):
@@ -221,5 +233,10 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
             break
     plant.x = x
     plant.time = n_ticks * h
-    return {"status": status, "stop_tick": stop_tick, "stop_value": stop_value, "envelope": env,
-            "max_error": max_err, "final_error": final_err, "clipped": clipped, "tpw": tpw, "x": x}
+    out = {"status": status, "stop_tick": stop_tick, "stop_value": stop_value, "envelope": env,
+           "max_error": max_err, "final_error": final_err, "clipped": clipped, "tpw": tpw, "x": x}
+    if record_every > 0:  # a tick's time is recorded where some member was still flying at its start
+        last = int(np.max(stop_tick)) if B else -1
+        ks = np.arange(n_rec) * record_every
+        out["record"] = (np.where(ks <= last, ks * h, np.nan), rec_e, rec_q, rec_p)
+    return out

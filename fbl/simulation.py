@@ -196,8 +196,10 @@ def _check_ticks(duration: float, h: float, B: int, detector: DetectorSettings, 
 def _can_fuse(plant: Plant, controller: Controller, record: bool) -> bool:
     from plants.analytic import AnalyticPlant
 
-    return (not record and type(plant) is AnalyticPlant and bool(np.all(controller._comp_id >= 0))
-            and plant.batch_size == controller.batch_size)
+    # the kernel integrates the plant with the controller's vehicle: only when the two are the same vehicle
+    same = plant.vehicle is controller.vehicle or plant.vehicle.as_dict() == controller.vehicle.as_dict()
+    return (type(plant) is AnalyticPlant and bool(np.all(controller._comp_id >= 0))
+            and plant.batch_size == controller.batch_size and same)
 
 
 def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: float,
@@ -209,7 +211,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     The plant must have batch size ``controller.batch_size``; the trajectory
     batch must be 1 or that size.  ``q0`` defaults to starting on the
     reference (:func:`initial_state`).  On the analytic plant with built-in
-    compensations and nothing recorded, the whole flight runs in the fused
+    compensations (recorded or not), the whole flight runs in the fused
     kernel of :mod:`fbl.engine` (bit-identical, much faster); ``fused=False`` forces the step-by-step loop.
 
     The step-by-step loop drops members that stop from ``plant`` and
@@ -240,7 +242,8 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     controller.match_plant(plant)  # the allocation inverts the actuator this plant has
     controller.reset()
     if fused and _can_fuse(plant, controller, record):
-        return _fly_fused(plant, controller, trajectory, n_ticks, np.broadcast_to(q0, (B, 12)), detector, progress)
+        return _fly_fused(plant, controller, trajectory, n_ticks, np.broadcast_to(q0, (B, 12)), detector, progress,
+                          int(record_every) if record else 0)
     tpw = max(1, int(round(detector.window / h)))
     env = Envelope(B, n_ticks, tpw)
     active = np.arange(B)
@@ -338,10 +341,11 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
 
 
 def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_ticks: int, q0: np.ndarray,
-               detector: DetectorSettings, progress: object | None) -> FlightResult:
+               detector: DetectorSettings, progress: object | None, record_every: int = 0) -> FlightResult:
     from fbl.engine import EARLY, STATUS, run_fused
 
-    out = run_fused(plant, controller, trajectory, n_ticks, q0, detector, progress=progress)
+    out = run_fused(plant, controller, trajectory, n_ticks, q0, detector, progress=progress,
+                    record_every=record_every)
     h, seq = controller.period, controller.sequence
     code = out["status"]
     t_end = out["stop_tick"] * h
@@ -352,6 +356,9 @@ def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_t
     early = code == EARLY
     diverged = (code != 0) & ~early
     verdict, sigma = judge(out["envelope"], out["tpw"] * h, diverged, detector)
-    return FlightResult(np.asarray(verdict == "stable", bool), sigma, status, reason,
-                        np.where(code != 0, t_end, n_ticks * h), out["max_error"], out["final_error"], out["envelope"],
-                        out["tpw"] * h, out["clipped"].astype(int), list(verdict), decided_early=early)
+    res = FlightResult(np.asarray(verdict == "stable", bool), sigma, status, reason,
+                       np.where(code != 0, t_end, n_ticks * h), out["max_error"], out["final_error"], out["envelope"],
+                       out["tpw"] * h, out["clipped"].astype(int), list(verdict), decided_early=early)
+    if "record" in out:
+        res.t, res.e_eta, res.q, res.p_ref = out["record"]
+    return res

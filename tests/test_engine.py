@@ -141,3 +141,25 @@ def test_a_batch_of_different_helices_with_a_dropped_member_is_bit_identical():
     # and member 2 flew its own helix: alone on that helix it flies exactly the same
     alone, _ = _fly_both([12e3], ["el"], duration=0.6, traj=Helix(radius=3.0, rate=0.8))
     assert alone.max_error[0] == slow.max_error[2]
+
+
+@pytest.mark.parametrize("every", [1, 7])
+def test_recorded_flights_run_fused_and_record_what_the_step_loop_records(every):
+    """``record=True`` no longer forces the Python loop: the kernel writes the same series (NaN after a stop,
+    the tick times while some member flies), for a batch with a diverging member and ``record_every`` 1 or 7."""
+    veh = preset("paper-x")
+    traj = Helix()
+    q0 = initial_state(traj, veh.mass, veh.gravity, kick=(0.02, 0.02, 0.02))
+    ki, comps = np.array([8e3, 3e5, 15.5e3]), ["cel", "el", "el"]
+    out = []
+    for fused in (False, True):
+        ctrl = Controller(veh, Gains(ki=ki), comps)
+        plant = AnalyticPlant(veh, 3)
+        out.append(fly(plant, ctrl, traj, 0.6, q0, detector=DetectorSettings(window=0.1), record=True,
+                       record_every=every, fused=fused))
+    slow, fast = out
+    _assert_identical(slow, fast)
+    for f in ("t", "e_eta", "q", "p_ref"):
+        assert np.array_equal(getattr(slow, f), getattr(fast, f), equal_nan=True), f
+    assert np.isnan(fast.e_eta[-1, 1]).all() and np.isfinite(fast.e_eta[-1, 0]).all()  # the diverged member
+    assert _can_fuse(AnalyticPlant(veh, 3), Controller(veh, Gains(ki=ki), comps), record=True)

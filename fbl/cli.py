@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "fbl.commands.tilt",
     "fbl.commands.bench",
     "fbl.commands.fly",
+    "fbl.commands.margins",
 ]
 
 

@@ -680,7 +680,8 @@ def batched_bisection(fly_round: Callable[[np.ndarray, np.ndarray], np.ndarray],
 
     ``fly_round(point (N,), value (N,)) -> stable (N,) bool`` flies one batch.  The first round flies
     both ends of every bracket; a point whose stable end is unstable, or whose unstable end is stable,
-    gets NaN (``status`` says which).  ``integer`` (bool or (P,) bools) marks points bisected over whole numbers.  Each later round flies ``candidates`` interior values of every
+    gets NaN (``status`` says which).  ``integer`` (bool or (P,) bools) marks points bisected over whole
+    numbers.  Each later round flies ``candidates`` interior values of every
     unfinished bracket in one batch, so brackets shrink by ``candidates + 1`` per round, until
     ``|b - a| <= rtol |a|`` (``integer``: until adjacent integers).
     Returns ``{"stable": a (P,), "unstable": b (P,), "value": midpoint (P,), "status": [...],
@@ -762,7 +763,7 @@ def _fly_perturbed(vehicle: Vehicle, trajectory: Trajectory, comps: list, gains:
 def simulated_margins(vehicle: Vehicle, compensations: Sequence[str], gains: Gains, trajectory: Trajectory,
                       channels: Sequence[str] = CHANNELS, duration: float = 4.0, rate: float = 1000.0,
                       plant_step: float = 1e-3, integrator: str = "rk4", sequence: str = kin.DEFAULT_SEQUENCE,
-                      kick: tuple[float, float, float] = (0.02, 0.02, 0.02),
+                      kick: tuple[float, float, float] = (1e-3, 1e-3, 1e-3),
                       detector: DetectorSettings | None = None, quantities: Sequence[str] = ("lower", "delay"),
                       rtol: float = 1e-3, max_delay_ticks: int = 200, candidates: int = 3,
                       about: dict[str, np.ndarray] | None = None) -> dict:
@@ -775,8 +776,13 @@ def simulated_margins(vehicle: Vehicle, compensations: Sequence[str], gains: Gai
     Returns ``{comp: {channel: {"gain_margin_lower": .., "gain_margin_upper": .., "delay_margin_s": ..,
     "delay_margin_ticks": [stable, unstable], ...}}}``; the lower margin is bisected on [0.01, 1],
     the upper on [1, 100], the delay on [0, max_delay_ticks] ticks (its value is the midpoint, h/2 at most off).
+
+    The flights start on the reference with a small attitude ``kick`` [rad] and the detector stops a
+    run as diverged once its attitude error passes 50 kicks (``detector`` default): the loop is then
+    judged in its linear regime.  A large kick would let a strongly unstable run grow into rotor-speed
+    clipping (w^2 >= 0), where it settles on a bounded limit cycle that the growth-rate test calls stable.
     """
-    detector = detector if detector is not None else DetectorSettings()
+    detector = detector if detector is not None else DetectorSettings(error_bound=50.0 * float(np.max(np.abs(kick))))
     for q in quantities:
         if q not in ("lower", "upper", "delay"):
             raise ParameterError("quantities", q, "lower, upper, delay")

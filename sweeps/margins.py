@@ -159,7 +159,7 @@ def plot_margins(by_ki: MarginSweep, by_tilt: MarginSweep | None = None):
 
 def write_margins(by_ki: MarginSweep, by_tilt: MarginSweep | None, out: str | Path, config: dict,
                   point: dict | None = None) -> list[Path]:
-    """Chart (PNG, PDF), the sweeps as labelled datasets (``margins_ki.fbl``, ``margins_tilt.fbl``) and a JSON summary."""
+    """Chart (PNG, PDF), the sweeps as labelled datasets (``margins_ki.fbl``, ``margins_tilt.fbl``), a JSON summary."""
     import matplotlib.pyplot as plt
 
     out = Path(out)

@@ -763,7 +763,7 @@ def _fly_perturbed(vehicle: Vehicle, trajectory: Trajectory, comps: list, gains:
 def simulated_margins(vehicle: Vehicle, compensations: Sequence[str], gains: Gains, trajectory: Trajectory,
                       channels: Sequence[str] = CHANNELS, duration: float = 4.0, rate: float = 1000.0,
                       plant_step: float = 1e-3, integrator: str = "rk4", sequence: str = kin.DEFAULT_SEQUENCE,
-                      kick: tuple[float, float, float] = (1e-3, 1e-3, 1e-3),
+                      kick: tuple[float, float, float] = (1e-4, 1e-4, 1e-4),
                       detector: DetectorSettings | None = None, quantities: Sequence[str] = ("lower", "delay"),
                       rtol: float = 1e-3, max_delay_ticks: int = 200, candidates: int = 3,
                       about: dict[str, np.ndarray] | None = None) -> dict:
@@ -777,12 +777,13 @@ def simulated_margins(vehicle: Vehicle, compensations: Sequence[str], gains: Gai
     "delay_margin_ticks": [stable, unstable], ...}}}``; the lower margin is bisected on [0.01, 1],
     the upper on [1, 100], the delay on [0, max_delay_ticks] ticks (its value is the midpoint, h/2 at most off).
 
-    The flights start on the reference with a small attitude ``kick`` [rad] and the detector stops a
-    run as diverged once its attitude error passes 50 kicks (``detector`` default): the loop is then
-    judged in its linear regime.  A large kick would let a strongly unstable run grow into rotor-speed
-    clipping (w^2 >= 0), where it settles on a bounded limit cycle that the growth-rate test calls stable.
+    The flights start on the reference with a small attitude ``kick`` [rad]; the detector stops a run
+    as diverged once its attitude error passes 20 kicks (``detector`` default), and a run whose rotor
+    speeds were clipped (w^2 < 0) at any tick counts as unstable: the loop is judged in its linear
+    regime.  Without these, an unstable run grows into rotor-speed clipping, where it settles on a
+    bounded limit cycle that the growth-rate test calls stable (seen on the helix: a 0.03 rad cycle).
     """
-    detector = detector if detector is not None else DetectorSettings(error_bound=50.0 * float(np.max(np.abs(kick))))
+    detector = detector if detector is not None else DetectorSettings(error_bound=20.0 * float(np.max(np.abs(kick))))
     for q in quantities:
         if q not in ("lower", "upper", "delay"):
             raise ParameterError("quantities", q, "lower, upper, delay")
@@ -807,8 +808,9 @@ def simulated_margins(vehicle: Vehicle, compensations: Sequence[str], gains: Gai
             else:
                 gain[j, ch] = v
         g = Gains(*(np.repeat(x, B, axis=0) for x in gains1))
-        return _fly_perturbed(vehicle, trajectory, comps, g, gain, delay, ab, duration, rate, plant_step,
-                              integrator, sequence, kick, detector).stable
+        res = _fly_perturbed(vehicle, trajectory, comps, g, gain, delay, ab, duration, rate, plant_step,
+                             integrator, sequence, kick, detector)
+        return res.stable & (res.clipped_ticks == 0)
 
     res = batched_bisection(fly_round, np.array([ends[q][0] for _, _, q in spec]),
                             np.array([ends[q][1] for _, _, q in spec]), rtol=rtol, candidates=candidates,

@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "fbl.commands.bench",
     "fbl.commands.fly",
     "fbl.commands.margins",
+    "fbl.commands.robustness",
 ]
 
 

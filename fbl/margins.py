@@ -62,9 +62,11 @@ __all__ = [
     "TorqueModifier",
     "PerturbedController",
     "StackedController",
+    "StackedPlant",
     "DelayedPlant",
     "TorqueLoop",
     "torque_loop",
+    "linearized_boundary",
     "loop_margins",
     "disk_margin",
     "Margins",
@@ -269,6 +271,16 @@ class StackedController:
             e[idx] = c.attitude_error(q[idx], ref.take(idx))
         return e
 
+    def match_plant(self, plant: object) -> None:
+        """Let each controller invert its own plant's actuator (controllers that can, see ``Controller.match_plant``):
+        a :class:`StackedPlant` (also inside a :class:`DelayedPlant`) with the same blocks pairs them one to one."""
+        inner = getattr(plant, "plant", plant)
+        pair = isinstance(inner, StackedPlant) and [p.batch_size for p in inner.plants] == \
+            [c.batch_size for c in self.controllers]
+        for i, c in enumerate(self.controllers):
+            if hasattr(c, "match_plant"):
+                c.match_plant(inner.plants[i] if pair else plant)
+
     def keep(self, index: np.ndarray) -> None:
         index = np.asarray(index, dtype=np.int64)
         owner = self._owner[index]
@@ -280,6 +292,61 @@ class StackedController:
     def _groups_all(self):
         for i, c in enumerate(self.controllers):
             yield c, np.flatnonzero(self._owner == i)
+
+
+class StackedPlant:
+    """Several plants stepped as one batch: members in blocks, the first ``plants[0].batch_size`` by the
+    first plant and so on (as :class:`StackedController`); each may be built from its own vehicle or kind.
+    ``rotor_time_constant`` is the largest of the plants' (a :class:`StackedController` pairs its
+    controllers with these plants one to one instead, when their blocks agree)."""
+
+    def __init__(self, plants: Sequence) -> None:
+        self.plants = list(plants)
+        self.vehicle = self.plants[0].vehicle
+        self.sequence = self.plants[0].sequence
+        steps = {getattr(p, "step_size", None) for p in self.plants}
+        if len(steps) == 1 and None not in steps:
+            self.step_size = steps.pop()
+        taus = {float(getattr(p, "rotor_time_constant", 0.0) or 0.0) for p in self.plants}
+        self.rotor_time_constant = max(taus)
+        self._owner = np.concatenate([np.full(p.batch_size, i) for i, p in enumerate(self.plants)])
+
+    @property
+    def batch_size(self) -> int:
+        return int(self._owner.size)
+
+    @property
+    def time(self) -> float:
+        return self.plants[0].time
+
+    def _groups(self):
+        for i, p in enumerate(self.plants):
+            yield p, np.flatnonzero(self._owner == i)
+
+    def reset(self, q0: np.ndarray) -> None:
+        q0 = np.broadcast_to(q0, (self.batch_size, 12))
+        for p, idx in self._groups():
+            p.reset(q0[idx])
+
+    def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
+        for p, idx in self._groups():
+            if idx.size:
+                p.step(rotor_speeds[idx], dt)
+
+    def observe(self) -> np.ndarray:
+        q = np.empty((self.batch_size, 12))
+        for p, idx in self._groups():
+            if idx.size:
+                q[idx] = p.observe()
+        return q
+
+    def keep(self, index: np.ndarray) -> None:
+        index = np.asarray(index, dtype=np.int64)
+        owner = self._owner[index]
+        for i, (p, idx) in enumerate(list(self._groups())):
+            if idx.size:
+                p.keep(np.searchsorted(idx, index[owner == i]))
+        self._owner = owner
 
 
 class DelayedPlant:
@@ -297,8 +364,6 @@ class DelayedPlant:
         self.plant = plant
         self.ticks = np.array(np.broadcast_to(t.astype(np.int64), (plant.batch_size,)))
         self.vehicle, self.sequence = plant.vehicle, plant.sequence
-        if hasattr(plant, "step_size"):
-            self.step_size = plant.step_size
         self._reset_history()
 
     def _reset_history(self) -> None:
@@ -312,6 +377,12 @@ class DelayedPlant:
     @property
     def time(self) -> float:
         return self.plant.time
+
+    def __getattr__(self, name: str):
+        """Anything else the wrapped plant says about itself (``rotor_time_constant``, ``step_size`` ...)."""
+        if name == "plant":
+            raise AttributeError(name)
+        return getattr(self.plant, name)
 
     def reset(self, q0: np.ndarray) -> None:
         self.plant.reset(q0)
@@ -406,13 +477,17 @@ def _comp_name(comp: str | Compensation) -> str:
 
 def torque_loop(vehicle: Vehicle, compensation: str | Compensation, gains: Gains, trajectory: Trajectory,
                 rate: float = 1000.0, plant_step: float = 1e-3, integrator: str = "rk4",
-                sequence: str = kin.DEFAULT_SEQUENCE, eps_torque: float = 1e-6) -> TorqueLoop:
+                sequence: str = kin.DEFAULT_SEQUENCE, eps_torque: float = 1e-6,
+                controller_vehicle: Vehicle | None = None, newton_steps: int = 10) -> TorqueLoop:
     """Linearise the sampled closed loop with a torque input and output at its relative equilibrium.
 
     The fixed point comes from :func:`fbl.theory.closed_loop_linearization` (Newton on one tick of
     controller + N-E plant); the Jacobians here are central differences of the same tick flown
     through a :class:`TorqueModifier` (the controller's Python compensation path, the same formulas).
     ``eps_torque`` [N m] is the difference step in d (the state steps are those of the theory module).
+    ``controller_vehicle``: the vehicle the controller believes in (mass, inertia ...) when it is not
+    ``vehicle``, the plant's; the fixed point is then found here by Newton's method (``newton_steps``)
+    from the one of the correct model.
     """
     from fbl import theory
 
@@ -422,6 +497,8 @@ def torque_loop(vehicle: Vehicle, compensation: str | Compensation, gains: Gains
     batch = 2 * (dim + 3) + 1
     mod = TorqueModifier(compensation, batch)
     tm = theory._TickMap(vehicle, mod, gains, trajectory, rate, plant_step, integrator, sequence, batch=batch)
+    if controller_vehicle is not None:
+        tm.controller = Controller(controller_vehicle, tm.controller.gains, mod, tm.seq, rate)
 
     def tick(Y: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q, xi, w_prev = tm.to_state(Y, 0.0)
@@ -434,25 +511,53 @@ def torque_loop(vehicle: Vehicle, compensation: str | Compensation, gains: Gains
         tm.plant.step(out.rotor_speeds, tm.h)
         return tm.to_coords(tm.plant.observe(), tm.controller.xi, out.rotor_speeds, tm.h), M
 
-    y = lin.y_eq
-    ey = 1e-6 * np.maximum(np.abs(y), 1.0)  # the state steps of fbl.theory._TickMap.jacobian
-    Y = np.repeat(y[None, :], batch, axis=0)
-    D = np.zeros((batch, 3))
-    idx = np.arange(dim)
-    Y[idx, idx] += ey
-    Y[dim + idx, idx] -= ey
-    j3 = np.arange(3)
-    D[2 * dim + j3, j3] += eps_torque
-    D[2 * dim + 3 + j3, j3] -= eps_torque
-    F, M = tick(Y, D)
-    A = ((F[:dim] - F[dim:2 * dim]) / (2 * ey)[:, None]).T
-    C = ((M[:dim] - M[dim:2 * dim]) / (2 * ey)[:, None]).T
-    Bm = ((F[2 * dim:2 * dim + 3] - F[2 * dim + 3:2 * dim + 6]) / (2 * eps_torque)).T
-    residual = float(np.max(np.abs(F[-1] - y)))
+    def jacobians(y: np.ndarray):
+        ey = 1e-6 * np.maximum(np.abs(y), 1.0)  # the state steps of fbl.theory._TickMap.jacobian
+        Y = np.repeat(y[None, :], batch, axis=0)
+        D = np.zeros((batch, 3))
+        idx = np.arange(dim)
+        Y[idx, idx] += ey
+        Y[dim + idx, idx] -= ey
+        j3 = np.arange(3)
+        D[2 * dim + j3, j3] += eps_torque
+        D[2 * dim + 3 + j3, j3] -= eps_torque
+        F, M = tick(Y, D)
+        A = ((F[:dim] - F[dim:2 * dim]) / (2 * ey)[:, None]).T
+        C = ((M[:dim] - M[dim:2 * dim]) / (2 * ey)[:, None]).T
+        Bm = ((F[2 * dim:2 * dim + 3] - F[2 * dim + 3:2 * dim + 6]) / (2 * eps_torque)).T
+        return A, Bm, C, F[-1] - y, M[-1].copy()
+
+    y = lin.y_eq.copy()
+    A, Bm, C, r, M_eq = jacobians(y)
+    if controller_vehicle is not None:
+        for _ in range(newton_steps):
+            if np.max(np.abs(r)) < 1e-12:
+                break
+            y = y - np.linalg.solve(A - np.eye(dim), r)
+            A, Bm, C, r, M_eq = jacobians(y)
+    residual = float(np.max(np.abs(r)))
     if residual > 1e-8:
-        raise FblError(f"{_comp_name(compensation)}: the Python compensation path does not reproduce the "
-                       f"equilibrium of the kernel (residual {residual:.3g}); the linearisation would be wrong")
-    return TorqueLoop(A, Bm, C, tm.h, y, M[-1].copy(), residual)
+        raise FblError(f"{_comp_name(compensation)}: no equilibrium of the tick map through the Python compensation "
+                       f"path (residual {residual:.3g}); the linearisation would be wrong")
+    return TorqueLoop(A, Bm, C, tm.h, y, M_eq, residual)
+
+
+def linearized_boundary(vehicle: Vehicle, compensation: str, trajectory: Trajectory, kp: float = 400.0,
+                        kd: float = 40.0, kp_pos: float = 4.0, kd_pos: float = 4.0, rate: float = 1000.0,
+                        controller_vehicle: Vehicle | None = None, rtol: float = 1e-4) -> float:
+    """Largest stable K_i of :func:`torque_loop` (spectral radius < 1), by bisection: the linear prediction
+    of the boundary when the controller's model is ``controller_vehicle`` and the plant ``vehicle``."""
+    from fbl import theory
+
+    def stable(ki: float) -> bool:
+        g = Gains(kp=kp, ki=ki, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos)
+        try:
+            loop = torque_loop(vehicle, compensation, g, trajectory, rate, controller_vehicle=controller_vehicle)
+        except FblError:
+            return False
+        return loop.closed_loop_spectral_radius < 1.0
+
+    return theory._bisect(stable, 0.05 * kp * kd, 1.2 * kp * kd, rtol)
 
 
 def _frequency_grid(h: float, n: int = 3000) -> np.ndarray:

@@ -1,0 +1,226 @@
+"""How the simulated K_i boundary of both compensations moves with what real vehicles have.
+
+A *factor* turns one value into one variant of the experiment (:class:`Variant`): the vehicle the
+controller believes in, the vehicle and kind of the plant it flies, and a whole-tick delay of the
+rotor-speed commands.  Three factors are defined:
+
+* ``delay``: an output delay [s] of the controller (rotor-speed commands arrive late; whole ticks
+  of the control period), on the truth plant;
+* ``model_error``: mass and inertia scaled by the value in the controller only
+  (``Controller(vehicle.replace(mass=s m, inertia=s J))``, the plant built from the true vehicle);
+* ``inertia_error``: the same with the inertia alone (the mass right), which isolates the inversion's
+  gain error from the outer loop's;
+* ``motor_lag``: the motor time constant [s] of the vehicle (``Vehicle.motor_time_constant``),
+  flown on the plant with rotor dynamics (``analytic-rotors``).  This needs the vehicle field and
+  the plant kind; where they are missing the factor raises :class:`~fbl.errors.ParameterError`.
+
+:func:`robustness_curve` finds the K_i boundary at every value of one factor, for each
+compensation, in ONE batched bisection (:func:`fbl.margins.batched_bisection`): each round flies
+``candidates`` K_i values of every point's bracket as one batch (members grouped into one
+controller and one plant per variant: :class:`fbl.margins.StackedController`,
+:class:`fbl.margins.StackedPlant`).  The result is a labelled :class:`fbl.dataset.Dataset`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fbl import kinematics as kin
+from fbl.controller import Controller, Gains
+from fbl.dataset import Dataset
+from fbl.errors import ParameterError, check_choice
+from fbl.margins import DelayedPlant, StackedController, StackedPlant, batched_bisection
+from fbl.results import provenance, save_figure, write_json
+from fbl.simulation import fly, initial_state
+from fbl.stability import DetectorSettings
+from fbl.vehicle import Vehicle
+from trajectories.reference import Trajectory
+
+__all__ = ["Variant", "FACTORS", "variant", "robustness_curve", "plot_robustness",
+           "write_robustness"]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One point of a robustness curve: what the controller believes, what it flies, how late."""
+
+    controller_vehicle: Vehicle
+    plant_vehicle: Vehicle
+    plant: str = "analytic"
+    delay_ticks: int = 0
+
+
+def _delay(vehicle: Vehicle, value: float, rate: float) -> Variant:
+    ticks = value * rate
+    if not (np.isfinite(ticks) and ticks >= 0 and abs(ticks - round(ticks)) < 1e-6):
+        raise ParameterError("delay", value, f"a delay >= 0 s in whole control ticks of {1 / rate:g} s "
+                             "(run the controller faster for finer delays)")
+    return Variant(vehicle, vehicle, "analytic", int(round(ticks)))
+
+
+def _model_error(vehicle: Vehicle, value: float, rate: float) -> Variant:
+    if not (np.isfinite(value) and 0 < value <= 10):
+        raise ParameterError("model_error", value, "a scale factor in (0, 10] on the controller's mass and inertia")
+    wrong = vehicle.replace(name=f"{vehicle.name} x{value:g}", mass=value * vehicle.mass,
+                            inertia=value * np.asarray(vehicle.inertia))
+    return Variant(wrong, vehicle, "analytic", 0)
+
+
+def _inertia_error(vehicle: Vehicle, value: float, rate: float) -> Variant:
+    if not (np.isfinite(value) and 0 < value <= 10):
+        raise ParameterError("inertia_error", value, "a scale factor in (0, 10] on the controller's inertia")
+    wrong = vehicle.replace(name=f"{vehicle.name} J x{value:g}", inertia=value * np.asarray(vehicle.inertia))
+    return Variant(wrong, vehicle, "analytic", 0)
+
+
+def _motor_lag(vehicle: Vehicle, value: float, rate: float) -> Variant:
+    from plants import PLANTS
+
+    if "motor_time_constant" not in getattr(type(vehicle), "__dataclass_fields__", {}) or \
+            "analytic-rotors" not in PLANTS:
+        raise ParameterError("factor", "motor_lag", "a package with Vehicle.motor_time_constant and the "
+                             "'analytic-rotors' plant (rotor dynamics with motor lag); this one has neither")
+    if not (np.isfinite(value) and value >= 0):
+        raise ParameterError("motor_lag", value, "a motor time constant >= 0 s")
+    lagged = vehicle.replace(motor_time_constant=float(value))
+    return Variant(lagged, lagged, "analytic-rotors", 0)
+
+
+#: factor name -> (function (vehicle, value, rate) -> Variant, axis label, scale of the axis)
+FACTORS: dict[str, tuple[Callable[[Vehicle, float, float], Variant], str, float]] = {
+    "delay": (_delay, "output delay of the rotor-speed commands [ms]", 1e3),
+    "model_error": (_model_error, "controller's mass and inertia / true ones [-] (plant unchanged)", 1.0),
+    "inertia_error": (_inertia_error, "controller's inertia / true one [-] (mass right, plant unchanged)", 1.0),
+    "motor_lag": (_motor_lag, "motor time constant [ms] (analytic-rotors plant)", 1e3),
+}
+
+
+def variant(factor: str, vehicle: Vehicle, value: float, rate: float = 1000.0) -> Variant:
+    """The :class:`Variant` of ``factor`` at ``value`` (units as in :data:`FACTORS`: s or a factor)."""
+    check_choice("factor", factor, tuple(FACTORS))
+    return FACTORS[factor][0](vehicle, float(value), float(rate))
+
+
+def _fly_variants(variants: list[Variant], comps: list[str], gains: Gains, trajectory: Trajectory,
+                  duration: float, rate: float, plant_step: float, integrator: str, sequence: str,
+                  kick: tuple, detector: DetectorSettings) -> np.ndarray:
+    """Stable (B,) of one batch: member j flies ``variants[j]`` with ``comps[j]`` and the j-th gains."""
+    from plants import make_plant
+
+    B = len(variants)
+    keys = [(id(v.controller_vehicle), id(v.plant_vehicle), v.plant) for v in variants]
+    order = sorted(range(B), key=lambda j: (keys.index(keys[j]), j))  # members grouped by variant
+    full = gains.full(B)
+    ctrls, plants, start = [], [], 0
+    while start < B:
+        key = keys[order[start]]
+        stop = start
+        while stop < B and keys[order[stop]] == key:
+            stop += 1
+        members = np.array(order[start:stop])
+        v = variants[members[0]]
+        ctrls.append(Controller(v.controller_vehicle, Gains(*(g[members] for g in full)),
+                                [comps[j] for j in members], sequence, rate))
+        plants.append(make_plant(v.plant, v.plant_vehicle, members.size, sequence, plant_step, integrator))
+        start = stop
+    ctrl = StackedController(ctrls)
+    plant = DelayedPlant(StackedPlant(plants), np.array([variants[j].delay_ticks for j in order]))
+    truth = variants[0].plant_vehicle
+    q0 = initial_state(trajectory, truth.mass, truth.gravity, sequence, "reference", kick)
+    res = fly(plant, ctrl, trajectory, duration, np.broadcast_to(q0, (B, 12)), detector=detector, fused=False)
+    stable = np.empty(B, bool)
+    stable[np.array(order)] = res.stable & (res.clipped_ticks == 0)
+    return stable
+
+
+def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, trajectory: Trajectory,
+                     trajectory_name: str = "helix", comps: Sequence[str] = ("el", "cel"), kp: float = 400.0,
+                     kd: float = 40.0, kp_pos: float = 4.0, kd_pos: float = 4.0, rate: float = 1000.0,
+                     duration: float = 8.0, plant_step: float = 1e-3, integrator: str = "rk4",
+                     sequence: str = kin.DEFAULT_SEQUENCE, kick: tuple[float, float, float] = (1e-3, 1e-3, 1e-3),
+                     detector: DetectorSettings | None = None, bracket: tuple[float, float] | None = None,
+                     rtol: float = 1e-2, candidates: int = 3,
+                     on_round: Callable[[dict], None] | None = None) -> Dataset:
+    """The simulated K_i boundary [1/s^3] at each value of ``factor`` for each compensation.
+
+    One :func:`fbl.margins.batched_bisection` over all (compensation, value) points: the bracket
+    ``bracket`` (default [0.1, 1.5] K_p K_d) is bisected to ``rtol``.  Flights start on the
+    reference with an attitude ``kick`` [rad]; a run is unstable when the growth-rate detector says
+    so, when its attitude error passes ``detector.error_bound`` (default 50 kicks) or when its rotor
+    speeds clip (w^2 < 0): the loop is judged in its linear regime (an unstable run would otherwise
+    settle on a clipping limit cycle).  Returns a Dataset with ``ki_boundary``, ``ki_stable``,
+    ``ki_unstable`` over (comp, value) and the configuration in its attrs.
+    """
+    check_choice("factor", factor, tuple(FACTORS))
+    values = np.asarray(values, dtype=float)
+    comps = list(comps)
+    detector = detector if detector is not None else DetectorSettings(error_bound=50.0 * float(np.max(np.abs(kick))))
+    variants = [variant(factor, vehicle, v, rate) for v in values]
+    points = [(c, i) for c in comps for i in range(values.size)]
+    lo, hi = bracket if bracket is not None else (0.1 * kp * kd, 1.5 * kp * kd)
+
+    def fly_round(pidx: np.ndarray, kis: np.ndarray) -> np.ndarray:
+        g = Gains(kp=kp, ki=kis, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos)
+        return _fly_variants([variants[points[p][1]] for p in pidx], [points[p][0] for p in pidx], g, trajectory,
+                             duration, rate, plant_step, integrator, sequence, kick, detector)
+
+    res = batched_bisection(fly_round, np.full(len(points), lo), np.full(len(points), hi), rtol=rtol,
+                            candidates=candidates, on_round=on_round)
+    shape = (len(comps), values.size)
+    label, scale = FACTORS[factor][1], FACTORS[factor][2]
+    data = {k: (("comp", factor), np.asarray(res[src], dtype=float).reshape(shape), {"units": "1/s^3"})
+            for k, src in (("ki_boundary", "value"), ("ki_stable", "stable"), ("ki_unstable", "unstable"))}
+    data["status"] = (("comp", factor), np.array(res["status"]).reshape(shape))
+    coords = {"comp": np.array(comps), factor: (factor, values, {"label": label, "chart_scale": scale})}
+    attrs = {"factor": factor, "trajectory": trajectory_name, "vehicle": vehicle.name, "kp": kp, "kd": kd,
+             "kp_pos": kp_pos, "kd_pos": kd_pos, "rate_hz": rate, "duration_s": duration, "rtol": rtol,
+             "candidates": candidates, "bracket": [lo, hi], "kick_rad": list(kick),
+             "detector": detector.__dict__, "rounds": res["rounds"], "flights": res["flights"],
+             "routh_hurwitz": kp * kd}
+    return Dataset(data, coords, attrs)
+
+
+def plot_robustness(curves: Sequence[Dataset]):
+    """One panel per factor: the K_i boundary of each compensation against it."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.6 * len(curves), 3.8), squeeze=False)
+    for ax, ds in zip(axes[0], curves, strict=True):
+        factor = ds.attrs["factor"]
+        x = ds.coords[factor].data * ds.coords[factor].attrs["chart_scale"]
+        for i, c in enumerate(ds.coords["comp"].data):
+            y = ds["ki_boundary"][i]
+            ax.errorbar(x, y, yerr=[y - ds["ki_stable"][i], ds["ki_unstable"][i] - y], fmt="-o", ms=4, capsize=2,
+                        label=f"{c}")
+        ax.axhline(ds.attrs["routh_hurwitz"], color="gray", ls="--", lw=0.8, label=r"$K_p K_d$")
+        ax.set_xlabel(ds.coords[factor].attrs["label"], fontsize=8)
+        ax.set_ylabel(r"largest stable $K_i$ [1/s$^3$] (simulated)")
+        ax.set_title(f"{factor} ({ds.attrs['trajectory']}, {ds.attrs['duration_s']:g} s flights)", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def write_robustness(curves: Sequence[Dataset], out: str | Path, config: dict) -> list[Path]:
+    """Chart (PNG, PDF) and one labelled dataset per curve (``robustness_<factor>.fbl``), plus a JSON summary."""
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    prov = provenance()
+    fig = plot_robustness(curves)
+    paths = save_figure(fig, out / "robustness")
+    plt.close(fig)
+    summary = {}
+    for ds in curves:
+        ds.attrs |= {"config": config, "provenance": prov}
+        paths.append(ds.save(out / f"robustness_{ds.attrs['factor']}.fbl"))
+        f = ds.attrs["factor"]
+        summary[f] = {"values": ds.coords[f].data, "comps": ds.coords["comp"].data,
+                      "ki_boundary": ds["ki_boundary"], "ki_stable": ds["ki_stable"], "ki_unstable": ds["ki_unstable"]}
+    paths.append(write_json(out / "robustness.json", {"curves": summary, "config": config, "provenance": prov}))
+    return paths

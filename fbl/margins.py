@@ -642,6 +642,9 @@ def loop_margins(loop: TorqueLoop, channel: str | int) -> dict:
       gain at which the closed loop loses stability (phase-crossover gains confirmed by the
       closed-loop poles; None where there is none);
     * ``disk_margin``: the SISO symmetric disk margin alpha (:func:`disk_margin`); ``stable`` at unit gain.
+
+    Where the closed loop is unstable at unit gain there is no margin: the gain and delay margins are
+    None (the phase at the gain crossover is still reported, as information only).
     """
     L = loop.loop(channel)
     w = _frequency_grid(loop.h)
@@ -662,12 +665,15 @@ def loop_margins(loop: TorqueLoop, channel: str | int) -> dict:
         delay = float(np.min(np.where(pms > 0, np.radians(pms) / np.array(gc), 0.0)))
     else:
         phase_margin = crossover = delay = None
+    stable = loop.spectral_radius_with_gain(channel, 1.0) < 1.0
+    if not stable:  # an unstable loop has no margins; its phase at the crossover is kept for information
+        delay = None
     alpha = disk_margin(L)["alpha"]
     return {"gain_margin_lower": lower, "gain_margin_upper": upper, "phase_margin_deg": phase_margin,
             "crossover_rad_s": crossover, "delay_margin_s": delay,
             "delay_margin_ticks": None if delay is None else delay / loop.h,
             "gain_crossovers_rad_s": gc, "phase_crossovers_rad_s": pc, "phase_crossover_gains": pc_gain,
-            "disk_margin": alpha, "stable": loop.spectral_radius_with_gain(channel, 1.0) < 1.0}
+            "disk_margin": alpha, "stable": stable}
 
 
 def _mu_diag(M: np.ndarray, d0: np.ndarray | None = None) -> tuple[float, np.ndarray]:
@@ -751,6 +757,7 @@ class Margins:
     def as_dict(self) -> dict:
         return {"comp": self.comp, "ki": self.ki, "kp": self.kp, "kd": self.kd, "trajectory": self.trajectory,
                 "rate_hz": self.rate, "loops": self.loops, "disk_margin": self.disk,
+                "stable": self.loop.closed_loop_spectral_radius < 1.0,
                 "closed_loop_spectral_radius": self.loop.closed_loop_spectral_radius,
                 "equilibrium_torque_N_m": self.loop.M_eq}
 

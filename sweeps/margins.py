@@ -4,7 +4,8 @@ For each point :func:`fbl.margins.margins` linearises the sampled closed loop (c
 plant) at its relative equilibrium, breaks it at the body-torque input and reports the
 loop-at-a-time margins of roll, pitch and yaw torque and the MIMO symmetric disk margin.  The
 results are one labelled :class:`fbl.dataset.Dataset` per sweep (dims ``comp`` x ``ki`` or
-``tilt_deg`` x ``channel``), charted by :func:`plot_margins`.
+``tilt_deg`` x ``channel``), charted by :func:`plot_margins`.  Where the closed loop is unstable at
+unit gain (``stable`` False) there are no margins: the values are NaN.
 """
 
 from __future__ import annotations
@@ -62,13 +63,15 @@ def _sweep(vehicle: Vehicle, comps: tuple[str, ...], coord: str, values: np.ndar
         for j, v in enumerate(values):
             gains, traj = point(float(v))
             m = margins(vehicle, c, gains, traj, rate)
+            stable[i, j] = m.loop.closed_loop_spectral_radius < 1.0
+            if not stable[i, j]:  # an unstable loop has no margins: left NaN (a gap in the chart)
+                continue
             for q in data:
                 data[q][i, j] = _values(m, q)
             mimo["disk_alpha"][i, j] = m.disk["alpha"]
             mimo["disk_gain_lower"][i, j] = m.disk["gain"][0]
             mimo["disk_gain_upper"][i, j] = np.nan if m.disk["gain"][1] is None else m.disk["gain"][1]
             mimo["disk_phase_deg"][i, j] = m.disk["phase_deg"]
-            stable[i, j] = m.loop.closed_loop_spectral_radius < 1.0
     units = {"phase_margin_deg": "deg", "delay_margin_s": "s", "gain_margin_lower": "1", "gain_margin_upper": "1",
              "disk_margin": "1", "crossover_rad_s": "rad/s"}
     dv = {q: (("comp", coord, "channel"), a, {"units": units[q], "description": f"loop-at-a-time {q}"})
@@ -152,7 +155,8 @@ def plot_margins(by_ki: MarginSweep, by_tilt: MarginSweep | None = None):
     if by_tilt is not None:
         axes[0, -1].legend(fontsize=6, ncol=2)
     fig.suptitle(f"Margins broken at the body-torque input (K_p = {ds.attrs['kp']:g}, K_d = {ds.attrs['kd']:g}, "
-                 f"{ds.attrs['rate_hz']:g} Hz, loop at a time; N-E plant linearised)", fontsize=10)
+                 f"{ds.attrs['rate_hz']:g} Hz, loop at a time; N-E plant linearised; gaps: closed loop unstable)",
+                 fontsize=10)
     fig.tight_layout()
     return fig
 

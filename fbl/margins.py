@@ -286,7 +286,8 @@ class StackedController:
         owner = self._owner[index]
         for i, (c, idx) in enumerate(list(self._groups_all())):
             local = np.searchsorted(idx, index[owner == i])
-            c.keep(local)
+            if local.size:  # a controller whose members all stopped is left as it is (nothing refers to it)
+                c.keep(local)
         self._owner = owner
 
     def _groups_all(self):
@@ -344,8 +345,9 @@ class StackedPlant:
         index = np.asarray(index, dtype=np.int64)
         owner = self._owner[index]
         for i, (p, idx) in enumerate(list(self._groups())):
-            if idx.size:
-                p.keep(np.searchsorted(idx, index[owner == i]))
+            local = np.searchsorted(idx, index[owner == i])
+            if local.size:  # a plant whose members all stopped is no longer stepped (some refuse an empty batch)
+                p.keep(local)
         self._owner = owner
 
 

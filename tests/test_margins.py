@@ -214,3 +214,18 @@ def test_cli_json_has_the_documented_keys():
         assert {"gain_margin_lower", "gain_margin_upper", "phase_margin_deg", "crossover_rad_s",
                 "delay_margin_s"} <= set(obj["loops"][c])
     assert len(obj["disk_margin"]["gain"]) == 2 and obj["disk_margin"]["phase_deg"] > 0
+
+
+def test_stacked_members_stop_group_by_group():
+    # two controllers and two plants flown as one batch; the first group's only member diverges (K_i far
+    # above the boundary) and is dropped: the second group flies on exactly as it does alone
+    from fbl.margins import StackedPlant
+
+    g_bad, g_ok = Gains(ki=60e3), Gains(ki=8e3)
+    q0 = initial_state(Hover(), VEHICLE.mass, VEHICLE.gravity, "ZYX", "reference", (0.02, 0.02, 0.02))
+    both = fly(StackedPlant([AnalyticPlant(VEHICLE, 1), AnalyticPlant(VEHICLE, 1)]),
+               mg.StackedController([Controller(VEHICLE, g_bad, "cel"), Controller(VEHICLE, g_ok, "cel")]),
+               Hover(), 3.0, np.broadcast_to(q0, (2, 12)), fused=False)
+    alone = fly(AnalyticPlant(VEHICLE, 1), Controller(VEHICLE, g_ok, "cel"), Hover(), 3.0, q0, fused=False)
+    assert both.status[0] != "completed" and not both.stable[0]
+    assert both.stable[1] and both.growth_rate[1] == alone.growth_rate[0]

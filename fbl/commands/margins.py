@@ -34,7 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     v = p.add_argument_group("simulation (--verify)")
     v.add_argument("--verify", action="store_true",
                    help="bisect the simulated lower gain margin and delay margin of each channel")
-    v.add_argument("--duration", type=float, default=4.0, help="flight time of each verification run [s]")
+    v.add_argument("--duration", type=float, default=10.0,
+                   help="flight time of each verification run [s] (near the K_i boundary slow modes need 30 s)")
     v.add_argument("--channels", nargs="+", choices=("roll", "pitch", "yaw"), default=["roll", "pitch", "yaw"],
                    help="channels to verify")
     c = p.add_argument_group("chart (without --json)")

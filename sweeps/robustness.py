@@ -188,14 +188,24 @@ def plot_robustness(curves: Sequence[Dataset]):
     """One panel per factor: the K_i boundary of each compensation against it."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(curves), figsize=(4.6 * len(curves), 3.8), squeeze=False)
-    for ax, ds in zip(axes[0], curves, strict=True):
+    ncol = min(len(curves), 2)
+    nrow = -(-len(curves) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.6 * ncol, 3.9 * nrow), squeeze=False)
+    for ax in axes.flat[len(curves):]:
+        ax.set_visible(False)
+    for ax, ds in zip(axes.flat, curves, strict=False):
         factor = ds.attrs["factor"]
         x = ds.coords[factor].data * ds.coords[factor].attrs["chart_scale"]
         for i, c in enumerate(ds.coords["comp"].data):
             y = ds["ki_boundary"][i]
-            ax.errorbar(x, y, yerr=[y - ds["ki_stable"][i], ds["ki_unstable"][i] - y], fmt="-o", ms=4, capsize=2,
-                        label=f"{c}")
+            line = ax.errorbar(x, y, yerr=[y - ds["ki_stable"][i], ds["ki_unstable"][i] - y], fmt="-o", ms=4,
+                               capsize=2, label=f"{c}")[0]
+            for xj, st in zip(x, ds["status"][i], strict=True):
+                if st == "unstable at the stable end":  # unstable at every K_i of the bracket
+                    ax.plot([xj], [ds.attrs["bracket"][0]], "x", color=line.get_color(), ms=8)
+                    ax.annotate(f"{c}: unstable for\nevery K_i >= {ds.attrs['bracket'][0]:g}",
+                                (xj, ds.attrs["bracket"][0]), fontsize=7,
+                                textcoords="offset points", xytext=(-40, 8))
         ax.axhline(ds.attrs["routh_hurwitz"], color="gray", ls="--", lw=0.8, label=r"$K_p K_d$")
         ax.set_xlabel(ds.coords[factor].attrs["label"], fontsize=8)
         ax.set_ylabel(r"largest stable $K_i$ [1/s$^3$] (simulated)")

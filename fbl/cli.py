@@ -28,6 +28,8 @@ COMMAND_MODULES = [
     "fbl.commands.tilt",
     "fbl.commands.bench",
     "fbl.commands.fly",
+    "fbl.commands.margins",
+    "fbl.commands.robustness",
 ]
 
 

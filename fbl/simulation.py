@@ -127,6 +127,13 @@ class FlightResult:
             last = np.nanmax(self.envelope[i][:, -1]) if np.isfinite(self.envelope[i][:, -1]).any() else np.nan
             return (f"limit cycle (not stable): the attitude-error envelope stays at {last:.3g} rad without "
                     f"decaying (growth rate {rate}) up to t = {self.t_end[i]:.3f} s")
+        env = self.envelope[i]
+        last = np.nanmax(env[:, -1]) if np.isfinite(env[:, -1]).any() else np.nan
+        if self.status[i] == "completed" and np.isfinite(sigma) and np.isfinite(last) and sigma <= DetectorSettings.sigma_tol \
+                and np.isfinite(env[:, 0]).all():  # grew from the kick into a bounded oscillation (fbl.stability)
+            return (f"unstable: grew from {np.max(env[:, 0]):.3g} rad into a sustained oscillation of "
+                    f"{last:.3g} rad (growth rate {rate} at the end, bounded by saturation) up to t = "
+                    f"{self.t_end[i]:.3f} s")
         if self.status[i] == "completed":
             return (f"unstable, growth rate {rate}, attitude error {self.final_error[i]:.3g} rad "
                     f"at t = {self.t_end[i]:.3f} s")

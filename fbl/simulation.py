@@ -129,8 +129,9 @@ class FlightResult:
                     f"decaying (growth rate {rate}) up to t = {self.t_end[i]:.3f} s")
         env = self.envelope[i]
         last = np.nanmax(env[:, -1]) if np.isfinite(env[:, -1]).any() else np.nan
-        if self.status[i] == "completed" and np.isfinite(sigma) and np.isfinite(last) and sigma <= DetectorSettings.sigma_tol \
-                and np.isfinite(env[:, 0]).all():  # grew from the kick into a bounded oscillation (fbl.stability)
+        bounded = np.isfinite(sigma) and np.isfinite(last) and sigma <= DetectorSettings.sigma_tol
+        if self.status[i] == "completed" and bounded and np.isfinite(env[:, 0]).all():
+            # grew from the kick into a bounded oscillation (fbl.stability's growth_factor rule)
             return (f"unstable: grew from {np.max(env[:, 0]):.3g} rad into a sustained oscillation of "
                     f"{last:.3g} rad (growth rate {rate} at the end, bounded by saturation) up to t = "
                     f"{self.t_end[i]:.3f} s")

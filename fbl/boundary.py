@@ -168,10 +168,11 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
       tolerance apart, just outside the bracket, which is narrower) are flown again for twice the horizon;
       they must be stable and unstable.  Closer to b than the tolerance the growth rate is within the
       detector's resolution (~1e-3 1/s) and its sign may move with the fitted stretch of the record.
-      If either verdict changes, the horizon is doubled and the bisection resumed from
-      there, until the verdicts agree or the horizon would exceed ``max_duration`` (default 16 x
-      ``setup.duration``; then ``status = "horizon not resolved"``).  The result reports the horizon
-      the final bisection used and the longer one that confirmed it.
+      If either verdict changes (beyond the detector's resolution: a point whose growth rate with the
+      longer flights is within 2 ``sigma_tol`` of 0 is marginal and accepted), the horizon is doubled and
+      the bisection resumed from there, until the verdicts agree or the horizon would exceed
+      ``max_duration`` (default 16 x ``setup.duration``; then ``status = "horizon not resolved"``).  The
+      result reports the horizon the final bisection used and the longer one that confirmed it.
     """
     kp, kd = float(check_positive("kp", kp)), float(check_positive("kd", kd))
     rtol = float(check_positive("rtol", rtol))
@@ -278,7 +279,14 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = 400.0,
         mid = 0.5 * (lo + hi)
         c_lo, c_hi = min(lo, mid * (1 - 0.5 * rtol)), max(hi, mid * (1 + 0.5 * rtol))
         longer = fly_kis(np.array([c_lo, c_hi]), 2 * duration)
-        if longer[0][0] and not longer[1][0] and not (longer[0][1] or longer[1][1]):
+        sigma = history[-1]["growth_rate"]
+        # a point whose verdict changed but whose growth rate with the longer flights is within the detector's
+        # resolution (|sigma| <= 2 sigma_tol, e.g. where the growth rate varies slowly with K_i) is marginal: the
+        # boundary is there to within that resolution at both horizons, and nothing is gained by flying longer
+        marginal = [sigma[j] is not None and abs(sigma[j]) <= 2 * setup.detector.sigma_tol
+                    and history[-1]["verdict"][j] in ("stable", "unstable") for j in range(2)]
+        right = [longer[0][0] or marginal[0], (not longer[1][0]) or marginal[1]]
+        if all(right) and not (longer[0][1] or longer[1][1]):
             checked = 2 * duration
             break
         if (longer[0][1] or longer[1][1]) and lower():

@@ -52,9 +52,10 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
     J_r, mass, g); ``cfg`` = (h, nsub, lo, hi, limit, singular_tol, error_bound,
     ticks per window, the five allocation constants, the nine early-verdict constants, record_every (0: no
     records)); ``outs`` = (status, stop_tick, stop_value, envelope, max_err, final_err, clipped, and the
-    records e_eta (K, B, 3), q (K, B, 12), p_ref (K, B, 3)), written for member b.
+    records e_eta (K, B, 3), q (K, B, 12), p_ref (K, B, 3), commanded rotor speeds (K, B, n)), written for
+    member b.
     """
-    status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p = outs
+    status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p, rec_w = outs
     kp, ki, kd, kp_pos, kd_pos = gains
     J, A, A_pinv, j_r, mass, g = veh
     (h, nsub, lo, hi, limit, singular_tol, error_bound, tpw, mode, a_r, gam, b_r, k_m,
@@ -117,6 +118,9 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
                 rec_e[r, b, i] = e[i]
             for i in range(12):
                 rec_q[r, b, i] = q[i]
+            if k < n_ticks:
+                for i in range(n):
+                    rec_w[r, b, i] = w[i]
         if k == n_ticks:
             final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
             break
@@ -217,7 +221,8 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     n_rec = n_ticks // record_every + 1 if record_every > 0 else 0
     rec_e, rec_q, rec_p = (np.full((n_rec, B, 3), np.nan), np.full((n_rec, B, 12), np.nan),
                            np.full((n_rec, B, 3), np.nan))
-    outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p)
+    rec_w = np.full((n_rec, B, veh.n_rotors), np.nan)
+    outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p, rec_w)
     method = integrators.METHOD_ID[plant.integrator]
     comp, dirs = controller._comp_id, _plain(veh.rotor_directions)
     for k0 in range(0, n_ticks + 1, block):
@@ -238,5 +243,5 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     if record_every > 0:  # a tick's time is recorded where some member was still flying at its start
         last = int(np.max(stop_tick)) if B else -1
         ks = np.arange(n_rec) * record_every
-        out["record"] = (np.where(ks <= last, ks * h, np.nan), rec_e, rec_q, rec_p)
+        out["record"] = (np.where(ks <= last, ks * h, np.nan), rec_e, rec_q, rec_p, rec_w)
     return out

@@ -50,6 +50,8 @@ class FlightResult:
     decided_early : (B,) bool, members stopped by the early-verdict rule (``DetectorSettings.early``) once
         their verdict was certain (``t_end`` is when)
     t, e_eta, q, p_ref : recorded series when ``record=True`` ((K,), (K, B, 3), (K, B, 12), (K, B, 3)); NaN after a stop
+    rotor_speeds : (K, B, n) [rad/s] the commanded rotor speeds of each recorded tick (NaN on the last tick, which
+        is only measured, and after a stop), when ``record=True``
     """
 
     stable: np.ndarray
@@ -69,6 +71,7 @@ class FlightResult:
     p_ref: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
     decided_early: np.ndarray | None = None
+    rotor_speeds: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.decided_early is None:
@@ -268,6 +271,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     rec_e = np.full((n_rec, B, 3), np.nan) if record else None
     rec_q = np.full((n_rec, B, 12), np.nan) if record else None
     rec_p = np.full((n_rec, B, 3), np.nan) if record else None
+    rec_w = np.full((n_rec, B, veh.n_rotors), np.nan) if record else None
     tabulated = getattr(trajectory, "tabulate", None) is not None
     with np.errstate(all="ignore"):
         for k in range(n_ticks + 1):
@@ -298,6 +302,8 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
                 rec_e[r, active] = np.where(stop[:, None], np.nan, e)
                 rec_q[r, active] = np.where(stop[:, None], np.nan, q)
                 rec_p[r, active] = ref.p
+                if out is not None:
+                    rec_w[r, active] = np.where(stop[:, None], np.nan, out.rotor_speeds)
             # early verdicts (detector.early): at the end of each window, members whose verdict is certain stop
             decided = np.zeros_like(stop)
             if detector.early and out is not None and (k + 1) % tpw == 0:
@@ -344,7 +350,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     res = FlightResult(np.asarray(verdict == "stable", bool), sigma, status, reason, t_end, max_err, final_err,
                        env.values, tpw * h, clipped, list(verdict), decided_early=early)
     if record:
-        res.t, res.e_eta, res.q, res.p_ref = rec_t, rec_e, rec_q, rec_p
+        res.t, res.e_eta, res.q, res.p_ref, res.rotor_speeds = rec_t, rec_e, rec_q, rec_p, rec_w
     return res
 
 
@@ -368,5 +374,5 @@ def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_t
                        np.where(code != 0, t_end, n_ticks * h), out["max_error"], out["final_error"], out["envelope"],
                        out["tpw"] * h, out["clipped"].astype(int), list(verdict), decided_early=early)
     if "record" in out:
-        res.t, res.e_eta, res.q, res.p_ref = out["record"]
+        res.t, res.e_eta, res.q, res.p_ref, res.rotor_speeds = out["record"]
     return res

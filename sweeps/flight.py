@@ -151,16 +151,24 @@ def fly_one(setup: FlightSetup, comp: str, kp: float = 400.0, ki: float = 8e3, k
     from plants import make_plant
 
     gains = {"kp": float(kp), "ki": float(ki), "kd": float(kd), "kp_pos": float(kp_pos), "kd_pos": float(kd_pos)}
-    ctrl = Controller(setup.vehicle, Gains(**gains), comp, setup.sequence, setup.rate)
-    plant = _RecordingPlant(make_plant(setup.plant, setup.vehicle, 1, setup.sequence, setup.plant_step,
-                                       setup.integrator))
+    ctrl = Controller(setup.vehicle, Gains(**gains), comp, setup.sequence, setup.rate,
+                      allocation=setup.allocation)
+    plant = make_plant(setup.plant, setup.vehicle, 1, setup.sequence, setup.plant_step, setup.integrator)
+    # a plant that simulates its rotors is wrapped to record their actual speeds too; the analytic N-E plant is
+    # not, so that the recorded flight runs in the fused kernel (fly() records the commanded speeds itself)
+    recorder = _RecordingPlant(plant) if hasattr(plant, "rotor_speeds_actual") else None
     q0 = initial_state(setup.trajectory, setup.vehicle.mass, setup.vehicle.gravity, setup.sequence,
                        setup.start, setup.kick)
-    res = fly(plant, ctrl, setup.trajectory, setup.duration, q0, record=True, record_every=1,
+    res = fly(recorder or plant, ctrl, setup.trajectory, setup.duration, q0, record=True, record_every=1,
               detector=setup.detector, progress=progress)
     n = setup.vehicle.n_rotors
-    w_cmd = np.array(plant.commanded).reshape(-1, n)
-    w_act = None if plant.actual is None else np.array(plant.actual).reshape(-1, n)
+    if recorder is not None:
+        w_cmd = np.array(recorder.commanded).reshape(-1, n)
+        w_act = None if recorder.actual is None else np.array(recorder.actual).reshape(-1, n)
+    else:  # the ticks whose commands were flown: up to the first that was not (the last tick, or a stop)
+        w = res.rotor_speeds[:, 0]
+        flown = np.isfinite(w).all(axis=1)
+        w_cmd, w_act = w[: int(np.argmin(flown)) if not flown.all() else len(w)], None
     return Flight(setup, comp, gains, trajectory_name, res, w_cmd, w_act)
 
 

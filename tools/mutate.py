@@ -67,7 +67,8 @@ MUTATIONS = (
              "`none` computes J v instead of J W v"),
     Mutation("el-no-C", "fbl/compensation.py",
              "    if comp == 1:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n",
-             "    if comp == 1:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n    else:\n        rhs = _sub3(rhs, C_eta_dot)\n",
+             "    if comp == 1:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n"
+             "    else:\n        rhs = _sub3(rhs, C_eta_dot)\n",
              "E-L compensation without its C eta_dot term"),
     Mutation("cel-tau_g-inside-solve", "fbl/compensation.py",
              "        rhs = _solve_WT_k(Wm, rhs, ax)\n",

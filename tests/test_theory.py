@@ -10,7 +10,8 @@
 * The whole sampled closed loop linearised at hover: el and cel identical (W = I), and its
   boundary is the sampled axis boundary (the cascade decouples attitude from position).
 * On the yaw-tangent helix (tilted, W != I) the el boundary is strictly below cel's.
-* el_gain_matrix is I at level attitude and not I when tilted.
+* el_gain_matrix is I at level attitude; at the banked helix attitude it is a rotation by the tilt in the
+  pitch-yaw plane (eigenvalues 1, e^(+-i tilt)), for any inertia.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ import control as ct
 import numpy as np
 import pytest
 
-from fbl import kinematics as kin
 from fbl import theory
 from fbl.controller import Gains
 from fbl.errors import ParameterError
@@ -158,12 +158,26 @@ def test_el_gain_matrix_is_identity_level_and_not_when_tilted():
         G = theory.el_gain_matrix(np.array(eta), J)
         # G - I = W^-1 J^-1 (W^T - I) J W: first order in the tilt (the entries of W - I are O(tilt))
         assert np.linalg.norm(G - np.eye(3)) > 0.1 * np.max(np.abs(eta[:2]))
-    # c-E-L's counterpart is I by construction; el's G is I whenever W^T J W = J W (e.g. W = I) -- check
-    # the formula against its definition at a tilted attitude
-    eta = np.array([0.4, 0.2, 0.0])
-    Wm = kin.W(eta)
-    np.testing.assert_allclose(theory.el_gain_matrix(eta, J),
-                               np.linalg.inv(Wm) @ np.linalg.inv(J) @ Wm.T @ J @ Wm, atol=1e-14)
+    # at the helix attitude (banked by the tilt about x, theta = 0) G is not a gain reduction but a rotation in the
+    # pitch-yaw plane: eigenvalues exactly {1, e^(+-i tilt)} (all of unit modulus), det 1, for any inertia (the
+    # paper-like one and full ones); with a diagonal J the roll axis e_1 is its fixed direction (G e_1 = e_1)
+    rng = np.random.default_rng(3)
+    inertias = [J, np.diag([0.01, 0.015, 0.02])]
+    for _ in range(3):
+        Q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        inertias.append(Q @ np.diag(rng.uniform(0.01, 0.02, 3)) @ Q.T)  # principal moments within 2x: valid
+    for Jm in inertias:
+        for psi in (0.0, 1.3):
+            G = theory.el_gain_matrix(np.array([-tilt, 0.0, psi]), Jm)
+            ev = np.linalg.eigvals(G)
+            np.testing.assert_allclose(np.abs(ev), 1.0, atol=1e-12)
+            np.testing.assert_allclose(np.sort(np.angle(ev)), [-tilt, 0.0, tilt], atol=1e-12)
+            if np.count_nonzero(Jm - np.diag(np.diag(Jm))) == 0:  # principal axes = body axes: roll is fixed
+                np.testing.assert_allclose(G[:, 0], [1.0, 0.0, 0.0], atol=1e-12)
+                np.testing.assert_allclose(G[0, :], [1.0, 0.0, 0.0], atol=1e-12)
+            assert np.linalg.det(G) == pytest.approx(1.0, abs=1e-12)
+            # a rotation by the tilt, not an orthogonal matrix in these coordinates (J W distorts it)
+            assert np.trace(G) == pytest.approx(1.0 + 2.0 * np.cos(tilt), abs=1e-12)
 
 
 def test_linearisation_rejects_a_sequence_not_starting_about_z():

@@ -381,8 +381,14 @@ def _euler_k(R, ax: np.ndarray):
         k = 3 - i - j
         eps = 1.0 if _is_cyclic(i, j, k) else -1.0
         b = np.arccos(min(1.0, max(-1.0, R[i][i])))
-        a = np.arctan2(R[j][i], -eps * R[k][i])
-        c = np.arctan2(R[i][j], eps * R[i][k])
+        if R[j][i] * R[j][i] + R[k][i] * R[k][i] < 1e-16:
+            # gimbal lock (sin b < 1e-8): only a +- c is defined and atan2(+-0, +-0) would pick an arbitrary
+            # quadrant; take c = 0, then R = R_i(a) R_j(b) has column j = R_i(a) e_j: R[k][j] = eps sin a
+            a = np.arctan2(eps * R[k][j], R[j][j])
+            c = 0.0
+        else:
+            a = np.arctan2(R[j][i], -eps * R[k][i])
+            c = np.arctan2(R[i][j], eps * R[i][k])
     return (c, b, a)
 
 

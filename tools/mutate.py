@@ -144,6 +144,50 @@ def _copy(root: Path, dest: Path) -> None:
         shutil.copy2(src, dst)
 
 
+_PACKAGES = ("fbl", "plants", "trajectories")
+
+
+def _module(rel: str) -> str:
+    return rel[:-3].replace("/", ".").removesuffix(".__init__")
+
+
+def _dependants(tree: Path, target: str) -> set[str]:
+    """Source files (relative paths) that import ``target`` (a relative path), directly or transitively."""
+    sources = [str(p.relative_to(tree)) for pkg in _PACKAGES for p in (tree / pkg).rglob("*.py")]
+    imports: dict[str, set[str]] = {}
+    for rel in sources:
+        text = (tree / rel).read_text()
+        mods = set(re.findall(r"^\s*from\s+([\w.]+)\s+import", text, flags=re.M))
+        mods |= {f"{a}.{b.strip()}" for a, names in re.findall(r"^\s*from\s+([\w.]+)\s+import\s+\(?([\w, ]+)",
+                                                                  text, flags=re.M) for b in names.split(",")}
+        mods |= set(re.findall(r"^\s*import\s+([\w.]+)", text, flags=re.M))
+        imports[rel] = mods
+    hit = {target}
+    changed = True
+    while changed:
+        changed = False
+        names = {_module(h) for h in hit}
+        for rel, mods in imports.items():
+            if rel not in hit and mods & names:
+                hit.add(rel)
+                changed = True
+    return hit
+
+
+def _copy_caches(root: Path, tree: Path, stale: set[str]) -> int:
+    """Copy numba's on-disk caches of the source files not in ``stale`` (their kernels cannot see the mutation);
+    the mutated file and every file importing it, directly or not, compile afresh.  Returns the files copied."""
+    n = 0
+    for cache in root.rglob("__pycache__/*.nb[ic]"):
+        src_rel = str(cache.parent.parent.relative_to(root) / cache.name.split(".")[0]) + ".py"
+        if not any(src_rel == s for s in stale) and (tree / src_rel).exists():
+            dst = tree / cache.relative_to(root)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(cache, dst)
+            n += 1
+    return n
+
+
 def _apply(tree: Path, m: Mutation) -> None:
     f = tree / m.path
     text = f.read_text()
@@ -152,13 +196,11 @@ def _apply(tree: Path, m: Mutation) -> None:
         raise SystemExit(f"mutation {m.name}: the text to replace occurs {n} times in {m.path} (expected once); "
                          "the source changed, update tools/mutate.py")
     f.write_text(text.replace(m.old, m.new))
-    for cache in tree.rglob("*.nb[ic]"):
-        cache.unlink()
 
 
 def _run(tree: Path, tests: tuple[str, ...], python: str, timeout: float) -> tuple[list[str], str, float]:
-    env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_CACHE_DIR=str(tree / ".numba_cache"),
-               PYTHONDONTWRITEBYTECODE="1")
+    env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
+    env.pop("NUMBA_CACHE_DIR", None)  # the caches live (and were copied) next to the sources
     cmd = [python, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rf",
            "--no-header", *tests]
     t0 = time.perf_counter()
@@ -203,6 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tests", nargs="+", help="override the test subset (pytest node ids)")
     ap.add_argument("--python", default=sys.executable, help="interpreter with the test dependencies")
     ap.add_argument("--timeout", type=float, default=900.0, help="per-mutation pytest timeout [s]")
+    ap.add_argument("--fresh-caches", action="store_true",
+                    help="compile every numba kernel afresh in each copy (slow: minutes per mutation); by default "
+                         "the working tree's caches are reused for the files that do not import the mutated one")
     ap.add_argument("--keep", action="store_true", help="keep the temporary copies (their paths are printed)")
     ap.add_argument("--verbose", action="store_true", help="print each run's failing-test summary")
     args = ap.parse_args(argv)
@@ -227,6 +272,14 @@ def main(argv: list[str] | None = None) -> int:
             _check_import(tree, args.python)
             if m is not None:
                 _apply(tree, m)
+            if args.fresh_caches:
+                pass
+            elif m is None:
+                _copy_caches(ROOT, tree, set())
+            else:
+                # a file without numba kernels cannot make another file's compiled kernel stale
+                njit = "@njit" in (tree / m.path).read_text()
+                _copy_caches(ROOT, tree, _dependants(tree, m.path) if njit else {m.path})
             tests = tuple(args.tests) if args.tests else (m.tests if m is not None else DEFAULT_TESTS)
             failed, out, wall = _run(tree, tests, args.python, args.timeout)
         finally:

@@ -59,34 +59,34 @@ def _W_dot(phi, theta, phi_dot, theta_dot):
 
 
 def _zyx_from_R(R):
-    """ZYX angles of R, written with arctan/arcsin of ratios so that they are analytic (complex arguments
-    work): valid near the heading-frame attitudes used here (|psi| < pi/2, R[2, 2] > 0)."""
-    return np.array([np.arctan(R[2, 1] / R[2, 2]), -np.arcsin(R[2, 0]), np.arctan(R[1, 0] / R[0, 0])])
+    """ZYX angles of R (..., 3, 3), written with arctan/arcsin of ratios so that they are analytic (complex
+    arguments work): valid near the heading-frame attitudes used here (|psi| < pi/2, R[2, 2] > 0)."""
+    return np.stack([np.arctan(R[..., 2, 1] / R[..., 2, 2]), -np.arcsin(R[..., 2, 0]),
+                     np.arctan(R[..., 1, 0] / R[..., 0, 0])], axis=-1)
 
 
 def _desired_eta(f, psi):
-    """ZYX angles of R_d = [x_b, y_b, z_b]: z_b along the thrust vector f, x_b the heading x_c = (cos psi,
-    sin psi, 0) made orthogonal to z_b (y_b . x_c = 0).  Norms as sqrt(u . u): analytic in f and psi."""
-    z_b = f / np.sqrt(f @ f)
-    x_c = np.array([np.cos(psi), np.sin(psi), 0.0 * psi])
+    """ZYX angles of R_d = [x_b, y_b, z_b] for thrust vectors f (..., 3) and headings psi (...): z_b along f, x_b
+    the heading x_c = (cos psi, sin psi, 0) made orthogonal to z_b (y_b . x_c = 0).  Norms as sqrt(u . u), so
+    that the map is analytic in f and psi."""
+    z_b = f / np.sqrt(np.sum(f * f, axis=-1, keepdims=True))
+    x_c = np.stack([np.cos(psi), np.sin(psi), 0.0 * psi], axis=-1)
     y_b = np.cross(z_b, x_c)
-    y_b = y_b / np.sqrt(y_b @ y_b)
-    return _zyx_from_R(np.stack([np.cross(y_b, z_b), y_b, z_b], axis=1))
+    y_b = y_b / np.sqrt(np.sum(y_b * y_b, axis=-1, keepdims=True))
+    return _zyx_from_R(np.stack([np.cross(y_b, z_b), y_b, z_b], axis=-1))
 
 
 _N_CAUCHY, _R_CAUCHY = 16, 0.05  # contour points and radius [s] for the time derivatives of eta_d
+_Z = _R_CAUCHY * np.exp(2j * np.pi * np.arange(_N_CAUCHY) / _N_CAUCHY)
 
 
-def _taylor_derivatives(fn, order=2):
-    """fn(0), fn'(0), fn''(0) of an analytic fn: C -> C^3 by Cauchy's integral formula on a circle (the
-    trapezoid rule converges geometrically, ~(0.05 s / radius of convergence ~1 s)^16; rounding ~1e-16 / 0.05^2)."""
-    z = _R_CAUCHY * np.exp(2j * np.pi * np.arange(_N_CAUCHY) / _N_CAUCHY)
-    vals = np.array([fn(zk) for zk in z])  # (N, 3)
-    out = []
-    for n in range(order + 1):
-        c = (vals * np.exp(-1j * n * np.angle(z))[:, None]).mean(axis=0) / _R_CAUCHY**n
-        out.append(np.real(c) * float(np.prod(np.arange(1, n + 1))))
-    return out
+def _taylor_derivatives(fn):
+    """fn(0), fn'(0), fn''(0) of an analytic fn: C^N -> C^(N, 3) (vectorised over the contour) by Cauchy's
+    integral formula on a circle: the trapezoid rule converges geometrically, ~(0.05 s / the radius of
+    convergence, ~1 s)^16; rounding ~1e-16 / 0.05^2."""
+    vals = fn(_Z)  # (N, 3)
+    return [np.real((vals * np.exp(-1j * n * np.angle(_Z))[:, None]).mean(axis=0)) / _R_CAUCHY**n * (1, 1, 2)[n]
+            for n in range(3)]
 
 
 class ClosedLoop:
@@ -96,12 +96,13 @@ class ClosedLoop:
     y = [R_z(psi_ref)^T (p - p_ref) (3), R_z(psi_ref)^T (p_dot - v_ref) (3), eta - (0, 0, psi_ref) (3),
          eta_dot (3), xi (3), s_prev = sum_i d_i w_i of the previous tick (1)].
 
-    ``position=False`` drops the outer loop (eta_d the reference attitude, T constant): the attitude-only
-    model, kept to measure what the outer loop adds.
+    ``compensation`` is ``"el"`` (eq. 12) or ``"cel"`` (eq. 32).  ``position=False`` drops the outer loop
+    (eta_d the reference attitude, T constant): the attitude-only model, kept to measure what the outer loop adds.
     """
 
     def __init__(self, vehicle, ki, kp=KP, kd=KD, rate=RATE, trajectory=HELIX, kp_pos=4.0, kd_pos=4.0,
-                 position=True):
+                 position=True, compensation="el"):
+        self.compensation = compensation
         self.J = np.array(vehicle.inertia)
         self.Jinv = np.linalg.inv(self.J)
         self.A_pinv = np.linalg.pinv(np.array(vehicle.allocation))
@@ -162,8 +163,8 @@ class ClosedLoop:
             T = self.m * float(np.linalg.norm(a_cmd + self.g * self.e3))
         # eta_d(t) along a_cmd + t a_cmd' + t^2/2 a_cmd'', psi + t psi' + t^2/2 psi'': its value and derivatives
         eta_d, eta_dot_d, eta_ddot_d = _taylor_derivatives(
-            lambda t: _desired_eta(self.m * (a_cmd + t * a_cmd_d + 0.5 * t * t * a_cmd_dd + self.g * self.e3),
-                                   t * psi_d + 0.5 * t * t * psi_dd))
+            lambda t: _desired_eta(self.m * (a_cmd + t[:, None] * a_cmd_d + 0.5 * (t * t)[:, None] * a_cmd_dd
+                                             + self.g * self.e3), t * psi_d + 0.5 * t * t * psi_dd))
         e, e_dot = eta_d - eta, eta_dot_d - eta_dot
         xi = xi_prev + self.h * e
         v = eta_ddot_d + self.kp * e + self.ki * xi + self.kd * e_dot
@@ -171,7 +172,11 @@ class ClosedLoop:
         C_eta_dot = Wm.T @ (self.J @ _W_dot(eta[0], eta[1], eta_dot[0], eta_dot[1]) @ eta_dot
                             + np.cross(omega, self.J @ omega))
         h_prev = np.array([0.0, 0.0, self.j_r * s_prev])
-        M = J_R @ v + C_eta_dot + np.cross(omega, h_prev)  # literature E-L: J_R v + C eta_dot - tau_g
+        if self.compensation == "el":  # literature E-L (eq. 12): J_R v + C eta_dot - tau_g, tau_g = -omega x h_r
+            M = J_R @ v + C_eta_dot + np.cross(omega, h_prev)
+        else:  # c-E-L (eq. 32) is N-E solved for the torque that gives eta_ddot = v
+            M = self.J @ (Wm @ v + _W_dot(eta[0], eta[1], eta_dot[0], eta_dot[1]) @ eta_dot) + np.cross(
+                omega, self.J @ omega + h_prev)
         w = np.sqrt(np.maximum(self.A_pinv @ np.concatenate([[T], M]), 0.0))
         s = float(self.dirs @ w)
         h_r = np.array([0.0, 0.0, self.j_r * s])
@@ -227,12 +232,12 @@ class ClosedLoop:
         return float(np.max(np.abs(np.linalg.eigvals(A))))
 
 
-def independent_el_boundary(vehicle=VEHICLE, kp=KP, kd=KD, rate=RATE, rtol=3e-4, position=True):
+def independent_boundary(vehicle=VEHICLE, kp=KP, kd=KD, rate=RATE, rtol=3e-4, position=True, compensation="el"):
     """Largest stable K_i of :class:`ClosedLoop` by bisection (relative width rtol)."""
     warm = {}
 
     def stable(ki):
-        loop = ClosedLoop(vehicle, ki, kp, kd, rate, position=position)
+        loop = ClosedLoop(vehicle, ki, kp, kd, rate, position=position, compensation=compensation)
         rho = loop.spectral_radius(warm.get("y"))
         warm["y"] = loop.y_eq  # the fixed point moves little with K_i: start the next Newton there
         return rho < 1
@@ -248,7 +253,7 @@ def independent_el_boundary(vehicle=VEHICLE, kp=KP, kd=KD, rate=RATE, rtol=3e-4,
 # ---------------------------------------------------------------- tests
 @pytest.fixture(scope="module")
 def predicted():
-    return independent_el_boundary()
+    return independent_boundary()
 
 
 def test_the_model_has_the_banked_helix_as_a_relative_equilibrium():
@@ -288,15 +293,15 @@ def test_the_outer_loop_moves_the_el_boundary(predicted):
     # what the attitude-only model leaves out is not small: the outer loop differentiates itself along the
     # measured attitude (p_ddot = T R e3 / m - g e3), so attitude errors feed eta_dot_d and eta_ddot_d at the
     # attitude loop's own frequencies.  Measured: the attitude-only boundary is ~5 % lower (13.81e3).
-    attitude_only = independent_el_boundary(position=False)
+    attitude_only = independent_boundary(position=False)
     assert 0.93 * predicted < attitude_only < 0.97 * predicted
 
 
 if __name__ == "__main__":  # the measurements quoted in the module docstring
     from fbl import theory
 
-    p = independent_el_boundary()
-    att = independent_el_boundary(position=False)
+    p = independent_boundary()
+    att = independent_boundary(position=False)
     print(f"attitude-only {att:.1f} ({att / p - 1:+.2%})")
     lb = theory.linear_boundary(VEHICLE, "el", HELIX, KP, KD, rate=RATE, rtol=1e-4)
     sim = simulated_boundary(FlightSetup(VEHICLE, HELIX, duration=4.0), "el", KP, KD, rtol=SIM_RTOL).ki_boundary

@@ -259,7 +259,9 @@ def predicted():
 def test_the_model_has_the_banked_helix_as_a_relative_equilibrium():
     loop = ClosedLoop(VEHICLE, 8e3)
     y, res = loop.fixed_point()
-    assert res < 1e-12
+    # converged to the map's rounding: eta_ddot_d from the contour carries ~1e-16 / 0.05^2 = 4e-14 rad/s^2, which
+    # the PID and one tick turn into ~1e-12 of the state
+    assert res < 1e-10
     # on the reference: no position or velocity error, banked by atan(r psi_dot^2 / g) = 27 deg about the
     # heading, yaw rate psi_dot; the E-L inversion's steady torque error is absorbed by the integral
     np.testing.assert_allclose(y[0:6], 0.0, atol=1e-9)
@@ -287,6 +289,20 @@ def test_simulated_el_helix_boundary_is_the_independent_prediction(predicted):
     from fbl import theory
 
     assert predicted < 0.95 * theory.sampled_boundary(KP, KD, RATE)
+
+
+def test_at_low_kp_and_high_kd_el_and_cel_nearly_coincide_and_the_simulation_agrees():
+    # E-L is not below c-E-L at every gain pair: at (K_p, K_d) = (150, 60) the independent model puts E-L 0.2 %
+    # *above* c-E-L (9286 vs 9266; measured), and the simulation agrees with it (9295, +0.1 %).  12 s flights: at
+    # these gains the slow attitude modes (|s| ~ K_i / (K_p K_d) ~ 1 1/s) have not decayed after 4 s, and a 4 s
+    # flight calls K_i = 3e3 unstable (fitted sigma +0.04 1/s from the transient; measured), so the 4 s bisection
+    # ends at the bottom of its bracket
+    kp, kd = 150.0, 60.0
+    p_el = independent_boundary(kp=kp, kd=kd)
+    p_cel = independent_boundary(kp=kp, kd=kd, compensation="cel")
+    assert p_cel < p_el < p_cel * 1.005
+    sim = simulated_boundary(FlightSetup(VEHICLE, HELIX, duration=12.0), "el", kp, kd, rtol=SIM_RTOL)
+    assert sim.ki_boundary == pytest.approx(p_el, rel=TOLERANCE)
 
 
 def test_the_outer_loop_moves_the_el_boundary(predicted):

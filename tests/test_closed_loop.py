@@ -115,11 +115,11 @@ def hover_cel():
 def test_simulated_hover_boundary_is_the_sampled_axis_boundary(hover_cel, sampled):
     b = hover_cel
     assert b.ki_unstable - b.ki_stable <= RTOL * b.ki_stable
-    # 1 %: the bisection tolerance (0.2 %) plus the detector's bias: it calls sigma < sigma_tol = 1e-3 1/s
-    # stable, and near the boundary d sigma / d K_i ~ 2.5e-4 1/s per unit (the axis loop's poles at
-    # K_i = (1 +- 1 %) x boundary have log|z| / h = +-0.04 1/s), a bias of ~4 units (0.03 %); the rest
-    # is margin for the fit on a short (3 s) record
-    assert b.ki_boundary == pytest.approx(sampled, rel=0.01)
+    # 0.3 %: the bisection bracket (0.2 %: its midpoint is within 0.1 % of the boundary) plus the detector's
+    # bias: it calls sigma < sigma_tol = 1e-3 1/s stable, and near the boundary d sigma / d K_i ~ 2.5e-4 1/s per
+    # unit (the axis loop's poles at K_i = (1 +- 1 %) x boundary have log|z| / h = +-0.04 1/s), a bias of ~4 units
+    # (0.03 %); the rest is the fit on a short (3 s) record.  Measured: +0.04 % (16250 vs 16243)
+    assert b.ki_boundary == pytest.approx(sampled, rel=3e-3)
     # and the sampled boundary is not Routh-Hurwitz's K_p K_d: the simulation resolves the sampling effect
     assert abs(b.ki_boundary - KP * KD) > abs(b.ki_boundary - sampled)
 
@@ -137,8 +137,10 @@ def test_on_the_helix_el_boundary_is_below_cel_and_is_the_linear_prediction():
     setup = _setup(HELIX, 4.0)
     el = simulated_boundary(setup, "el", KP, KD, rtol=RTOL)
     predicted = theory.linear_boundary(VEHICLE, "el", HELIX, KP, KD, rate=RATE, rtol=1e-4)
-    # 2 %: bisection (0.2 %) + detector bias on a 4 s horizon; the linearisation is about the same loop
-    assert el.ki_boundary == pytest.approx(predicted, rel=0.02)
+    # 1 %: bisection (0.2 %) + the detector's growth-rate resolution on a 2 s fit of the two beating modes (~0.8 %,
+    # derived in tests/test_independent_linearisation.py, which checks this boundary against a linearisation that
+    # shares no code with the simulation).  Measured: +0.41 % (14576 vs 14516)
+    assert el.ki_boundary == pytest.approx(predicted, rel=0.01)
     # strictly below cel's: at el's first unstable K_i the cel loop is stable (same setup, one batch)
     res = fly_gains(setup, Gains(kp=KP, ki=el.ki_unstable, kd=KD), ["el", "cel"])
     assert not res.stable[0] and res.stable[1]

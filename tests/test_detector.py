@@ -25,7 +25,7 @@ from fbl.stability import DetectorSettings, Envelope, detect, growth_rate
 
 DT = 1e-3
 T_END = 10.0
-# K = 10 000 samples on [0, 10): whole 0.5 s windows (see the xfail test at the end for a partial last window)
+# K = 10 000 samples on [0, 10): whole 0.5 s windows (the last test covers a partial last window)
 T = np.arange(int(round(T_END / DT))) * DT
 W = 20.0  # oscillation frequency [rad/s], about sqrt(K_p) at the defaults
 A = 0.01  # amplitude [rad], of the order of the closed-loop tests' kick

@@ -10,7 +10,7 @@ Findings these tests pin down (docs/mujoco_agreement.md has the numbers):
   not appear there (strict xfail below).
 * Without rotor inertia the two plants are the same physics and the Fig. 3
   pattern holds on MuJoCo.
-* At hover the boundaries agree within 1 % either way (0.2 %).
+* At hover the boundaries agree within 0.5 % (measured 0.23 %), and the analytic one is the sampled theory.
 """
 
 from __future__ import annotations
@@ -64,14 +64,21 @@ def test_fig3_pattern_on_mujoco_with_spinning_rotors() -> None:
     _assert_fig3_pattern(res)
 
 
-def test_hover_boundary_agrees_with_the_analytic_plant_within_one_percent() -> None:
-    """Bisection (rtol 2e-3, 2 s flights) on both plants: measured 16250 (analytic) vs 16287 (MuJoCo)."""
+def test_hover_boundary_agrees_with_the_analytic_plant_and_the_sampled_theory() -> None:
+    """Bisection (rtol 2e-3, 2 s flights) on both plants: measured 16250 (analytic) vs 16287 (MuJoCo, +0.23 %);
+    the sampled-data axis boundary (fbl.theory) is 16243."""
+    from fbl import theory
+
     found = {}
     for plant in ("analytic", "mujoco"):
         setup = FlightSetup(preset("paper-x"), Hover(), duration=2.0, plant=plant)
         found[plant] = simulated_boundary(setup, "cel", rtol=2e-3, bracket=(15.5e3, 17e3)).ki_boundary
-    assert abs(found["mujoco"] / found["analytic"] - 1.0) < 0.01, found
-    assert 15.9e3 < found["analytic"] < 16.6e3, found
+    # 0.5 %: two bisections of width 0.2 % (each midpoint within 0.1 % of its plant's boundary) plus the yaw
+    # loop's share of the rotor reaction torque that only MuJoCo has (at hover it moves the yaw boundary up a little)
+    assert abs(found["mujoco"] / found["analytic"] - 1.0) < 5e-3, found
+    # the analytic plant at hover is the sampled axis loop: 0.3 % (bisection 0.1 % + detector 0.2 %, as in
+    # tests/test_theory_spreads.py, where hover agrees within 0.14 % over vehicles, sequences, rates and gains)
+    assert found["analytic"] == pytest.approx(theory.sampled_boundary(400.0, 40.0, 1000.0), rel=3e-3), found
 
 
 def test_fbl_fly_writes_csv_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -81,7 +88,12 @@ def test_fbl_fly_writes_csv_and_plots(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["fly", "--plant", "mujoco", "--duration", "0.3", "--csv-every", "5", "--out", str(out),
                  "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["plant"] == "mujoco" and summary["stable"] in (True, False)
+    assert summary["plant"] == "mujoco" and summary["status"] == "completed" and summary["clipped_ticks"] == 0
+    # 0.3 s is fewer than the detector's 3 windows of 0.5 s: no growth rate can be fitted, so the verdict is
+    # "undetermined", never "stable" (a verdict needs evidence); the kick's error (20 mrad) has begun to decay
+    assert summary["stable"] is False and summary["growth_rate_per_s"] is None
+    assert summary["verdict"].startswith("undetermined")
+    assert summary["final_error_rad"] < summary["max_error_rad"] <= 0.0203
     for name in ("attitude_error", "path3d", "rotor_speeds"):
         assert (out / f"{name}.png").stat().st_size > 1000
         assert (out / f"{name}.pdf").exists()

@@ -118,10 +118,11 @@ def test_hover_linearisation_el_and_cel_coincide_and_give_the_sampled_boundary(s
     np.testing.assert_allclose(np.sort_complex(el.poles), np.sort_complex(cel.poles), atol=1e-6)
     assert el.stable and cel.stable
     # the cascade: the attitude loop of the whole linearised closed loop is the sampled axis loop, so the
-    # boundary agrees with sampled_boundary within 0.1 % (linear_boundary's own bisection rtol is 1e-4)
+    # boundary is sampled_boundary to linear_boundary's bisection (rtol 1e-4: the midpoint within 0.5e-4; measured
+    # +2.1e-5)
     for comp in ("cel", "el"):
         lb = theory.linear_boundary(VEHICLE, comp, Hover(), KP, KD, rate=RATE)
-        assert lb == pytest.approx(sampled, rel=1e-3), comp
+        assert lb == pytest.approx(sampled, rel=1e-4), comp
 
 
 def test_hover_linearisation_contains_the_axis_loop_poles():
@@ -139,9 +140,10 @@ def test_helix_el_boundary_is_strictly_below_cel(sampled):
     lb_cel = theory.linear_boundary(VEHICLE, "cel", HELIX, KP, KD, rate=RATE, rtol=rtol)
     # strictly: separated by more than both bisection tolerances
     assert lb_el < lb_cel * (1.0 - 2.0 * rtol)
-    # c-E-L inverts the true dynamics, so on the helix its boundary stays the sampled one (the steady yaw rate
-    # and tilt only couple in through higher-order terms): within 0.5 %
-    assert lb_cel == pytest.approx(sampled, rel=5e-3)
+    # c-E-L inverts the true dynamics, so on the helix its boundary stays the sampled one but for the one-tick-old
+    # rotor momentum in its gyroscopic term (measured -0.022 %: 16239.6 vs 16243.2): within the bisection (rtol
+    # 1e-3, midpoint within 0.05 %) plus that shift, 0.1 %
+    assert lb_cel == pytest.approx(sampled, rel=1e-3)
     # and the linearisation is a real relative equilibrium there (Newton converged)
     lin = theory.closed_loop_linearization(VEHICLE, "el", Gains(kp=KP, ki=0.99 * lb_el, kd=KD), HELIX, RATE)
     assert lin.residual < 1e-9 and lin.stable

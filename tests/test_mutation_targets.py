@@ -1,0 +1,34 @@
+"""tools/mutate.py stays runnable: every mutation it lists still applies to the source, exactly once.
+
+The mutation check itself (a pytest run per mutation in a temporary copy) is too slow for CI; see
+docs/mutation.md.  What CI can check cheaply is that the list has not rotted: each mutation's text occurs once
+in its file, the mutated text differs, and every test the check runs exists.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("fbl_mutate", ROOT / "tools" / "mutate.py")
+mutate = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(mutate)
+
+
+@pytest.mark.parametrize("m", mutate.MUTATIONS, ids=lambda m: m.name)
+def test_mutation_applies_once_and_changes_the_source(m):
+    text = (ROOT / m.path).read_text()
+    assert text.count(m.old) == 1, f"{m.name}: update tools/mutate.py, its target text moved"
+    assert m.new != m.old
+    for nodeid in m.tests:
+        assert (ROOT / nodeid.split("::")[0]).is_file(), nodeid
+
+
+def test_the_list_covers_every_physics_module():
+    touched = {m.path for m in mutate.MUTATIONS}
+    assert {"fbl/compensation.py", "fbl/kinematics.py", "fbl/models.py", "fbl/controller.py", "fbl/vehicle.py",
+            "fbl/stability.py"} <= touched
+    assert len({m.name for m in mutate.MUTATIONS}) == len(mutate.MUTATIONS)

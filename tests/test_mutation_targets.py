@@ -8,6 +8,7 @@ in its file, the mutated text differs, and every test the check runs exists.
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("fbl_mutate", ROOT / "tools" / "mutate.py")
 mutate = importlib.util.module_from_spec(_spec)
+sys.modules["fbl_mutate"] = mutate  # dataclasses look their module up while the class is built
 _spec.loader.exec_module(mutate)
 
 

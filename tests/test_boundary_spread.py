@@ -18,14 +18,13 @@ NOTES.md), 1 kHz controller, RK4 with a 1 ms step, position PD 4/4:
   nonlinear escape far below theory; the kick is lowered until no flight at the bracket's ends clips.
 * The bracket widens downward; the verdicts near the boundary do not depend on the horizon.
 
-The slow part of the spread (most helix pairs, whose E-L or c-E-L boundary needs 16-64 s flights) runs
-with ``FBL_SLOW=1`` only; what runs by default takes about a minute on 2 cores.
+The whole spread runs in CI (about two minutes on 2 cores; the helix pairs whose E-L or c-E-L boundary needs
+16-64 s flights are most of it: the fused kernel flies them in seconds).
 """
 
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pytest
@@ -43,12 +42,9 @@ TRAJ = {"hover": Hover(), "helix": HELIX}
 DURATION = 8.0  # [s] the initial horizon, fbl boundary's default; the bisection extends it where needed
 WITHIN = 0.01  # the issue's requirement (see the module docstring)
 
-slow = pytest.mark.skipif(not os.environ.get("FBL_SLOW"), reason="slow (helix spread): set FBL_SLOW=1")
-
-#: (K_p [1/s^2], K_d [1/s], run by default?)
+#: (K_p [1/s^2], K_d [1/s])
 PAIRS = [(100, 10), (100, 80), (200, 40), (400, 20), (400, 40), (400, 80), (900, 30), (900, 60),
          (1600, 20), (1600, 50), (2500, 25), (2500, 80)]
-FAST_HELIX = {(400, 40), (1600, 20)}
 
 
 def _theory(comp: str, tname: str, kp: float, kd: float) -> float:
@@ -60,8 +56,7 @@ def _theory(comp: str, tname: str, kp: float, kd: float) -> float:
 def _cases():
     for kp, kd in PAIRS:
         yield pytest.param(kp, kd, "hover", id=f"{kp}-{kd}-hover")
-        marks = () if (kp, kd) in FAST_HELIX else (slow,)
-        yield pytest.param(kp, kd, "helix", id=f"{kp}-{kd}-helix", marks=marks)
+        yield pytest.param(kp, kd, "helix", id=f"{kp}-{kd}-helix")
 
 
 def test_the_spread_covers_the_issues_range():

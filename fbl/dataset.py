@@ -239,6 +239,14 @@ class Dataset:
                           coords={k: (v.dims, v.data, _nc_attrs(v.attrs)) for k, v in self.coords.items()},
                           attrs=_nc_attrs(self.attrs))
 
+    def netcdf_copy(self, path: str | Path) -> list[Path]:
+        """:meth:`to_netcdf` where xarray (the optional ``xarray`` extra) is installed: ``[path]``, else ``[]``."""
+        try:
+            import xarray  # noqa: F401
+        except ImportError:
+            return []
+        return [self.to_netcdf(path)]
+
     def to_netcdf(self, path: str | Path, engine: str | None = None) -> Path:
         """Write the dataset as netCDF through xarray, atomically; returns the path.
 

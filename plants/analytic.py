@@ -16,7 +16,18 @@ from fbl.integrators import _advance_into_k
 from fbl.models import make_model
 from fbl.vehicle import Vehicle
 
-__all__ = ["AnalyticPlant", "substeps"]
+__all__ = ["AnalyticPlant", "substeps", "check_plant_args"]
+
+
+def check_plant_args(batch_size: object, step: object, integrator: str) -> tuple[int, float, str]:
+    """(B, step [s], integrator) of an analytic plant, validated: B an integer >= 1, step in (0, 0.05] s."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int | np.integer) or batch_size < 1:
+        raise ParameterError("batch_size", batch_size, "an integer >= 1")
+    step = float(check_finite("step", step))
+    if not 0 < step <= 0.05:
+        raise ParameterError("step", step, "a plant step in (0, 0.05] s")
+    integrators.step(integrator)  # validates the name
+    return int(batch_size), step, integrator
 
 
 def substeps(dt: float, step: float, *, what: str = "control period") -> int:
@@ -59,16 +70,8 @@ class AnalyticPlant:
                  sequence: str = kin.DEFAULT_SEQUENCE, step: float = 1e-3, integrator: str = "rk4") -> None:
         self.vehicle = vehicle
         self.sequence = kin.check_sequence(sequence)
-        if not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-            raise ParameterError("batch_size", batch_size, "an integer >= 1")
-        self.batch_size = int(batch_size)
+        self.batch_size, self.step_size, self.integrator = check_plant_args(batch_size, step, integrator)
         self.model = make_model(model, vehicle, self.sequence)
-        step = float(check_finite("step", step))
-        if not 0 < step <= 0.05:
-            raise ParameterError("step", step, "a plant step in (0, 0.05] s")
-        self.step_size = step
-        integrators.step(integrator)  # validates the name
-        self.integrator = integrator
         self.time = 0.0
         self.x = np.zeros((self.batch_size, 12))
 

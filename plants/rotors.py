@@ -37,7 +37,7 @@ from fbl import kinematics as kin
 from fbl.errors import FblError, ParameterError, check_finite
 from fbl.kinematics import _add3, _cross_k, _m3, _mv3, _RW_k, _solve3_k, _solve_W_k, _sub3
 from fbl.vehicle import Vehicle
-from plants.analytic import substeps
+from plants.analytic import check_plant_args, substeps
 
 __all__ = ["RotorPlant"]
 
@@ -172,16 +172,8 @@ class RotorPlant:
             raise ParameterError("vehicle", vehicle, "an fbl.vehicle.Vehicle")
         self.vehicle = vehicle
         self.sequence = kin.check_sequence(sequence)
-        if isinstance(batch_size, bool) or not isinstance(batch_size, int | np.integer) or batch_size < 1:
-            raise ParameterError("batch_size", batch_size, "an integer >= 1")
-        self.batch_size = int(batch_size)
-        step = float(check_finite("step", step))
-        if not 0 < step <= 0.05:
-            raise ParameterError("step", step, "a plant step in (0, 0.05] s")
-        self.step_size = step
-        integrators.step(integrator)  # validates the name
-        self.integrator = integrator
-        self.rotor_time_constant = vehicle.servo_time_constant(step)
+        self.batch_size, self.step_size, self.integrator = check_plant_args(batch_size, step, integrator)
+        self.rotor_time_constant = vehicle.servo_time_constant(self.step_size)
         n = vehicle.n_rotors
         self._dirs = np.ascontiguousarray(vehicle.rotor_directions, dtype=float)
         self._J = np.ascontiguousarray(vehicle.inertia, dtype=float)

@@ -84,10 +84,5 @@ def write_boundary_dataset(ds: Dataset, out: str | Path) -> list[Path]:
             constants[k] = " ".join(str(x) for x in v)
     ds.to_csv(out / RUNS_FILE, ("flight",), constants, first=("round", "ki", "verdict", "stable", "growth_rate"))
     paths.append(out / RUNS_FILE)
-    try:
-        import xarray  # noqa: F401 - optional (the xarray extra)
-    except ImportError:
-        pass
-    else:
-        paths.append(ds.to_netcdf(out / NETCDF_FILE))
+    paths += ds.netcdf_copy(out / NETCDF_FILE)
     return paths

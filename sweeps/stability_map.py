@@ -429,12 +429,7 @@ def write_stability_dataset(ds: Dataset, out: str | Path, setup: FlightSetup | N
     ds.to_csv(out / RUNS_FILE, ("plant", "comp", "kp", "ki"), run_constants(ds),
               first=("verdict", "stable", "status", "growth_rate"))
     paths.append(out / RUNS_FILE)
-    try:
-        import xarray  # noqa: F401 - optional (the xarray extra)
-    except ImportError:
-        pass
-    else:
-        paths.append(ds.to_netcdf(out / NETCDF_FILE))
+    paths += ds.netcdf_copy(out / NETCDF_FILE)
     plants = ds["plant"].tolist()
     for plant in plants:
         fig = plot_stability_map(StabilityMap.from_dataset(ds, plant, setup))

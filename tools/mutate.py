@@ -17,8 +17,8 @@ Usage (from the repository root, with the project's interpreter)::
 Exit status 0 when every mutation was caught (and the baseline, if run, passed), 1 otherwise.
 
 Cost: one pytest run per mutation, each compiling the numba kernels it needs from scratch in the copy.
-Measured on the shared 2-core machine: see docs/mutation.md (about 40-60 s per mutation, 10-13 minutes for the
-whole list), so it is not part of the CI suite; every test it uses is.
+Measured on the shared 2-core machine: 16-81 s per mutation, 13 minutes for the whole list of 14 (docs/mutation.md),
+so it is not part of the CI suite; every test it uses is.
 """
 
 from __future__ import annotations

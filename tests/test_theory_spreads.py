@@ -18,14 +18,14 @@ Tolerance 0.3 % everywhere: the bisection's bracket (rtol 2e-3, the reported val
 the detector's bias and fit noise (it calls sigma < 1e-3 1/s stable; near the boundary sigma changes by ~0.06
 1/s per 1 % of K_i, so the bias is ~0.02 %; the fit of a 2 s tail of two beating modes resolves ~+-0.01 1/s,
 ~+-0.2 %).  Measured (``python tests/test_theory_spreads.py``): hover within +0.14 % of the sampled value in every
-case; helix within 0.27 % of linear theory on paper-x and on the 2x-rotor vehicle at 1 kHz.
+case; helix within 0.27 % of linear theory on paper-x and on the 2x-rotor vehicle at 1 kHz (4 s flights).
 
-Not matched, and marked as such (strict xfail): with larger rotor inertia the simulated helix boundary falls
-below the linearisation, more so at the lower rate: -0.7 % (2x J_r, 500 Hz), -1.4 % (5x J_r, 1 kHz), -2.7 % (5x,
-500 Hz).  The linearisation is not at fault (an independent numpy linearisation,
-tests/test_independent_linearisation.py, gives the same 16224 as fbl's 16222 for the 5x vehicle at 1 kHz);
-a 24 s flight at K_i = 16.1e3 (linear decay rate -0.03 1/s) has its error grow from 5 to 7.5 mrad and level
-off: a nonlinear effect of the gyroscopic coupling near the boundary that no linearisation sees.
+With larger rotor inertia a 4 s flight is not enough: the gyroscopic coupling splits the two attitude modes
+near 20 rad/s into a slow beat (period ~12 s on the 5x vehicle: a 90 s record at K_i = 16.1e3, linear decay
+rate -0.03 1/s, rises from 0.4 to 1.3 mrad and falls back, again and again), and the detector fits the rising
+half of a beat as growth.  Measured on the 5x vehicle at 1 kHz (linear 16224): 4 s flights give -1.4 %, 16 s
+-1.0 %, 30 s -0.7 %, 60 s -0.35 %, 120 s -0.01 %; on the 2x vehicle at 500 Hz -0.7 % (4 s) and -0.05 % (120 s).
+Those cases fly 120 s (a bisection of 120 s flights costs ~4 s on the fused loop).
 """
 
 from __future__ import annotations
@@ -69,22 +69,20 @@ def test_hover_boundary_is_the_sampled_axis_boundary(vehicle, seq, rate, kp, kd)
     assert abs(sim - sampled) < abs(sim - kp * kd)
 
 
-_XFAIL = "simulation below the linearisation with larger rotor inertia (measured {}): see the module docstring"
-HELIX_CASES = ([("paper-x", seq, rate, kp, kd) for seq in ("ZYX", "ZXY", "ZYZ") for rate in RATES
+HELIX_CASES = ([("paper-x", seq, rate, kp, kd, 4.0) for seq in ("ZYX", "ZXY", "ZYZ") for rate in RATES
                 for kp, kd in GAINS]
-               + [("asym-2x-rotors", seq, 1000.0, kp, kd) for seq in ("ZYX", "ZXY") for kp, kd in GAINS]
-               + [pytest.param("asym-2x-rotors", "ZYX", 500.0, 400.0, 40.0,
-                               marks=pytest.mark.xfail(strict=True, reason=_XFAIL.format("-0.7 %"))),
-                  pytest.param("asym-5x-rotors", "ZYX", 1000.0, 400.0, 40.0,
-                               marks=pytest.mark.xfail(strict=True, reason=_XFAIL.format("-1.4 %")))])
+               + [("asym-2x-rotors", seq, 1000.0, kp, kd, 4.0) for seq in ("ZYX", "ZXY") for kp, kd in GAINS]
+               + [("asym-2x-rotors", "ZYX", 500.0, 400.0, 40.0, 120.0),  # slow beat: see the module docstring
+                  ("asym-5x-rotors", "ZYX", 1000.0, 400.0, 40.0, 120.0)])
 
 
-@pytest.mark.parametrize("vehicle, seq, rate, kp, kd", HELIX_CASES)
-def test_cel_helix_boundary_is_the_linearised_boundary(vehicle, seq, rate, kp, kd):
+@pytest.mark.parametrize("vehicle, seq, rate, kp, kd, duration", HELIX_CASES)
+def test_cel_helix_boundary_is_the_linearised_boundary(vehicle, seq, rate, kp, kd, duration):
     v = VEHICLES[vehicle]
     predicted = theory.linear_boundary(v, "cel", HELIX, kp, kd, rate=rate, sequence=seq, rtol=1e-4)
-    # 4 s flights: the tilted helix's attitude modes beat with a period of ~2.4 s
-    sim = _simulated(v, HELIX, seq, rate, kp, kd, 4.0)
+    # 4 s flights on paper-x-like rotors (its attitude modes beat with a period of ~2.4 s), 120 s where the
+    # rotors' gyroscopic coupling makes the beat slow (module docstring)
+    sim = _simulated(v, HELIX, seq, rate, kp, kd, duration)
     assert sim == pytest.approx(predicted, rel=TOLERANCE)
 
 

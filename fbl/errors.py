@@ -66,7 +66,15 @@ def _short(value: object) -> str:
 
 
 def check_finite(name: str, value: object) -> np.ndarray:
-    """Return ``value`` as a float array, raising :class:`ParameterError` if any entry is NaN or infinite."""
+    """Return ``value`` as a float array, raising :class:`ParameterError` if any entry is NaN or infinite,
+    or is not a number at all (a string such as ``"400"``, or ``True``/``False``, is refused, not converted)."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raw = None
+    if raw is not None and (raw.dtype.kind in "USb" or (raw.dtype.kind == "O" and any(
+            isinstance(x, str | bytes | bool | np.bool_) for x in raw.ravel()))):
+        raise ParameterError(name, value, "a real number or array of real numbers (not a string or true/false)")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:

@@ -178,3 +178,13 @@ def test_a_diverging_run_is_reported_with_a_status_and_reason():
     text = res.summary(0)
     assert text.startswith("unstable") and "t =" in text and "nan" not in text.lower()
     assert res.summary(1).startswith("stable")
+
+
+@pytest.mark.parametrize("value", ["400", True, [400.0, "40"], np.array([True, False])])
+def test_a_gain_that_is_not_a_number_is_refused_not_converted(value):
+    """``Gains(kp="400")`` used to be flown as 400 (numpy converts the string); a string or a boolean is a mistake
+    in the caller's input, refused at the boundary with the parameter's name (``fbl.errors.check_finite``)."""
+    from fbl.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="kp"):
+        Gains(kp=value)

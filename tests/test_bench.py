@@ -8,6 +8,8 @@ import pytest
 
 from fbl.cli import main
 
+pytestmark = [pytest.mark.slow]
+
 
 @pytest.mark.parametrize("mujoco", [False, True])
 def test_bench_quick_json_has_the_documented_keys(mujoco, capsys):

@@ -35,6 +35,8 @@ from fbl.controller import Gains
 from fbl.vehicle import preset
 from trajectories.shapes import Helix, Hover
 
+pytestmark = [pytest.mark.slow]
+
 VEHICLE = preset("paper-x")
 RATE = 1000.0
 HELIX = Helix(5.0, 1.0, 0.5)
@@ -172,6 +174,7 @@ def test_the_boundary_extends_its_horizon_where_short_flights_mislead():
 # grows from the kick and, at 0.12 rad, saturates into a limit cycle.  The growth-rate fit of the last half sees
 # the growth at 4-10 s and the plateau at 20 s; the detector's growth_factor rule calls both unstable.  (Before
 # the rotor physics merge the verdicts flipped: stable, unstable, unstable, stable, stable.)
+@pytest.mark.mujoco
 def test_mujoco_verdicts_at_the_papers_ki_do_not_depend_on_the_horizon():
     kp, kd = 400.0, 40.0
     kis, comps = np.array([15.5e3, 16e3]), ["el", "cel"]

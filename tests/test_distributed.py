@@ -31,6 +31,8 @@ from sweeps import stability_map as sm
 from sweeps.distributed import MANIFEST, CheckpointError, chunk_path, config_hash, run_chunks
 from trajectories.shapes import Helix
 
+pytestmark = [pytest.mark.dask, pytest.mark.slow]
+
 distributed = pytest.importorskip("distributed", reason="the dask extra is not installed")
 
 # a short envelope window so that 0.5 s flights still get fitted growth rates (compared bit for bit below)

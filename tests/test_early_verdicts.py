@@ -70,7 +70,8 @@ def test_fused_and_step_by_step_loops_stop_the_same_members_bit_for_bit() -> Non
     assert a.verdict == b.verdict and a.status == b.status
 
 
-@pytest.mark.parametrize(("plant", "duration", "n"), [("analytic", 20.0, 48), ("mujoco", 8.0, 12)])
+@pytest.mark.parametrize(("plant", "duration", "n"), [("analytic", 20.0, 48),
+                                                 pytest.param("mujoco", 8.0, 12, marks=pytest.mark.mujoco)])
 def test_verdicts_with_early_stopping_equal_full_length_flights(plant: str, duration: float, n: int) -> None:
     """The default K_i grid of ``fbl sweep`` (8e3 .. 20e3), both compensations, fewer points and (MuJoCo) a shorter
     horizon here; on MuJoCo the sweep's lumped-rotor model, as the sweeps fly it."""

@@ -30,6 +30,8 @@ from fbl.controller import Gains
 from fbl.vehicle import preset
 from trajectories.shapes import Helix, Hover
 
+pytestmark = [pytest.mark.mujoco]
+
 ROOT = Path(__file__).resolve().parents[1]
 KI = np.array([8e3, 15.5e3, 16e3] * 2)
 COMPS = ["el"] * 3 + ["cel"] * 3
@@ -141,6 +143,7 @@ _RENDER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.gl
 def test_rendering_shows_the_moving_vehicle(tmp_path: Path) -> None:
     """Frames of a flight are not blank and change; fbl's video path writes an MP4 (or GIF) and a still PNG."""
     env = dict(os.environ)

@@ -15,6 +15,8 @@ import pytest
 from fbl.equivalence import QUANTITIES, REFERENCES, equivalence_study
 from fbl.vehicle import preset
 
+pytestmark = [pytest.mark.mujoco]
+
 HORIZON = 3.0
 STEPS = (0.01, 0.001)
 

@@ -24,6 +24,8 @@ from fbl.vehicle import Vehicle, preset
 from plants.base import Plant
 from plants.mujoco_plant import MujocoPlant, _quat_from_matrix, mjcf
 
+pytestmark = [pytest.mark.mujoco]
+
 E3 = np.array([0.0, 0.0, 1.0])
 EPS = np.finfo(float).eps
 
@@ -436,6 +438,7 @@ def _run_render(env: dict[str, str]) -> str:
     return out.stdout
 
 
+@pytest.mark.gl
 def test_render_frames_with_egl_or_a_clear_error() -> None:
     env = {k: val for k, val in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env["MUJOCO_GL"] = "egl"
@@ -446,6 +449,7 @@ def test_render_frames_with_egl_or_a_clear_error() -> None:
     assert "OK (2, 48, 64, 3) uint8 1" in out
 
 
+@pytest.mark.gl
 def test_render_frames_without_a_gl_backend_raises_fbl_error() -> None:
     env = {k: val for k, val in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
     out = _run_render(env)

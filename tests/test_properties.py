@@ -493,6 +493,7 @@ def _mujoco_plant_steps(timestep, integrator, q0, w, dt_steps, batch):
     MUJOCO_REACH.hit()
 
 
+@pytest.mark.mujoco
 def test_mujoco_plant_steps_valid_inputs_to_finite_states():
     run_reaching(_mujoco_plant_steps, MUJOCO_REACH, 1.0)
 
@@ -530,6 +531,7 @@ def _mujoco_plant_rejects(case, bad):
     pytest.fail(f"{case} = {bad!r} was accepted")
 
 
+@pytest.mark.mujoco
 def test_mujoco_plant_rejects_each_bad_input_with_the_packages_error():
     run_reaching(_mujoco_plant_rejects, BAD_MUJOCO_REACH, 0.8)
 

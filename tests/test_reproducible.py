@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from fbl.boundary import FlightSetup, fly_gains
 from fbl.controller import Gains
@@ -41,6 +42,7 @@ def test_two_fly_gains_calls_are_bit_identical_fused_and_recorded():
           fly_gains(setup, GAINS, COMPS, record=True, record_every=7))
 
 
+@pytest.mark.mujoco
 def test_two_mujoco_flights_are_bit_identical():
     setup = FlightSetup(VEHICLE, Helix(5.0, 1.0, 0.5), duration=0.5, plant="mujoco")
     g = Gains(kp=400.0, ki=[8e3, 16e3], kd=40.0)
@@ -69,6 +71,7 @@ def _fbl(args: list[str], cwd: Path) -> str:
     return proc.stdout
 
 
+@pytest.mark.mujoco
 def test_fig3_command_twice_gives_identical_json_and_files(tmp_path):
     """Two separate processes of ``fbl fig3 --plant analytic --duration 1 --json`` (same --out)."""
     out = tmp_path / "fig3"

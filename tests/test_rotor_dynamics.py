@@ -101,7 +101,7 @@ def test_yaw_angular_momentum_balance_with_the_reaction_torque() -> None:
     assert abs(v.inertia[2, 2] * x[11] + gained - M3 * n * H) < 1e-12
 
 
-@pytest.mark.parametrize("kind", ["analytic-rotors", "mujoco"])
+@pytest.mark.parametrize("kind", ["analytic-rotors", pytest.param("mujoco", marks=pytest.mark.mujoco)])
 def test_motor_lag_makes_thrust_follow_the_closed_form_speed(kind: str) -> None:
     """Level, a uniform step of every command (no yaw change): ``w(t) = w_c + (w_0 - w_c) e^{-t/tau}``, so the
     climb speed is ``v_z(t) = int_0^t (k_f n w(t')^2 / m - g) dt'`` (closed form below).  RK4 at 1 ms resolves
@@ -126,6 +126,7 @@ def test_motor_lag_makes_thrust_follow_the_closed_form_speed(kind: str) -> None:
     assert abs(plant.observe()[0, 5] - vz) < 2e-6
 
 
+@pytest.mark.mujoco
 def test_mujoco_and_the_rotor_plant_fly_the_same_closed_loop() -> None:
     """Same airframe, same rotor servo, same RK4 step: the two plants are one ODE (the MuJoCo rotor bodies' hub
     masses and transverse inertia are folded into the same total mass properties).  Measured agreement over a
@@ -213,6 +214,7 @@ def test_hover_boundary_on_the_rotor_plant_is_the_sampled_theory() -> None:
     assert abs(found / theory - 1.0) < 5e-3, (found, theory)
 
 
+@pytest.mark.mujoco
 def test_helix_boundaries_agree_between_mujoco_and_the_rotor_plant() -> None:
     """The E-L helix boundary (the one the rotors' physics moves) on both plants, same bisection: they are one
     ODE, so they find the same verdicts on the same grid (measured 14630.3 on both at 4 s, rtol 2e-3).  The
@@ -226,7 +228,7 @@ def test_helix_boundaries_agree_between_mujoco_and_the_rotor_plant() -> None:
     assert abs(found["mujoco"] / found["analytic-rotors"] - 1.0) < 5e-3, found
 
 
-@pytest.mark.parametrize("kind", ["analytic-rotors", "mujoco"])
+@pytest.mark.parametrize("kind", ["analytic-rotors", pytest.param("mujoco", marks=pytest.mark.mujoco)])
 def test_servo_torque_limit_bounds_the_rotor_acceleration_and_is_reported(kind: str) -> None:
     """A uniform speed step (no net yaw: the airframe does not turn) with ``motor_torque_max`` = u: each rotor
     accelerates at exactly u / J_r while limited, so after t its speed has grown by u t / J_r (RK4 integrates a

@@ -1,0 +1,19 @@
+"""Test markers (``--strict-markers`` in pyproject.toml: an unregistered marker is an error).
+
+Select or skip groups with ``-m``, e.g. ``python -m pytest -m "not slow and not mujoco"`` for a quick run of the
+analytic core (CI runs everything).
+"""
+
+from __future__ import annotations
+
+MARKERS = {
+    "mujoco": "flies or builds the MuJoCo plant",
+    "gl": "renders offscreen (MUJOCO_GL=egl, Mesa); skips or expects a clear error without it",
+    "dask": "starts a dask.distributed LocalCluster on loopback",
+    "slow": "takes more than a few seconds on 2 cores (numba compilation, long flights, notebooks)",
+}
+
+
+def pytest_configure(config) -> None:
+    for name, help_text in MARKERS.items():
+        config.addinivalue_line("markers", f"{name}: {help_text}")

@@ -72,6 +72,19 @@ def continuous_axis_poles(kp: float, ki: float, kd: float) -> np.ndarray:
     return ct.poles(ct.tf([1.0], [1.0, kd, kp, ki]))
 
 
+def _axis_parts(kp: float, ki: float, kd: float, rate: float) -> tuple[ct.StateSpace, ct.StateSpace]:
+    """(plant, controller) of one axis at control rate ``rate`` [Hz], as :func:`axis_loop` describes them.
+
+    Plant: ``eta'' = v`` with v held over each period h (exact ZOH discretisation), output [eta, eta_dot].
+    Controller (negative feedback folded in): state zeta = -xi, ``zeta_k = zeta_{k-1} + h eta_k``,
+    ``v = -(K_p + K_i h) eta - K_d eta_dot - K_i zeta_{k-1}``.
+    """
+    h = 1.0 / float(check_positive("rate", rate))
+    plant = ct.c2d(ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], np.eye(2), np.zeros((2, 1))), h, "zoh")
+    ctrl = ct.ss([[1.0]], [[h, 0.0]], [[-ki]], [[-(kp + ki * h), -kd]], h)
+    return plant, ctrl
+
+
 def axis_loop(kp: float, ki: float, kd: float, rate: float) -> ct.StateSpace:
     """Discrete closed loop of one axis (state [eta, eta_dot, xi]) at control rate ``rate`` [Hz].
 
@@ -80,19 +93,14 @@ def axis_loop(kp: float, ki: float, kd: float, rate: float) -> ct.StateSpace:
     reference: ``e = -eta``, ``e_dot = -eta_dot``, ``xi_k = xi_{k-1} + h e_k`` and
     ``v = K_p e + K_i xi_k + K_d e_dot``.
     """
-    h = 1.0 / float(check_positive("rate", rate))
-    plant = ct.c2d(ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], np.eye(2), np.zeros((2, 1))), h, "zoh")
-    # controller state zeta = -xi: zeta_k = zeta_{k-1} + h eta_k; v = -(K_p + K_i h) eta - K_d eta_dot - K_i zeta_{k-1}
-    ctrl = ct.ss([[1.0]], [[h, 0.0]], [[-ki]], [[-(kp + ki * h), -kd]], h)
+    plant, ctrl = _axis_parts(kp, ki, kd, rate)
     return ct.feedback(plant, ctrl, sign=1)
 
 
 def axis_loop_gain(kp: float, ki: float, kd: float, rate: float) -> ct.StateSpace:
     """Loop transfer of one axis broken at v (controller times plant), for ``control.stability_margins``."""
-    h = 1.0 / float(check_positive("rate", rate))
-    plant = ct.c2d(ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], np.eye(2), np.zeros((2, 1))), h, "zoh")
-    ctrl = ct.ss([[1.0]], [[h, 0.0]], [[ki]], [[kp + ki * h, kd]], h)
-    return ct.series(plant, ctrl)
+    plant, ctrl = _axis_parts(kp, ki, kd, rate)
+    return ct.series(plant, -ctrl)
 
 
 def _bisect(stable_at, lo: float, hi: float, rtol: float) -> float:
@@ -126,25 +134,20 @@ def rotated_axis_boundary(kp: float, kd: float, rate: float, angle: float, rtol:
     ``G`` (:func:`el_gain_matrix`) has eigenvalues ``{1, e^{+-i angle}}``, so in G's eigenbasis each mode is
     one axis loop whose commanded acceleration is turned by ``angle`` in the complex plane (a rotation of
     the commanded eta_ddot in the pitch-yaw plane, not a gain reduction).  ``angle = 0`` is
-    :func:`sampled_boundary`.  State ``[eta, eta_dot, xi_{k-1}]``, as :func:`axis_loop`; bisection on the
-    spectral radius (complex, so in numpy rather than python-control).
+    :func:`sampled_boundary`.  The plant and controller of :func:`axis_loop`; bisection on the spectral
+    radius of the closed loop (complex, so in numpy rather than python-control).
     """
     kp, kd = float(check_positive("kp", kp)), float(check_positive("kd", kd))
-    h = 1.0 / float(check_positive("rate", rate))
+    check_positive("rate", rate)
     angle = float(angle)
     if not (np.isfinite(angle) and abs(angle) < np.pi / 2):
         raise ParameterError("angle", angle, "a rotation |angle| < pi/2 rad")
     lam = np.exp(1j * angle)
-    Ad = np.array([[1.0, h], [0.0, 1.0]])
-    Bd = np.array([0.5 * h * h, h])
 
     def stable(ki: float) -> bool:
-        # v = K_p e + K_i xi_k + K_d e_dot with e = -eta, xi_k = xi_{k-1} + h e
-        K = lam * np.array([-(kp + ki * h), -kd, ki])
-        A = np.zeros((3, 3), complex)
-        A[0:2, 0:2] = Ad
-        A[0:2, :] += np.outer(Bd, K)
-        A[2] = (-h, 0.0, 1.0)
+        # the loop of axis_loop with the plant's input multiplied by lam: x+ = Ap x + lam Bp u, u = Cc z + Dc x
+        plant, ctrl = _axis_parts(kp, ki, kd, rate)
+        A = np.block([[plant.A + lam * plant.B @ ctrl.D, lam * plant.B @ ctrl.C], [ctrl.B, ctrl.A]])
         return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
 
     theory = routh_hurwitz_boundary(kp, kd)

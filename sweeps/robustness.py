@@ -11,8 +11,7 @@ rotor-speed commands.  Three factors are defined:
 * ``inertia_error``: the same with the inertia alone (the mass right), which isolates the inversion's
   gain error from the outer loop's;
 * ``motor_lag``: the motor time constant [s] of the vehicle (``Vehicle.motor_time_constant``),
-  flown on the plant with rotor dynamics (``analytic-rotors``).  This needs the vehicle field and
-  the plant kind; where they are missing the factor raises :class:`~fbl.errors.ParameterError`.
+  flown on the plant with rotor dynamics (``analytic-rotors``).
 
 :func:`robustness_curve` finds the K_i boundary at every value of one factor, for each
 compensation, in ONE batched bisection (:func:`fbl.margins.batched_bisection`): each round flies
@@ -78,12 +77,6 @@ def _inertia_error(vehicle: Vehicle, value: float, rate: float) -> Variant:
 
 
 def _motor_lag(vehicle: Vehicle, value: float, rate: float) -> Variant:
-    from plants import PLANTS
-
-    if "motor_time_constant" not in getattr(type(vehicle), "__dataclass_fields__", {}) or \
-            "analytic-rotors" not in PLANTS:
-        raise ParameterError("factor", "motor_lag", "a package with Vehicle.motor_time_constant and the "
-                             "'analytic-rotors' plant (rotor dynamics with motor lag); this one has neither")
     if not (np.isfinite(value) and value >= 0):
         raise ParameterError("motor_lag", value, "a motor time constant >= 0 s")
     lagged = vehicle.replace(motor_time_constant=float(value))

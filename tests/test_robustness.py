@@ -110,12 +110,6 @@ def test_results_are_labelled_files(curves):
 
 
 def test_motor_lag_is_a_parameter_away():
-    from plants import PLANTS
-
-    if "analytic-rotors" not in PLANTS:
-        with pytest.raises(ParameterError, match="motor_time_constant"):
-            variant("motor_lag", VEHICLE, 0.02)
-        return
     lag = robustness_curve("motor_lag", [0.0, 0.02], VEHICLE, Hover(), "hover", comps=("cel",), duration=DURATION,
                            rtol=1e-2)
     # a first-order motor lag costs phase in the attitude loop: the boundary falls

@@ -88,7 +88,7 @@ def test_yaw_angular_momentum_balance_with_the_reaction_torque() -> None:
     w_h = v.hover_speeds()
     w = w_h * (1.0 + 0.01 * v.rotor_directions)  # yaw: faster +1 rotors, slower -1 rotors
     M3 = float((w * w) @ v.allocation[3])
-    H0 = v.inertia[2, 2] * 0.0 + v.rotor_inertia * float(np.sum(w_h * v.rotor_directions))
+    H0 = v.rotor_inertia * float(np.sum(w_h * v.rotor_directions))  # the airframe starts at rest (omega = 0)
     n = 50
     for _ in range(n):
         plant.step(w[None, :], H)

@@ -36,6 +36,7 @@ from fbl import integrators
 from fbl import kinematics as kin
 from fbl.errors import FblError, ParameterError, check_finite
 from fbl.kinematics import _add3, _cross_k, _m3, _mv3, _RW_k, _solve3_k, _solve_W_k, _sub3
+from fbl.models import NewtonEuler
 from fbl.vehicle import Vehicle
 from plants.analytic import check_plant_args, substeps
 
@@ -129,21 +130,6 @@ def _advance_rotor_b(tab, x: np.ndarray, w: np.ndarray, h: float, nsub: int, ide
                 xb[j] += h * acc
 
 
-@njit(cache=True, error_model="numpy")
-def _observe_rotor_b(x: np.ndarray, ax: np.ndarray, out: np.ndarray) -> None:
-    """q = [p, p_dot, eta, eta_dot] (B, 12) of the N-E part of x (eqs. 9-10)."""
-    axt = (ax[0], ax[1], ax[2])
-    for b in range(x.shape[0]):
-        R, Wm = _RW_k((x[b, 6], x[b, 7], x[b, 8]), axt)
-        p_dot = _mv3(R, (x[b, 3], x[b, 4], x[b, 5]))
-        eta_dot = _solve_W_k(Wm, (x[b, 9], x[b, 10], x[b, 11]), axt)
-        for i in range(3):
-            out[b, i] = x[b, i]
-            out[b, 3 + i] = p_dot[i]
-            out[b, 6 + i] = x[b, 6 + i]
-            out[b, 9 + i] = eta_dot[i]
-
-
 class RotorPlant:
     """A batch of B vehicles: N-E airframe plus rotor spin dynamics (module docstring).
 
@@ -188,6 +174,7 @@ class RotorPlant:
         self._u_max = float(vehicle.motor_torque_max or 0.0)
         self._ideal = vehicle.motor_time_constant == 0.0
         self._ax = kin.axes(self.sequence)
+        self._ne = NewtonEuler(vehicle, self.sequence)  # the airframe's state conversions
         self._tab = _TABLEAUS[integrators.METHOD_ID[integrator]]
         self.time = 0.0
         self.x = np.zeros((self.batch_size, 12 + n))
@@ -206,12 +193,8 @@ class RotorPlant:
             w0 = np.broadcast_to(w0, (B, n))
         except ValueError as exc:
             raise ParameterError("rotor_speeds", np.shape(w0), f"shape ({B}, {n}) or ({n},) [rad/s]") from exc
-        eta = q0[:, 6:9]
         x = np.zeros((B, 12 + n))
-        x[:, 0:3] = q0[:, 0:3]
-        x[:, 3:6] = np.einsum("bji,bj->bi", kin.rotation(eta, self.sequence), q0[:, 3:6])
-        x[:, 6:9] = eta
-        x[:, 9:12] = np.einsum("bij,bj->bi", kin.W(eta, self.sequence), q0[:, 9:12])
+        x[:, :12] = self._ne.from_generalized(q0)  # [p, v_body, eta, omega] (eqs. 9-10)
         x[:, 12:] = w0 * self._dirs
         self.x = x
         self.time = 0.0
@@ -231,10 +214,9 @@ class RotorPlant:
         self.time += dt
 
     def observe(self) -> np.ndarray:
-        out = np.empty((self.batch_size, 12))
+        """q = [p, p_dot, eta, eta_dot] (B, 12) of the N-E part of the state (the N-E model's conversion)."""
         with np.errstate(all="ignore"):
-            _observe_rotor_b(np.ascontiguousarray(self.x), self._ax, out)
-        return out
+            return self._ne.to_generalized(self.x[:, :12])
 
     def rotor_speeds_actual(self) -> np.ndarray:
         """The simulated rotor speeds ``w_i = d_i s_i`` [rad/s], (B, n), signed as the commands."""

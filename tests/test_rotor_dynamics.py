@@ -171,8 +171,8 @@ def test_reaction_allocation_realises_the_commanded_yaw_torque() -> None:
     """Ideal torque source: the paper's N-E plant, where ``J_zz omega_z_dot = M_3`` at a level attitude.  On the
     rotor plant the reaction allocation must give the same yaw-rate response to first order in M_3; the error
     left is second order (``w^2`` linearised about the filter state) plus the servo's slip (``n J_r / J_zz`` ~ 1 %
-    of the transient of the first ticks).  The static allocation is off by the factor ``1 + T_y / tau_r`` at
-    first (T_y = J_r / (2 k_m w_h) = 0.205 s, tau_r = 2 ms): ~100x."""
+    of the transient of the first ticks); measured 0.73 %, tolerance 3 %.  The static allocation is off by the
+    factor ``1 + T_y / tau_r`` at first (T_y = J_r / (2 k_m w_h) = 0.205 s, tau_r = 2 ms): measured 82x."""
     M3 = 1e-3  # N m, small: first order
     ideal = _yaw_response("static", "analytic", M3)
     reaction = _yaw_response("reaction", "analytic-rotors", M3)

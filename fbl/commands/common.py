@@ -91,6 +91,10 @@ def yaw_from_args(args: argparse.Namespace) -> str | float:
 
 
 def trajectory_from_args(args: argparse.Namespace):
+    """``--trajectory`` hover or helix (``--radius``, ``--helix-rate``, ``--climb``, ``--yaw``; a command without
+    ``--yaw``, one that needs a relative equilibrium, gets the heading along the path)."""
+    if not hasattr(args, "yaw"):
+        args = argparse.Namespace(**vars(args), yaw="tangent")
     if args.trajectory == "hover":
         return Hover()
     return Helix(radius=args.radius, rate=args.helix_rate, climb=args.climb, yaw=yaw_from_args(args))

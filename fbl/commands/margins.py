@@ -11,7 +11,15 @@ import argparse
 
 import numpy as np
 
-from fbl.commands.common import Formatter, add_gain_options, add_output_options, config_of, emit_json, output_dir
+from fbl.commands.common import (
+    Formatter,
+    add_gain_options,
+    add_output_options,
+    config_of,
+    emit_json,
+    output_dir,
+    trajectory_from_args,
+)
 from fbl.errors import ParameterError
 
 
@@ -47,14 +55,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _trajectory(args: argparse.Namespace):
-    from trajectories.shapes import Helix, Hover
-
-    if args.trajectory == "hover":
-        return Hover()
-    return Helix(args.radius, args.helix_rate, args.climb, yaw="tangent")
-
-
 def point_margins(args: argparse.Namespace) -> dict:
     """The JSON object of one operating point (and its simulated margins with --verify)."""
     from fbl.controller import Gains
@@ -62,7 +62,7 @@ def point_margins(args: argparse.Namespace) -> dict:
     from fbl.vehicle import load_vehicle
 
     vehicle = load_vehicle(args.vehicle)
-    traj = _trajectory(args)
+    traj = trajectory_from_args(args)
     gains = Gains(kp=args.kp, ki=args.ki, kd=args.kd, kp_pos=args.kp_pos, kd_pos=args.kd_pos)
     m = margins(vehicle, args.comp, gains, traj, args.rate)
     obj = m.as_dict() | {"trajectory": args.trajectory, "vehicle": vehicle.name}
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
             from sweeps.margins import margins_against_ki, margins_against_tilt, write_margins
 
             vehicle = load_vehicle(args.vehicle)
-            by_ki = margins_against_ki(vehicle, np.array(args.kis), _trajectory(args), args.trajectory,
+            by_ki = margins_against_ki(vehicle, np.array(args.kis), trajectory_from_args(args), args.trajectory,
                                        kp=args.kp, kd=args.kd, kp_pos=args.kp_pos, kd_pos=args.kd_pos,
                                        rate=args.rate)
             by_tilt = margins_against_tilt(vehicle, np.array(args.tilts), args.ki, args.radius, args.climb,

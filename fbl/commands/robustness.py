@@ -7,7 +7,15 @@ import sys
 
 import numpy as np
 
-from fbl.commands.common import Formatter, add_gain_options, add_output_options, config_of, emit_json, output_dir
+from fbl.commands.common import (
+    Formatter,
+    add_gain_options,
+    add_output_options,
+    config_of,
+    emit_json,
+    output_dir,
+    trajectory_from_args,
+)
 from fbl.errors import ParameterError
 
 
@@ -44,12 +52,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from fbl.vehicle import load_vehicle
     from sweeps.robustness import FACTORS, robustness_curve, variant, write_robustness
-    from trajectories.shapes import Helix, Hover
 
     if not (np.isfinite(args.duration) and args.duration > 0):
         raise ParameterError("--duration", args.duration, "a flight time > 0 s")
     vehicle = load_vehicle(args.vehicle)
-    traj = Hover() if args.trajectory == "hover" else Helix(args.radius, args.helix_rate, args.climb, yaw="tangent")
+    traj = trajectory_from_args(args)
     values = {"delay": np.array(args.delays_ms) * 1e-3, "model_error": np.array(args.scales),
               "inertia_error": np.array(args.scales),
               "motor_lag": np.array(args.lags_ms) * 1e-3}

@@ -1,0 +1,576 @@
+"""The batched linear-theory engine: many closed loops linearised at once, K_i boundaries without re-linearising.
+
+:func:`fbl.analysis.theory.closed_loop_linearization` linearises one control tick of controller + plant at a
+relative equilibrium (hover, or a yaw-tangent helix) by Newton's method and central differences, and
+:func:`fbl.analysis.theory.linear_boundary` bisects on K_i, linearising again at every K_i.  This module does
+the same for a whole batch of *cells* (gain sets, compensations, equilibria) in a few batched ticks, using
+two facts of the loop:
+
+1. **The equilibrium does not depend on the attitude gains.**  At a relative equilibrium the integral state
+   is constant, so the attitude error ``e_k = (xi_k - xi_{k-1}) / h`` is 0 and its rate too; the desired
+   eta_ddot is then ``v = eta_ddot_d + K_i xi`` (:mod:`fbl.control.controller`), and what the plant needs of
+   it does not involve K_p, K_d or K_i.  So the state, rotor speeds and ``K_i xi`` are the same for every
+   attitude gain set of one (trajectory, compensation, position gains): Newton's method runs once per such
+   *group* (on one representative cell) and every other cell takes ``xi = (K_i xi)_rep / K_i``.  Each cell's
+   residual ``max |F(y) - y|`` is checked, and a cell that misses the tolerance gets its own Newton steps.
+2. **K_i enters the tick's Jacobian affinely.**  ``v`` is the only place K_i acts, through ``K_i xi_k`` with
+   ``xi_k = xi_{k-1} + h e_k(y)`` independent of K_i, and ``v`` itself is the same at every K_i's
+   equilibrium.  Hence ``dF/dy (K_i) = A_0 + K_i S`` exactly, and two Jacobians (at ``K_a`` and ``K_b``)
+   give ``S = (A(K_b) - A(K_a)) / (K_b - K_a)``.  The boundary is then a search on the spectral radius of
+   ``A_0 + K_i S`` over K_i for all cells at once (batched eigenvalues), with no further tick evaluations.
+
+The tick map is that of :class:`fbl.analysis.theory.TickMap` (same coordinates: position and velocity
+errors in the heading frame, eta with eta_2 - psi_ref, eta_dot, xi, the controller's previous rotor speeds),
+for the paper's N-E plant (``analytic``) and for the plant with rotor dynamics (``analytic-rotors``,
+:class:`plants.rotors.RotorPlant`), whose actual rotor speeds are n more coordinates.  The controller's
+allocation is resolved for the plant as in a flight (:meth:`fbl.control.controller.Controller.match_plant`:
+the reaction allocation on a plant with rotor momentum), and the motor lag is that of the vehicle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fbl.control.controller import Controller, Gains
+from fbl.dynamics import kinematics as kin
+from fbl.dynamics.vehicle import Vehicle
+from fbl.errors import ParameterError, check_choice
+from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, Q_P, Q_P_DOT, REF_P, REF_PSI, REF_V
+from fbl.sim.closed_loop import initial_state
+from plants import make_plant
+from trajectories.reference import Reference, Trajectory
+
+__all__ = ["LINEAR_PLANTS", "LoopSettings", "Group", "CellLinearization", "linearize_groups", "BoundarySearch",
+           "ki_boundaries", "STATUS_OK", "STATUS_NO_STABLE", "STATUS_NO_UPPER", "STATUSES"]
+
+#: Plants the engine linearises: the paper's N-E plant and the same airframe with rotor dynamics.
+LINEAR_PLANTS = ("analytic", "analytic-rotors")
+
+#: Boundary statuses (:class:`BoundarySearch`): a boundary was found; no K_i > 0 down to ``ki_floor`` K_p K_d is
+#: stable; the loop stays stable up to ``ki_ceiling`` K_p K_d (no boundary found there).
+STATUS_OK, STATUS_NO_STABLE, STATUS_NO_UPPER = "ok", "no stable K_i", "no upper bound"
+STATUSES = (STATUS_OK, STATUS_NO_STABLE, STATUS_NO_UPPER)
+
+#: Central-difference steps, relative to max(|y|, 1): those of :meth:`fbl.analysis.theory.TickMap.jacobian`.
+_EPS = 1e-6
+#: Newton stops when the relative residual max |F(y) - y| / max(|y|, 1) is below this (the theory module's
+#: absolute 1e-12, relative to the scale of each coordinate).
+_NEWTON_TOL = 1e-13
+#: A transferred equilibrium (fact 1) is accepted below this relative residual: 1000 times the rounding of
+#: one tick (~1e-16 relative per operation, ~1e-13 after the tick's few hundred operations), far below what
+#: would move a central difference of step 1e-6 (error ~ residual / 1e-6 relative).
+_RESIDUAL_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """What every cell shares: the vehicle, the plant and the timing of the sampled loop.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The plant's vehicle (and the controller's model unless ``controller_vehicle`` is given).
+    plant : {"analytic", "analytic-rotors"}, default "analytic"
+        The plant linearised (:data:`LINEAR_PLANTS`).
+    rate : float, default 1000
+        Control rate [Hz] (zero-order hold).
+    plant_step : float, default 1e-3
+        The plant's integration step [s].
+    integrator : str, default "rk4"
+        The plant's fixed-step method.
+    sequence : str, default "ZYX"
+        Euler sequence (first rotation about z: the heading-frame coordinates need it).
+    allocation : str, default "auto"
+        The controller's allocation (``auto``: resolved for the plant as in a flight).
+    controller_vehicle : Vehicle, optional
+        The vehicle the controller believes in, when it is not ``vehicle`` (model error).
+    """
+
+    vehicle: Vehicle
+    plant: str = "analytic"
+    rate: float = 1000.0
+    plant_step: float = 1e-3
+    integrator: str = "rk4"
+    sequence: str = kin.DEFAULT_SEQUENCE
+    allocation: str = "auto"
+    controller_vehicle: Vehicle | None = None
+
+    def __post_init__(self) -> None:
+        check_choice("plant", self.plant, LINEAR_PLANTS)
+        seq = kin.check_sequence(self.sequence)
+        if seq[0] != "Z":
+            raise ParameterError("sequence", self.sequence, "a sequence whose first rotation is about z "
+                                 "(ZYX, ZXY, ZXZ, ZYZ) for the relative-equilibrium linearisation")
+        object.__setattr__(self, "sequence", seq)
+
+    @property
+    def rotor_states(self) -> bool:
+        """Whether the plant carries the actual rotor speeds as states (``analytic-rotors``)."""
+        return self.plant == "analytic-rotors"
+
+    def dim(self) -> int:
+        """Coordinates per cell: 12 (q) + 3 (xi) + n (previous speeds) [+ n actual speeds]."""
+        n = self.vehicle.n_rotors
+        return 15 + n + (n if self.rotor_states else 0)
+
+
+@dataclass(frozen=True)
+class Group:
+    """Cells that share one relative equilibrium: a trajectory (B = 1), a compensation and position gains.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        A relative equilibrium (B = 1): :class:`~trajectories.shapes.Hover` or a
+        :class:`~trajectories.shapes.Helix` with ``yaw="tangent"``.
+    compensation : str
+        ``"el"``, ``"cel"`` or ``"none"`` (or an inertia-error variant of :mod:`fbl.control.compensation`).
+    kp, kd : ndarray, shape (G,)
+        Attitude K_p [1/s^2] and K_d [1/s] of the group's cells.
+    kp_pos, kd_pos : float
+        Position gains [1/s^2], [1/s] (shared by the group: the equilibrium may depend on them).
+    """
+
+    trajectory: Trajectory
+    compensation: str
+    kp: np.ndarray
+    kd: np.ndarray
+    kp_pos: float = float(Gains.kp_pos)
+    kd_pos: float = float(Gains.kd_pos)
+
+    def __post_init__(self) -> None:
+        kp, kd = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (self.kp, self.kd))
+        if kp.shape != kd.shape or kp.ndim != 1 or kp.size == 0:
+            raise ParameterError("kp, kd", (kp.shape, kd.shape), "two 1-D arrays of the same length >= 1")
+        for name, arr in (("kp", kp), ("kd", kd)):
+            if not np.all(np.isfinite(arr) & (arr > 0)):
+                raise ParameterError(name, arr[~(np.isfinite(arr) & (arr > 0))][0], "finite gains > 0")
+        object.__setattr__(self, "kp", kp)
+        object.__setattr__(self, "kd", kd)
+        if getattr(self.trajectory, "batch_size", 1) != 1:
+            raise ParameterError("trajectory", self.trajectory.batch_size, "one relative equilibrium (B = 1)")
+
+
+@dataclass
+class CellLinearization:
+    """The tick's Jacobian of every cell as ``A(K_i) = A0 + K_i S``, and the cells' equilibria.
+
+    Parameters
+    ----------
+    A0, S : ndarray, shape (C, N, N)
+        The affine Jacobian in K_i [-, s^3].
+    y_eq : ndarray, shape (C, N)
+        Each cell's fixed point at ``ki_ref`` (tick-map coordinates).
+    ki_ref : ndarray, shape (C,)
+        The K_i [1/s^3] of ``y_eq``.
+    residual : ndarray, shape (C,)
+        max_j |F_j(y_eq) - y_eq,j| / max(|y_eq,j|, 1) per cell (the fixed point's relative error).
+    kp, kd : ndarray, shape (C,)
+        The cells' attitude gains.
+    group : ndarray of int, shape (C,)
+        The group index of each cell.
+    compensation : list of str
+        Each cell's compensation.
+    h : float
+        The control period [s].
+    """
+
+    A0: np.ndarray
+    S: np.ndarray
+    y_eq: np.ndarray
+    ki_ref: np.ndarray
+    residual: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    group: np.ndarray
+    compensation: list[str]
+    h: float
+
+    def jacobian(self, ki: np.ndarray | float) -> np.ndarray:
+        """``A0 + K_i S`` (C, N, N) at each cell's K_i (scalar or (C,)).
+
+        Parameters
+        ----------
+        ki : float or ndarray, shape (C,)
+            K_i [1/s^3].
+        """
+        ki = np.broadcast_to(np.asarray(ki, dtype=float), self.kp.shape)
+        return self.A0 + ki[:, None, None] * self.S
+
+    def spectral_radius(self, ki: np.ndarray | float, cells: np.ndarray | None = None) -> np.ndarray:
+        """max |eig(A0 + K_i S)| of each cell (or of ``cells``, an index array) at K_i.
+
+        Parameters
+        ----------
+        ki : float or ndarray
+            K_i [1/s^3], scalar or one per cell selected.
+        cells : ndarray of int, optional
+            The cells to evaluate (default all).
+        """
+        idx = np.arange(self.kp.size) if cells is None else np.asarray(cells)
+        k = np.broadcast_to(np.asarray(ki, dtype=float), idx.shape)
+        return np.max(np.abs(np.linalg.eigvals(self.A0[idx] + k[:, None, None] * self.S[idx])), axis=-1)
+
+
+class _BatchTick:
+    """One control tick of controller + plant for a batch of members, in tick-map coordinates.
+
+    Members differ in gains, compensation and reference; the reference rows at t = 0 and t = h (B, 18) and
+    the heading frames come from each member's group.
+    """
+
+    def __init__(self, settings: LoopSettings, refs0: np.ndarray, refs1: np.ndarray, comps: Sequence[str],
+                 kp: np.ndarray, ki: np.ndarray, kd: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray) -> None:
+        s = settings
+        B = kp.shape[0]
+        cv = s.controller_vehicle if s.controller_vehicle is not None else s.vehicle
+        gains = Gains(kp=kp, ki=ki, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos)
+        self.controller = Controller(cv, gains, list(comps), s.sequence, s.rate, allocation=s.allocation)
+        self.plant = make_plant(s.plant, s.vehicle, B, s.sequence, s.plant_step, s.integrator)
+        self.controller.match_plant(self.plant)
+        self.h = self.controller.period
+        self.n = s.vehicle.n_rotors
+        self.rotors = s.rotor_states
+        self.ref0 = Reference.from_packed(refs0)
+        self.frame0 = self._frame(refs0)
+        self.frame1 = self._frame(refs1)
+
+    @staticmethod
+    def _frame(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        psi = rows[:, REF_PSI]
+        return rows[:, REF_P], rows[:, REF_V], kin.elementary(2, psi), psi
+
+    def to_state(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        p_r, v_r, Rz, psi = self.frame0
+        n = self.n
+        q = np.empty((y.shape[0], 12))
+        q[:, Q_P] = p_r + np.einsum("bij,bj->bi", Rz, y[:, Q_P])
+        q[:, Q_P_DOT] = v_r + np.einsum("bij,bj->bi", Rz, y[:, Q_P_DOT])
+        q[:, Q_ETA] = y[:, Q_ETA]
+        q[:, Q_ETA.start + 2] += psi
+        q[:, Q_ETA_DOT] = y[:, Q_ETA_DOT]
+        w_act = y[:, 15 + n:15 + 2 * n] if self.rotors else None
+        return q, y[:, 12:15], y[:, 15:15 + n], w_act
+
+    def to_coords(self, q: np.ndarray, xi: np.ndarray, w_prev: np.ndarray, w_act: np.ndarray | None) -> np.ndarray:
+        p_r, v_r, Rz, psi = self.frame1
+        n = self.n
+        y = np.empty((q.shape[0], 15 + n + (n if self.rotors else 0)))
+        y[:, Q_P] = np.einsum("bji,bj->bi", Rz, q[:, Q_P] - p_r)
+        y[:, Q_P_DOT] = np.einsum("bji,bj->bi", Rz, q[:, Q_P_DOT] - v_r)
+        y[:, Q_ETA] = q[:, Q_ETA]
+        y[:, Q_ETA.start + 2] = kin.wrap_angle(q[:, Q_ETA.start + 2] - psi)
+        y[:, Q_ETA_DOT] = q[:, Q_ETA_DOT]
+        y[:, 12:15] = xi
+        y[:, 15:15 + n] = w_prev
+        if self.rotors:
+            y[:, 15 + n:] = w_act
+        return y
+
+    def __call__(self, y: np.ndarray) -> np.ndarray:
+        """F(y) for y (B, N), one row per member."""
+        q, xi, w_prev, w_act = self.to_state(y)
+        if self.rotors:
+            self.plant.reset(q, rotor_speeds=w_act)
+        else:
+            self.plant.reset(q)
+        self.controller.reset(xi, last_rotor_speeds=w_prev)
+        out = self.controller.update(q, self.ref0)
+        self.plant.step(out.rotor_speeds, self.h)
+        ks = self.controller.kernel_state()
+        w_act1 = self.plant.rotor_speeds_actual() if self.rotors else None
+        with np.errstate(all="ignore"):
+            return self.to_coords(self.plant.observe(), ks.xi, ks.last_w, w_act1)
+
+
+def _residual(F: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """max_j |F_j - y_j| / max(|y_j|, 1) per row: the fixed point's error relative to each coordinate's scale
+    (rotor speeds are 10^2-10^3 rad/s, angles O(1))."""
+    return np.max(np.abs(F - y) / np.maximum(np.abs(y), 1.0), axis=1)
+
+
+def _steps(y: np.ndarray) -> np.ndarray:
+    return _EPS * np.maximum(np.abs(y), 1.0)
+
+
+def _perturbed(y: np.ndarray) -> np.ndarray:
+    """(C, 2N, N): each cell's point with +eps and -eps on each coordinate (rows 0..N-1 plus, N..2N-1 minus)."""
+    C, N = y.shape
+    eps = _steps(y)
+    Y = np.repeat(y[:, None, :], 2 * N, axis=1)
+    idx = np.arange(N)
+    Y[:, idx, idx] += eps
+    Y[:, N + idx, idx] -= eps
+    return Y
+
+
+def _jacobians(F: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(C, N, N) central differences from F of :func:`_perturbed` (C, 2N, N)."""
+    N = y.shape[1]
+    eps = _steps(y)
+    return np.swapaxes((F[:, :N] - F[:, N:]) / (2.0 * eps[:, :, None]), 1, 2)
+
+
+@dataclass
+class _Cells:
+    """The cells flattened over groups, with everything a batched tick needs per cell."""
+
+    refs0: np.ndarray
+    refs1: np.ndarray
+    comps: list[str]
+    kp: np.ndarray
+    kd: np.ndarray
+    kp_pos: np.ndarray
+    kd_pos: np.ndarray
+    group: np.ndarray
+    y_guess: np.ndarray = field(default_factory=lambda: np.empty(0))
+
+    def tick(self, settings: LoopSettings, cells: np.ndarray, per_cell: int, ki: np.ndarray) -> _BatchTick:
+        """A :class:`_BatchTick` for ``per_cell`` members of each cell in ``cells`` (cell-major), at ``ki`` per
+        member."""
+        rep = np.repeat(cells, per_cell)
+        return _BatchTick(settings, self.refs0[rep], self.refs1[rep], [self.comps[c] for c in rep], self.kp[rep],
+                          ki, self.kd[rep], self.kp_pos[rep], self.kd_pos[rep])
+
+
+def _flatten(settings: LoopSettings, groups: Sequence[Group]) -> _Cells:
+    veh = settings.vehicle
+    h = 1.0 / float(settings.rate)
+    n = veh.n_rotors
+    refs0, refs1, comps, kp, kd, kpp, kdp, grp, y0 = [], [], [], [], [], [], [], [], []
+    hover_w = veh.rotor_speeds(np.array([veh.weight]), np.zeros((1, 3)))[0]
+    for g_i, g in enumerate(groups):
+        G = g.kp.size
+        tab = g.trajectory.tabulate(np.array([0.0, h]))  # (2, 1, 18)
+        refs0.append(np.repeat(tab[0], G, axis=0))
+        refs1.append(np.repeat(tab[1], G, axis=0))
+        comps += [g.compensation] * G
+        kp.append(g.kp)
+        kd.append(g.kd)
+        kpp.append(np.full(G, float(g.kp_pos)))
+        kdp.append(np.full(G, float(g.kd_pos)))
+        grp.append(np.full(G, g_i))
+        # the flatness solution as the first guess (as closed_loop_linearization starts)
+        q0 = initial_state(g.trajectory, veh.mass, veh.gravity, settings.sequence)
+        r0 = tab[0]
+        y = np.zeros(settings.dim())
+        Rz = kin.elementary(2, r0[0, REF_PSI])
+        y[Q_P] = (q0[0, Q_P] - r0[0, REF_P]) @ Rz
+        y[Q_P_DOT] = (q0[0, Q_P_DOT] - r0[0, REF_V]) @ Rz
+        y[Q_ETA] = q0[0, Q_ETA]
+        y[Q_ETA.start + 2] = kin.wrap_angle(q0[0, Q_ETA.start + 2] - r0[0, REF_PSI])
+        y[Q_ETA_DOT] = q0[0, Q_ETA_DOT]
+        y[15:15 + n] = hover_w
+        if settings.rotor_states:
+            y[15 + n:] = hover_w
+        y0.append(np.repeat(y[None], G, axis=0))
+    cat = np.concatenate
+    return _Cells(cat(refs0), cat(refs1), comps, cat(kp), cat(kd), cat(kpp), cat(kdp), cat(grp), cat(y0))
+
+
+def _newton(settings: LoopSettings, cells: _Cells, idx: np.ndarray, y: np.ndarray, ki: np.ndarray,
+            steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Newton's method on F(y) = y for the cells ``idx`` (batched), from y (m, N); returns (y, residual)."""
+    m, N = y.shape
+    tick = cells.tick(settings, idx, 2 * N + 1, np.repeat(ki, 2 * N + 1))
+    y = y.copy()
+    res = np.full(m, np.inf)
+    live = np.ones(m, bool)
+    for _ in range(steps + 1):
+        Y = np.concatenate([_perturbed(y), y[:, None, :]], axis=1)  # (m, 2N + 1, N)
+        F = tick(Y.reshape(-1, N)).reshape(m, 2 * N + 1, N)
+        r = F[:, -1] - y
+        res = _residual(F[:, -1], y)
+        live = ~(res < _NEWTON_TOL)
+        if not live.any():
+            break
+        A = _jacobians(F[:, :-1], y)
+        with np.errstate(all="ignore"):
+            dy = np.linalg.solve(A[live] - np.eye(N), r[live][:, :, None])[:, :, 0]
+        y[live] -= dy
+    return y, res
+
+
+def linearize_groups(settings: LoopSettings, groups: Sequence[Group], newton_steps: int = 8,
+                     ki_fractions: tuple[float, float] = (0.5, 1.0)) -> CellLinearization:
+    """Linearise every cell of ``groups`` at its relative equilibrium, as ``A(K_i) = A0 + K_i S``.
+
+    Per group, Newton's method finds the fixed point of one representative cell (from the flatness
+    solution, ``newton_steps`` iterations, as :func:`fbl.analysis.theory.closed_loop_linearization`); the
+    others take it over (module docstring, fact 1) and are checked; a cell whose residual exceeds 1e-10 gets
+    Newton steps of its own.  The Jacobians at ``K_i = ki_fractions * K_p K_d`` (one batched tick for all
+    cells) give A0 and S (fact 2).
+
+    Parameters
+    ----------
+    settings : LoopSettings
+        Vehicle, plant and timing.
+    groups : sequence of Group
+        The cells, grouped by relative equilibrium.
+    newton_steps : int, default 8
+        Newton iterations for a fixed point.
+    ki_fractions : (float, float), default (0.5, 1.0)
+        The two K_i / (K_p K_d) at which the Jacobians are taken.
+
+    Returns
+    -------
+    CellLinearization
+    """
+    if not groups:
+        raise ParameterError("groups", [], "at least one group of cells")
+    fa, fb = (float(f) for f in ki_fractions)
+    if not (0 < fa < fb):
+        raise ParameterError("ki_fractions", ki_fractions, "0 < first < second")
+    cells = _flatten(settings, groups)
+    C, N = cells.y_guess.shape
+    kpkd = cells.kp * cells.kd
+    ki_a, ki_b = fa * kpkd, fb * kpkd
+    # fact 1: one Newton solve per group, at the group's first cell
+    first = np.array([np.flatnonzero(cells.group == g)[0] for g in range(len(groups))])
+    y_rep, _ = _newton(settings, cells, first, cells.y_guess[first], ki_a[first], newton_steps)
+    c_rep = y_rep[:, 12:15] * ki_a[first][:, None]  # K_i xi, the same for every cell of the group
+    y_a = y_rep[cells.group].copy()
+    y_a[:, 12:15] = c_rep[cells.group] / ki_a[:, None]
+    y_b = y_a.copy()
+    y_b[:, 12:15] = c_rep[cells.group] / ki_b[:, None]
+    # both Jacobians and both residual checks in one batched tick: per cell [a: 2N + 1 rows, b: 2N + 1 rows]
+    per = 2 * N + 1
+    ki_members = np.concatenate([np.repeat(ki_a[:, None], per, axis=1), np.repeat(ki_b[:, None], per, axis=1)],
+                                axis=1).ravel()
+    tick = cells.tick(settings, np.arange(C), 2 * per, ki_members)
+
+    def evaluate(ya: np.ndarray, yb: np.ndarray, tk: _BatchTick) -> tuple[np.ndarray, ...]:
+        m = ya.shape[0]
+        Y = np.concatenate([_perturbed(ya), ya[:, None], _perturbed(yb), yb[:, None]], axis=1)
+        F = tk(Y.reshape(-1, N)).reshape(m, 2 * per, N)
+        Aa, Ab = _jacobians(F[:, :per - 1], ya), _jacobians(F[:, per:2 * per - 1], yb)
+        ra = _residual(F[:, per - 1], ya)
+        rb = _residual(F[:, 2 * per - 1], yb)
+        return Aa, Ab, np.maximum(ra, rb)
+
+    Aa, Ab, res = evaluate(y_a, y_b, tick)
+    bad = np.flatnonzero(~(res < _RESIDUAL_TOL))
+    if bad.size:  # the equilibrium moved with the gains after all (e.g. a saturated allocation): Newton per cell
+        ya_n, _ = _newton(settings, cells, bad, y_a[bad], ki_a[bad], newton_steps)
+        yb_n, _ = _newton(settings, cells, bad, y_b[bad], ki_b[bad], newton_steps)
+        sub_ki = np.concatenate([np.repeat(ki_a[bad][:, None], per, axis=1),
+                                 np.repeat(ki_b[bad][:, None], per, axis=1)], axis=1).ravel()
+        Aa[bad], Ab[bad], res[bad] = evaluate(ya_n, yb_n, cells.tick(settings, bad, 2 * per, sub_ki))
+        y_a[bad] = ya_n
+    S = (Ab - Aa) / (ki_b - ki_a)[:, None, None]
+    A0 = Aa - ki_a[:, None, None] * S
+    return CellLinearization(A0, S, y_a, ki_a, res, cells.kp, cells.kd, cells.group, cells.comps, tick.h)
+
+
+@dataclass
+class BoundarySearch:
+    """K_i boundaries of every cell of a :class:`CellLinearization`.
+
+    Parameters
+    ----------
+    ki : ndarray, shape (C,)
+        The boundary [1/s^3]: the middle of the final bracket; 0 where ``status`` is "no stable K_i", the
+        ceiling where it is "no upper bound".
+    lower, upper : ndarray, shape (C,)
+        The final bracket (stable, unstable) [1/s^3].
+    status : ndarray of str, shape (C,)
+        One of :data:`STATUSES`.
+    evaluations : int
+        Batched spectral-radius evaluations used.
+    """
+
+    ki: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    status: np.ndarray
+    evaluations: int
+
+    @property
+    def found(self) -> np.ndarray:
+        """(C,) bool: where a boundary was found."""
+        return self.status == STATUS_OK
+
+
+def ki_boundaries(lin: CellLinearization, rtol: float = 1e-4, bracket: tuple[float, float] = (0.05, 1.2),
+                  ki_floor: float = 1e-4, ki_ceiling: float = 1e3) -> BoundarySearch:
+    """The largest stable K_i of each cell (spectral radius of ``A0 + K_i S`` < 1), bisected for all cells at once.
+
+    The search is that of :func:`fbl.analysis.theory.linear_boundary`, cell by cell: the bracket starts at
+    ``bracket`` K_p K_d; where its bottom is unstable it widens downward (K_i / 4 at a time, the old bottom
+    becoming the top) to ``ki_floor`` K_p K_d, and a cell with no stable K_i there is "no stable K_i"
+    (boundary 0); where its top is stable the top doubles (the old top becoming the bottom) up to
+    ``ki_ceiling`` K_p K_d ("no upper bound"); then bisection until ``upper - lower <= rtol lower``.
+
+    Parameters
+    ----------
+    lin : CellLinearization
+        The cells.
+    rtol : float, default 1e-4
+        Relative width of the final bracket.
+    bracket : (float, float), default (0.05, 1.2)
+        The starting bracket as fractions of K_p K_d.
+    ki_floor : float, default 1e-4
+        The lowest K_i / (K_p K_d) tried.
+    ki_ceiling : float, default 1e3
+        The highest K_i / (K_p K_d) tried.
+
+    Returns
+    -------
+    BoundarySearch
+    """
+    rtol = float(rtol)
+    if not (0 < rtol < 0.5):
+        raise ParameterError("rtol", rtol, "a relative tolerance in (0, 0.5)")
+    if not (0 < ki_floor <= bracket[0] < bracket[1] <= ki_ceiling):
+        raise ParameterError("bracket", (ki_floor, *bracket, ki_ceiling), "0 < ki_floor <= lo < hi <= ki_ceiling")
+    kpkd = lin.kp * lin.kd
+    C = kpkd.size
+    lo, hi = bracket[0] * kpkd, bracket[1] * kpkd
+    status = np.full(C, STATUS_OK, dtype=object)
+    evals = 0
+
+    def stable(k: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        nonlocal evals
+        evals += 1
+        return lin.spectral_radius(k, cells) < 1.0
+
+    # widen downward where the bottom is unstable
+    todo = np.arange(C)
+    while todo.size:
+        ok = stable(lo[todo], todo)
+        bad = todo[~ok]
+        if not bad.size:
+            break
+        floor = ki_floor * kpkd[bad]
+        give_up = lo[bad] <= floor * (1 + 1e-12)
+        status[bad[give_up]] = STATUS_NO_STABLE
+        move = bad[~give_up]
+        hi[move], lo[move] = lo[move], np.maximum(lo[move] / 4.0, floor[~give_up])
+        todo = move
+    # widen upward where the top is stable
+    todo = np.flatnonzero(status == STATUS_OK)
+    while todo.size:
+        up = stable(hi[todo], todo)
+        todo = todo[up]
+        if not todo.size:
+            break
+        cap = hi[todo] >= ki_ceiling * kpkd[todo] * (1 - 1e-12)
+        status[todo[cap]] = STATUS_NO_UPPER
+        todo = todo[~cap]
+        lo[todo], hi[todo] = hi[todo], 2.0 * hi[todo]
+    # bisect
+    todo = np.flatnonzero(status == STATUS_OK)
+    todo = todo[hi[todo] - lo[todo] > rtol * lo[todo]]
+    while todo.size:
+        mid = 0.5 * (lo[todo] + hi[todo])
+        ok = stable(mid, todo)
+        lo[todo[ok]] = mid[ok]
+        hi[todo[~ok]] = mid[~ok]
+        todo = todo[hi[todo] - lo[todo] > rtol * lo[todo]]
+    ki = 0.5 * (lo + hi)
+    ki[status == STATUS_NO_STABLE] = 0.0
+    ki[status == STATUS_NO_UPPER] = hi[status == STATUS_NO_UPPER]
+    return BoundarySearch(ki, lo, hi, status.astype(str), evals)

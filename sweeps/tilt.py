@@ -26,6 +26,7 @@ import numpy as np
 
 from fbl.analysis import theory
 from fbl.analysis.boundary import simulated_boundary
+from fbl.analysis.linear_engine import Group, LoopSettings, ki_boundaries, linearize_groups
 from fbl.control.controller import Gains
 from fbl.control.flatness import desired_attitude
 from fbl.dynamics.vehicle import Vehicle
@@ -87,15 +88,16 @@ def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, clim
     check_positive("radius", radius)
     W = np.sqrt(vehicle.gravity * np.tan(np.radians(tilt_deg)) / radius)
 
-    def curve(comp) -> np.ndarray:
-        return np.array([theory.linear_boundary(vehicle, comp, Helix(radius, w, climb), kp, kd, kp_pos, kd_pos, rate,
-                                                rtol=rtol) for w in W])
-
-    linear = {c: curve(c) for c in comps}
+    named = list(comps) + ([el_inertia_error, el_coriolis_error] if decompose else [])
+    # every (compensation, tilt) is one cell of one batched linearisation (fbl.analysis.linear_engine)
+    groups = [Group(Helix(radius, w, climb), c, np.array([float(kp)]), np.array([float(kd)]), float(kp_pos),
+                    float(kd_pos)) for c in named for w in W]
+    ki = ki_boundaries(linearize_groups(LoopSettings(vehicle, rate=rate), groups), rtol).ki.reshape(len(named), -1)
+    linear = {c: ki[i] for i, c in enumerate(comps)}
     dec: dict[str, np.ndarray] = {}
     if decompose:
-        dec["el_inertia_error"] = curve(el_inertia_error)
-        dec["el_coriolis_error"] = curve(el_coriolis_error)
+        dec["el_inertia_error"] = ki[len(comps)]
+        dec["el_coriolis_error"] = ki[len(comps) + 1]
         dec["rotation_modal"] = np.array([theory.rotated_axis_boundary(kp, kd, rate, np.radians(t)) for t in tilt_deg])
     eig = []
     for w in W:

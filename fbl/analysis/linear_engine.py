@@ -395,7 +395,7 @@ def _newton(settings: LoopSettings, cells: _Cells, idx: np.ndarray, y: np.ndarra
 
 
 def linearize_groups(settings: LoopSettings, groups: Sequence[Group], newton_steps: int = 8,
-                     ki_fractions: tuple[float, float] = (0.5, 1.0)) -> CellLinearization:
+                     ki_fractions: tuple[float, float] = (0.5, 1.0), chunk: int = 256) -> CellLinearization:
     """Linearise every cell of ``groups`` at its relative equilibrium, as ``A(K_i) = A0 + K_i S``.
 
     Per group, Newton's method finds the fixed point of one representative cell (from the flatness
@@ -414,6 +414,8 @@ def linearize_groups(settings: LoopSettings, groups: Sequence[Group], newton_ste
         Newton iterations for a fixed point.
     ki_fractions : (float, float), default (0.5, 1.0)
         The two K_i / (K_p K_d) at which the Jacobians are taken.
+    chunk : int, default 256
+        Cells per batched tick (each cell is ``2 (2 N + 1)`` members; memory grows with it).
 
     Returns
     -------
@@ -436,33 +438,34 @@ def linearize_groups(settings: LoopSettings, groups: Sequence[Group], newton_ste
     y_a[:, 12:15] = c_rep[cells.group] / ki_a[:, None]
     y_b = y_a.copy()
     y_b[:, 12:15] = c_rep[cells.group] / ki_b[:, None]
-    # both Jacobians and both residual checks in one batched tick: per cell [a: 2N + 1 rows, b: 2N + 1 rows]
+    # both Jacobians and both residual checks in one batched tick per chunk of cells: per cell
+    # [a: 2N + 1 rows, b: 2N + 1 rows]
     per = 2 * N + 1
-    ki_members = np.concatenate([np.repeat(ki_a[:, None], per, axis=1), np.repeat(ki_b[:, None], per, axis=1)],
-                                axis=1).ravel()
-    tick = cells.tick(settings, np.arange(C), 2 * per, ki_members)
 
-    def evaluate(ya: np.ndarray, yb: np.ndarray, tk: _BatchTick) -> tuple[np.ndarray, ...]:
-        m = ya.shape[0]
+    def evaluate(idx: np.ndarray, ya: np.ndarray, yb: np.ndarray) -> tuple[np.ndarray, ...]:
+        m = idx.size
+        ki_members = np.concatenate([np.repeat(ki_a[idx][:, None], per, axis=1),
+                                     np.repeat(ki_b[idx][:, None], per, axis=1)], axis=1).ravel()
+        tk = cells.tick(settings, idx, 2 * per, ki_members)
         Y = np.concatenate([_perturbed(ya), ya[:, None], _perturbed(yb), yb[:, None]], axis=1)
         F = tk(Y.reshape(-1, N)).reshape(m, 2 * per, N)
         Aa, Ab = _jacobians(F[:, :per - 1], ya), _jacobians(F[:, per:2 * per - 1], yb)
-        ra = _residual(F[:, per - 1], ya)
-        rb = _residual(F[:, 2 * per - 1], yb)
-        return Aa, Ab, np.maximum(ra, rb)
+        return Aa, Ab, np.maximum(_residual(F[:, per - 1], ya), _residual(F[:, 2 * per - 1], yb))
 
-    Aa, Ab, res = evaluate(y_a, y_b, tick)
+    Aa, Ab, res = np.empty((C, N, N)), np.empty((C, N, N)), np.empty(C)
+    for start in range(0, C, chunk):
+        sl = slice(start, min(start + chunk, C))
+        Aa[sl], Ab[sl], res[sl] = evaluate(np.arange(C)[sl], y_a[sl], y_b[sl])
     bad = np.flatnonzero(~(res < _RESIDUAL_TOL))
     if bad.size:  # the equilibrium moved with the gains after all (e.g. a saturated allocation): Newton per cell
         ya_n, _ = _newton(settings, cells, bad, y_a[bad], ki_a[bad], newton_steps)
         yb_n, _ = _newton(settings, cells, bad, y_b[bad], ki_b[bad], newton_steps)
-        sub_ki = np.concatenate([np.repeat(ki_a[bad][:, None], per, axis=1),
-                                 np.repeat(ki_b[bad][:, None], per, axis=1)], axis=1).ravel()
-        Aa[bad], Ab[bad], res[bad] = evaluate(ya_n, yb_n, cells.tick(settings, bad, 2 * per, sub_ki))
+        Aa[bad], Ab[bad], res[bad] = evaluate(bad, ya_n, yb_n)
         y_a[bad] = ya_n
     S = (Ab - Aa) / (ki_b - ki_a)[:, None, None]
     A0 = Aa - ki_a[:, None, None] * S
-    return CellLinearization(A0, S, y_a, ki_a, res, cells.kp, cells.kd, cells.group, cells.comps, tick.h)
+    return CellLinearization(A0, S, y_a, ki_a, res, cells.kp, cells.kd, cells.group, cells.comps,
+                             1.0 / float(settings.rate))
 
 
 @dataclass

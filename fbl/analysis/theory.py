@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from fbl.analysis.linear_engine import Group, LoopSettings, ki_boundaries, linearize_groups
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
@@ -513,12 +514,16 @@ def linear_boundary(vehicle: Vehicle, compensation: str, trajectory: Trajectory,
                     kd: float = Gains.kd, kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
                     rate: float = 1000.0, plant_step: float = 1e-3, integrator: str = "rk4",
                     sequence: str = kin.DEFAULT_SEQUENCE,
-                    rtol: float = 1e-4) -> float:
-    """Largest K_i at which :func:`closed_loop_linearization` is stable (bisection on the spectral radius).
+                    rtol: float = 1e-4, *, plant: str = "analytic", allocation: str = "auto",
+                    controller_vehicle: Vehicle | None = None) -> float:
+    """Largest K_i at which the sampled closed loop linearised at its relative equilibrium is stable.
 
-    The bracket starts at [0.05, 1.2] K_p K_d; if its bottom is unstable it widens downward (K_i / 4 at a
-    time) to 1e-4 K_p K_d, and if no K_i there is stable the answer is 0.0 (the loop has no stable K_i > 0:
-    E-L on a tilted helix at some high K_p, whose linearisation grows even as K_i -> 0).
+    One cell of the batched engine (:mod:`fbl.analysis.linear_engine`): the tick map of
+    :func:`closed_loop_linearization` (on ``plant``), its Jacobian affine in K_i, and the spectral-radius
+    search of :func:`fbl.analysis.linear_engine.ki_boundaries`: the bracket starts at [0.05, 1.2] K_p K_d; if its
+    bottom is unstable it widens downward (K_i / 4 at a time) to 1e-4 K_p K_d, and if no K_i there is stable
+    the answer is 0.0 (the loop has no stable K_i > 0: E-L on a tilted helix at some high K_p, whose
+    linearisation grows even as K_i -> 0); a stable top doubles.
 
     Parameters
     ----------
@@ -540,28 +545,28 @@ def linear_boundary(vehicle: Vehicle, compensation: str, trajectory: Trajectory,
     rate : float, default 1000
         Control rate [Hz].
     plant_step : float, default 1e-3
-        The analytic plant's integration step [s].
+        The plant's integration step [s].
     integrator : str, default "rk4"
         The plant's fixed-step method (:data:`fbl.dynamics.integrators.INTEGRATORS`).
     sequence : str, default "ZYX"
         Euler sequence of eta.
     rtol : float, default 1e-4
         Relative width of the bisection's final bracket.
+    plant : {"analytic", "analytic-rotors"}, default "analytic"
+        The plant linearised: the paper's N-E plant, or the same airframe with rotor dynamics (motor lag,
+        rotor momentum and the reaction torque; :class:`plants.rotors.RotorPlant`).
+    allocation : str, default "auto"
+        The controller's allocation (``auto``: resolved for the plant as in a flight).
+    controller_vehicle : Vehicle, optional
+        The vehicle the controller's model uses when it is not ``vehicle`` (model error).
 
     Returns
     -------
     float
         K_i [1/s^3].
     """
-    def stable(ki: float) -> bool:
-        g = Gains(kp=kp, ki=ki, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos)
-        return closed_loop_linearization(vehicle, compensation, g, trajectory, rate, plant_step, integrator,
-                                         sequence).stable
-
-    theory = routh_hurwitz_boundary(kp, kd)
-    lo, hi = 0.05 * theory, 1.2 * theory
-    while not stable(lo):
-        if lo <= 1e-4 * theory:
-            return 0.0
-        lo, hi = max(lo / 4, 1e-4 * theory), lo
-    return bisect_boundary(stable, lo, hi, rtol)
+    routh_hurwitz_boundary(kp, kd)  # the gains' checks
+    settings = LoopSettings(vehicle, plant, rate, plant_step, integrator, sequence, allocation, controller_vehicle)
+    lin = linearize_groups(settings, [Group(trajectory, compensation, np.array([float(kp)]), np.array([float(kd)]),
+                                            float(kp_pos), float(kd_pos))])
+    return float(ki_boundaries(lin, rtol).ki[0])

@@ -453,7 +453,7 @@ class TickMap:
         Y[idx, idx] += eps
         Y[self.dim + idx, idx] -= eps
         F = self(Y)
-        return ((F[: self.dim] - F[self.dim:]) / (2 * eps)).T
+        return ((F[: self.dim] - F[self.dim:]) / (2 * eps)[:, None]).T  # row j: the step in y_j
 
 
 def closed_loop_linearization(vehicle: Vehicle, compensation: str, gains: Gains, trajectory: Trajectory,

@@ -332,8 +332,13 @@ class _Cells:
         """A :class:`_BatchTick` for ``per_cell`` members of each cell in ``cells`` (cell-major), at ``ki`` per
         member."""
         rep = np.repeat(cells, per_cell)
-        return _BatchTick(settings, self.refs0[rep], self.refs1[rep], [self.comps[c] for c in rep], self.kp[rep],
-                          ki, self.kd[rep], self.kp_pos[rep], self.kd_pos[rep])
+        comps = [self.comps[c] for c in cells]
+        # one compensation for the whole tick where the cells share it (groups are contiguous): the controller
+        # then resolves it once instead of once per member
+        same = all(c is comps[0] or c == comps[0] for c in comps)
+        return _BatchTick(settings, self.refs0[rep], self.refs1[rep],
+                          [comps[0]] if same else [self.comps[c] for c in rep], self.kp[rep], ki, self.kd[rep],
+                          self.kp_pos[rep], self.kd_pos[rep])
 
 
 def _flatten(settings: LoopSettings, groups: Sequence[Group]) -> _Cells:
@@ -482,7 +487,7 @@ class BoundarySearch:
     status : ndarray of str, shape (C,)
         One of :data:`STATUSES`.
     evaluations : int
-        Batched spectral-radius evaluations used.
+        Spectral radii computed (matrices whose eigenvalues were taken), all cells together.
     """
 
     ki: np.ndarray
@@ -499,13 +504,17 @@ class BoundarySearch:
 
 def ki_boundaries(lin: CellLinearization, rtol: float = 1e-4, bracket: tuple[float, float] = (0.05, 1.2),
                   ki_floor: float = 1e-4, ki_ceiling: float = 1e3) -> BoundarySearch:
-    """The largest stable K_i of each cell (spectral radius of ``A0 + K_i S`` < 1), bisected for all cells at once.
+    """The largest stable K_i of each cell (spectral radius of ``A0 + K_i S`` < 1), searched for all cells at once.
 
     The search is that of :func:`fbl.analysis.theory.linear_boundary`, cell by cell: the bracket starts at
     ``bracket`` K_p K_d; where its bottom is unstable it widens downward (K_i / 4 at a time, the old bottom
     becoming the top) to ``ki_floor`` K_p K_d, and a cell with no stable K_i there is "no stable K_i"
     (boundary 0); where its top is stable the top doubles (the old top becoming the bottom) up to
-    ``ki_ceiling`` K_p K_d ("no upper bound"); then bisection until ``upper - lower <= rtol lower``.
+    ``ki_ceiling`` K_p K_d ("no upper bound").  Then the bracket closes until ``upper - lower <= rtol lower``:
+    each round takes the false-position estimate of the crossing of ``log rho = 0`` and checks two points
+    ``rtol / 4`` either side of it (one round closes the bracket when the estimate is within a quarter
+    tolerance); a cell whose bracket did not halve in a round is bisected in the next, so no cell needs more
+    than twice the rounds of bisection.  Both ends of every bracket are evaluated points, stable and unstable.
 
     Parameters
     ----------
@@ -532,48 +541,70 @@ def ki_boundaries(lin: CellLinearization, rtol: float = 1e-4, bracket: tuple[flo
     kpkd = lin.kp * lin.kd
     C = kpkd.size
     lo, hi = bracket[0] * kpkd, bracket[1] * kpkd
+    f_lo, f_hi = np.full(C, np.nan), np.full(C, np.nan)  # log rho at the bracket's ends, once known
     status = np.full(C, STATUS_OK, dtype=object)
-    evals = 0
+    matrices = 0
 
-    def stable(k: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        nonlocal evals
-        evals += 1
-        return lin.spectral_radius(k, cells) < 1.0
+    def log_rho(k: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        nonlocal matrices
+        matrices += cells.size
+        return np.log(lin.spectral_radius(k, cells))
 
     # widen downward where the bottom is unstable
     todo = np.arange(C)
     while todo.size:
-        ok = stable(lo[todo], todo)
-        bad = todo[~ok]
+        f_lo[todo] = log_rho(lo[todo], todo)
+        bad = todo[f_lo[todo] >= 0.0]
         if not bad.size:
             break
         floor = ki_floor * kpkd[bad]
         give_up = lo[bad] <= floor * (1 + 1e-12)
         status[bad[give_up]] = STATUS_NO_STABLE
         move = bad[~give_up]
-        hi[move], lo[move] = lo[move], np.maximum(lo[move] / 4.0, floor[~give_up])
+        hi[move], f_hi[move] = lo[move], f_lo[move]
+        lo[move] = np.maximum(lo[move] / 4.0, floor[~give_up])
         todo = move
-    # widen upward where the top is stable
-    todo = np.flatnonzero(status == STATUS_OK)
+    # widen upward where the top is stable (or not yet known)
+    todo = np.flatnonzero((status == STATUS_OK) & ~(f_hi >= 0.0))
     while todo.size:
-        up = stable(hi[todo], todo)
-        todo = todo[up]
+        f_hi[todo] = log_rho(hi[todo], todo)
+        todo = todo[f_hi[todo] < 0.0]
         if not todo.size:
             break
         cap = hi[todo] >= ki_ceiling * kpkd[todo] * (1 - 1e-12)
         status[todo[cap]] = STATUS_NO_UPPER
         todo = todo[~cap]
-        lo[todo], hi[todo] = hi[todo], 2.0 * hi[todo]
-    # bisect
+        lo[todo], f_lo[todo] = hi[todo], f_hi[todo]
+        hi[todo] = 2.0 * hi[todo]
+    # refine the bracket [lo (stable), hi (unstable)] of every cell at once: a false-position estimate of the
+    # crossing of log rho = 0, checked by two points a quarter tolerance either side of it (which close the bracket
+    # to the tolerance when the estimate is good); a cell whose bracket did not halve bisects next
+    bisect_next = np.zeros(C, bool)
     todo = np.flatnonzero(status == STATUS_OK)
     todo = todo[hi[todo] - lo[todo] > rtol * lo[todo]]
     while todo.size:
-        mid = 0.5 * (lo[todo] + hi[todo])
-        ok = stable(mid, todo)
-        lo[todo[ok]] = mid[ok]
-        hi[todo[~ok]] = mid[~ok]
+        width = hi[todo] - lo[todo]
+        bis = bisect_next[todo]
+        fp = todo[~bis]
+        est = lo[fp] + (hi[fp] - lo[fp]) * (-f_lo[fp]) / (f_hi[fp] - f_lo[fp])
+        a = np.clip(est * (1 - rtol / 4), lo[fp], hi[fp])
+        b = np.clip(est * (1 + rtol / 4), lo[fp], hi[fp])
+        mid_cells = todo[bis]
+        mid = 0.5 * (lo[mid_cells] + hi[mid_cells])
+        cells = np.concatenate([fp, fp, mid_cells])
+        points = np.concatenate([a, b, mid])
+        f = log_rho(points, cells)
+        # apply the verdicts in order of the points: a stable point raises lo, an unstable one lowers hi
+        for k_pts, f_pts, c_pts in ((a, f[:fp.size], fp), (b, f[fp.size:2 * fp.size], fp),
+                                    (mid, f[2 * fp.size:], mid_cells)):
+            st = f_pts < 0.0
+            up = st & (k_pts > lo[c_pts])
+            lo[c_pts[up]], f_lo[c_pts[up]] = k_pts[up], f_pts[up]
+            dn = ~st & (k_pts < hi[c_pts])
+            hi[c_pts[dn]], f_hi[c_pts[dn]] = k_pts[dn], f_pts[dn]
+        bisect_next[todo] = (hi[todo] - lo[todo]) > 0.5 * width
         todo = todo[hi[todo] - lo[todo] > rtol * lo[todo]]
     ki = 0.5 * (lo + hi)
     ki[status == STATUS_NO_STABLE] = 0.0
     ki[status == STATUS_NO_UPPER] = hi[status == STATUS_NO_UPPER]
-    return BoundarySearch(ki, lo, hi, status.astype(str), evals)
+    return BoundarySearch(ki, lo, hi, status.astype(str), matrices)

@@ -92,14 +92,17 @@ def test_jacobian_affine_in_ki():
     np.testing.assert_allclose(lin.jacobian(ki)[0], ref, rtol=1e-6, atol=1e-6)
 
 
-def test_batch_equals_one_cell_at_a_time():
-    """A cell's boundary does not depend on the cells beside it: bit for bit (every member's tick is its own)."""
+def test_chunking_is_bit_identical_and_cells_alone_agree():
+    """Each member's tick is its own, so how the cells are cut into batched ticks changes nothing, bit for bit;
+    a cell linearised alone (its own Newton solve instead of its group's) agrees to the search tolerance."""
     veh = preset("paper-x")
-    groups = [Group(_helix(30.0), c, [200.0, 900.0], [50.0, 30.0]) for c in ("el", "cel")]
-    together = ki_boundaries(linearize_groups(LoopSettings(veh), groups)).ki
+    groups = [Group(_helix(30.0), c, [200.0, 900.0, 400.0], [50.0, 30.0, 40.0]) for c in ("el", "cel")]
+    whole = ki_boundaries(linearize_groups(LoopSettings(veh), groups)).ki
+    pieces = ki_boundaries(linearize_groups(LoopSettings(veh), groups, chunk=1)).ki
+    assert whole.tolist() == pieces.tolist()
     alone = [ki_boundaries(linearize_groups(LoopSettings(veh), [Group(g.trajectory, g.compensation, [p], [d])])).ki[0]
              for g in groups for p, d in zip(g.kp, g.kd, strict=True)]
-    assert together.tolist() == alone
+    np.testing.assert_allclose(whole, alone, rtol=RTOL)
 
 
 def test_hover_is_the_sampled_axis_boundary_for_both_compensations():

@@ -1,0 +1,732 @@
+"""The atlas: how much K_i the literature E-L model costs, over a vehicle's whole (K_p, K_d) plane and helix tilt.
+
+For every (tilt, K_p, K_d) the sampled closed loop is linearised at the yaw-tangent helix's relative equilibrium
+(tilt ``atan(r W^2 / g)`` set by the helix rate W) on the plant named (``analytic``: the paper's N-E plant;
+``analytic-rotors``: the same airframe with the vehicle's rotor states, motor lag and the reaction allocation),
+for E-L and for c-E-L compensation, and the K_i boundary of each is found (:mod:`fbl.analysis.linear_engine`:
+one batched linearisation, the boundary from ``A0 + K_i S``).  The **penalty** is ``1 - K_i,EL / K_i,cEL``: the
+fraction of c-E-L's stable K_i range that E-L loses.  Cells where c-E-L has no stable K_i > 0 have no penalty
+(``status_cel = "no stable K_i"``); where only E-L has none the penalty is 1 (all of it lost).
+
+**Default ranges** (:func:`default_gain_ranges`) come from the vehicle, not from paper-x:
+
+* the rotor authority ``alpha_max`` (:func:`rotor_authority`): the largest angular acceleration about the
+  weakest body axis that the rotors can give while holding the hover thrust, within ``[0, max_rotor_speed]``
+  (a linear programme over the squared speeds);
+* ``K_p,auth = alpha_max / e_ref``, the K_p at which an attitude error ``e_ref`` (0.02 rad, the kick of the
+  boundary flights) asks for all of it;
+* the motor lag tau: a first-order lag caps the single-axis continuous loop at ``K_i < K_p K_d - tau K_p^2``,
+  which needs ``K_d > tau K_p``; with ``K_p >= K_d^2 / 4`` (damping ratio <= 1) that leaves ``K_d < 4 / tau``;
+* the sampling: ``K_d h <= 0.2``.
+
+``K_d`` spans ``[K_d,hi / 100, K_d,hi]`` with ``K_d,hi = min(0.2 / h, 4 / tau)``, and ``K_p`` spans
+``[K_p,hi / 300, K_p,hi]`` with ``K_p,hi = min(4 K_p,auth, 2 K_d,hi / tau)``, both log-spaced.  A cell is
+**flyable** when c-E-L has a stable K_i > 0 there (the lag, the outer loop and the sampling included, as the
+plant has them) and ``K_p e_ref <= alpha_max`` (an e_ref error does not saturate the rotors).
+
+**Reference tuning** (:func:`reference_tuning`): at each tilt, among flyable cells, the c-E-L gains whose
+single-axis loop ``L(s) = (K_d s^2 + K_p s + K_i) / (s^3 (1 + tau s)) e^{-s h / 2}`` at ``K_i`` half its c-E-L
+boundary (6 dB of K_i margin) has a phase margin >= 45 deg, with the largest crossover frequency.  Published
+tunings (:data:`PUBLISHED_TUNINGS`) are evaluated at their own gains, in range or not.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fbl.analysis.linear_engine import (
+    LINEAR_PLANTS,
+    STATUS_NO_STABLE,
+    STATUS_OK,
+    Group,
+    LoopSettings,
+    ki_boundaries,
+    linearize_groups,
+)
+from fbl.control.controller import Gains
+from fbl.dynamics import kinematics as kin
+from fbl.dynamics.vehicle import Vehicle
+from fbl.errors import ParameterError, check_choice, check_finite
+from fbl.io.dataset import Dataset
+from fbl.io.results import provenance, save_figure, write_json
+from trajectories.registry import TrajectorySpec
+from trajectories.shapes import Helix
+
+__all__ = ["COMPS", "E_REF", "PUBLISHED_TUNINGS", "Atlas", "rotor_authority", "default_gain_ranges", "helix_rate",
+           "atlas", "reference_tuning", "phase_margin", "penalty_at", "verify_cells", "Verification",
+           "atlas_dataset", "plot_atlas", "write_atlas", "DATASET_FILE", "NETCDF_FILE", "CSV_FILE"]
+
+COMPS = ("el", "cel")
+#: The attitude error [rad] the rotor-authority bound refers to: the kick of the boundary flights.
+E_REF = 0.02
+DATASET_FILE = "atlas.npz"
+NETCDF_FILE = "atlas.nc"
+CSV_FILE = "atlas.csv"
+
+#: Published attitude tunings, per preset: (label, K_p [1/s^2], K_d [1/s], source).  RotorPy's gains are in
+#: angular-acceleration units (torque = J(-K_p e_R - K_d e_omega) + omega x J omega), the units of fbl's K_p, K_d.
+PUBLISHED_TUNINGS: dict[str, list[tuple[str, float, float, str]]] = {
+    "crazyflie": [
+        ("RotorPy attitude modes", 1030.0, 51.0, "RotorPy (spencerfolk/rotorpy) kp_att, kd_att for the Crazyflie"),
+        ("RotorPy SE(3) default", 544.0, 46.64, "RotorPy SE3Control default kp_att, kd_att"),
+    ],
+}
+
+
+def helix_rate(tilt_deg: np.ndarray | float, radius: float, gravity: float) -> np.ndarray:
+    """The angular rate W [rad/s] of a level helix of radius ``radius`` [m] tilted by ``tilt_deg``:
+    ``W = sqrt(g tan(tilt) / r)`` (the inverse of :func:`trajectories.shapes.helix_tilt`)."""
+    return np.sqrt(gravity * np.tan(np.radians(np.asarray(tilt_deg, dtype=float))) / radius)
+
+
+def rotor_authority(vehicle: Vehicle) -> np.ndarray:
+    """The largest angular acceleration [rad/s^2] about each body axis at hover thrust, within the speed limits.
+
+    For each axis a linear programme over the squared speeds ``u = w^2`` (``0 <= u <= max_rotor_speed^2`` where
+    the vehicle has a maximum): maximise the torque ``M_i`` with ``[T, M] = A u`` (eq. 3), ``T = m g`` and the
+    other two torques 0; both signs, the smaller one; divided by ``J_ii``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle (allocation matrix, mass, inertia, max rotor speed).
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``alpha_max`` about x, y, z [rad/s^2].
+    """
+    from scipy.optimize import linprog
+
+    A = vehicle.allocation
+    n = vehicle.n_rotors
+    umax = None if vehicle.max_rotor_speed is None else float(vehicle.max_rotor_speed) ** 2
+    out = np.empty(3)
+    for axis in range(3):
+        best = np.inf
+        for sign in (1.0, -1.0):
+            others = [1 + k for k in range(3) if k != axis]
+            A_eq = np.vstack([A[0], A[others]])
+            b_eq = np.array([vehicle.weight, 0.0, 0.0])
+            res = linprog(-sign * A[1 + axis], A_eq=A_eq, b_eq=b_eq, bounds=[(0.0, umax)] * n, method="highs")
+            if res.status != 0:
+                raise ParameterError("vehicle", vehicle.name, "a vehicle that can hover within its speed limits",
+                                     f"linprog: {res.message}")
+            best = min(best, -res.fun)
+        out[axis] = best / vehicle.inertia[axis, axis]
+    return out
+
+
+def default_gain_ranges(vehicle: Vehicle, rate: float, n_kp: int = 32, n_kd: int = 32) -> tuple[np.ndarray,
+                                                                                                 np.ndarray, dict]:
+    """Log-spaced K_p and K_d covering the vehicle's flyable region (module docstring), and how they were chosen.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle.
+    rate : float
+        Control rate [Hz].
+    n_kp, n_kd : int, default 32
+        Grid sizes.
+
+    Returns
+    -------
+    kp, kd : ndarray
+        The grids [1/s^2], [1/s].
+    rule : dict
+        ``alpha_max``, ``kp_authority``, ``motor_time_constant``, ``kd_max``, ``kp_max`` and the rule in words.
+    """
+    h = 1.0 / float(rate)
+    tau = float(vehicle.motor_time_constant)
+    alpha = rotor_authority(vehicle)
+    kp_auth = float(np.min(alpha)) / E_REF
+    kd_hi = 0.2 / h if tau <= 0 else min(0.2 / h, 4.0 / tau)
+    kp_hi = 4.0 * kp_auth if tau <= 0 else min(4.0 * kp_auth, 2.0 * kd_hi / tau)
+    rule = {"alpha_max_rad_s2": alpha.tolist(), "e_ref_rad": E_REF, "kp_authority": kp_auth,
+            "motor_time_constant_s": tau, "kd_max": kd_hi, "kp_max": kp_hi,
+            "rule": "K_d in [K_d,max/100, K_d,max], K_d,max = min(0.2/h, 4/tau); K_p in [K_p,max/300, K_p,max], "
+                    "K_p,max = min(4 alpha_max/e_ref, 2 K_d,max/tau); alpha_max: rotor authority about the weakest "
+                    "axis at hover thrust; e_ref = 0.02 rad; log-spaced"}
+    return np.geomspace(kp_hi / 300.0, kp_hi, n_kp), np.geomspace(kd_hi / 100.0, kd_hi, n_kd), rule
+
+
+@dataclass
+class Atlas:
+    """E-L's penalty over (tilt, K_p, K_d); arrays indexed [tilt, kp, kd] (and [..., comp] for the boundaries).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle.
+    settings : LoopSettings
+        Plant and timing.
+    tilts_deg, kp, kd : ndarray
+        The grid.
+    ki : ndarray, shape (T, P, D, 2)
+        K_i boundary [1/s^3] of E-L (comp 0) and c-E-L (comp 1); 0 where there is none.
+    status : ndarray of str, shape (T, P, D, 2)
+        The boundary's status (:data:`fbl.analysis.linear_engine.STATUSES`).
+    radius, climb : float
+        The helix [m], [m/s].
+    kp_pos, kd_pos : float
+        Position gains.
+    ranges : dict
+        How the gain ranges were chosen (:func:`default_gain_ranges`, or ``{"rule": "given"}``).
+    alpha_max : ndarray, shape (3,)
+        Rotor authority [rad/s^2].
+    wall_s : float
+        Seconds the computation took.
+    """
+
+    vehicle: Vehicle
+    settings: LoopSettings
+    tilts_deg: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    ki: np.ndarray
+    status: np.ndarray
+    radius: float
+    climb: float
+    kp_pos: float
+    kd_pos: float
+    ranges: dict
+    alpha_max: np.ndarray
+    wall_s: float
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def penalty(self) -> np.ndarray:
+        """(T, P, D): ``1 - K_i,EL / K_i,cEL``; NaN where c-E-L has no stable K_i (nothing to lose)."""
+        el, cel = self.ki[..., 0], self.ki[..., 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = 1.0 - el / cel
+        return np.where(self.status[..., 1] == STATUS_OK, p, np.nan)
+
+    @property
+    def authority_ok(self) -> np.ndarray:
+        """(P,): ``K_p e_ref <= alpha_max`` (the weakest axis)."""
+        return self.kp * E_REF <= float(np.min(self.alpha_max))
+
+    @property
+    def flyable(self) -> np.ndarray:
+        """(T, P, D): c-E-L has a stable K_i > 0 and the rotors have the authority for K_p."""
+        return (self.status[..., 1] == STATUS_OK) & self.authority_ok[None, :, None]
+
+    def penalty_range(self, tilt_index: int) -> tuple[float, float] | None:
+        """(min, max) of the penalty over the flyable cells at one tilt; None if none is flyable.
+
+        Parameters
+        ----------
+        tilt_index : int
+            Index into ``tilts_deg``.
+        """
+        p = self.penalty[tilt_index][self.flyable[tilt_index]]
+        return (float(np.min(p)), float(np.max(p))) if p.size else None
+
+    def max_flyable_kpkd(self, tilt_index: int = 0) -> float | None:
+        """The largest K_p K_d [1/s^3] among the flyable cells at one tilt (None if none).
+
+        Parameters
+        ----------
+        tilt_index : int, default 0
+            Index into ``tilts_deg``.
+        """
+        prod = self.kp[:, None] * self.kd[None, :]
+        f = self.flyable[tilt_index]
+        return float(prod[f].max()) if f.any() else None
+
+    def as_dict(self) -> dict:
+        """The JSON form: lists indexed [tilt][kp][kd] (null where there is none)."""
+        def nulls(a: np.ndarray, ok: np.ndarray) -> list:
+            return np.where(ok, a, None).tolist()
+
+        st = self.status
+        return {
+            "vehicle": self.vehicle.name, "plant": self.settings.plant, "tilts_deg": self.tilts_deg.tolist(),
+            "kp": self.kp.tolist(), "kd": self.kd.tolist(),
+            "ki_boundary": {c: nulls(self.ki[..., i], st[..., i] == STATUS_OK) for i, c in enumerate(COMPS)},
+            "status": {c: st[..., i].tolist() for i, c in enumerate(COMPS)},
+            "penalty": nulls(self.penalty, np.isfinite(self.penalty)),
+            "flyable": self.flyable.tolist(),
+            "gain_ranges": self.ranges, "alpha_max_rad_s2": self.alpha_max.tolist(),
+            "radius_m": self.radius, "climb_m_s": self.climb, "kp_pos": self.kp_pos, "kd_pos": self.kd_pos,
+            "rate_hz": self.settings.rate, "plant_step_s": self.settings.plant_step,
+            "integrator": self.settings.integrator, "sequence": self.settings.sequence,
+            "allocation": self.settings.allocation, "wall_s": self.wall_s,
+        } | self.extra
+
+
+def _check_grid(name: str, values: object, lo: float, hi: float, unit: str) -> np.ndarray:
+    arr = np.atleast_1d(check_finite(name, values)).astype(float)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ParameterError(name, values, "a 1-D list of at least one value")
+    bad = (arr < lo) | (arr >= hi) if hi == 90.0 else (arr <= lo) | (arr > hi)
+    if np.any(bad):
+        where = "[0, 90)" if hi == 90.0 else f"(0, {hi:g}]"
+        raise ParameterError(name, float(arr[bad][0]), f"values in {where} {unit}")
+    return arr
+
+
+def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45.0), kp: np.ndarray | None = None,
+          kd: np.ndarray | None = None, plant: str = "analytic-rotors", radius: float = TrajectorySpec.radius,
+          climb: float = TrajectorySpec.climb, kp_pos: float = float(Gains.kp_pos), kd_pos: float = float(Gains.kd_pos),
+          rate: float = 1000.0, plant_step: float = 1e-3, integrator: str = "rk4",
+          sequence: str = kin.DEFAULT_SEQUENCE, allocation: str = "auto", rtol: float = 1e-4) -> Atlas:
+    """E-L and c-E-L K_i boundaries over (tilt, K_p, K_d), one batched linearisation (module docstring).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle.
+    tilts_deg : array_like, default (0, 15, 30, 45)
+        Helix tilts [deg], each in [0, 90).
+    kp, kd : ndarray, optional
+        The gain grids [1/s^2], [1/s]; default :func:`default_gain_ranges` (32 each).
+    plant : {"analytic", "analytic-rotors"}, default "analytic-rotors"
+        The plant linearised (the vehicle's own rotor physics by default).
+    radius : float, default 5
+        Helix radius [m].
+    climb : float, default 0.5
+        Helix climb rate [m/s].
+    kp_pos, kd_pos : float, default 4
+        Position gains [1/s^2], [1/s].
+    rate : float, default 1000
+        Control rate [Hz].
+    plant_step : float, default 1e-3
+        Plant integration step [s].
+    integrator : str, default "rk4"
+        The plant's fixed-step method.
+    sequence : str, default "ZYX"
+        Euler sequence (first rotation about z).
+    allocation : str, default "auto"
+        The controller's allocation.
+    rtol : float, default 1e-4
+        Relative tolerance of each boundary.
+
+    Returns
+    -------
+    Atlas
+    """
+    t0 = time.perf_counter()
+    check_choice("plant", plant, LINEAR_PLANTS)
+    tilts = _check_grid("tilts_deg", tilts_deg, 0.0, 90.0, "deg")
+    radius = float(radius)
+    if not (np.isfinite(radius) and radius > 0):
+        raise ParameterError("radius", radius, "a helix radius > 0 m")
+    if kp is None or kd is None:
+        kp_d, kd_d, rule = default_gain_ranges(vehicle, rate)
+        kp = kp_d if kp is None else kp
+        kd = kd_d if kd is None else kd
+    else:
+        rule = {"rule": "given"}
+    kp = _check_grid("kp", kp, 0.0, np.inf, "1/s^2")
+    kd = _check_grid("kd", kd, 0.0, np.inf, "1/s")
+    settings = LoopSettings(vehicle, plant, rate, plant_step, integrator, sequence, allocation)
+    KP, KD = np.meshgrid(kp, kd, indexing="ij")
+    W = helix_rate(tilts, radius, vehicle.gravity)
+    groups = [Group(Helix(radius, float(w), climb), c, KP.ravel(), KD.ravel(), kp_pos, kd_pos)
+              for w in W for c in COMPS]
+    b = ki_boundaries(linearize_groups(settings, groups), rtol)
+    shape = (tilts.size, len(COMPS), kp.size, kd.size)
+    ki = np.moveaxis(b.ki.reshape(shape), 1, -1)
+    status = np.moveaxis(b.status.reshape(shape), 1, -1)
+    return Atlas(vehicle, settings, tilts, kp, kd, ki, status, radius, float(climb), float(kp_pos), float(kd_pos),
+                 rule, rotor_authority(vehicle), time.perf_counter() - t0)
+
+
+def penalty_at(vehicle: Vehicle, kp: float, kd: float, tilt_deg: float, plant: str = "analytic", *,
+               radius: float = TrajectorySpec.radius, climb: float = TrajectorySpec.climb,
+               kp_pos: float = float(Gains.kp_pos), kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0,
+               rtol: float = 1e-4) -> dict:
+    """E-L's penalty at one (K_p, K_d, tilt): both boundaries, their statuses and ``1 - K_i,EL / K_i,cEL``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle.
+    kp, kd : float
+        Attitude gains [1/s^2], [1/s].
+    tilt_deg : float
+        Helix tilt [deg].
+    plant : {"analytic", "analytic-rotors"}, default "analytic"
+        The plant linearised.
+    radius, climb : float
+        Helix radius [m] and climb rate [m/s].
+    kp_pos, kd_pos : float
+        Position gains.
+    rate : float, default 1000
+        Control rate [Hz].
+    rtol : float, default 1e-4
+        Relative tolerance of the boundaries.
+
+    Returns
+    -------
+    dict
+        ``ki_el``, ``ki_cel`` [1/s^3] (0 where none), ``status_el``, ``status_cel`` and ``penalty`` (None where
+        c-E-L has no stable K_i).
+    """
+    a = atlas(vehicle, [tilt_deg], np.array([float(kp)]), np.array([float(kd)]), plant, radius, climb, kp_pos,
+              kd_pos, rate, rtol=rtol)
+    p = float(a.penalty[0, 0, 0])
+    return {"ki_el": float(a.ki[0, 0, 0, 0]), "ki_cel": float(a.ki[0, 0, 0, 1]),
+            "status_el": str(a.status[0, 0, 0, 0]), "status_cel": str(a.status[0, 0, 0, 1]),
+            "penalty": p if np.isfinite(p) else None}
+
+
+def phase_margin(kp: np.ndarray, ki: np.ndarray, kd: np.ndarray, tau: float, h: float,
+                 n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    """Phase margin [deg] and crossover [rad/s] of ``L(s) = (K_d s^2 + K_p s + K_i) / (s^3 (1 + tau s)) e^{-s h/2}``.
+
+    The single attitude axis after exact inversion with a first-order motor lag tau [s] and the zero-order
+    hold's half-tick delay, evaluated on a log grid up to the Nyquist frequency, batched over the gains.
+    Where |L| crosses 1 more than once, the highest crossing is the crossover.
+
+    Parameters
+    ----------
+    kp, ki, kd : ndarray, shape (M,)
+        Gains [1/s^2], [1/s^3], [1/s].
+    tau : float
+        Motor time constant [s] (0: ideal).
+    h : float
+        Control period [s].
+    n : int, default 4000
+        Frequencies.
+
+    Returns
+    -------
+    pm_deg, wc : ndarray, shape (M,)
+        NaN where |L| never crosses 1 below the Nyquist frequency.
+    """
+    w = np.geomspace(1e-2, np.pi / h * (1 - 1e-9), n)
+    s = 1j * w[None, :]
+    kp, ki, kd = (np.asarray(x, dtype=float)[:, None] for x in (kp, ki, kd))
+    L = (kd * s ** 2 + kp * s + ki) / (s ** 3 * (1 + tau * s)) * np.exp(-s * h / 2)
+    mag = np.abs(L)
+    phase = np.unwrap(np.angle(L), axis=1)
+    above = mag >= 1.0
+    cross = above[:, :-1] & ~above[:, 1:]
+    last = np.where(cross.any(axis=1), cross.shape[1] - 1 - np.argmax(cross[:, ::-1], axis=1), -1)
+    rows = np.arange(L.shape[0])
+    j = np.maximum(last, 0)
+    # interpolate log|L| linearly in log w between the two samples
+    l0, l1 = np.log(mag[rows, j]), np.log(mag[rows, j + 1])
+    f = np.where(l0 != l1, l0 / (l0 - l1), 0.0)
+    lw = np.log(w[j]) + f * (np.log(w[j + 1]) - np.log(w[j]))
+    ph = phase[rows, j] + f * (phase[rows, j + 1] - phase[rows, j])
+    pm = np.degrees(ph) + 180.0
+    pm = (pm + 180.0) % 360.0 - 180.0
+    ok = last >= 0
+    return np.where(ok, pm, np.nan), np.where(ok, np.exp(lw), np.nan)
+
+
+def reference_tuning(a: Atlas, min_pm_deg: float = 45.0) -> list[dict | None]:
+    """Per tilt, the flyable c-E-L gains with phase margin >= ``min_pm_deg`` and the largest crossover
+    (module docstring), with E-L's penalty there; None at a tilt with no such cell.
+
+    Parameters
+    ----------
+    a : Atlas
+        The atlas.
+    min_pm_deg : float, default 45
+        The least phase margin [deg].
+
+    Returns
+    -------
+    list of dict or None
+        Per tilt: ``kp``, ``kd``, ``ki`` (half the c-E-L boundary), ``pm_deg``, ``crossover_rad_s``, ``penalty``.
+    """
+    KP, KD = np.meshgrid(a.kp, a.kd, indexing="ij")
+    tau = float(a.vehicle.motor_time_constant)
+    h = 1.0 / a.settings.rate
+    out: list[dict | None] = []
+    for t in range(a.tilts_deg.size):
+        f = a.flyable[t] & np.isfinite(a.penalty[t])
+        if not f.any():
+            out.append(None)
+            continue
+        ki = 0.5 * a.ki[t, ..., 1][f]
+        pm, wc = phase_margin(KP[f], ki, KD[f], tau, h)
+        good = pm >= min_pm_deg
+        if not good.any():
+            out.append(None)
+            continue
+        k = int(np.flatnonzero(good)[np.argmax(wc[good])])
+        i, j = (int(x[k]) for x in np.nonzero(f))
+        out.append({"kp": float(a.kp[i]), "kd": float(a.kd[j]), "ki": float(ki[k]), "pm_deg": float(pm[k]),
+                    "crossover_rad_s": float(wc[k]), "penalty": float(a.penalty[t, i, j])})
+    return out
+
+
+def published_penalties(a: Atlas) -> list[dict]:
+    """E-L's penalty at the vehicle's published tunings (:data:`PUBLISHED_TUNINGS`) at every tilt of the atlas,
+    computed at their own gains (in range or not), on the atlas's plant.
+
+    Parameters
+    ----------
+    a : Atlas
+        The atlas.
+
+    Returns
+    -------
+    list of dict
+        ``label``, ``kp``, ``kd``, ``source``, ``in_range`` and per tilt ``penalty``, ``ki_el``, ``ki_cel``,
+        ``status_el``, ``status_cel``.
+    """
+    rows = []
+    for label, kp, kd, source in PUBLISHED_TUNINGS.get(a.vehicle.name, []):
+        sub = atlas(a.vehicle, a.tilts_deg, np.array([kp]), np.array([kd]), a.settings.plant, a.radius, a.climb,
+                    a.kp_pos, a.kd_pos, a.settings.rate, a.settings.plant_step, a.settings.integrator,
+                    a.settings.sequence, a.settings.allocation)
+        per = []
+        for t in range(a.tilts_deg.size):
+            p = float(sub.penalty[t, 0, 0])
+            per.append({"tilt_deg": float(a.tilts_deg[t]), "penalty": p if np.isfinite(p) else None,
+                        "ki_el": float(sub.ki[t, 0, 0, 0]), "ki_cel": float(sub.ki[t, 0, 0, 1]),
+                        "status_el": str(sub.status[t, 0, 0, 0]), "status_cel": str(sub.status[t, 0, 0, 1])})
+        in_range = bool(a.kp[0] <= kp <= a.kp[-1] and a.kd[0] <= kd <= a.kd[-1])
+        rows.append({"label": label, "kp": kp, "kd": kd, "source": source, "in_range": in_range, "tilts": per})
+    return rows
+
+
+@dataclass
+class Verification:
+    """Simulated boundaries (:func:`fbl.analysis.boundary.simulated_boundary`) at atlas cells.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Per cell: ``tilt_deg``, ``kp``, ``kd``, ``comp``, ``atlas`` [1/s^3], ``simulated`` [1/s^3], ``status``
+        (the simulation's), ``difference`` (simulated / atlas - 1), ``why`` (how the cell was drawn).
+    tolerance : float
+        The agreement asked for (relative).
+    duration : float
+        The flights' first horizon [s].
+    """
+
+    rows: list[dict]
+    tolerance: float
+    duration: float
+
+    @property
+    def passed(self) -> bool:
+        """Every cell agrees within ``tolerance``."""
+        return all(r["difference"] is not None and abs(r["difference"]) <= self.tolerance for r in self.rows)
+
+    def as_dict(self) -> dict:
+        """The JSON form."""
+        return {"rows": self.rows, "tolerance": self.tolerance, "duration_s": self.duration, "passed": self.passed}
+
+
+def draw_cells(a: Atlas, n: int, seed: int = 0) -> list[tuple[int, int, int, int, str]]:
+    """``n`` cells (tilt, kp, kd, comp indices and why) drawn at random across the atlas where the boundary exists:
+    a third among the highest-penalty cells (top decile), a third next to a no-stable-K_i cell, the rest uniform.
+
+    Parameters
+    ----------
+    a : Atlas
+        The atlas.
+    n : int
+        How many.
+    seed : int, default 0
+        The random generator's seed (reproducible draws).
+    """
+    rng = np.random.default_rng(seed)
+    ok = a.status == STATUS_OK  # (T, P, D, 2): the cells that have a boundary to check
+    if not ok.any():
+        raise ParameterError("verify", n, "an atlas with at least one cell that has a boundary")
+    pen = a.penalty
+    finite = np.isfinite(pen)
+    top = np.quantile(pen[finite], 0.9) if finite.any() else np.inf
+    high = ok & (finite & (pen >= top))[..., None]
+    none = ~ok
+    near = np.zeros_like(ok)
+    for axis in (1, 2):  # a neighbour along K_p or K_d has no boundary (either compensation)
+        for shift in (1, -1):
+            near |= np.roll(none.any(axis=-1, keepdims=True), shift, axis=axis)
+    picks: list[tuple[int, int, int, int, str]] = []
+    seen: set[tuple[int, int, int, int]] = set()
+
+    def take(pool: np.ndarray, k: int, why: str) -> None:
+        cand = np.argwhere(pool)
+        got = 0
+        for idx in rng.permutation(len(cand)):
+            if got >= k:
+                return
+            cell = (int(cand[idx][0]), int(cand[idx][1]), int(cand[idx][2]), int(cand[idx][3]))
+            if cell not in seen:
+                seen.add(cell)
+                picks.append((*cell, why))
+                got += 1
+
+    take(high, n // 3, "high penalty")
+    take(ok & near, n // 3, "next to no stable K_i")
+    take(ok, n - len(picks), "uniform")
+    return picks[:n]
+
+
+def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, tolerance: float = 0.01,
+                 cells: list[tuple[int, int, int, int, str]] | None = None, progress: Any = None) -> Verification:
+    """Check the atlas by simulated bisection at ``n`` cells (:func:`draw_cells`) on the atlas's plant.
+
+    Each cell is ``fbl boundary`` on it: :func:`fbl.analysis.boundary.simulated_boundary` with the flight setup
+    of the atlas (vehicle, plant, helix, rate, step, integrator, sequence, allocation), ``duration`` [s] flights
+    (extended by its horizon check), relative tolerance 1e-3.
+
+    Parameters
+    ----------
+    a : Atlas
+        The atlas.
+    n : int, default 24
+        Cells to check.
+    seed : int, default 0
+        The draw's seed.
+    duration : float, default 8
+        First flight horizon [s].
+    tolerance : float, default 0.01
+        Relative agreement asked for.
+    cells : list, optional
+        The cells to check instead of a draw (tuples of :func:`draw_cells`).
+    progress : callable, optional
+        Called with each finished row.
+
+    Returns
+    -------
+    Verification
+    """
+    from fbl.analysis.boundary import simulated_boundary
+    from fbl.sim.setup import FlightSetup
+
+    s = a.settings
+    rows = []
+    for t, i, j, c, why in (cells if cells is not None else draw_cells(a, n, seed)):
+        traj = Helix(a.radius, float(helix_rate(a.tilts_deg[t], a.radius, a.vehicle.gravity)), a.climb)
+        setup = FlightSetup(a.vehicle, traj, duration=duration, plant=s.plant, rate=s.rate, plant_step=s.plant_step,
+                            integrator=s.integrator, sequence=s.sequence, allocation=s.allocation)
+        r = simulated_boundary(setup, COMPS[c], float(a.kp[i]), float(a.kd[j]), a.kp_pos, a.kd_pos, rtol=1e-3)
+        lin = float(a.ki[t, i, j, c])
+        sim = float(r.ki_boundary)
+        diff = sim / lin - 1.0 if (r.status == "ok" and lin > 0) else None
+        row = {"tilt_deg": float(a.tilts_deg[t]), "kp": float(a.kp[i]), "kd": float(a.kd[j]), "comp": COMPS[c],
+               "atlas": lin, "simulated": sim, "status": r.status, "difference": diff, "why": why,
+               "penalty": None if not np.isfinite(a.penalty[t, i, j]) else float(a.penalty[t, i, j])}
+        rows.append(row)
+        if progress is not None:
+            progress(row)
+    return Verification(rows, float(tolerance), float(duration))
+
+
+def atlas_dataset(a: Atlas, config: dict | None = None) -> Dataset:
+    """The atlas as a labelled dataset: dims tilt, kp, kd, comp; every setting as attributes.
+
+    Parameters
+    ----------
+    a : Atlas
+        The atlas.
+    config : dict, optional
+        The command's configuration, stored as an attribute.
+    """
+    d = a.as_dict()
+    attrs = {k: v for k, v in d.items() if k not in ("tilts_deg", "kp", "kd", "ki_boundary", "status", "penalty",
+                                                      "flyable")}
+    attrs |= {"vehicle_parameters": a.vehicle.as_dict(),
+              "config": config or {}, "provenance": provenance(),
+              "penalty_definition": "1 - ki_boundary(el) / ki_boundary(cel); NaN where c-E-L has no stable K_i",
+              "flyable_definition": "c-E-L has a stable K_i > 0 and K_p e_ref <= alpha_max (e_ref = 0.02 rad)"}
+    data = {"ki_boundary": (("tilt", "kp", "kd", "comp"), a.ki),
+            "status": (("tilt", "kp", "kd", "comp"), a.status.astype("U16")),
+            "penalty": (("tilt", "kp", "kd"), a.penalty),
+            "flyable": (("tilt", "kp", "kd"), a.flyable)}
+    coords = {"tilt": a.tilts_deg, "kp": a.kp, "kd": a.kd, "comp": np.array(COMPS)}
+    return Dataset(data, coords, attrs)
+
+
+def plot_atlas(a: Atlas, marks: list[dict] | None = None):
+    """Penalty maps, one panel per tilt: the flyable region outlined, no-stable-K_i cells hatched, the paper's
+    400/40 and the vehicle's published tunings (``marks``: label, kp, kd) marked; returns the Figure."""
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import Normalize
+
+    T = a.tilts_deg.size
+    fig, axes = plt.subplots(1, T, figsize=(3.6 * T + 1.2, 3.9), sharey=True, squeeze=False)
+    norm = Normalize(0.0, 1.0)
+    mesh = None
+    for t, ax in enumerate(axes[0]):
+        pen = a.penalty[t]
+        mesh = ax.pcolormesh(a.kd, a.kp, pen, norm=norm, cmap="magma_r", shading="nearest", rasterized=True)
+        none_cel = a.status[t, ..., 1] == STATUS_NO_STABLE
+        none_el = (a.status[t, ..., 0] == STATUS_NO_STABLE) & ~none_cel
+        if none_cel.any():
+            ax.contourf(a.kd, a.kp, none_cel.astype(float), levels=[0.5, 1.5], colors="none", hatches=["////"])
+        if none_el.any():
+            ax.contourf(a.kd, a.kp, none_el.astype(float), levels=[0.5, 1.5], colors="none", hatches=[".."])
+        fly = a.flyable[t].astype(float)
+        if 0 < fly.sum() < fly.size:
+            ax.contour(a.kd, a.kp, fly, levels=[0.5], colors="tab:green", linewidths=1.6)
+        if a.kp[0] <= 400 <= a.kp[-1] and a.kd[0] <= 40 <= a.kd[-1]:
+            ax.plot(40, 400, "o", mfc="none", mec="tab:blue", ms=8, label="paper's 400/40")
+        for m in marks or []:
+            kd_m = min(max(m["kd"], a.kd[0]), a.kd[-1])
+            kp_m = min(max(m["kp"], a.kp[0]), a.kp[-1])
+            outside = (kd_m, kp_m) != (m["kd"], m["kp"])
+            ax.plot(kd_m, kp_m, "^" if not outside else "v", color="tab:cyan", ms=8,
+                    label=m["label"] + (" (outside range, at edge)" if outside else ""))
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"$K_d$ [1/s]")
+        ax.set_title(f"tilt {a.tilts_deg[t]:g} deg", fontsize=10)
+    axes[0][0].set_ylabel(r"$K_p$ [1/s$^2$]")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    handles += [Line2D([], [], color="tab:green", lw=1.6), Patch(facecolor="white", hatch="////", edgecolor="k"),
+                Patch(facecolor="white", hatch="..", edgecolor="k")]
+    labels += ["flyable region (c-E-L stable, rotor authority)", "no stable K_i (c-E-L)", "no stable K_i (E-L only)"]
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8, frameon=False)
+    fig.colorbar(mesh, ax=axes[0].tolist(), label=r"E-L penalty $1 - K_{i,EL}/K_{i,cEL}$", shrink=0.85)
+    fig.suptitle(f"{a.vehicle.name}: E-L's loss of stable K_i ({a.settings.plant} plant, "
+                 f"motor lag {1e3 * a.vehicle.motor_time_constant:g} ms, {a.settings.rate:g} Hz)", fontsize=11)
+    fig.subplots_adjust(bottom=0.28, top=0.86, left=0.07, right=0.86, wspace=0.08)
+    return fig
+
+
+def write_atlas(a: Atlas, out: str | Path, config: dict, summary: dict, marks: list[dict] | None = None,
+                formats: tuple[str, ...] = ("png",)) -> list[Path]:
+    """Write atlas.npz (and atlas.nc with xarray), atlas.csv, the figure and summary.json into ``out``.
+
+    Parameters
+    ----------
+    a : Atlas
+        The atlas.
+    out : str or Path
+        Output directory (exists).
+    config : dict
+        The command's configuration.
+    summary : dict
+        The JSON summary (everything the command reports), written with the configuration and provenance.
+    marks : list of dict, optional
+        Published tunings to mark.
+    formats : tuple of str, default ("png",)
+        Figure formats.
+    """
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    ds = atlas_dataset(a, config)
+    paths = [ds.save(out / DATASET_FILE)]
+    try:
+        paths.append(ds.to_netcdf(out / NETCDF_FILE))
+    except ImportError:  # xarray is optional (pip install "fbl[xarray]")
+        pass
+    ds.to_csv(out / CSV_FILE, ("tilt", "kp", "kd", "comp"))
+    paths.append(out / CSV_FILE)
+    fig = plot_atlas(a, marks)
+    paths += save_figure(fig, out / "atlas", formats)
+    plt.close(fig)
+    paths.append(write_json(out / "summary.json", summary | {"config": config, "provenance": provenance()}))
+    return paths

@@ -1,4 +1,5 @@
-"""``fbl vehicle NAME``: print a preset (or a TOML file, validated) in the package's TOML form.
+"""``fbl vehicle NAME``: print a preset (or a TOML file, validated) in the package's TOML form;
+``fbl vehicle --table``: the presets' parameters, sources and assumptions as Markdown (``docs/vehicles.md``).
 
 Parse -> :class:`VehicleSpec` -> :func:`run`.
 """
@@ -10,15 +11,17 @@ import json
 from dataclasses import dataclass
 
 from fbl.cli.common import DEFAULT_VEHICLE, as_command
-from fbl.dynamics.vehicle import PRESETS, load_vehicle
+from fbl.dynamics.vehicle import PRESETS, load_vehicle, preset_table
 
 
 @dataclass(frozen=True)
 class VehicleSpec:
-    """The vehicle to print (preset name or .toml file); ``json``: as one JSON object with its hover speeds."""
+    """The vehicle to print (preset name or .toml file); ``json``: as one JSON object with its hover speeds;
+    ``table``: every preset as the Markdown tables of ``docs/vehicles.md`` instead."""
 
     name: str = DEFAULT_VEHICLE
     json: bool = False
+    table: bool = False
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,6 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("name", nargs="?", default=VehicleSpec.name, help="preset name or .toml file")
     p.add_argument("--json", action="store_true", help="print the vehicle as exactly one JSON object on stdout "
                    "(its parameters and derived hover speeds)")
+    p.add_argument("--table", action="store_true", help="print every preset's parameters, source and assumptions "
+                   "as Markdown tables (the table of docs/vehicles.md) instead of one vehicle")
     p.add_argument("--quiet", action="store_true", help="accepted for symmetry with the other commands "
                    "(this command prints no progress)")
     p.set_defaults(func=as_command(spec_from_args, run))
@@ -35,11 +40,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def spec_from_args(args: argparse.Namespace) -> VehicleSpec:
     """The :class:`VehicleSpec` of the parsed options."""
-    return VehicleSpec(name=args.name, json=args.json)
+    return VehicleSpec(name=args.name, json=args.json, table=args.table)
 
 
 def run(spec: VehicleSpec) -> int:
-    """Print the vehicle; returns the exit status."""
+    """Print the vehicle (or the presets' table); returns the exit status."""
+    if spec.table:
+        print(preset_table(), end="")
+        return 0
     vehicle = load_vehicle(spec.name)
     if spec.json:
         from fbl.io.results import to_jsonable

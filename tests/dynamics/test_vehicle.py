@@ -38,9 +38,12 @@ def _quad(**kw) -> Vehicle:
 
 
 def _same_parameters(a: Vehicle, b: Vehicle) -> None:
+    """Every parameter the TOML form carries (a documented hover speed is a check, not a parameter: not printed)."""
     assert a.name == b.name
     assert a.notes == b.notes
-    for f in ("mass", "gravity", "k_f", "k_m", "rotor_inertia", "hover_speed_documented"):
+    assert a.source == b.source
+    for f in ("mass", "gravity", "k_f", "k_m", "rotor_inertia", "motor_time_constant", "motor_torque_max",
+              "max_rotor_speed"):
         assert getattr(a, f) == getattr(b, f), f
     for f in ("inertia", "rotor_positions", "rotor_directions"):
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
@@ -144,10 +147,9 @@ def test_allocation_round_trip_random_quads(mass, arm, arm_jitter, phase, ang_ji
 
 
 # ---------------------------------------------------------------------------- hover
-@pytest.mark.parametrize("name", list(PRESETS))
+@pytest.mark.parametrize("name", [n for n in PRESETS if preset(n).hover_speed_documented is not None])
 def test_preset_hovers_at_documented_speed(name):
     veh = preset(name)
-    assert veh.hover_speed_documented is not None
     h = veh.hover_speeds()
     assert h.shape == (veh.n_rotors,)
     # the documented speed is given to ~5 significant figures for the paper quads (476.05 rad/s)
@@ -384,7 +386,7 @@ def test_toml_unknown_rotor_field():
 @pytest.mark.parametrize("value,valid", [("-5.0", "> 0"), ('"fast"', "real number"), ("nan", "finite")])
 def test_toml_bad_hover_speed(value, valid):
     with pytest.raises(ParameterError) as exc:
-        Vehicle.from_toml(_GOOD.replace("hover_speed = 476.05", f"hover_speed = {value}"), source="v.toml")
+        Vehicle.from_toml(_GOOD.replace("gravity =", f"hover_speed = {value}\ngravity =", 1), source="v.toml")
     assert "hover_speed" in str(exc.value) and valid in str(exc.value)
 
 

@@ -204,7 +204,7 @@ def bounded_input(vehicle: Vehicle, alpha: float = BOUNDED_ALPHA,
     paper      0.894 rad  0.517 rad    0.313 rad  0.869        475.56 .. 476.54
     paper-x    0.894 rad  0.517 rad    0.313 rad  0.869        475.35 .. 476.75
     hexa       0.894 rad  0.517 rad    0.313 rad  0.869        519.17 .. 520.83
-    crazyflie  0.894 rad  0.517 rad    0.313 rad  0.869        1714.93 .. 1716.10
+    crazyflie  0.894 rad  0.517 rad    0.313 rad  0.869        1787.95 .. 1789.15
     =========  =========  ===========  =========  ===========  ====================
 
     The attitude is the same for every vehicle to 4 digits (the torque scales

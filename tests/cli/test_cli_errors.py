@@ -194,8 +194,9 @@ def test_tilt_outside_its_range_is_a_parameter_error_without_warnings(tilts, cap
 VEHICLE_MISTAKES = [
     ("mass = 1.2", "mass = true", "field mass = True is invalid: expected a real number"),
     ("mass = 1.2", 'mass = "1.2"', "field mass = '1.2' is invalid: expected a real number"),
-    ("hover_speed = 476.05", "hover_speed = 100.0", "field hover_speed = 100.0 is invalid: expected the hover "
-                                                     "speed that mass, gravity and k_f imply, 476.05 rad/s"),
+    # the printed form carries no hover_speed (a derived value); a hand-written one is checked
+    ("gravity = 9.81", "hover_speed = 100.0\ngravity = 9.81",
+     "field hover_speed = 100.0 is invalid: expected the hover speed that mass, gravity and k_f imply, 476.05 rad/s"),
 ]
 
 

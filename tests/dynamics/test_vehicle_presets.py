@@ -160,3 +160,10 @@ def test_wrong_documented_hover_speed_says_which_line_to_delete():
     msg = str(exc.value)
     implied = np.sqrt(1.3 * 9.81 / (4 * preset("paper-x").k_f))
     assert "my.toml" in msg and "hover_speed" in msg and f"{implied:.6g}" in msg and "delete the line" in msg
+
+
+def test_agreeing_documented_hover_speed_is_kept_as_a_check():
+    v = preset("x500")
+    h = float(v.hover_speeds()[0])
+    text = v.to_toml().replace("gravity =", f"hover_speed = {h:.5g}\ngravity =", 1)  # rounded, as a datasheet gives
+    assert Vehicle.from_toml(text).hover_speed_documented == float(f"{h:.5g}")

@@ -73,8 +73,11 @@ The others run on unaffected.
 
 from __future__ import annotations
 
+import ctypes
+import glob
 import math
 import os
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -83,9 +86,8 @@ from numba import njit
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import FblError, ParameterError
-from fbl.kernels.algebra import _det3_k
-from fbl.kernels.euler import _euler_k, _solve_W_k, _unwrap_near_k, _W_k
 from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, Q_P, Q_P_DOT
+from fbl.kernels.mujoco_loop import D_ACT, D_CTRL, D_DATA, D_FORCE, D_QPOS, D_QVEL, D_WARN, _observe_k
 from plants.base import reset_arguments
 from plants.mjcf import (
     INTEGRATORS,
@@ -113,6 +115,7 @@ __all__ = [
     "ROTOR_RADIUS_FRACTION",
     "PLANT_STEP_MAX",
     "MujocoPlant",
+    "MujocoLoop",
     "mjcf",
     "model_spec",
     "resolve_rotor_radius",
@@ -128,17 +131,105 @@ _BAD_WARNINGS = (
 )
 
 
+#: the state rows of ``mujoco.batch.Batch`` (its module docstring: each simulation is its mjSTATE_INTEGRATION row)
+_STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+
+
+class MujocoLoop(NamedTuple):
+    """What the MuJoCo plant hands the compiled closed loop (:func:`fbl.sim.fused.run_fused_mujoco`).
+
+    fns : (3,) int64, the C addresses of ``mj_step``, ``mj_setState``, ``mj_getState``
+    model : int, the address of the plant's ``mjModel``
+    data : (T, 7) int64, per numba thread: the address of its own ``mjData`` and of that data's qpos, qvel,
+        ctrl, act, actuator_force and warning statistics (columns :data:`fbl.kernels.mujoco_loop.D_DATA` ...)
+    state : (nsim, nstate) float64, the batch's live state rows (``Batch.state``), read and written back
+    rows : (B,) int64, the members' rows
+    spec : int, the state rows' ``mjtState`` signature
+    warn : (k,) int64, the warnings that mark a simulation diverged (``_BAD_WARNINGS``)
+    dims : (nq, nv, nu, na)
+    k_f : float, the thrust coefficient (``ctrl = k_f w^2``)
+    spin, lumped, set_act : bool, spinning rotor bodies; one lumped body; a lagged motor's filter state is set
+        to ``k_f w^2`` of the hinge speed every tick (per-rotor bodies only, as :meth:`MujocoPlant.step`)
+    force_limit : float, the servo torque limit [N m] (inf: none)
+    det_eps : float, |det W| below which eta_dot is NaN (:meth:`MujocoPlant.observe`)
+    fresh : bool, the plant's observation is current (just reset)
+    observed : (B, 12), the plant's last observation (the members' eta are unwrapped near it)
+    substeps : int, MuJoCo steps per control tick
+    keepalive : the per-thread ``MjData`` (held while the loop runs)
+    """
+
+    fns: np.ndarray
+    model: int
+    data: np.ndarray
+    state: np.ndarray
+    rows: np.ndarray
+    spec: int
+    warn: np.ndarray
+    dims: tuple
+    k_f: float
+    spin: bool
+    lumped: bool
+    set_act: bool
+    force_limit: float
+    det_eps: float
+    fresh: bool
+    observed: np.ndarray
+    substeps: int
+    keepalive: object
+
+    def kernel_tuple(self) -> tuple:
+        """The ``mj`` argument of :func:`fbl.kernels.mujoco_loop._mj_member_ticks`."""
+        return (self.fns, int(self.model), self.data, self.state, self.rows, int(self.spec), self.warn,
+                *(int(x) for x in self.dims), float(self.k_f), bool(self.spin), bool(self.lumped),
+                bool(self.set_act), float(self.force_limit), float(self.det_eps), bool(self.fresh))
+
+
+_C_API: dict = {}
+
+
+def _c_api() -> dict | None:
+    """The C addresses of mj_step, mj_setState, mj_getState in the MuJoCo library the bindings load, and the
+    byte offset of ``mjData.warning`` (found by writing marks through the bindings; checked twice); None if
+    the library cannot be found."""
+    if "fns" in _C_API:
+        return _C_API["fns"]
+    fns = None
+    names = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
+                   + glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*.dylib")))
+    try:
+        lib = ctypes.CDLL(names[0]) if names else None
+    except OSError:  # pragma: no cover - depends on the installation
+        lib = None
+    if lib is not None:
+        m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><freejoint/><geom size='.1'/></body>"
+                                           "</worldbody></mujoco>")
+        d = mujoco.MjData(m)
+        limit = int(mujoco.mjtWarning.mjNWARNING) if hasattr(mujoco.mjtWarning, "mjNWARNING") else len(d.warning)
+        offsets = [-1, -1]
+        d.warning[1].number = 0x5A17C0DE  # warning[1].number lies 8 + 4 bytes past warning[0]
+        for start in range(0, _WARN_SCAN, 1024):  # read forward in small pieces: never past the struct's end
+            raw = np.frombuffer(ctypes.string_at(d._address + start, 1024), dtype=np.int32)
+            hit = np.flatnonzero(raw == 0x5A17C0DE)
+            if hit.size:
+                offsets[0] = start + int(hit[0]) * 4 - 12
+                break
+        d.warning[1].number = 0x1234ABCD  # checked with a second mark at the same place
+        if offsets[0] >= 0 and ctypes.c_int32.from_address(d._address + offsets[0] + 12).value == 0x1234ABCD:
+            offsets[1] = offsets[0]
+        d.warning[1].number = 0
+        if offsets[0] >= 0 and offsets[0] == offsets[1] and limit >= 1:
+            addr = [ctypes.cast(getattr(lib, f), ctypes.c_void_p).value for f in ("mj_step", "mj_setState",
+                                                                                  "mj_getState")]
+            fns = {"fns": np.array(addr, dtype=np.int64), "warning_offset": offsets[0], "lib": lib}
+    _C_API["fns"] = fns
+    return fns
+
+
+#: bytes of mjData scanned for the warning statistics (they lie about 160 kB in, MuJoCo 4.1)
+_WARN_SCAN = 1 << 18
+
+
 # ------------------------------------------------------------------ kernels
-@njit(cache=True, error_model="numpy")
-def _matrix_from_quat_k(qw: float, qx: float, qy: float, qz: float):
-    """R (row tuples) of the quaternion (w, x, y, z), normalised first."""
-    n = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    w, x, y, z = qw / n, qx / n, qy / n, qz / n
-    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
-
-
 @njit(cache=True, error_model="numpy")
 def _finite_rows_b(qpos: np.ndarray, qvel: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """(len(rows),) bool: every qpos and qvel entry of batch row rows[i] is finite."""
@@ -156,29 +247,11 @@ def _finite_rows_b(qpos: np.ndarray, qvel: np.ndarray, rows: np.ndarray) -> np.n
 @njit(cache=True, error_model="numpy")
 def _observe_b(qpos: np.ndarray, qvel: np.ndarray, rows: np.ndarray, near: np.ndarray, ax: np.ndarray,
                det_eps: float, q: np.ndarray) -> None:
-    """q[i] = [p, p_dot, eta, eta_dot] of batch row rows[i] from MuJoCo's free joint (qpos, qvel).
-
-    eta is the Euler angles of the attitude quaternion with its first and last
-    angles within pi of near[i] (0 where near is not finite); eta_dot =
-    W(eta)^-1 omega (omega = qvel[3:6], body frame), NaN where |det W| < det_eps.
-    """
+    """q[i] = [p, p_dot, eta, eta_dot] of batch row rows[i] (:func:`fbl.kernels.mujoco_loop._observe_k`, eta
+    unwrapped near near[i])."""
     axt = (ax[0], ax[1], ax[2])
     for i in range(rows.shape[0]):
-        r = rows[i]
-        R = _matrix_from_quat_k(qpos[r, 3], qpos[r, 4], qpos[r, 5], qpos[r, 6])
-        nr = (near[i, 0], near[i, 1], near[i, 2])
-        nr = (nr[0] if np.isfinite(nr[0]) else 0.0, 0.0, nr[2] if np.isfinite(nr[2]) else 0.0)
-        eta = _unwrap_near_k(_euler_k(R, axt), nr)
-        Wm = _W_k(eta, axt)
-        if abs(_det3_k(Wm)) > det_eps:
-            eta_dot = _solve_W_k(Wm, (qvel[r, 3], qvel[r, 4], qvel[r, 5]), axt)
-        else:
-            eta_dot = (np.nan, np.nan, np.nan)
-        for j in range(3):
-            q[i, j] = qpos[r, j]
-            q[i, 3 + j] = qvel[r, j]
-            q[i, 6 + j] = eta[j]
-            q[i, 9 + j] = eta_dot[j]
+        _observe_k(qpos[rows[i]], qvel[rows[i]], near[i], axt, det_eps, q[i])
 
 
 # --------------------------------------------------------------------- plant
@@ -446,6 +519,82 @@ class MujocoPlant:
         self._rows = self._rows[idx]
         self.last_step_saturated = self.last_step_saturated[idx]
         self.batch_size = int(len(idx))
+
+    def compiled_loop(self, period: float) -> MujocoLoop | None:
+        """The model, per-thread ``mjData`` and constants the compiled closed loop steps this plant with.
+
+        :func:`fbl.sim.closed_loop.fly` flies on it (:func:`fbl.sim.fused.run_fused_mujoco`) when it is offered:
+        always, unless MuJoCo's C library cannot be found next to its bindings or the members' rows are not in
+        batch order (after a :meth:`keep` that reordered them); then None and the step-by-step loop flies.
+
+        Parameters
+        ----------
+        period : float
+            The control period [s] (a whole number of plant steps).
+
+        Returns
+        -------
+        MujocoLoop or None
+        """
+        import numba
+
+        api = _c_api()
+        rows = self._rows
+        if api is None or (rows.size > 1 and not np.all(np.diff(rows) > 0)):
+            return None
+        nthread = int(numba.config.NUMBA_NUM_THREADS)
+        pool = getattr(self, "_thread_data", None)
+        if pool is None or len(pool) < nthread:  # one mjData per numba thread, made once per plant
+            pool = self._thread_data = [mujoco.MjData(self.model) for _ in range(nthread)]
+        m = self.model
+        table = np.zeros((len(pool), 7), dtype=np.int64)
+        for t, d in enumerate(pool):
+            table[t, D_DATA] = d._address
+            table[t, D_QPOS], table[t, D_QVEL] = d.qpos.ctypes.data, d.qvel.ctypes.data
+            table[t, D_CTRL] = d.ctrl.ctypes.data
+            table[t, D_ACT] = d.act.ctypes.data if m.na else d.qpos.ctypes.data  # no act: never written
+            table[t, D_FORCE] = d.actuator_force.ctypes.data
+            table[t, D_WARN] = d._address + api["warning_offset"]
+        state = self._batch.state
+        if state.dtype != np.float64 or not state.flags.c_contiguous or not state.flags.writeable:
+            return None  # pragma: no cover - a MuJoCo build with another mjtNum
+        return MujocoLoop(api["fns"], m._address, table, state, rows.astype(np.int64), _STATE_SPEC,
+                          self._warn_idx.astype(np.int64), (m.nq, m.nv, m.nu, m.na), float(self.vehicle.k_f),
+                          self._spin, self._lumped, self._act is not None and self._spin and not self._lumped,
+                          float(self._force_limit), _DET_EPS, self._fresh, self._q[rows].copy(),
+                          self._substeps(period), pool)
+
+    def finish_compiled(self, keep: np.ndarray, q_last: np.ndarray, diverged: np.ndarray,
+                        saturated: np.ndarray, steps: int) -> None:
+        """Take back the bookkeeping after the compiled loop advanced the batch's state rows.
+
+        Parameters
+        ----------
+        keep : ndarray of int
+            Positions of the members that go on (as the step-by-step loop leaves the plant: the members still
+            flying at the last tick).
+        q_last : ndarray, shape (B, 12)
+            Each member's last observation.
+        diverged : ndarray of bool, shape (B,)
+            Members whose simulation went bad.
+        saturated : ndarray of bool, shape (B,)
+            Members whose servo torque was at its limit after their last step.
+        steps : int
+            MuJoCo steps taken (the loop's last tick times the steps per tick).
+        """
+        rows = self._rows
+        for r in rows[diverged & ~self._diverged[rows]]:
+            self._messages[int(r)] = "MuJoCo simulation went bad (warning or non-finite state) in the compiled loop"
+        self._diverged[rows] |= diverged
+        self._q[rows] = q_last
+        self._q[rows[diverged]] = np.nan
+        self._fresh = True
+        self._nsteps += int(steps)
+        self.time = self._nsteps * self.plant_step
+        self._rows = rows[keep]
+        self.last_step_saturated = np.asarray(saturated, bool)[keep]
+        self.batch_size = int(len(keep))
+        self._warn0 = self._warnings()
 
     # --------------------------------------------------------------- extras
     @property

@@ -250,6 +250,18 @@ def can_fuse(plant: Plant, controller: Controller, record: bool) -> bool:
             and same)
 
 
+def can_compile(plant: Plant, controller: Controller, period: float) -> bool:
+    """Whether :func:`fly` runs the compiled MuJoCo loop (:func:`fbl.sim.fused.run_fused_mujoco`): the plant offers
+    it (``plant.compiled_loop``, :class:`plants.mujoco_plant.MujocoPlant`), every compensation is built in, and
+    plant and controller agree (as :func:`can_fuse`).  Otherwise (a user callable compensation, a plant whose
+    C library is not found) the step-by-step loop flies."""
+    offer = getattr(plant, "compiled_loop", None)
+    if offer is None or not bool(np.all(controller.compensation_ids >= 0)) or plant.batch_size != controller.batch_size:
+        return False
+    same = plant.vehicle is controller.vehicle or plant.vehicle.as_dict() == controller.vehicle.as_dict()
+    return same and offer(period) is not None
+
+
 def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: float,
         q0: np.ndarray | None = None, *, record: bool = False, record_every: int = 1,
         detector: DetectorSettings | None = None, progress: object | None = None,
@@ -319,6 +331,9 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     if fused and can_fuse(plant, controller, record):
         return _fly_fused(plant, controller, trajectory, n_ticks, np.broadcast_to(q0, (B, 12)), detector, progress,
                           int(record_every) if record else 0)
+    if fused and can_compile(plant, controller, h):
+        return _fly_fused(plant, controller, trajectory, n_ticks, np.broadcast_to(q0, (B, 12)), detector, progress,
+                          int(record_every) if record else 0, mujoco=True)
     tpw = max(1, int(round(detector.window / h)))
     env = Envelope(B, n_ticks, tpw)
     active = np.arange(B)
@@ -418,16 +433,17 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
 
 
 def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_ticks: int, q0: np.ndarray,
-               detector: DetectorSettings, progress: object | None, record_every: int = 0) -> FlightResult:
-    from fbl.sim.fused import EARLY, STATUS, run_fused
+               detector: DetectorSettings, progress: object | None, record_every: int = 0,
+               mujoco: bool = False) -> FlightResult:
+    from fbl.sim.fused import EARLY, STATUS, run_fused, run_fused_mujoco
 
-    out = run_fused(plant, controller, trajectory, n_ticks, q0, detector, progress=progress,
-                    record_every=record_every)
+    run = run_fused_mujoco if mujoco else run_fused
+    out = run(plant, controller, trajectory, n_ticks, q0, detector, progress=progress, record_every=record_every)
     h, seq = controller.period, controller.sequence
     code = out["status"]
     t_end = out["stop_tick"] * h
     status = [STATUS[int(c)] for c in code]
-    q_stop = plant.observe()
+    q_stop = out["q_stop"] if mujoco else plant.observe()
     reason = ["" if c in (0, EARLY) else _reason(STATUS[int(c)], t_end[i], seq, q_stop[i, 7], out["stop_value"][i],
                                         detector.error_bound) for i, c in enumerate(code)]
     early = code == EARLY

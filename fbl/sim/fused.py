@@ -23,7 +23,7 @@ from fbl.errors import ParameterError
 from fbl.kernels.dynamics import _convert_b
 from fbl.kernels.layout import REF_SIZE
 
-__all__ = ["run_fused", "reference_table", "STATUS", "EARLY"]
+__all__ = ["run_fused", "run_fused_mujoco", "reference_table", "STATUS", "EARLY"]
 
 #: status codes of the kernel -> FlightResult.status strings
 STATUS = {0: "completed", 1: "non-finite state", 2: "singular attitude", 3: "diverged", 4: "completed"}
@@ -152,6 +152,96 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
            "max_error": max_err, "final_error": final_err, "clipped": clipped, "tpw": tpw, "x": x}
     if record_every > 0:  # a tick's time is recorded where some member was still flying at its start
         last = int(np.max(stop_tick)) if B else -1
+        ks = np.arange(n_rec) * record_every
+        out["record"] = (np.where(ks <= last, ks * h, np.nan), rec_e, rec_q, rec_p, rec_w)
+    return out
+
+
+def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detector, block: int = 1000,
+                     progress: object | None = None, record_every: int = 0) -> dict:
+    """Fly the whole flight on the MuJoCo plant in the compiled loop (:mod:`fbl.kernels.mujoco_loop`).
+
+    Returns what :func:`run_fused` returns (``x`` aside); the plant takes back its bookkeeping
+    (:meth:`~plants.mujoco_plant.MujocoPlant.finish_compiled`) and, as the step-by-step loop leaves them, the plant
+    and the controller keep only the members still flying at the last tick.
+
+    Parameters
+    ----------
+    plant : MujocoPlant
+        Reset to the flight's initial state, offering ``compiled_loop``.
+    controller : Controller
+        With built-in compensations only.
+    trajectory : Trajectory
+        The reference, batch 1 or B.
+    n_ticks : int
+        Control ticks to fly (duration x rate).
+    q0 : ndarray, shape (B, 12)
+        Initial generalized state (the plant is already there).
+    detector : DetectorSettings
+        The stability detector's settings.
+    block : int, default 1000
+        Ticks per tabulated block of the reference (bounds memory).
+    progress : object, optional
+        Anything with ``update(n)``, told the ticks stepped.
+    record_every : int, default 0
+        Record every this many ticks; 0: no records.
+
+    Returns
+    -------
+    dict
+        The per-member outcome arrays (status, envelope, errors, records).
+    """
+    from fbl.dynamics import kinematics as kin
+    from fbl.kernels.mujoco_loop import _mj_run_block
+
+    veh = controller.vehicle
+    B = controller.batch_size
+    h = controller.period
+    loop = plant.compiled_loop(h)
+    ax = kin.axes(controller.sequence)
+    cs = controller.kernel_state()
+    xi, last_w = cs.xi, cs.last_w
+    tpw = max(1, int(round(detector.window / h)))
+    n_windows = max(1, n_ticks // tpw)
+    env = np.full((B, 3, n_windows), np.nan)
+    status = np.zeros(B, np.int64)
+    stop_tick = np.full(B, n_ticks, np.int64)
+    stop_value = np.zeros(B)
+    max_err = np.zeros(B)
+    final_err = np.full(B, np.nan)
+    clipped = np.zeros(B, np.int64)
+    diverged = np.zeros(B, np.bool_)
+    sat_last = np.zeros(B, np.bool_)
+    gains = tuple(_plain(g) for g in cs.gains)
+    va = veh.kernel_arrays()
+    vehicle = (_plain(va.J), _plain(va.A), _plain(va.A_pinv), float(va.j_r), float(va.mass), float(va.gravity))
+    cfg = (float(h), int(loop.substeps), float(cs.lo), float(cs.hi), cs.limit, float(kin.SINGULAR_TOL),
+           float(detector.error_bound), int(tpw)) + cs.actuator + detector.early_constants() + (int(record_every),)
+    n_rec = n_ticks // record_every + 1 if record_every > 0 else 0
+    rec_e, rec_q, rec_p = (np.full((n_rec, B, 3), np.nan), np.full((n_rec, B, 12), np.nan),
+                           np.full((n_rec, B, 3), np.nan))
+    rec_w = np.full((n_rec, B, veh.n_rotors), np.nan)
+    outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p, rec_w, diverged,
+            sat_last)
+    comp, dirs = cs.compensation, _plain(va.dirs)
+    qprev = np.array(loop.observed, dtype=float, order="C")  # the observation at reset, then each tick's
+    mj = loop.kernel_tuple()
+    for k0 in range(0, n_ticks + 1, block):
+        ks = range(k0, min(k0 + block, n_ticks + 1))
+        refs = reference_table(trajectory, np.array(ks) * h)
+        with numba.parallel_chunksize(1):
+            _mj_run_block(k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, vehicle, cfg, mj, outs)
+        if progress is not None:
+            progress.update(min(len(ks), n_ticks - k0))
+        if np.all(status != 0):
+            break
+    last = int(np.max(stop_tick)) if B else 0
+    keep = np.flatnonzero(stop_tick == last)
+    plant.finish_compiled(keep, qprev, diverged, sat_last, last * loop.substeps)
+    controller.keep(keep)
+    out = {"status": status, "stop_tick": stop_tick, "stop_value": stop_value, "envelope": env,
+           "max_error": max_err, "final_error": final_err, "clipped": clipped, "tpw": tpw, "q_stop": qprev}
+    if record_every > 0:
         ks = np.arange(n_rec) * record_every
         out["record"] = (np.where(ks <= last, ks * h, np.nan), rec_e, rec_q, rec_p, rec_w)
     return out

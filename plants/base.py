@@ -78,12 +78,16 @@ class FusedLoop(NamedTuple):
     method : integrator code (index into :data:`fbl.kernels.integrate.INTEGRATORS`)
     model : model code of the plant's state (0 N-E, 1 E-L, 2 c-E-L, :data:`fbl.dynamics.models.MODEL_ID`)
     substeps : plant steps per control period
+    rotors : None for a plant whose state is the model's 12 entries; for the analytic plant with rotor dynamics
+        (:class:`plants.rotors.RotorPlant`, state (B, 12 + n) from its ``model_state``) the tuple
+        ``(Ja, tau_r, u_max, ideal)`` of :func:`fbl.kernels.rotors._advance_rotor_k`
     """
 
     run_block: object
     method: int
     model: int
     substeps: int
+    rotors: tuple | None = None
 
 
 @runtime_checkable

@@ -37,104 +37,30 @@ from fbl.dynamics import kinematics as kin
 from fbl.dynamics.models import NewtonEuler
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import FblError, ParameterError
-from fbl.kernels.algebra import _add3, _cross_k, _m3, _mv3, _solve3_k, _sub3
-from fbl.kernels.dynamics import _wrench_k
-from fbl.kernels.euler import _RW_k, _solve_W_k
-from fbl.kernels.integrate import _A_ALL, _B_ALL
+from fbl.kernels.algebra import _m3
+from fbl.kernels.loop import _run_block
+from fbl.kernels.rotors import _advance_rotor_k
 from plants.analytic import check_plant_args, substeps
-from plants.base import reset_arguments
+from plants.base import FusedLoop, reset_arguments
 
 __all__ = ["RotorPlant"]
 
-#: Butcher tableaus (A rows, b) of the fixed-step methods, by fbl.dynamics.integrators.METHOD_ID: the kernel
-#: layer's constant tuples (:mod:`fbl.kernels.integrate`).
-_TABLEAUS = tuple(zip(_A_ALL, _B_ALL, strict=True))
-
-
 @njit(cache=True, error_model="numpy")
-def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: float, J, Ja, A: np.ndarray,
-                 j_r: float, dirs: np.ndarray, tau_r: float, u_max: float, ax, w_sim: np.ndarray,
-                 dx: np.ndarray) -> None:
-    """dx/dt of one member (see the module docstring) written into dx (12 + n); ``dx[12 + n]`` is set to 1 where
-    a servo torque is limited to ``u_max``.  ``w_sim`` (n,) is scratch space for the simulated rotor speeds
-    (a lagged motor's thrust and drag follow them)."""
-    n = dirs.shape[0]
-    eta = (x[6], x[7], x[8])
-    v = (x[3], x[4], x[5])
-    omega = (x[9], x[10], x[11])
-    R, Wm = _RW_k(eta, ax)
-    if ideal:
-        T, M = _wrench_k(w_cmd, A)  # eq. 3: [T, M] = A w^2 of the commanded speeds
-    else:
-        for i in range(n):
-            w_sim[i] = dirs[i] * x[12 + i]
-        T, M = _wrench_k(w_sim, A)  # of the simulated speeds w_i = d_i s_i
-    hs = 0.0
-    for i in range(n):
-        hs += x[12 + i]
-    H = _add3(_mv3(J, omega), (0.0, 0.0, j_r * hs))
-    torque = _sub3(M, _cross_k(omega, H))
-    if j_r > 0.0:
-        kv = j_r / tau_r
-        Q = 0.0
-        for i in range(n):
-            u = kv * (dirs[i] * w_cmd[i] - x[12 + i])
-            if u_max > 0.0 and abs(u) > u_max:
-                u = u_max if u > 0.0 else -u_max
-                dx[12 + n] = 1.0  # saturation flag (not a state)
-            dx[12 + i] = u / j_r
-            Q += u
-        omega_dot = _solve3_k(Ja, (torque[0], torque[1], torque[2] - Q))
-        for i in range(n):
-            dx[12 + i] -= omega_dot[2]
-    else:
-        omega_dot = _solve3_k(J, torque)
-        for i in range(n):
-            dx[12 + i] = (dirs[i] * w_cmd[i] - x[12 + i]) / tau_r
-    p_dot = _mv3(R, v)
-    ov = _cross_k(omega, v)
-    eta_dot = _solve_W_k(Wm, omega, ax)
-    dx[0], dx[1], dx[2] = p_dot
-    dx[3] = -ov[0] - g * R[2][0]
-    dx[4] = -ov[1] - g * R[2][1]
-    dx[5] = (-ov[2] - g * R[2][2]) + T / mass
-    dx[6], dx[7], dx[8] = eta_dot
-    dx[9], dx[10], dx[11] = omega_dot
-
-
-@njit(cache=True, error_model="numpy")
-def _advance_rotor_b(tab, x: np.ndarray, w: np.ndarray, h: float, nsub: int, ideal: bool, mass: float,
+def _advance_rotor_b(method: int, x: np.ndarray, w: np.ndarray, h: float, nsub: int, ideal: bool, mass: float,
                      g: float, J: np.ndarray, Ja: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray,
                      tau_r: float, u_max: float, ax: np.ndarray, saturated: np.ndarray) -> None:
-    """``nsub`` explicit Runge-Kutta steps of size h (tableau ``tab``) for every member, in place; ``saturated``
-    (B,) is set where a servo torque hit ``u_max`` at some stage."""
-    a_rows, b = tab
-    s = len(b)
+    """:func:`fbl.kernels.rotors._advance_rotor_k` (``nsub`` steps of size h of integrator ``method``) for every
+    member, in place; ``saturated`` (B,) is set where a servo torque hit ``u_max`` at some stage."""
     m = x.shape[1]
     axt = (ax[0], ax[1], ax[2])
     Jt, Jat = _m3(J), _m3(Ja)
-    k = np.zeros((s, m + 1))  # the extra column is the servo-saturation flag of the stage
+    k = np.zeros((4, m + 1))  # the extra column is the servo-saturation flag of the stage
     xs = np.empty(m)
     w_sim = np.empty(dirs.shape[0])
     for mb in range(x.shape[0]):
-        xb = x[mb]
-        for _ in range(nsub):
-            for st in range(s):
-                for j in range(m):
-                    acc = xb[j]
-                    for r in range(st):
-                        acc += h * a_rows[st][r] * k[r, j]
-                    xs[j] = acc
-                k[st, m] = 0.0
-                _rhs_rotor_k(xs, w[mb], ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max, axt, w_sim,
-                             k[st])
-                if k[st, m] != 0.0:
-                    saturated[mb] = True
-            for j in range(m):
-                acc = 0.0
-                for st in range(s):
-                    acc += b[st] * k[st, j]
-                xb[j] += h * acc
+        if _advance_rotor_k(method, x[mb], w[mb], h, nsub, ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max,
+                            axt, k, xs, w_sim):
+            saturated[mb] = True
 
 
 class RotorPlant:
@@ -185,7 +111,7 @@ class RotorPlant:
         self._ideal = vehicle.motor_time_constant == 0.0
         self._ax = kin.axes(self.sequence)
         self._ne = NewtonEuler(vehicle, self.sequence)  # the airframe's state conversions
-        self._tab = _TABLEAUS[integrators.METHOD_ID[integrator]]
+        self._method = integrators.METHOD_ID[integrator]
         self.time = 0.0
         self.x = np.zeros((self.batch_size, 12 + n))
         self.last_step_saturated = np.zeros(self.batch_size, np.bool_)
@@ -224,11 +150,50 @@ class RotorPlant:
                                  dtype=float)
         veh = self.vehicle
         sat = np.zeros(self.batch_size, np.bool_)
-        _advance_rotor_b(self._tab, self.x, w, dt / nsub, nsub, self._ideal, veh.mass, veh.gravity, self._J,
+        _advance_rotor_b(self._method, self.x, w, dt / nsub, nsub, self._ideal, veh.mass, veh.gravity, self._J,
                          self._Ja, self._A, veh.rotor_inertia, self._dirs, self.rotor_time_constant, self._u_max,
                          self._ax, sat)
         self.last_step_saturated = sat
         self.time += dt
+
+    def fused_loop(self, period: float) -> FusedLoop:
+        """This plant inside the fused closed loop (:class:`plants.base.FusedLoop`): the kernel
+        :func:`fbl.kernels.loop._run_block` advances the airframe and the rotors with
+        :func:`fbl.kernels.rotors._advance_rotor_k`, the kernel :meth:`step` runs, ``substeps`` steps of
+        ``period / substeps`` per control period [s].
+
+        Parameters
+        ----------
+        period : float
+            The control period h [s]; a whole multiple of the plant step.
+
+        Returns
+        -------
+        FusedLoop
+        """
+        return FusedLoop(_run_block, self._method, 0, substeps(period, self.plant_step),
+                         (self._Ja, float(self.rotor_time_constant), self._u_max, self._ideal))
+
+    def model_state(self) -> np.ndarray:
+        """The state x (B, 12 + n) = ``[p, v_body, eta, omega, s_1 .. s_n]`` (a copy)."""
+        return self.x.copy()
+
+    def set_model_state(self, x: np.ndarray, time: float) -> None:
+        """Take the state x (B, 12 + n) (as :meth:`model_state` gives it) and the time [s] (what the fused loop
+        hands back after advancing the plant inside its kernel).
+
+        Parameters
+        ----------
+        x : ndarray, shape (B, 12 + n)
+            The state ``[p, v_body, eta, omega, s_1 .. s_n]``.
+        time : float
+            The plant's time [s].
+        """
+        x = np.asarray(x, dtype=float)
+        if x.shape != self.x.shape:
+            raise ParameterError("x", x.shape, f"shape {self.x.shape}")
+        self.x = x
+        self.time = float(time)
 
     def observe(self) -> np.ndarray:
         """q = [p, p_dot, eta, eta_dot] (B, 12) of the N-E part of the state (the N-E model's conversion)."""

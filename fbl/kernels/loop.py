@@ -14,12 +14,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from fbl.kernels.algebra import _det3_k
+from fbl.kernels.algebra import _det3_k, _m3
 from fbl.kernels.control import _command_rw_k, _control_rw_k
 from fbl.kernels.dynamics import _to_generalized_rw_t
 from fbl.kernels.euler import _RW_k, _wrap_k
 from fbl.kernels.integrate import _advance_rw_into_k
 from fbl.kernels.layout import Q_ETA0
+from fbl.kernels.rotors import _advance_rotor_k
 from fbl.kernels.stability import _early_k
 
 
@@ -34,7 +35,7 @@ def _finite12(q) -> bool:
 @njit(cache=True, error_model="numpy", inline="always")
 def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray,
                   last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int,
-                  gains, veh, cfg, outs) -> None:
+                  gains, veh, cfg, rot, outs) -> None:
     """Advance live member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures).
 
     ``gains`` = (kp, ki, kd, kp_pos, kd_pos), each (B, 3); ``veh`` = (J, A, A_pinv,
@@ -42,7 +43,10 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
     ticks per window, the five allocation constants, the nine early-verdict constants, record_every (0: no
     records)); ``outs`` = (status, stop_tick, stop_value, envelope, max_err, final_err, clipped, and the
     records e_eta (K, B, 3), q (K, B, 12), p_ref (K, B, 3), commanded rotor speeds (K, B, n)), written for
-    member b.
+    member b.  ``rot`` = (rotors, Ja, tau_r, u_max, ideal): with ``rotors`` the plant is the analytic plant with
+    rotor dynamics (x (B, 12 + n), advanced by :func:`fbl.kernels.rotors._advance_rotor_k`; a tick whose servo
+    torque hit ``u_max`` counts as clipped, as :meth:`plants.rotors.RotorPlant.step` reports it), else the model
+    ``model`` (x (B, 12)).
     """
     status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p, rec_w = outs
     kp, ki, kd, kp_pos, kd_pos = gains
@@ -64,6 +68,11 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
     kpb, kib, kdb = (kp[b, 0], kp[b, 1], kp[b, 2]), (ki[b, 0], ki[b, 1], ki[b, 2]), (kd[b, 0], kd[b, 1], kd[b, 2])
     kppb, kdpb = (kp_pos[b, 0], kp_pos[b, 1], kp_pos[b, 2]), (kd_pos[b, 0], kd_pos[b, 1], kd_pos[b, 2])
     cb = comp[b]
+    rotors, Ja, tau_r, u_max, ideal = rot
+    Jt, Jat = _m3(J), _m3(Ja)
+    kbuf = np.zeros((4, xb.shape[0] + 1))
+    xs = np.empty(xb.shape[0])
+    w_sim = np.empty(n)
     for kk in range(nb):
         k = k0 + kk
         # R and W of the attitude once per tick, shared by the observation, the detector and the controller
@@ -120,29 +129,36 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
                 break
         if clip:
             clipped[b] += 1
-        _advance_rw_into_k(method, model, xb, R, Wm, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
+        if rotors:
+            if _advance_rotor_k(method, xb, w, hs, nsub, ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max, axt,
+                                kbuf, xs, w_sim):
+                clipped[b] += 1
+        else:
+            _advance_rw_into_k(method, model, xb, R, Wm, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
 
 
 @njit(cache=True, error_model="numpy")
 def _run_member(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray,
                 last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int,
-                gains, veh, cfg, outs) -> None:
+                gains, veh, cfg, rot, outs) -> None:
     """:func:`_member_ticks`; the default (RK4 on the N-E plant) gets its own compiled copy of the loop, with
     the tableau and the model known at compile time.  Anything else runs the generic copy of the same code."""
     if method == 2 and model == 0 and ax[0] == 2 and ax[1] == 1 and ax[2] == 0:
-        _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, (2, 1, 0), 2, 0, gains, veh, cfg, outs)
+        _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, (2, 1, 0), 2, 0, gains, veh, cfg, rot, outs)
     elif method == 2 and model == 0:
-        _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, 2, 0, gains, veh, cfg, outs)
+        _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, 2, 0, gains, veh, cfg, rot, outs)
     else:
-        _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, outs)
+        _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
+                      outs)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def _run_block(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
-               comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg,
+               comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg, rot,
                outs) -> None:
     """Advance every live member through ticks k0 .. k0 + len(refs) - 1, in parallel over the members."""
     status = outs[0]
     for b in prange(x.shape[0]):
         if status[b] == 0:
-            _run_member(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, outs)
+            _run_member(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
+                        outs)

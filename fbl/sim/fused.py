@@ -112,7 +112,13 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     loop = plant.fused_loop(h)
     nsub, model, method = loop.substeps, loop.model, loop.method
     ax = kin.axes(controller.sequence)
-    x = _from_q(model, np.asarray(q0, dtype=float), ax)
+    if loop.rotors is None:
+        x = _from_q(model, np.asarray(q0, dtype=float), ax)
+        rot = (False, _plain(veh.kernel_arrays().J), 1.0, 0.0, True)  # unused by the kernel
+    else:  # the plant's own state (airframe and rotor speeds, as reset)
+        x = _plain(plant.model_state())
+        Ja, tau_r, u_max, ideal = loop.rotors
+        rot = (True, _plain(Ja), float(tau_r), float(u_max), bool(ideal))
     controller.reset()
     cs = controller.kernel_state()
     xi, last_w = cs.xi, cs.last_w
@@ -142,7 +148,8 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
         # members are handed to the threads one at a time (dynamic scheduling): the ones that diverged
         # (dropped: skipped) and the ones still flying are spread evenly whatever their order in the batch
         with numba.parallel_chunksize(1):
-            loop.run_block(k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, vehicle, cfg, outs)
+            loop.run_block(k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, vehicle, cfg, rot,
+                           outs)
         if progress is not None:
             progress.update(min(len(ks), n_ticks - k0))
         if np.all(status != 0):

@@ -1,0 +1,101 @@
+"""The analytic plant with rotor dynamics, one vehicle at a time: its right-hand side and its fixed-step advance.
+
+The physics is described in :mod:`plants.rotors` (plant kind ``analytic-rotors``): the N-E airframe state
+``[p, v_body, eta, omega]`` and the rotors' spin speeds relative to the airframe, each spun by a torque-limited
+speed servo whose reaction acts on the airframe.  :class:`plants.rotors.RotorPlant` steps a batch with
+:func:`_advance_rotor_k` and the fused closed loop (:mod:`fbl.kernels.loop`) calls the same kernel between its
+ticks, so the two give the same numbers bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fbl.kernels.algebra import _add3, _cross_k, _mv3, _solve3_k, _sub3
+from fbl.kernels.dynamics import _wrench_k
+from fbl.kernels.euler import _RW_k, _solve_W_k
+from fbl.kernels.integrate import _A_ALL, _B_ALL
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: float, J, Ja, A: np.ndarray,
+                 j_r: float, dirs: np.ndarray, tau_r: float, u_max: float, ax, w_sim: np.ndarray,
+                 dx: np.ndarray) -> None:
+    """dx/dt of one member (see the module docstring) written into dx (12 + n); ``dx[12 + n]`` is set to 1 where
+    a servo torque is limited to ``u_max``.  ``w_sim`` (n,) is scratch space for the simulated rotor speeds
+    (a lagged motor's thrust and drag follow them)."""
+    n = dirs.shape[0]
+    eta = (x[6], x[7], x[8])
+    v = (x[3], x[4], x[5])
+    omega = (x[9], x[10], x[11])
+    R, Wm = _RW_k(eta, ax)
+    if ideal:
+        T, M = _wrench_k(w_cmd, A)  # eq. 3: [T, M] = A w^2 of the commanded speeds
+    else:
+        for i in range(n):
+            w_sim[i] = dirs[i] * x[12 + i]
+        T, M = _wrench_k(w_sim, A)  # of the simulated speeds w_i = d_i s_i
+    hs = 0.0
+    for i in range(n):
+        hs += x[12 + i]
+    H = _add3(_mv3(J, omega), (0.0, 0.0, j_r * hs))
+    torque = _sub3(M, _cross_k(omega, H))
+    if j_r > 0.0:
+        kv = j_r / tau_r
+        Q = 0.0
+        for i in range(n):
+            u = kv * (dirs[i] * w_cmd[i] - x[12 + i])
+            if u_max > 0.0 and abs(u) > u_max:
+                u = u_max if u > 0.0 else -u_max
+                dx[12 + n] = 1.0  # saturation flag (not a state)
+            dx[12 + i] = u / j_r
+            Q += u
+        omega_dot = _solve3_k(Ja, (torque[0], torque[1], torque[2] - Q))
+        for i in range(n):
+            dx[12 + i] -= omega_dot[2]
+    else:
+        omega_dot = _solve3_k(J, torque)
+        for i in range(n):
+            dx[12 + i] = (dirs[i] * w_cmd[i] - x[12 + i]) / tau_r
+    p_dot = _mv3(R, v)
+    ov = _cross_k(omega, v)
+    eta_dot = _solve_W_k(Wm, omega, ax)
+    dx[0], dx[1], dx[2] = p_dot
+    dx[3] = -ov[0] - g * R[2][0]
+    dx[4] = -ov[1] - g * R[2][1]
+    dx[5] = (-ov[2] - g * R[2][2]) + T / mass
+    dx[6], dx[7], dx[8] = eta_dot
+    dx[9], dx[10], dx[11] = omega_dot
+
+
+@njit(cache=True, error_model="numpy")
+def _advance_rotor_k(method: int, xb: np.ndarray, w: np.ndarray, h: float, nsub: int, ideal: bool, mass: float,
+                     g: float, Jt, Jat, A: np.ndarray, j_r: float, dirs: np.ndarray, tau_r: float, u_max: float,
+                     axt, k: np.ndarray, xs: np.ndarray, w_sim: np.ndarray) -> bool:
+    """``nsub`` explicit Runge-Kutta steps of size h (method ``method``, the tableau of
+    :data:`fbl.kernels.integrate.TABLEAUS` with all four padded stages evaluated) of one member xb (12 + n,), in
+    place, rotor commands w held;
+    returns whether a servo torque hit ``u_max`` at some stage.  ``Jt``, ``Jat`` are J and the airframe's J_a as
+    row tuples; ``k`` (4, 13 + n), ``xs`` (12 + n,), ``w_sim`` (n,) scratch."""
+    a_rows, b = _A_ALL[method], _B_ALL[method]
+    s = len(b)
+    m = xb.shape[0]
+    saturated = False
+    for _ in range(nsub):
+        for st in range(s):
+            for j in range(m):
+                acc = xb[j]
+                for r in range(st):
+                    acc += h * a_rows[st][r] * k[r, j]
+                xs[j] = acc
+            k[st, m] = 0.0
+            _rhs_rotor_k(xs, w, ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max, axt, w_sim, k[st])
+            if k[st, m] != 0.0:
+                saturated = True
+        for j in range(m):
+            acc = 0.0
+            for st in range(s):
+                acc += b[st] * k[st, j]
+            xb[j] += h * acc
+    return saturated

@@ -13,14 +13,17 @@ import csv
 import io
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from fbl.control.controller import Gains
-from fbl.io.results import atomic_write, provenance, save_figure, to_jsonable, write_json
+from fbl.dynamics.kinematics import wrap_angle
+from fbl.io.results import atomic_write, provenance, to_jsonable, write_json
 from fbl.kernels.layout import Q_ETA, Q_P
 from fbl.sim.closed_loop import FlightResult
 from fbl.sim.setup import FlightSetup, fly_gains
+from sweeps.flight_plots import envelope, save_in_parallel
 
 __all__ = ["PAPER_KI", "Fig3Result", "run_fig3", "plot_fig3", "plot_fig2", "write_fig3"]
 
@@ -71,74 +74,107 @@ def run_fig3(setup: FlightSetup, kp: float = Gains.kp, kd: float = Gains.kd, ki:
     return Fig3Result(float(kp), float(kd), tuple(float(k) for k in ki), setup, res)
 
 
-def plot_fig3(result: Fig3Result):
-    """3 x 2 grid like the paper's Fig. 3: rows K_i, columns E-L / c-E-L; e_phi, e_theta, e_psi [rad] vs t [s]."""
+def _figure(fig: Any, figsize: tuple[float, float]):
+    """``fig``, or a new pyplot figure of ``figsize`` [in] (interactive use: notebooks show it)."""
+    if fig is not None:
+        return fig
     import matplotlib.pyplot as plt
 
+    return plt.figure(figsize=figsize)
+
+
+def plot_fig3(result: Fig3Result, fig: Any = None):
+    """3 x 2 grid like the paper's Fig. 3: rows K_i, columns E-L / c-E-L; e_phi, e_theta, e_psi [rad] vs t [s].
+
+    One legend for the figure (the three axes' colours are the same in every panel); where a run was stopped,
+    a dashed red line at the stop and the reason in the panel's title (not over the traces).  ``fig``: draw into
+    this (empty) matplotlib Figure instead of a new pyplot one.  Labels are plain text, not mathtext.
+    """
     fl = result.flights
     n = len(result.ki)
-    fig, axes = plt.subplots(n, 2, figsize=(10, 2.6 * n), sharex=True, squeeze=False)
-    labels = (r"$e_\phi$", r"$e_\theta$", r"$e_\psi$")
+    fig = _figure(fig, (10, 2.6 * n + 0.4))
+    axes = fig.subplots(n, 2, sharex=True, squeeze=False)
+    labels = ("φ error", "θ error", "ψ error")
     titles = {"el": "literature E-L compensation", "cel": "c-E-L compensation"}
     for k in range(n):
         for j, c in enumerate(COMPS):
             ax = axes[k, j]
             i = result.member(c, k)
             for a in range(3):
-                ax.plot(fl.t, fl.e_eta[:, i, a], lw=0.8, label=labels[a])
-            ax.set_title(f"{titles[c]}, $K_i$ = {result.ki[k]:.4g}: {fl.verdict[i]}", fontsize=9)
+                ax.plot(*envelope(fl.t, fl.e_eta[:, i, a]), lw=0.8, label=labels[a])
+            title = f"{titles[c]}, Ki = {result.ki[k]:.4g}: {fl.verdict[i]}"
+            if fl.status[i] != "completed":  # where and why the run was stopped: a line, and the words in the title
+                ax.axvline(fl.t_end[i], color="red", ls="--", lw=1.0)
+                title += f"\n({fl.status[i]} at t = {fl.t_end[i]:.2f} s, red line)"
+            ax.set_title(title, fontsize=9)
             ax.set_ylabel("attitude error [rad]")
             ax.grid(alpha=0.3)
-            if fl.status[i] != "completed":  # where and why the run was stopped
-                ax.axvline(fl.t_end[i], color="red", ls="--", lw=1.0)
-                ax.annotate(f"{fl.status[i]} at t = {fl.t_end[i]:.2f} s", xy=(fl.t_end[i], 0.0),
-                            xytext=(-4, 4), textcoords="offset points", color="red", fontsize=8, ha="right")
             lim = min(1.05 * np.nanmax(np.abs(fl.e_eta[:, i, :])), 1.0) if np.isfinite(fl.e_eta[:, i, :]).any() else 1
             ax.set_ylim(-lim, lim)
             if k == n - 1:
                 ax.set_xlabel("t [s]")
-    axes[0, 0].legend(loc="upper right", fontsize=8)
-    fig.suptitle(f"Attitude error on the helix, $K_p$ = {result.kp:g}, $K_d$ = {result.kd:g} "
-                 f"({result.setup.plant} plant, {result.setup.vehicle.name})", fontsize=10)
-    fig.tight_layout()
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="upper right", ncol=3, fontsize=8)
+    fig.suptitle(f"Attitude error on the helix, Kp = {result.kp:g}, Kd = {result.kd:g} "
+                 f"({result.setup.plant} plant, {result.setup.vehicle.name})", fontsize=10, x=0.02, ha="left")
+    # fixed margins [inch] rather than tight_layout (which draws the whole figure to measure it)
+    w, hgt = fig.get_size_inches()
+    fig.subplots_adjust(left=0.75 / w, right=1 - 0.15 / w, bottom=0.5 / hgt, top=1 - 0.75 / hgt, wspace=0.22,
+                        hspace=0.62)
     return fig
 
 
-def plot_fig2(result: Fig3Result, comp: str = "cel", k: int = 0):
-    """Fig. 2: 3-D path (reference and flown) and the attitude eta(t) of one flight."""
-    import matplotlib.pyplot as plt
+def _wrapped(t: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, a)`` with the angle a [rad] wrapped to [-pi, pi) and NaN inserted where it wraps (no vertical lines)."""
+    w = wrap_angle(a)
+    jump = np.flatnonzero(np.abs(np.diff(w)) > np.pi) + 1
+    return np.insert(np.asarray(t, dtype=float), jump, np.nan), np.insert(w, jump, np.nan)
 
+
+def plot_fig2(result: Fig3Result, comp: str = "cel", k: int = 0, fig: Any = None):
+    """Fig. 2: 3-D path (the reference drawn over the flown path) and the attitude eta(t) of one flight, with psi
+    wrapped to [-pi, pi) so that phi and theta keep their scale.  ``fig``: draw into this (empty) Figure."""
     fl = result.flights
     i = result.member(comp, k)
-    fig = plt.figure(figsize=(11, 4.5))
+    fig = _figure(fig, (11, 4.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
-    ax.plot(*fl.p_ref[:, i, :].T, "k--", lw=0.8, label="reference")
-    ax.plot(*fl.q[:, i, Q_P].T, lw=1.0, label="flown")
+    ax.computed_zorder = False  # draw in zorder: the reference on top, where the flown path would hide it
+    ax.plot(*fl.q[:, i, Q_P].T, lw=1.0, label="flown", zorder=1)
+    ax.plot(*fl.p_ref[:, i, :].T, "k--", lw=0.8, label="reference", zorder=2)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2)
-    for a, lab in enumerate((r"$\phi$", r"$\theta$", r"$\psi$")):
+    for a, lab in enumerate(("φ", "θ")):
         ax2.plot(fl.t, fl.q[:, i, 6 + a], label=lab)
+    ax2.plot(*_wrapped(fl.t, fl.q[:, i, 8]), label="ψ (wrapped)")
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("Euler angle [rad]")
     ax2.grid(alpha=0.3)
     ax2.legend(fontsize=8)
-    fig.suptitle(f"Helix flight ({comp}, $K_i$ = {result.ki[k]:g}): 3-D path and attitude", fontsize=10)
+    fig.suptitle(f"Helix flight ({comp}, Ki = {result.ki[k]:g}): 3-D path and attitude", fontsize=10)
     fig.tight_layout()
     return fig
 
 
 def write_fig3(result: Fig3Result, out: str | Path, config: dict) -> list[Path]:
-    """Write fig3.png/pdf, fig2.png/pdf, runs.csv and summary.json (with configuration and provenance)."""
-    import matplotlib.pyplot as plt
+    """Write fig3.png/pdf, fig2.png/pdf, runs.csv and summary.json (with configuration and provenance).
 
+    The four figure files are drawn and written on the machine's cores (:func:`sweeps.flight_plots.save_in_parallel`,
+    bare Figures, no pyplot) while this process writes the data files.
+    """
     out = Path(out)
+    n = len(result.ki)
+    tasks = [(out / "fig3", lambda fig: plot_fig3(result, fig=fig), (10, 2.6 * n + 0.4), ("png", "pdf"), n / 1.5,
+              False),
+             (out / "fig2", lambda fig: plot_fig2(result, fig=fig), (11, 4.5), ("png", "pdf"), 1.0, True)]
+    return save_in_parallel(tasks, then=lambda: _write_data(result, out, config))
+
+
+def _write_data(result: Fig3Result, out: Path, config: dict) -> list[Path]:
+    """runs.csv and summary.json."""
     paths: list[Path] = []
-    for name, fig in (("fig3", plot_fig3(result)), ("fig2", plot_fig2(result))):
-        paths += save_figure(fig, out / name)
-        plt.close(fig)
     fl = result.flights
     buf = io.StringIO()
     w = csv.writer(buf)

@@ -44,6 +44,10 @@ class _RecordingPlant:
     """A plant wrapper that records, at every ``step``, the commanded rotor speeds and (if the
     plant has ``rotor_speeds_actual``) the actual ones, both at the tick's start time."""
 
+    #: it must see every step: the plant's whole-flight kernels (fbl.sim.fused) are not offered through it
+    fused_loop = None
+    compiled_loop = None
+
     def __init__(self, plant: object) -> None:
         self._plant = plant
         self.commanded: list[np.ndarray] = []

@@ -16,19 +16,23 @@ writing the six figure files of ``fbl fly``.
 
 from __future__ import annotations
 
+import os
+import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fbl.errors import ParameterError
+from fbl.errors import FblError, ParameterError
 from fbl.io.results import save_figure
 from fbl.kernels.layout import Q_P
 
 if TYPE_CHECKING:
     from sweeps.flight import Flight
 
-__all__ = ["MAX_POINTS", "envelope", "plot_attitude_error", "plot_path", "plot_rotor_speeds", "save_flight_plots"]
+__all__ = ["MAX_POINTS", "envelope", "plot_attitude_error", "plot_path", "plot_rotor_speeds", "save_flight_plots",
+           "save_in_parallel"]
 
 #: Most points drawn per line (a 150 dpi, 8 in wide figure has 1200 pixel columns).
 MAX_POINTS = 2000
@@ -101,12 +105,14 @@ def plot_attitude_error(f: Flight, ax: Any = None):
 
 
 def plot_path(f: Flight, ax: Any = None):
-    """3-D path [m]: reference (dashed) and flown; returns the Figure (``ax``: 3-D Axes to draw into)."""
+    """3-D path [m]: flown, and the reference (dashed) drawn over it; returns the Figure (``ax``: 3-D Axes to draw
+    into)."""
     r, k = f.result, f.n_valid
     fig, ax, own = _axes(ax, _PATH, "3d")
     idx = _even(k)
-    ax.plot(*r.p_ref[idx, 0, :].T, "k--", lw=0.8, label="reference")
-    ax.plot(*r.q[idx, 0, Q_P].T, lw=1.0, label="flown")
+    ax.computed_zorder = False  # draw in zorder: the reference on top, where the flown path would hide it
+    ax.plot(*r.q[idx, 0, Q_P].T, lw=1.0, label="flown", zorder=1)
+    ax.plot(*r.p_ref[idx, 0, :].T, "k--", lw=0.8, label="reference", zorder=2)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -142,19 +148,100 @@ _FIGURES = (("attitude_error", plot_attitude_error, _WIDE, None), ("path3d", plo
             ("rotor_speeds", plot_rotor_speeds, _WIDE, None))
 
 
+#: a figure task: (path without suffix, draw(fig) into an empty Figure, figure size [in], formats, relative cost,
+#: tight bounding box (:func:`fbl.io.results.save_figure`))
+FigureTask = tuple[Path, Callable[[Any], object], tuple[float, float], tuple[str, ...], float, bool]
+
+
+def _draw_and_save(tasks: list) -> list[Path]:
+    from matplotlib.figure import Figure
+
+    paths: list[Path] = []
+    for stem, draw, figsize, formats, _, tight in tasks:
+        fig = Figure(figsize=figsize)
+        draw(fig)  # once, for every format
+        paths += save_figure(fig, stem, formats, tight=tight)
+    return paths
+
+
+def _worker_count(n: int) -> int:
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(n, cpus))
+
+
+def save_in_parallel(tasks: list[FigureTask], then: Callable[[], list[Path]] | None = None) -> list[Path]:
+    """Draw and write each figure task (a bare Figure, no pyplot) on the machine's cores; returns the paths written.
+
+    The tasks are shared out by their relative cost among up to one process per available CPU: this process
+    and forked workers (where ``fork`` exists; elsewhere, or with one CPU, all here).  ``then`` (the data files)
+    runs here while the workers draw.  Every file is written atomically (:func:`fbl.io.results.save_figure`), so
+    an interrupt or a failed worker leaves each file whole or absent; a failed worker raises :class:`FblError`.
+    The bytes do not depend on which process wrote them.
+
+    Parameters
+    ----------
+    tasks : list of (Path, callable, (float, float), tuple of str, float, bool)
+        (path without suffix, ``draw(fig)`` that draws into an empty Figure, figure size [in], formats ("png",
+        "pdf"), relative cost, tight bounding box): each figure is drawn once and written in each format.
+    then : callable, optional
+        Writes the other files and returns their paths.
+
+    Returns
+    -------
+    list of Path
+        The figure files, then ``then``'s.
+    """
+    import multiprocessing as mp
+
+    import matplotlib.figure  # noqa: F401  (imported once, before the workers fork)
+
+    n = _worker_count(len(tasks)) if "fork" in mp.get_all_start_methods() else 1
+    shares: list[list] = [[] for _ in range(n)]
+    for task in sorted(tasks, key=lambda tk: -tk[4]):  # longest first, each to the least loaded share
+        min(shares, key=lambda sh: sum(tk[4] for tk in sh)).append(task)
+    procs = []
+    if n > 1:
+        ctx = mp.get_context("fork")
+        sys.stdout.flush()
+        sys.stderr.flush()  # (a forked worker must not write this process's buffered output again)
+        procs = [ctx.Process(target=_draw_and_save, args=(sh,), daemon=True) for sh in shares[1:]]
+        for pr in procs:
+            pr.start()
+    try:
+        extra = then() if then is not None else []
+        paths = _draw_and_save(shares[0])
+        for pr in procs:
+            pr.join()
+    finally:
+        for pr in procs:
+            if pr.is_alive():
+                pr.terminate()
+                pr.join()
+    failed = [pr.exitcode for pr in procs if pr.exitcode != 0]
+    if failed:
+        raise FblError(f"a figure worker failed (exit status {failed[0]}); the files it wrote are whole, the others "
+                       "absent: run the command again")
+    for sh in shares[1:]:
+        paths += [t[0].with_suffix("." + fmt) for t in sh for fmt in t[3]]
+    return paths + extra
+
+
 def save_flight_plots(f: Flight, out: str | Path, formats: tuple[str, ...] = ("png", "pdf")) -> list[Path]:
     """Write attitude_error, path3d and rotor_speeds in ``formats`` into ``out``; returns the paths written.
 
     The figures are the ones the plot functions draw, made as bare :class:`matplotlib.figure.Figure`
-    objects: pyplot (its backend choice and figure registry) is not involved.
+    objects (pyplot, its backend choice and figure registry, is not involved), drawn and written on the
+    machine's cores (:func:`save_in_parallel`).
     """
-    from matplotlib.figure import Figure
-
     out = Path(out)
-    paths: list[Path] = []
+    tasks: list[FigureTask] = []
     for name, plot, figsize, projection in _FIGURES:
-        fig = Figure(figsize=figsize)
-        plot(f, ax=fig.add_subplot(1, 1, 1, projection=projection))
-        fig.tight_layout()
-        paths += save_figure(fig, out / name, formats)
-    return paths
+        def draw(fig, plot=plot, projection=projection) -> None:
+            plot(f, ax=fig.add_subplot(1, 1, 1, projection=projection))
+            fig.tight_layout()
+
+        tasks.append((out / name, draw, figsize, tuple(formats), 1.0, True))
+    return save_in_parallel(tasks)

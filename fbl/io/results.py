@@ -222,8 +222,12 @@ def results_dir(base: str | Path, label: str) -> Path:
     raise FileExistsError(f"could not make a fresh results directory under {base}")
 
 
-def save_figure(fig: Any, path: str | Path, formats: tuple[str, ...] = ("png", "pdf")) -> list[Path]:
-    """Save a matplotlib figure as PNG and PDF (atomically); returns the paths written."""
+def save_figure(fig: Any, path: str | Path, formats: tuple[str, ...] = ("png", "pdf"),
+                tight: bool = True) -> list[Path]:
+    """Save a matplotlib figure as PNG and PDF (atomically); returns the paths written.
+
+    ``tight=False`` keeps the figure's own margins (no ``bbox_inches="tight"``, which draws the figure once more
+    per format to measure it): for a figure whose layout is already fixed."""
     import io
 
     out = []
@@ -231,6 +235,6 @@ def save_figure(fig: Any, path: str | Path, formats: tuple[str, ...] = ("png", "
     for fmt in formats:
         buf = io.BytesIO()
         meta = {"CreationDate": None} if fmt == "pdf" else None  # reproducible bytes
-        fig.savefig(buf, format=fmt, dpi=150, bbox_inches="tight", metadata=meta)
+        fig.savefig(buf, format=fmt, dpi=150, bbox_inches="tight" if tight else None, metadata=meta)
         out.append(atomic_write(path.with_suffix("." + fmt), buf.getvalue()))
     return out

@@ -1,0 +1,63 @@
+"""What the Fig. 2 / Fig. 3 figures and the flight's path figure show (issue 21's figure faults, stated as facts).
+
+* Fig. 2's attitude panel plots psi wrapped to [-pi, pi) (unwrapped, a helix's heading grows to 20+ rad and
+  flattens phi and theta to a line), with a break where it wraps;
+* the reference path is drawn above the flown one (3-D axes drawn in zorder), in Fig. 2 and in ``fbl fly``'s
+  path3d, so a flight that follows it closely does not hide it;
+* Fig. 3 has one figure legend naming the three error axes (not a legend in one panel only), and the note where a
+  run was stopped is in that panel's title, not drawn over its traces.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from fbl.dynamics.vehicle import preset
+from fbl.sim.setup import FlightSetup
+from sweeps.fig3 import plot_fig2, plot_fig3, run_fig3
+from trajectories.shapes import Helix
+
+
+@pytest.fixture(scope="module")
+def fig3_result():
+    # 8 s on the analytic plant: the heading passes 2 pi, and E-L at K_i = 16e3 diverges (stopped) on the way
+    setup = FlightSetup(preset("paper-x"), Helix(radius=5.0, rate=1.0, climb=0.5, yaw="tangent"), duration=8.0)
+    return run_fig3(setup)
+
+
+def test_fig2_plots_psi_wrapped_and_the_reference_above_the_flown_path(fig3_result):
+    fig = plot_fig2(fig3_result, fig=Figure())
+    ax3d, ax = fig.axes
+    psi = next(line for line in ax.get_lines() if line.get_label().startswith("ψ")).get_ydata()
+    true_psi = fig3_result.flights.q[:, fig3_result.member("cel", 0), 8]
+    assert np.nanmax(np.abs(true_psi)) > 2 * np.pi  # the case the fix is for
+    assert np.nanmin(psi) >= -np.pi and np.nanmax(psi) < np.pi
+    assert np.isnan(psi).sum() >= 1  # broken where it wraps, not joined by a vertical line
+    lines = {line.get_label(): line for line in ax3d.get_lines()}
+    assert not ax3d.computed_zorder and lines["reference"].get_zorder() > lines["flown"].get_zorder()
+
+
+def test_fig3_has_a_figure_legend_and_stop_notes_in_titles_not_over_traces(fig3_result):
+    fl = fig3_result.flights
+    fig = plot_fig3(fig3_result, fig=Figure(figsize=(10, 8)))
+    assert len(fig.legends) == 1
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["φ error", "θ error", "ψ error"]
+    stopped = [i for i in range(fl.batch_size) if fl.status[i] != "completed"]
+    assert stopped, fl.status  # E-L at 16e3 stops within 8 s on this plant
+    for ax in fig.axes:
+        assert not ax.texts and ax.get_legend() is None  # nothing drawn over the traces
+    titles = [ax.get_title() for ax in fig.axes]
+    for i in stopped:
+        assert sum(f"{fl.status[i]} at t = {fl.t_end[i]:.2f} s" in t for t in titles) >= 1
+
+
+def test_the_flight_path_figure_draws_the_reference_above_the_flown_path():
+    from sweeps.flight import fly_one
+    from sweeps.flight_plots import plot_path
+
+    f = fly_one(FlightSetup(preset("paper-x"), Helix(), duration=0.5), "cel")
+    ax = plot_path(f, ax=Figure().add_subplot(1, 1, 1, projection="3d")).axes[0]
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert not ax.computed_zorder and lines["reference"].get_zorder() > lines["flown"].get_zorder()

@@ -22,11 +22,15 @@ fraction of c-E-L's stable K_i range that E-L loses.  Cells where c-E-L has no s
 ``K_d`` spans ``[K_d,hi / 100, K_d,hi]`` with ``K_d,hi = min(0.2 / h, 4 / tau)``, and ``K_p`` spans
 ``[K_p,hi / 300, K_p,hi]`` with ``K_p,hi = min(4 K_p,auth, 2 K_d,hi / tau)``, both log-spaced.  A cell is
 **flyable** when c-E-L has a stable K_i > 0 there (the lag, the outer loop and the sampling included, as the
-plant has them) and ``K_p e_ref <= alpha_max`` (an e_ref error does not saturate the rotors).
+plant has them), ``K_p e_ref <= alpha_max`` (an e_ref error does not saturate the rotors), and the attitude
+loop is at least as fast as the position loop it serves: every root of ``s^3 + K_d s^2 + K_p s + K_i`` (K_i at
+half the c-E-L boundary) has a real part <= -sqrt(K_p,pos) (2 rad/s by default; overdamped corners of the plane,
+K_p << K_d^2, have modes of many seconds there, no usable attitude loop and no decidable simulation).
 
-**Reference tuning** (:func:`reference_tuning`): at each tilt, among flyable cells, the c-E-L gains whose
-single-axis loop ``L(s) = (K_d s^2 + K_p s + K_i) / (s^3 (1 + tau s)) e^{-s h / 2}`` at ``K_i`` half its c-E-L
-boundary (6 dB of K_i margin) has a phase margin >= 45 deg, with the largest crossover frequency.  Published
+**Reference tuning** (:func:`reference_tuning`): at each tilt, among flyable cells whose PD part has a damping
+ratio ``K_d / (2 sqrt(K_p))`` in [0.6, 1.2] (where the tunings in use sit), the c-E-L gains whose single-axis
+loop ``L(s) = (K_d s^2 + K_p s + K_i) / (s^3 (1 + tau s)) e^{-s h / 2}`` at ``K_i`` half its c-E-L boundary
+(6 dB of K_i margin) has a phase margin >= 45 deg, with the largest crossover frequency.  Published
 tunings (:data:`PUBLISHED_TUNINGS`) are evaluated at their own gains, in range or not.
 """
 
@@ -57,9 +61,10 @@ from fbl.io.results import provenance, save_figure, write_json
 from trajectories.registry import TrajectorySpec
 from trajectories.shapes import Helix
 
-__all__ = ["COMPS", "E_REF", "PUBLISHED_TUNINGS", "Atlas", "rotor_authority", "default_gain_ranges", "helix_rate",
-           "atlas", "reference_tuning", "phase_margin", "penalty_at", "verify_cells", "Verification",
-           "atlas_dataset", "plot_atlas", "write_atlas", "DATASET_FILE", "NETCDF_FILE", "CSV_FILE"]
+__all__ = ["COMPS", "E_REF", "ZETA_BAND", "PUBLISHED_TUNINGS", "Atlas", "rotor_authority", "default_gain_ranges",
+           "helix_rate", "atlas", "reference_tuning", "published_penalties", "draw_cells", "phase_margin",
+           "penalty_at", "verify_cells", "Verification", "atlas_dataset", "plot_atlas", "write_atlas",
+           "DATASET_FILE", "NETCDF_FILE", "CSV_FILE"]
 
 COMPS = ("el", "cel")
 #: The attitude error [rad] the rotor-authority bound refers to: the kick of the boundary flights.
@@ -67,6 +72,10 @@ E_REF = 0.02
 DATASET_FILE = "atlas.npz"
 NETCDF_FILE = "atlas.nc"
 CSV_FILE = "atlas.csv"
+
+#: The damping ratio K_d / (2 sqrt(K_p)) of the PD part that a reference tuning must have: the band of the tunings
+#: in use (the paper's assumed 400/40: 1.0; RotorPy's Crazyflie 544/46.64: 1.0 and 1030/51: 0.79).
+ZETA_BAND = (0.6, 1.2)
 
 #: Published attitude tunings, per preset: (label, K_p [1/s^2], K_d [1/s], source).  RotorPy's gains are in
 #: angular-acceleration units (torque = J(-K_p e_R - K_d e_omega) + omega x J omega), the units of fbl's K_p, K_d.
@@ -214,9 +223,23 @@ class Atlas:
         return self.kp * E_REF <= float(np.min(self.alpha_max))
 
     @property
+    def fast_enough(self) -> np.ndarray:
+        """(T, P, D): every root of ``s^3 + K_d s^2 + K_p s + K_i`` (one axis under exact inversion, K_i at half the
+        c-E-L boundary) has a real part <= -sqrt(K_p,pos): the attitude loop is at least as fast as the position
+        loop it serves (a cascade's time-scale separation).  False where c-E-L has no boundary."""
+        KP, KD = np.meshgrid(self.kp, self.kd, indexing="ij")
+        ki = 0.5 * self.ki[..., 1]
+        comp = np.zeros(ki.shape + (3, 3))  # companion matrices of the cubic, batched
+        comp[..., 0, 0], comp[..., 0, 1], comp[..., 0, 2] = -KD, -KP, -ki
+        comp[..., 1, 0] = comp[..., 2, 1] = 1.0
+        slowest = np.max(np.linalg.eigvals(comp).real, axis=-1)
+        return (self.status[..., 1] == STATUS_OK) & (slowest <= -np.sqrt(self.kp_pos))
+
+    @property
     def flyable(self) -> np.ndarray:
-        """(T, P, D): c-E-L has a stable K_i > 0 and the rotors have the authority for K_p."""
-        return (self.status[..., 1] == STATUS_OK) & self.authority_ok[None, :, None]
+        """(T, P, D): c-E-L has a stable K_i > 0, the rotors have the authority for K_p, and the attitude loop is
+        as fast as the position loop (:attr:`fast_enough`)."""
+        return (self.status[..., 1] == STATUS_OK) & self.authority_ok[None, :, None] & self.fast_enough
 
     def penalty_range(self, tilt_index: int) -> tuple[float, float] | None:
         """(min, max) of the penalty over the flyable cells at one tilt; None if none is flyable.
@@ -426,8 +449,8 @@ def phase_margin(kp: np.ndarray, ki: np.ndarray, kd: np.ndarray, tau: float, h: 
 
 
 def reference_tuning(a: Atlas, min_pm_deg: float = 45.0) -> list[dict | None]:
-    """Per tilt, the flyable c-E-L gains with phase margin >= ``min_pm_deg`` and the largest crossover
-    (module docstring), with E-L's penalty there; None at a tilt with no such cell.
+    """Per tilt, the flyable c-E-L gains with a PD damping ratio in :data:`ZETA_BAND`, phase margin >= ``min_pm_deg``
+    and the largest crossover (module docstring), with E-L's penalty there; None at a tilt with no such cell.
 
     Parameters
     ----------
@@ -439,27 +462,35 @@ def reference_tuning(a: Atlas, min_pm_deg: float = 45.0) -> list[dict | None]:
     Returns
     -------
     list of dict or None
-        Per tilt: ``kp``, ``kd``, ``ki`` (half the c-E-L boundary), ``pm_deg``, ``crossover_rad_s``, ``penalty``.
+        Per tilt: ``kp``, ``kd``, ``ki`` (half the c-E-L boundary), ``pm_deg``, ``crossover_rad_s``, ``penalty`` and
+        ``rule``: ``"pm"``; ``"pm, outside the damping band"`` where no flyable cell is in the band; or, where no
+        cell reaches ``min_pm_deg``, the flyable cell with the largest phase margin, said so.
     """
     KP, KD = np.meshgrid(a.kp, a.kd, indexing="ij")
     tau = float(a.vehicle.motor_time_constant)
     h = 1.0 / a.settings.rate
+    zeta = KD / (2.0 * np.sqrt(KP))
+    in_band = (zeta >= ZETA_BAND[0]) & (zeta <= ZETA_BAND[1])
     out: list[dict | None] = []
     for t in range(a.tilts_deg.size):
-        f = a.flyable[t] & np.isfinite(a.penalty[t])
+        fly = a.flyable[t] & np.isfinite(a.penalty[t])
+        rule = "pm"
+        f = fly & in_band
+        if not f.any():
+            f, rule = fly, "pm, outside the damping band"
         if not f.any():
             out.append(None)
             continue
         ki = 0.5 * a.ki[t, ..., 1][f]
         pm, wc = phase_margin(KP[f], ki, KD[f], tau, h)
         good = pm >= min_pm_deg
-        if not good.any():
-            out.append(None)
-            continue
-        k = int(np.flatnonzero(good)[np.argmax(wc[good])])
+        if good.any():
+            k = int(np.flatnonzero(good)[np.argmax(wc[good])])
+        else:  # no cell has the phase margin: the one with the most, said so
+            k, rule = int(np.nanargmax(pm)), f"largest phase margin (none reaches {min_pm_deg:g} deg)"
         i, j = (int(x[k]) for x in np.nonzero(f))
         out.append({"kp": float(a.kp[i]), "kd": float(a.kd[j]), "ki": float(ki[k]), "pm_deg": float(pm[k]),
-                    "crossover_rad_s": float(wc[k]), "penalty": float(a.penalty[t, i, j])})
+                    "crossover_rad_s": float(wc[k]), "penalty": float(a.penalty[t, i, j]), "rule": rule})
     return out
 
 
@@ -524,8 +555,9 @@ class Verification:
 
 
 def draw_cells(a: Atlas, n: int, seed: int = 0) -> list[tuple[int, int, int, int, str]]:
-    """``n`` cells (tilt, kp, kd, comp indices and why) drawn at random across the atlas where the boundary exists:
-    a third among the highest-penalty cells (top decile), a third next to a no-stable-K_i cell, the rest uniform.
+    """``n`` cells (tilt, kp, kd, comp indices and why) drawn at random across the atlas's flyable region where the
+    boundary exists: a third among the highest-penalty cells (top decile), a third next to a no-stable-K_i cell,
+    the rest uniform.
 
     Parameters
     ----------
@@ -537,18 +569,20 @@ def draw_cells(a: Atlas, n: int, seed: int = 0) -> list[tuple[int, int, int, int
         The random generator's seed (reproducible draws).
     """
     rng = np.random.default_rng(seed)
-    ok = a.status == STATUS_OK  # (T, P, D, 2): the cells that have a boundary to check
+    # (T, P, D, 2): the flyable cells' boundaries (the numbers the atlas's answers are made of)
+    ok = (a.status == STATUS_OK) & a.flyable[..., None]
     if not ok.any():
-        raise ParameterError("verify", n, "an atlas with at least one cell that has a boundary")
+        raise ParameterError("verify", n, "an atlas with at least one flyable cell that has a boundary")
     pen = a.penalty
     finite = np.isfinite(pen)
-    top = np.quantile(pen[finite], 0.9) if finite.any() else np.inf
-    high = ok & (finite & (pen >= top))[..., None]
-    none = ~ok
+    fly = finite & a.flyable
+    top = np.quantile(pen[fly], 0.9) if fly.any() else np.inf
+    high = ok & (fly & (pen >= top))[..., None]
+    none = (a.status != STATUS_OK).any(axis=-1, keepdims=True)  # either compensation has no boundary
     near = np.zeros_like(ok)
-    for axis in (1, 2):  # a neighbour along K_p or K_d has no boundary (either compensation)
+    for axis in (1, 2):  # a neighbour along K_p or K_d
         for shift in (1, -1):
-            near |= np.roll(none.any(axis=-1, keepdims=True), shift, axis=axis)
+            near |= np.roll(none, shift, axis=axis)
     picks: list[tuple[int, int, int, int, str]] = []
     seen: set[tuple[int, int, int, int]] = set()
 

@@ -29,6 +29,7 @@ COMMAND_MODULES = [
     "fbl.cli.boundary",
     "fbl.cli.sweep",
     "fbl.cli.tilt",
+    "fbl.cli.atlas",
     "fbl.cli.bench",
     "fbl.cli.fly",
     "fbl.cli.margins",

@@ -1,0 +1,214 @@
+"""``fbl atlas``: E-L's penalty over a vehicle's whole (K_p, K_d) plane and helix tilt, from linear theory.
+
+Parse -> :class:`AtlasSpec` -> :func:`run`.  The study is :mod:`sweeps.atlas`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fbl.cli.common import (
+    DEFAULT_VEHICLE,
+    Formatter,
+    OutputSpec,
+    add_output_options,
+    add_rate_option,
+    add_vehicle_option,
+    as_command,
+    emit_json,
+    output_dir,
+    output_from_args,
+)
+from fbl.control.controller import Gains
+from fbl.dynamics import kinematics as kin
+from fbl.dynamics.integrators import INTEGRATORS
+from fbl.dynamics.vehicle import load_vehicle
+from fbl.errors import ParameterError
+from fbl.sim.setup import FlightSetup
+from trajectories.registry import TrajectorySpec
+
+#: The plants the atlas linearises (:data:`fbl.analysis.linear_engine.LINEAR_PLANTS`).
+ATLAS_PLANTS = ("analytic", "analytic-rotors")
+#: The most cells one atlas may have (tilts x K_p x K_d x 2 compensations): each cell holds two (N, N) Jacobians
+#: (~8 kB); 2^20 cells are ~9 GB.
+MAX_CELLS = 1 << 20
+
+
+@dataclass(frozen=True)
+class AtlasSpec:
+    """One atlas (:func:`sweeps.atlas.atlas`): vehicle (preset or .toml), tilts [deg], the K_p and K_d grids as
+    (min, max, n) log ranges (None: the vehicle's defaults), the plant, the helix, position gains, timing, and
+    ``verify`` cells checked by simulated bisection (``verify_duration`` [s] flights, draw ``seed``)."""
+
+    vehicle: str = DEFAULT_VEHICLE
+    tilts: tuple[float, ...] = (0.0, 15.0, 30.0, 45.0)
+    kp_range: tuple[float, float, int] | None = None
+    kd_range: tuple[float, float, int] | None = None
+    plant: str = "analytic-rotors"
+    radius: float = TrajectorySpec.radius
+    climb: float = TrajectorySpec.climb
+    kp_pos: float = float(Gains.kp_pos)
+    kd_pos: float = float(Gains.kd_pos)
+    rate: float = FlightSetup.rate
+    plant_step: float = FlightSetup.plant_step
+    integrator: str = FlightSetup.integrator
+    sequence: str = FlightSetup.sequence
+    verify: int = 0
+    verify_duration: float = 8.0
+    seed: int = 0
+    formats: tuple[str, ...] = ("png",)
+    output: OutputSpec = field(default_factory=OutputSpec)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("atlas", help="E-L's penalty over the (K_p, K_d) plane and helix tilt (linear theory)",
+                       formatter_class=Formatter,
+                       description="For every (tilt, K_p, K_d), the K_i boundary of E-L and of c-E-L from the "
+                                   "sampled closed loop linearised at the yaw-tangent helix's relative equilibrium "
+                                   "(one batched linearisation), and the penalty 1 - K_i,EL / K_i,cEL.  Default "
+                                   "gain ranges from the vehicle's rotor authority, motor lag and the sampling.")
+    add_vehicle_option(p)
+    p.add_argument("--tilts", type=float, nargs="+", default=list(AtlasSpec.tilts), help="helix tilts [deg]")
+    p.add_argument("--kp-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
+                   help="log-spaced K_p grid [1/s^2] (default: from the vehicle, said in the output)")
+    p.add_argument("--kd-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
+                   help="log-spaced K_d grid [1/s] (default: from the vehicle)")
+    p.add_argument("--plant", choices=ATLAS_PLANTS, default=AtlasSpec.plant,
+                   help="analytic-rotors: the vehicle's rotor states, motor lag and the reaction allocation; "
+                        "analytic: the paper's N-E plant")
+    p.add_argument("--radius", type=float, default=AtlasSpec.radius, help="helix radius [m]")
+    p.add_argument("--climb", type=float, default=AtlasSpec.climb, help="helix climb rate [m/s]")
+    p.add_argument("--kp-pos", type=float, default=AtlasSpec.kp_pos, help="position K_p [1/s^2]")
+    p.add_argument("--kd-pos", type=float, default=AtlasSpec.kd_pos, help="position K_d [1/s]")
+    add_rate_option(p)
+    p.add_argument("--plant-step", type=float, default=AtlasSpec.plant_step, help="plant integration step [s]")
+    p.add_argument("--integrator", choices=INTEGRATORS, default=AtlasSpec.integrator, help="plant integrator")
+    p.add_argument("--sequence", default=AtlasSpec.sequence, help="Euler sequence (first rotation about z)")
+    p.add_argument("--verify", type=int, default=0, metavar="N",
+                   help="check N cells drawn across the atlas by simulated bisection (fbl boundary on the same "
+                        "plant); the atlas must agree within 1 %%")
+    p.add_argument("--verify-duration", type=float, default=AtlasSpec.verify_duration,
+                   help="first flight horizon [s] of the simulated checks")
+    p.add_argument("--seed", type=int, default=0, help="seed of the verification draw")
+    p.add_argument("--pdf", action="store_true", help="also write the figure as PDF")
+    add_output_options(p)
+    p.set_defaults(func=as_command(spec_from_args, run))
+
+
+def _range(name: str, r: list[float] | None) -> tuple[float, float, int] | None:
+    if r is None:
+        return None
+    lo, hi, n = r
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+        raise ParameterError(name, f"{lo:g} {hi:g}", "0 < MIN <= MAX, finite")
+    if not (float(n).is_integer() and 1 <= n <= 4096):
+        raise ParameterError(name + " N", f"{n:g}", "a whole number of grid points in [1, 4096]")
+    return float(lo), float(hi), int(n)
+
+
+def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
+    """The :class:`AtlasSpec` of the parsed options (checked before any work)."""
+    from sweeps.tilt import check_tilts
+
+    check_tilts("--tilts", args.tilts)
+    kp_range, kd_range = _range("--kp-range", args.kp_range), _range("--kd-range", args.kd_range)
+    n_kp = kp_range[2] if kp_range else 32
+    n_kd = kd_range[2] if kd_range else 32
+    cells = len(args.tilts) * n_kp * n_kd * 2
+    if cells > MAX_CELLS:
+        raise ParameterError("--tilts x --kp-range N x --kd-range N", cells,
+                             f"at most {MAX_CELLS} cells (x 2 compensations); lower N or the number of tilts")
+    for name, v in (("--radius", args.radius), ("--rate", args.rate), ("--plant-step", args.plant_step),
+                    ("--verify-duration", args.verify_duration)):
+        if not (math.isfinite(v) and v > 0):
+            raise ParameterError(name, v, "a finite value > 0")
+    if not (0 <= args.verify <= 1000):
+        raise ParameterError("--verify", args.verify, "a number of cells in [0, 1000]")
+    return AtlasSpec(vehicle=args.vehicle, tilts=tuple(args.tilts), kp_range=kp_range, kd_range=kd_range,
+                     plant=args.plant, radius=args.radius, climb=args.climb, kp_pos=args.kp_pos, kd_pos=args.kd_pos,
+                     rate=args.rate, plant_step=args.plant_step, integrator=args.integrator,
+                     sequence=kin.check_sequence(args.sequence), verify=args.verify,
+                     verify_duration=args.verify_duration, seed=args.seed,
+                     formats=("png", "pdf") if args.pdf else ("png",), output=output_from_args(args))
+
+
+def _grid(r: tuple[float, float, int] | None) -> np.ndarray | None:
+    return None if r is None else np.geomspace(r[0], r[1], r[2])
+
+
+def _fmt(p: float | None) -> str:
+    return "   n/a" if p is None else f"{100 * p:5.1f}%"
+
+
+def summary_of(a, ref, pub, ver) -> dict:
+    """The JSON object the command prints and writes (summary.json)."""
+    from sweeps.atlas import E_REF
+
+    per_tilt = []
+    for t, tilt in enumerate(a.tilts_deg):
+        pen = a.penalty[t][a.flyable[t]]
+        per_tilt.append({"tilt_deg": float(tilt), "flyable_cells": int(a.flyable[t].sum()),
+                         "penalty_min": float(pen.min()) if pen.size else None,
+                         "penalty_median": float(np.median(pen)) if pen.size else None,
+                         "penalty_max": float(pen.max()) if pen.size else None,
+                         "el_no_stable_fraction": float(np.mean(pen >= 1.0)) if pen.size else None,
+                         "max_flyable_kpkd": a.max_flyable_kpkd(t), "reference_tuning": ref[t]})
+    return a.as_dict() | {"per_tilt": per_tilt, "published_tunings": pub, "e_ref_rad": E_REF,
+                          "verification": None if ver is None else ver.as_dict()}
+
+
+def run(spec: AtlasSpec) -> int:
+    """Compute the atlas, write it, report; returns the exit status (1 if a verification fails)."""
+    from sweeps.atlas import atlas, published_penalties, reference_tuning, verify_cells, write_atlas
+
+    t0 = time.perf_counter()
+    o = spec.output
+    vehicle = load_vehicle(spec.vehicle)
+    with output_dir(o, "atlas") as out:
+        a = atlas(vehicle, spec.tilts, _grid(spec.kp_range), _grid(spec.kd_range), spec.plant, spec.radius,
+                  spec.climb, spec.kp_pos, spec.kd_pos, spec.rate, spec.plant_step, spec.integrator, spec.sequence)
+        ref = reference_tuning(a)
+        pub = published_penalties(a)
+        ver = None
+        if spec.verify:
+            def show(row: dict) -> None:
+                if not o.json and not o.quiet:
+                    d = row["difference"]
+                    print(f"  verify tilt {row['tilt_deg']:4.1f} K_p {row['kp']:9.4g} K_d {row['kd']:8.4g} "
+                          f"{row['comp']:>3}: atlas {row['atlas']:10.5g}  simulated {row['simulated']:10.5g}  "
+                          + (f"{100 * d:+6.2f}%" if d is not None else row["status"]), file=sys.stderr, flush=True)
+
+            ver = verify_cells(a, spec.verify, spec.seed, spec.verify_duration, progress=show)
+        summary = summary_of(a, ref, pub, ver) | {"command_wall_s": time.perf_counter() - t0}
+        if out is not None:
+            marks = [{"label": r["label"], "kp": r["kp"], "kd": r["kd"]} for r in pub]
+            write_atlas(a, out, o.config, summary, marks, spec.formats)
+    if o.json:
+        emit_json(summary | {"out": str(out) if out else None})
+    else:
+        print(f"{vehicle.name}: {a.tilts_deg.size} tilts x {a.kp.size} K_p x {a.kd.size} K_d x 2 compensations "
+              f"on {a.settings.plant} in {a.wall_s:.1f} s (K_p {a.kp[0]:.4g}..{a.kp[-1]:.4g}, "
+              f"K_d {a.kd[0]:.4g}..{a.kd[-1]:.4g})")
+        print(" tilt [deg]  flyable  penalty min / median / max  E-L none  reference tuning (K_p/K_d: penalty)")
+        for row in summary["per_tilt"]:
+            r = row["reference_tuning"]
+            rt = "none" if r is None else f"{r['kp']:.4g}/{r['kd']:.4g}: {_fmt(r['penalty'])}"
+            none = "" if row["el_no_stable_fraction"] is None else f"{100 * row['el_no_stable_fraction']:5.1f}%"
+            print(f"{row['tilt_deg']:10.1f}  {row['flyable_cells']:7d}  {_fmt(row['penalty_min'])} / "
+                  f"{_fmt(row['penalty_median'])} / {_fmt(row['penalty_max'])}  {none:>8}  {rt}")
+        for p in pub:
+            cells = ", ".join(f"{x['tilt_deg']:g} deg: " + (_fmt(x["penalty"]).strip() if x["penalty"] is not None
+                                                           else f"c-E-L {x['status_cel']}") for x in p["tilts"])
+            print(f"published {p['label']} ({p['kp']:g}/{p['kd']:g}): {cells}")
+        if ver is not None:
+            print(f"verification: {len(ver.rows)} cells, " + ("all within" if ver.passed else "NOT all within")
+                  + f" {100 * ver.tolerance:g} %")
+        if out is not None:
+            print(f"wrote {out}/atlas.png, atlas.npz, atlas.csv, summary.json")
+    return 0 if ver is None or ver.passed else 1

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from fbl.analysis.bisection import OK, narrow, widen_up
 from fbl.control.controller import Gains
 from fbl.errors import FblError, ParameterError, check_positive
 from fbl.sim.setup import FlightSetup, fly_gains
@@ -194,6 +195,14 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
         if kis:
             known.update(zip(kis, fly_kis(np.array(kis), duration), strict=True))
 
+    def stable_known(kis):
+        """The verdicts (stable) at one K_i or an array of them, flown where not yet known."""
+        if np.ndim(kis) == 0:
+            fly_known([kis])
+            return known[float(kis)][0]
+        fly_known(kis)
+        return [known[float(k)][0] for k in kis]
+
     def lower() -> bool:
         """Halve the kick (forgetting the verdicts flown with the old one); False if it is already the smallest."""
         nonlocal kick
@@ -229,18 +238,11 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
                 break
             i = grid.index(good[0])
             lo, hi = grid[i], grid[i - 1]
-        while known[hi][0]:
-            lo, hi = hi, 2.0 * hi
-            if hi > 1e3 * kpkd:
-                raise FblError(f"{compensation}: no unstable K_i found up to {hi:g}")
-            fly_known([hi])
-        while hi - lo > rtol * lo:
-            kis = np.linspace(lo, hi, candidates + 2)[1:-1]
-            fly_known(kis)
-            grid = np.concatenate([[lo], kis, [hi]])
-            ok = np.array([True] + [known[float(x)][0] for x in kis] + [False])
-            first_bad = int(np.argmin(ok))  # first unstable in the grid
-            lo, hi = float(grid[first_bad - 1]), float(grid[first_bad])
+        lo, hi, up = widen_up(stable_known, lo, hi, ceiling=1e3 * kpkd)
+        if up != OK:
+            raise FblError(f"{compensation}: no unstable K_i found up to {hi:g}")
+        a, b = narrow(lambda _, kis: np.array(stable_known(kis)), [lo], [hi], rtol, candidates)
+        lo, hi = float(a[0]), float(b[0])
         if known[lo][1] or known[hi][1]:
             if lower():
                 continue

@@ -48,6 +48,8 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
+from fbl.analysis.bisection import bisect, bisect_batched
+from fbl.analysis.boundary import MIN_KI_FRACTION
 from fbl.control.compensation import Compensation, CompensationInputs, resolve
 from fbl.control.controller import Controller, ControlOutput, Gains
 from fbl.dynamics import kinematics as kin
@@ -781,6 +783,10 @@ def linearized_boundary(vehicle: Vehicle, compensation: str, trajectory: Traject
     """Largest stable K_i of :func:`torque_loop` (spectral radius < 1), by bisection: the linear prediction
     of the boundary when the controller's model is ``controller_vehicle`` and the plant ``vehicle``.
 
+    The bracket starts at [0.05, 1.2] K_p K_d and widens both ways (:func:`fbl.analysis.bisection.bisect`:
+    the top doubles while stable; the bottom is divided by 4 while unstable, down to ``MIN_KI_FRACTION``
+    K_p K_d, where no stable K_i gives 0.0).
+
     Parameters
     ----------
     vehicle : Vehicle
@@ -810,8 +816,6 @@ def linearized_boundary(vehicle: Vehicle, compensation: str, trajectory: Traject
     float
         K_i [1/s^3].
     """
-    from fbl.analysis import theory
-
     def stable(ki: float) -> bool:
         g = Gains(kp=kp, ki=ki, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos)
         try:
@@ -820,7 +824,8 @@ def linearized_boundary(vehicle: Vehicle, compensation: str, trajectory: Traject
             return False
         return loop.closed_loop_spectral_radius < 1.0
 
-    return theory.bisect_boundary(stable, 0.05 * kp * kd, 1.2 * kp * kd, rtol)
+    kpkd = kp * kd
+    return bisect(stable, 0.05 * kpkd, 1.2 * kpkd, rtol, shrink=4.0, floor=MIN_KI_FRACTION * kpkd, name="K_i").value
 
 
 def _frequency_grid(h: float, n: int = 3000) -> np.ndarray:
@@ -884,10 +889,7 @@ def _gain_margins(loop: TorqueLoop, channel: str | int | None, candidates: list[
             out.append(None)
             continue
         a, b = found  # stable, unstable
-        while abs(b - a) > rtol * abs(a):
-            mid = np.sqrt(a * b)
-            a, b = (mid, b) if stable(mid) else (a, mid)
-        out.append(float(np.sqrt(a * b)))
+        out.append(bisect(stable, a, b, rtol, geometric=True, name="k").value)
     return out[0], out[1]
 
 
@@ -1110,97 +1112,8 @@ def margins(vehicle: Vehicle, compensation: str | Compensation, gains: Gains, tr
 
 
 # ----------------------------------------------------------------------------- simulated margins
-def batched_bisection(fly_round: Callable[[np.ndarray, np.ndarray], np.ndarray], stable_end: np.ndarray,
-                      unstable_end: np.ndarray, rtol: float = 1e-3, candidates: int = 3,
-                      integer: bool | np.ndarray = False,
-                      max_rounds: int = 40, on_round: Callable[[dict], None] | None = None) -> dict:
-    """Bisect many points at once: for each point i the value between ``stable_end[i]`` and ``unstable_end[i]``
-    at which the loop turns unstable (the one nearest the stable end, if there are several).
-
-    ``fly_round(point (N,), value (N,)) -> stable (N,) bool`` flies one batch.  The first round flies
-    both ends of every bracket; a point whose stable end is unstable, or whose unstable end is stable,
-    gets NaN (``status`` says which).  ``integer`` (bool or (P,) bools) marks points bisected over whole
-    numbers.  Each later round flies ``candidates`` interior values of every
-    unfinished bracket in one batch, so brackets shrink by ``candidates + 1`` per round, until
-    ``|b - a| <= rtol |a|`` (``integer``: until adjacent integers).
-    Returns ``{"stable": a (P,), "unstable": b (P,), "value": midpoint (P,), "status": [...],
-    "rounds", "flights", "history"}``.
-
-    Parameters
-    ----------
-    fly_round : callable
-        ``fly_round(point, value) -> stable``, arrays of one batch (N,).
-    stable_end, unstable_end : ndarray, shape (P,)
-        The brackets' ends, expected stable and unstable.
-    rtol : float, default 1e-3
-        Relative width at which a bracket is done.
-    candidates : int, default 3
-        Interior values per bracket per round.
-    integer : bool or ndarray of bool, shape (P,)
-        Points bisected over whole numbers.
-    max_rounds : int, default 40
-        Rounds at most.
-    on_round : callable, optional
-        Called with each round's history entry.
-
-    Returns
-    -------
-    dict
-    """
-    a = np.array(stable_end, dtype=float)
-    b = np.array(unstable_end, dtype=float)
-    P = a.size
-    integer = np.broadcast_to(np.asarray(integer, dtype=bool), (P,))
-    history: list[dict] = []
-    flights = 0
-
-    def run(points: np.ndarray, values: np.ndarray) -> np.ndarray:
-        nonlocal flights
-        st = np.asarray(fly_round(points, values), dtype=bool)
-        flights += points.size
-        entry = {"point": points.tolist(), "value": values.tolist(), "stable": st.tolist()}
-        history.append(entry)
-        if on_round is not None:
-            on_round(entry)
-        return st
-
-    pts = np.arange(P)
-    st = run(np.concatenate([pts, pts]), np.concatenate([a, b]))
-    live = st[:P] & ~st[P:]
-    status = np.where(~st[:P], "unstable at the stable end",
-                      np.where(st[P:], "stable at the unstable end", "ok")).tolist()
-
-    def done(i: int) -> bool:
-        return abs(b[i] - a[i]) <= 1.0 if integer[i] else abs(b[i] - a[i]) <= rtol * abs(a[i])
-
-    for _ in range(max_rounds):
-        todo = [i for i in range(P) if live[i] and not done(i)]
-        if not todo:
-            break
-        points, values = [], []
-        for i in todo:
-            if integer[i]:
-                grid = np.unique(np.round(np.linspace(a[i], b[i], candidates + 2)[1:-1]))
-                grid = grid[(grid != a[i]) & (grid != b[i])]
-            else:
-                grid = np.linspace(a[i], b[i], candidates + 2)[1:-1]
-            points += [i] * grid.size
-            values += list(grid)
-        points_a, values_a = np.array(points), np.array(values)
-        st = run(points_a, values_a)
-        for i in todo:
-            sel = points_a == i
-            vals, ok = values_a[sel], st[sel]
-            # walk from the stable end: the first unstable candidate closes the bracket
-            for v, s in zip(vals, ok, strict=True):
-                if s:
-                    a[i] = v
-                else:
-                    b[i] = v
-                    break
-    value = np.where(live, 0.5 * (a + b), np.nan)
-    return {"stable": np.where(live, a, np.nan), "unstable": np.where(live, b, np.nan), "value": value,
-            "status": status, "rounds": len(history), "flights": flights, "history": history}
+#: :func:`fbl.analysis.bisection.bisect_batched` under its former name.
+batched_bisection = bisect_batched
 
 
 def _fly_perturbed(vehicle: Vehicle, trajectory: Trajectory, comps: list, gains: Gains, gain: np.ndarray,

@@ -33,10 +33,11 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from fbl.analysis import bisection
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
-from fbl.errors import FblError, ParameterError, check_positive
+from fbl.errors import ParameterError, check_positive
 from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, Q_P, Q_P_DOT
 from fbl.sim.closed_loop import initial_state
 from plants.analytic import AnalyticPlant
@@ -168,8 +169,9 @@ def axis_loop_gain(kp: float, ki: float, kd: float, rate: float) -> ct.StateSpac
 
 
 def bisect_boundary(stable_at, lo: float, hi: float, rtol: float) -> float:
-    """Largest x in [lo, hi] with stable_at(x), given stable_at(lo) and not stable_at(hi), to relative ``rtol``
-    (bisection; ``hi`` doubles while it is still stable).
+    """Largest x in [lo, hi] with stable_at(x), given stable_at(lo), to relative ``rtol``: the value of
+    :func:`fbl.analysis.bisection.bisect` (``hi`` doubles while it is still stable; an unstable ``lo``
+    raises :class:`~fbl.errors.FblError`).
 
     Parameters
     ----------
@@ -183,16 +185,9 @@ def bisect_boundary(stable_at, lo: float, hi: float, rtol: float) -> float:
     Returns
     -------
     float
-        The bracket's stable end.
+        The final bracket's midpoint.
     """
-    if not stable_at(lo):
-        raise FblError(f"the loop is already unstable at the lower bracket K_i = {lo:g}")
-    while stable_at(hi):
-        lo, hi = hi, 2.0 * hi
-    while hi - lo > rtol * lo:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if stable_at(mid) else (lo, mid)
-    return 0.5 * (lo + hi)
+    return bisection.bisect(stable_at, lo, hi, rtol, name="K_i").value
 
 
 def sampled_boundary(kp: float, kd: float, rate: float, rtol: float = 1e-6) -> float:

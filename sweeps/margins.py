@@ -1,6 +1,6 @@
 """Stability margins against K_i and against helix tilt, both compensations (linear theory).
 
-For each point :func:`fbl.analysis.margins.margins` linearises the sampled closed loop (controller + N-E
+For each point :func:`fbl.analysis.frequency_margins.margins` linearises the sampled closed loop (controller + N-E
 plant) at its relative equilibrium, breaks it at the body-torque input and reports the
 loop-at-a-time margins of roll, pitch and yaw torque and the MIMO symmetric disk margin.  The
 results are one labelled :class:`fbl.io.dataset.Dataset` per sweep (dims ``comp`` x ``ki`` or
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fbl.analysis.margins import CHANNELS, margins
+from fbl.analysis.frequency_margins import CHANNELS, margins
 from fbl.control.controller import Gains
 from fbl.dynamics.vehicle import Vehicle
 from fbl.io.dataset import Dataset

@@ -14,10 +14,10 @@ rotor-speed commands.  Three factors are defined:
   flown on the plant with rotor dynamics (``analytic-rotors``).
 
 :func:`robustness_curve` finds the K_i boundary at every value of one factor, for each
-compensation, in ONE batched bisection (:func:`fbl.analysis.margins.batched_bisection`): each round flies
+compensation, in ONE batched bisection (:func:`fbl.analysis.frequency_margins.batched_bisection`): each round flies
 ``candidates`` K_i values of every point's bracket as one batch (members grouped into one
-controller and one plant per variant: :class:`fbl.analysis.margins.StackedController`,
-:class:`fbl.analysis.margins.StackedPlant`).  The result is a labelled :class:`fbl.io.dataset.Dataset`.
+controller and one plant per variant: :class:`fbl.analysis.frequency_margins.StackedController`,
+:class:`fbl.analysis.frequency_margins.StackedPlant`).  The result is a labelled :class:`fbl.io.dataset.Dataset`.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fbl.analysis.margins import DelayedPlant, StackedController, StackedPlant, batched_bisection
+from fbl.analysis.frequency_margins import DelayedPlant, StackedController, StackedPlant, batched_bisection
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
@@ -137,7 +137,7 @@ def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, tra
                      on_round: Callable[[dict], None] | None = None) -> Dataset:
     """The simulated K_i boundary [1/s^3] at each value of ``factor`` for each compensation.
 
-    One :func:`fbl.analysis.margins.batched_bisection` over all (compensation, value) points: the bracket
+    One :func:`fbl.analysis.frequency_margins.batched_bisection` over all (compensation, value) points: the bracket
     ``bracket`` (default [0.1, 1.5] K_p K_d) is bisected to ``rtol``.  Flights start on the
     reference with an attitude ``kick`` [rad]; a run is unstable when the growth-rate detector says
     so, when its attitude error passes ``detector.error_bound`` (default 50 kicks) or when its rotor

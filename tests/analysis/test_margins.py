@@ -1,4 +1,4 @@
-"""Margins of the attitude loop broken at the body-torque input (``fbl.analysis.margins``).
+"""Margins of the attitude loop broken at the body-torque input (``fbl.analysis.frequency_margins``).
 
 Facts checked:
 
@@ -27,7 +27,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from fbl.analysis import margins as mg
+from fbl.analysis import frequency_margins as mg
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics.vehicle import preset
 from fbl.errors import ParameterError
@@ -219,7 +219,7 @@ def test_cli_json_has_the_documented_keys():
 def test_stacked_members_stop_group_by_group():
     # two controllers and two plants flown as one batch; the first group's only member diverges (K_i far
     # above the boundary) and is dropped: the second group flies on exactly as it does alone
-    from fbl.analysis.margins import StackedPlant
+    from fbl.analysis.frequency_margins import StackedPlant
 
     g_bad, g_ok = Gains(ki=60e3), Gains(ki=8e3)
     q0 = initial_state(Hover(), VEHICLE.mass, VEHICLE.gravity, "ZYX", "reference", (0.02, 0.02, 0.02))

@@ -4,7 +4,7 @@ Facts checked (hover, c-E-L, where the attitude loop is the sampled PID on a dou
 
 * A controller whose model of mass and inertia is s times the true one: the simulated boundary is the
   one of the whole sampled loop linearised with that controller on the true plant
-  (:func:`fbl.analysis.margins.linearized_boundary`).  The inversion then realises s v, not v (loop gains
+  (:func:`fbl.analysis.frequency_margins.linearized_boundary`).  The inversion then realises s v, not v (loop gains
   s K_p, s K_i, s K_d), and the cascade is no longer exact: the desired attitude's feedforward
   derivatives are scaled too, and with the mass wrong they come from ``p_ddot = T R e3 / m_ctrl``
   while the plant accelerates by T / m.  So the boundary falls for s < 1 and rises for s > 1, but
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from fbl.analysis import theory
-from fbl.analysis.margins import linearized_boundary
+from fbl.analysis.frequency_margins import linearized_boundary
 from fbl.dynamics.vehicle import preset
 from fbl.errors import ParameterError
 from fbl.io.dataset import load_dataset

@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SCOPE = ("fbl/dynamics", "fbl/control", "fbl/sim", "fbl/analysis", "fbl/testing.py", "trajectories", "plants")
+SCOPE = ("fbl/dynamics", "fbl/control", "fbl/sim", "fbl/analysis", "fbl/testing", "trajectories", "plants")
 SECTION = re.compile(r"^(?P<indent>[ \t]*)(?P<title>Parameters|Attributes|Other Parameters)\n(?P=indent)-{3,}\n",
                      re.MULTILINE)
 HEADER = re.compile(r"^[ \t]*[A-Z][A-Za-z ]+\n[ \t]*-{3,}\n", re.MULTILINE)

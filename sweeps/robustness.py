@@ -14,10 +14,10 @@ rotor-speed commands.  Three factors are defined:
   flown on the plant with rotor dynamics (``analytic-rotors``).
 
 :func:`robustness_curve` finds the K_i boundary at every value of one factor, for each
-compensation, in ONE batched bisection (:func:`fbl.analysis.frequency_margins.batched_bisection`): each round flies
+compensation, in ONE batched bisection (:func:`fbl.analysis.bisection.bisect_batched`): each round flies
 ``candidates`` K_i values of every point's bracket as one batch (members grouped into one
-controller and one plant per variant: :class:`fbl.analysis.frequency_margins.StackedController`,
-:class:`fbl.analysis.frequency_margins.StackedPlant`).  The result is a labelled :class:`fbl.io.dataset.Dataset`.
+controller and one plant per variant: :class:`fbl.analysis.composition.StackedController`,
+:class:`fbl.analysis.composition.StackedPlant`).  The result is a labelled :class:`fbl.io.dataset.Dataset`.
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fbl.analysis.frequency_margins import DelayedPlant, StackedController, StackedPlant, batched_bisection
+from fbl.analysis.bisection import bisect_batched
+from fbl.analysis.composition import DelayedPlant, StackedController, StackedPlant
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
@@ -137,7 +138,7 @@ def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, tra
                      on_round: Callable[[dict], None] | None = None) -> Dataset:
     """The simulated K_i boundary [1/s^3] at each value of ``factor`` for each compensation.
 
-    One :func:`fbl.analysis.frequency_margins.batched_bisection` over all (compensation, value) points: the bracket
+    One :func:`fbl.analysis.bisection.bisect_batched` over all (compensation, value) points: the bracket
     ``bracket`` (default [0.1, 1.5] K_p K_d) is bisected to ``rtol``.  Flights start on the
     reference with an attitude ``kick`` [rad]; a run is unstable when the growth-rate detector says
     so, when its attitude error passes ``detector.error_bound`` (default 50 kicks) or when its rotor
@@ -158,7 +159,7 @@ def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, tra
         return _fly_variants([variants[points[p][1]] for p in pidx], [points[p][0] for p in pidx], g, trajectory,
                              duration, rate, plant_step, integrator, sequence, kick, detector)
 
-    res = batched_bisection(fly_round, np.full(len(points), lo), np.full(len(points), hi), rtol=rtol,
+    res = bisect_batched(fly_round, np.full(len(points), lo), np.full(len(points), hi), rtol=rtol,
                             candidates=candidates, on_round=on_round)
     shape = (len(comps), values.size)
     label, scale = FACTORS[factor][1], FACTORS[factor][2]

@@ -1,4 +1,4 @@
-"""Stability margins of the attitude loop broken at the body-torque input, predicted and simulated.
+"""Stability margins of the attitude loop broken at the body-torque input, predicted by linear theory.
 
 **Predicted (linear theory, python-control).**  The sampled closed loop of
 :func:`fbl.analysis.theory.closed_loop_linearization` (controller + N-E plant, one
@@ -31,41 +31,29 @@ convention of :func:`control.stability_margins` the loop transfer is
   diagonal D.  (``control.disk_margins`` needs slycot for MIMO; the SISO case is
   cross-checked against it in the tests.)
 
-**Simulated.**  :class:`TorqueModifier` is a compensation wrapper that scales
-the commanded torque per channel about its equilibrium value and delays it by
-whole ticks (fractional delays: run the controller faster); :class:`DelayedPlant`
-delays the rotor-speed commands (an output delay of the whole controller).
-:func:`simulated_margins` bisects, all channels and compensations in one batch
-per round (:func:`batched_bisection`), the gain and delay at which the growth-rate
-detector (:mod:`fbl.sim.stability`) calls the loop unstable.
+The perturbation wrappers are in :mod:`fbl.analysis.composition`, the simulated margins in
+:mod:`fbl.analysis.simulated_margins`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
 
-from fbl.analysis.bisection import bisect, bisect_batched
+from fbl.analysis.bisection import bisect
 from fbl.analysis.boundary import MIN_KI_FRACTION
-from fbl.control.compensation import Compensation, CompensationInputs, resolve
-from fbl.control.controller import Controller, ControlOutput, Gains
+from fbl.analysis.composition import CHANNELS, TorqueModifier, channel_index, compensation_name
+from fbl.control.compensation import Compensation
+from fbl.control.controller import Controller, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
-from fbl.errors import FblError, ParameterError, check_finite
-from fbl.sim.closed_loop import FlightResult, fly, initial_state
-from fbl.sim.stability import DetectorSettings
-from trajectories.reference import Reference, Trajectory
+from fbl.errors import FblError
+from trajectories.reference import Trajectory
 
 __all__ = [
-    "CHANNELS",
-    "TorqueModifier",
-    "PerturbedController",
-    "StackedController",
-    "StackedPlant",
-    "DelayedPlant",
     "TorqueLoop",
     "torque_loop",
     "linearized_boundary",
@@ -73,499 +61,7 @@ __all__ = [
     "disk_margin",
     "Margins",
     "margins",
-    "batched_bisection",
-    "simulated_margins",
 ]
-
-#: The torque channels (body axes): roll = M_x, pitch = M_y, yaw = M_z.
-CHANNELS = ("roll", "pitch", "yaw")
-
-
-def _channel_index(channel: str | int) -> int:
-    if isinstance(channel, (int, np.integer)) and 0 <= int(channel) < 3:
-        return int(channel)
-    if channel in CHANNELS:
-        return CHANNELS.index(channel)
-    raise ParameterError("channel", channel, "one of roll, pitch, yaw (M_x, M_y, M_z) or 0, 1, 2")
-
-
-# ----------------------------------------------------------------------------- perturbations
-class TorqueModifier:
-    """A compensation wrapper that perturbs the commanded body torque (batch-first).
-
-    ``M_out[k] = about + gain * (M[k - delay] - about) + offset`` per member and channel, where
-    M is the wrapped compensation's torque [N m] (eq. 12 for ``el``, eq. 32 for ``cel``).
-
-    Parameters
-    ----------
-    compensation : name, callable or a list of B of them
-        The compensation(s) wrapped (see :mod:`fbl.control.compensation`).
-    batch_size : int
-        B, the number of vehicles it serves (all of them: it must be the only compensation of its controller).
-    gain : scalar, (3,) or (B, 3)
-        Factor on the torque deviation from ``about`` (1: unchanged).
-    delay : int, (3,) or (B, 3) ints
-        Pure delay [ticks] of each torque channel (0: none).  Before ``delay`` ticks have
-        passed, the first torque computed stands in for the missing past (a constant history).
-    about : (3,) or (B, 3) [N m]
-        The torque the gain scales about (the equilibrium torque: 0 at hover).
-    offset : (B, 3) [N m]
-        Added after the gain (the torque input d of :func:`torque_loop`).
-
-    ``last_torque`` holds the wrapped compensation's M of the last tick (before gain, delay, offset).
-    Use it through :class:`PerturbedController`, which keeps its members in step with the controller's.
-    """
-
-    def __init__(self, compensation: str | Compensation | Sequence[str | Compensation], batch_size: int,
-                 gain: float | np.ndarray = 1.0, delay: int | np.ndarray = 0,
-                 about: np.ndarray | None = None, offset: np.ndarray | None = None) -> None:
-        if not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-            raise ParameterError("batch_size", batch_size, "an integer >= 1")
-        B = int(batch_size)
-        comps = list(compensation) if isinstance(compensation, (list, tuple)) else [compensation]
-        if len(comps) not in (1, B):
-            raise ParameterError("compensation", comps, f"1 or {B} compensations")
-        comps = comps * B if len(comps) == 1 else comps
-        self._bases = [resolve(c) for c in comps]
-        self._group()
-        self.names = [_comp_name(c) for c in comps]
-        self.__name__ = "torque-modified " + "/".join(sorted(set(self.names)))
-        self.gain = self._per_member("gain", gain, B, float)
-        delay_arr = np.asarray(delay)
-        if not np.all(np.isfinite(delay_arr)) or np.any(delay_arr < 0) or np.any(delay_arr != np.round(delay_arr)):
-            raise ParameterError("delay", delay, "whole ticks >= 0 (run the controller faster for finer delays)")
-        self.delay = self._per_member("delay", delay_arr.astype(np.int64), B, np.int64)
-        self.about = self._per_member("about", 0.0 if about is None else about, B, float)
-        self.offset = self._per_member("offset", 0.0 if offset is None else offset, B, float)
-        self.batch_size = B
-        self.last_torque = np.zeros((B, 3))
-        self.reset()
-
-    @staticmethod
-    def _per_member(name: str, value: object, B: int, dtype: type) -> np.ndarray:
-        arr = np.asarray(check_finite(name, value), dtype=dtype)
-        try:
-            return np.array(np.broadcast_to(arr if arr.ndim != 1 or arr.size == 3 else arr[:, None], (B, 3)),
-                            dtype=dtype)
-        except ValueError as exc:
-            raise ParameterError(name, np.shape(value), f"a scalar, (3,), ({B},) or ({B}, 3)") from exc
-
-    def _group(self) -> None:
-        """The members of each distinct compensation (index arrays), found once, not at every tick."""
-        groups: dict[int, list[int]] = {}
-        for j, fn in enumerate(self._bases):
-            groups.setdefault(id(fn), []).append(j)
-        self._groups = [np.array(js) for js in groups.values()]
-
-    def reset(self) -> None:
-        """Forget the torque history (a new flight)."""
-        depth = int(self.delay.max()) + 1
-        self._history = np.zeros((depth, self.batch_size, 3))
-        self._filled = False
-        self._k = 0
-
-    def keep(self, index: np.ndarray) -> None:
-        """Go on with only the members ``index`` (as :meth:`fbl.control.controller.Controller.keep`).
-
-        Parameters
-        ----------
-        index : ndarray of int
-            Positions in the current batch to keep.
-        """
-        index = np.asarray(index, dtype=np.int64)
-        self._bases = [self._bases[i] for i in index]
-        self._group()
-        self.names = [self.names[i] for i in index]
-        for f in ("gain", "delay", "about", "offset", "last_torque"):
-            setattr(self, f, np.ascontiguousarray(getattr(self, f)[index]))
-        self._history = np.ascontiguousarray(self._history[:, index])
-        self.batch_size = int(index.size)
-
-    def __call__(self, ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
-        B = v.shape[0]
-        if B != self.batch_size:
-            raise FblError(f"TorqueModifier serves {self.batch_size} members but was called with {B}: "
-                           "use it as the only compensation of a PerturbedController")
-        M = np.empty((B, 3))
-        for idx in self._groups:
-            M[idx] = self._bases[idx[0]](ctx.take(idx) if idx.size != B else ctx, v[idx])
-        self.last_torque = M
-        depth = self._history.shape[0]
-        if not self._filled:
-            self._history[:] = M
-            self._filled = True
-        self._history[self._k % depth] = M
-        past = self._history[(self._k - self.delay) % depth, np.arange(B)[:, None], np.arange(3)[None, :]]
-        self._k += 1
-        return self.about + self.gain * (past - self.about) + self.offset
-
-
-class PerturbedController(Controller):
-    """A :class:`~fbl.control.controller.Controller` whose commanded torque goes through a :class:`TorqueModifier`.
-
-    ``PerturbedController(vehicle, gains, modifier, sequence, rate)``; the modifier's members
-    follow the controller's when a flight drops diverged runs (:meth:`keep`) or starts again (:meth:`reset`).
-    The controller runs its Python compensation path (the torque kernels are not changed).
-
-    Parameters
-    ----------
-    vehicle : Vehicle
-        The controller's model of the vehicle.
-    gains : Gains or None
-        Batch B (None: the defaults).
-    modifier : TorqueModifier
-        Wraps the compensation and perturbs its torque; batch B.
-    sequence : str, default "ZYX"
-        Euler sequence of eta.
-    rate : float, default 1000
-        Control rate [Hz].
-    speed_limits : tuple of 2 float, optional
-        Rotor speed limits [rad/s] (see :class:`fbl.control.controller.Controller`).
-    """
-
-    def __init__(self, vehicle: Vehicle, gains: Gains | None, modifier: TorqueModifier,
-                 sequence: str = kin.DEFAULT_SEQUENCE, rate: float = 1000.0,
-                 speed_limits: tuple[float, float] | None = None) -> None:
-        if not isinstance(modifier, TorqueModifier):
-            raise ParameterError("modifier", modifier, "a TorqueModifier")
-        self.modifier = modifier
-        super().__init__(vehicle, gains, modifier, sequence, rate, speed_limits)
-        if self.batch_size != modifier.batch_size:
-            raise ParameterError("modifier.batch_size", modifier.batch_size,
-                                 f"{self.batch_size}, the batch size of the gains")
-
-    def reset(self, xi: np.ndarray | None = None) -> None:
-        """Zero (or set) the integral state and restart the modifier.
-
-        Parameters
-        ----------
-        xi : ndarray, shape (B, 3), optional
-            Integral of the attitude error [rad s]; None: zeros.
-        """
-        super().reset(xi)
-        if hasattr(self, "modifier"):
-            self.modifier.reset()
-
-    def keep(self, index: np.ndarray) -> None:
-        """Keep only the members ``index``, in the controller and the modifier.
-
-        Parameters
-        ----------
-        index : ndarray of int
-            Positions in the current batch to keep.
-        """
-        super().keep(index)
-        self.modifier.keep(index)
-
-
-class StackedController:
-    """Several controllers flown as one batch: members ``[0, n_0)`` by the first, the next ``n_1`` by the second...
-
-    Each may have its own vehicle model (a controller whose model of the vehicle is wrong
-    while the plant is the true one), gains and compensation.  Implements what
-    :func:`fbl.sim.closed_loop.fly` needs of a controller (fly it with ``fused=False``).
-
-    Parameters
-    ----------
-    controllers : sequence of Controller
-        The blocks, in batch order; they share the first one's sequence and rate.
-    """
-
-    def __init__(self, controllers: Sequence[Controller]) -> None:
-        if not controllers:
-            raise ParameterError("controllers", controllers, "at least one Controller")
-        rates = {c.rate for c in controllers}
-        seqs = {c.sequence for c in controllers}
-        if len(rates) != 1 or len(seqs) != 1:
-            raise ParameterError("controllers", (sorted(rates), sorted(seqs)), "one control rate and one sequence")
-        self.controllers = list(controllers)
-        self.vehicle = self.controllers[0].vehicle
-        self.sequence = self.controllers[0].sequence
-        self.rate = self.controllers[0].rate
-        self.period = self.controllers[0].period
-        self._owner = np.concatenate([np.full(c.batch_size, i) for i, c in enumerate(self.controllers)])
-        self.compensation_ids = -np.ones(self._owner.size, dtype=np.int64)  # never the fused engine
-
-    @property
-    def batch_size(self) -> int:
-        """Total members B (the blocks' batch sizes summed)."""
-        return int(self._owner.size)
-
-    def _groups(self):
-        for i, c in enumerate(self.controllers):
-            idx = np.flatnonzero(self._owner == i)
-            if idx.size:
-                yield c, idx
-
-    def reset(self, xi: np.ndarray | None = None) -> None:
-        """Reset every block (:meth:`fbl.control.controller.Controller.reset`).
-
-        Parameters
-        ----------
-        xi : ndarray, shape (B, 3), optional
-            Integral of the attitude error [rad s]; None: zeros.
-        """
-        for c, idx in self._groups():
-            c.reset(None if xi is None else np.broadcast_to(xi, (self.batch_size, 3))[idx])
-
-    def update(self, q: np.ndarray, ref: Reference) -> ControlOutput:
-        """One control tick of every block on its members.
-
-        Parameters
-        ----------
-        q : ndarray, shape (B, 12)
-            Measured generalized state.
-        ref : Reference
-            The reference at this tick.
-
-        Returns
-        -------
-        ControlOutput
-        """
-        B = self.batch_size
-        ref = ref.broadcast(B)
-        w = np.empty((B, self.vehicle.n_rotors))
-        e = np.empty((B, 3))
-        clipped = np.zeros(B, bool)
-        for c, idx in self._groups():
-            out = c.update(q[idx], ref.take(idx))
-            w[idx], e[idx], clipped[idx] = out.rotor_speeds, out.e_eta, out.clipped
-        return ControlOutput(w, e, clipped)
-
-    def attitude_error(self, q: np.ndarray, ref: Reference) -> np.ndarray:
-        """e = eta_d - eta [rad] (B, 3) of every block, no state change.
-
-        Parameters
-        ----------
-        q : ndarray, shape (B, 12)
-            Measured generalized state.
-        ref : Reference
-            The reference at this tick.
-
-        Returns
-        -------
-        ndarray, shape (B, 3)
-        """
-        ref = ref.broadcast(self.batch_size)
-        e = np.empty((self.batch_size, 3))
-        for c, idx in self._groups():
-            e[idx] = c.attitude_error(q[idx], ref.take(idx))
-        return e
-
-    def match_plant(self, plant: object) -> None:
-        """Let each controller invert its own plant's actuator (controllers that can, see ``Controller.match_plant``):
-        a :class:`StackedPlant` (also inside a :class:`DelayedPlant`) with the same blocks pairs them one to one.
-
-        Parameters
-        ----------
-        plant : object
-            The plant to be flown.
-        """
-        inner = getattr(plant, "plant", plant)
-        pair = isinstance(inner, StackedPlant) and [p.batch_size for p in inner.plants] == \
-            [c.batch_size for c in self.controllers]
-        for i, c in enumerate(self.controllers):
-            if hasattr(c, "match_plant"):
-                c.match_plant(inner.plants[i] if pair else plant)
-
-    def keep(self, index: np.ndarray) -> None:
-        """Keep only the members ``index`` (each block keeps its own).
-
-        Parameters
-        ----------
-        index : ndarray of int
-            Positions in the current batch to keep.
-        """
-        index = np.asarray(index, dtype=np.int64)
-        owner = self._owner[index]
-        for i, (c, idx) in enumerate(list(self._groups_all())):
-            local = np.searchsorted(idx, index[owner == i])
-            if local.size:  # a controller whose members all stopped is left as it is (nothing refers to it)
-                c.keep(local)
-        self._owner = owner
-
-    def _groups_all(self):
-        for i, c in enumerate(self.controllers):
-            yield c, np.flatnonzero(self._owner == i)
-
-
-class StackedPlant:
-    """Several plants stepped as one batch: members in blocks, the first ``plants[0].batch_size`` by the
-    first plant and so on (as :class:`StackedController`); each may be built from its own vehicle or kind.
-    ``rotor_time_constant`` is the largest of the plants' (a :class:`StackedController` pairs its
-    controllers with these plants one to one instead, when their blocks agree).
-
-    Parameters
-    ----------
-    plants : sequence of Plant
-        The blocks, in batch order.
-    """
-
-    def __init__(self, plants: Sequence) -> None:
-        self.plants = list(plants)
-        self.vehicle = self.plants[0].vehicle
-        self.sequence = self.plants[0].sequence
-        steps = {getattr(p, "plant_step", None) for p in self.plants}
-        if len(steps) == 1 and None not in steps:
-            self.plant_step = steps.pop()
-        taus = {float(getattr(p, "rotor_time_constant", 0.0) or 0.0) for p in self.plants}
-        self.rotor_time_constant = max(taus)
-        self._owner = np.concatenate([np.full(p.batch_size, i) for i, p in enumerate(self.plants)])
-
-    @property
-    def batch_size(self) -> int:
-        """Number of vehicles B."""
-        return int(self._owner.size)
-
-    @property
-    def time(self) -> float:
-        """Simulated time [s] since :meth:`reset` (the first block's)."""
-        return self.plants[0].time
-
-    def _groups(self):
-        for i, p in enumerate(self.plants):
-            yield p, np.flatnonzero(self._owner == i)
-
-    def reset(self, q0: np.ndarray) -> None:
-        """Set every member's state and the time to 0 (:meth:`plants.base.Plant.reset`).
-
-        Parameters
-        ----------
-        q0 : ndarray, shape (B, 12)
-            Generalized state [p, p_dot, eta, eta_dot] of every member; the time is set to 0.
-        """
-        q0 = np.broadcast_to(q0, (self.batch_size, 12))
-        for p, idx in self._groups():
-            p.reset(q0[idx])
-
-    def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
-        """Advance by ``dt`` holding the commands (:meth:`plants.base.Plant.step`).
-
-        Parameters
-        ----------
-        rotor_speeds : ndarray, shape (B, n)
-            Rotor-speed commands [rad/s], held over the step.
-        dt : float
-            The interval to advance [s] (a control period: a whole number of plant steps).
-        """
-        for p, idx in self._groups():
-            if idx.size:
-                p.step(rotor_speeds[idx], dt)
-
-    def observe(self) -> np.ndarray:
-        """The generalized state q (B, 12) (:meth:`plants.base.Plant.observe`)."""
-        q = np.empty((self.batch_size, 12))
-        for p, idx in self._groups():
-            if idx.size:
-                q[idx] = p.observe()
-        return q
-
-    def keep(self, index: np.ndarray) -> None:
-        """Go on with only the members ``index``; ``batch_size`` shrinks.
-
-        Parameters
-        ----------
-        index : ndarray of int
-            Positions in the current batch to keep.
-        """
-        index = np.asarray(index, dtype=np.int64)
-        owner = self._owner[index]
-        for i, (p, idx) in enumerate(list(self._groups())):
-            local = np.searchsorted(idx, index[owner == i])
-            if local.size:  # a plant whose members all stopped is no longer stepped (some refuse an empty batch)
-                p.keep(local)
-        self._owner = owner
-
-
-class DelayedPlant:
-    """A plant whose rotor-speed commands arrive ``ticks`` control periods late (an output delay).
-
-    ``ticks`` (int or (B,) ints): whole control ticks per member.  Before that many
-    commands have been given, the first one stands in for the missing past.  Wraps any
-    :class:`plants.base.Plant`; the wrapped plant is ``plant``.
-
-    Parameters
-    ----------
-    plant : Plant
-        The wrapped plant.
-    ticks : int or ndarray of int, shape (B,)
-        Delay in whole control ticks, >= 0.
-    """
-
-    def __init__(self, plant, ticks: int | np.ndarray) -> None:
-        t = np.asarray(ticks)
-        if not np.all(np.isfinite(t)) or np.any(t < 0) or np.any(t != np.round(t)):
-            raise ParameterError("ticks", ticks, "whole control ticks >= 0")
-        self.plant = plant
-        self.ticks = np.array(np.broadcast_to(t.astype(np.int64), (plant.batch_size,)))
-        self.vehicle, self.sequence = plant.vehicle, plant.sequence
-        self._reset_history()
-
-    def _reset_history(self) -> None:
-        self._history = np.zeros((int(self.ticks.max()) + 1, self.plant.batch_size, self.vehicle.n_rotors))
-        self._k = 0
-
-    @property
-    def batch_size(self) -> int:
-        """Number of vehicles B."""
-        return self.plant.batch_size
-
-    @property
-    def time(self) -> float:
-        """Simulated time [s] since :meth:`reset` (the wrapped plant's)."""
-        return self.plant.time
-
-    def __getattr__(self, name: str):
-        """Anything else the wrapped plant says about itself (``rotor_time_constant``, ``plant_step`` ...)."""
-        if name == "plant":
-            raise AttributeError(name)
-        return getattr(self.plant, name)
-
-    def reset(self, q0: np.ndarray) -> None:
-        """Set every member's state and the time to 0 (:meth:`plants.base.Plant.reset`).
-
-        Parameters
-        ----------
-        q0 : ndarray, shape (B, 12)
-            Generalized state [p, p_dot, eta, eta_dot] of every member; the time is set to 0.
-        """
-        self.plant.reset(q0)
-        self._reset_history()
-
-    def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
-        """Advance by ``dt`` holding the commands (:meth:`plants.base.Plant.step`).
-
-        Parameters
-        ----------
-        rotor_speeds : ndarray, shape (B, n)
-            Rotor-speed commands [rad/s], held over the step.
-        dt : float
-            The interval to advance [s] (a control period: a whole number of plant steps).
-        """
-        depth = self._history.shape[0]
-        if self._k == 0:
-            self._history[:] = rotor_speeds
-        self._history[self._k % depth] = rotor_speeds
-        past = self._history[(self._k - self.ticks) % depth, np.arange(self.batch_size)]
-        self._k += 1
-        self.plant.step(past, dt)
-
-    def observe(self) -> np.ndarray:
-        """The generalized state q (B, 12) (:meth:`plants.base.Plant.observe`)."""
-        return self.plant.observe()
-
-    def keep(self, index: np.ndarray) -> None:
-        """Go on with only the members ``index``; ``batch_size`` shrinks.
-
-        Parameters
-        ----------
-        index : ndarray of int
-            Positions in the current batch to keep.
-        """
-        index = np.asarray(index, dtype=np.int64)
-        self.plant.keep(index)
-        self.ticks = self.ticks[index]
-        self._history = np.ascontiguousarray(self._history[:, index])
 
 
 # ----------------------------------------------------------------------------- the loop broken at the torque input
@@ -623,7 +119,7 @@ class TorqueLoop:
         """
         if channel is None:
             return ct.ss(self.A - self.B @ self.C, self.B, -self.C, np.zeros((3, 3)), self.h)
-        i = _channel_index(channel)
+        i = channel_index(channel)
         Ai = self.A - np.outer(self.B[:, i], self.C[i])
         return ct.ss(Ai, self.B[:, i:i + 1], -self.C[i:i + 1], np.zeros((1, 1)), self.h)
 
@@ -643,7 +139,7 @@ class TorqueLoop:
         """
         if channel is None:
             return float(np.max(np.abs(np.linalg.eigvals(self.A - (1.0 - k) * self.B @ self.C))))
-        i = _channel_index(channel)
+        i = channel_index(channel)
         return float(np.max(np.abs(np.linalg.eigvals(self.A - (1.0 - k) * np.outer(self.B[:, i], self.C[i])))))
 
     def spectral_radius_with_delay(self, channel: str | int | None, ticks: int) -> float:
@@ -661,7 +157,7 @@ class TorqueLoop:
         float
         """
         n = self.A.shape[0]
-        chans = range(3) if channel is None else [_channel_index(channel)]
+        chans = range(3) if channel is None else [channel_index(channel)]
         Ao = self.A - self.B @ self.C
         if ticks == 0:
             return self.closed_loop_spectral_radius
@@ -679,10 +175,6 @@ class TorqueLoop:
             for s in range(1, ticks):
                 Abig[base + s, base + s - 1] = 1.0
         return float(np.max(np.abs(np.linalg.eigvals(Abig))))
-
-
-def _comp_name(comp: str | Compensation) -> str:
-    return comp if isinstance(comp, str) else getattr(comp, "__name__", "custom")
 
 
 def torque_loop(vehicle: Vehicle, compensation: str | Compensation, gains: Gains, trajectory: Trajectory,
@@ -771,8 +263,8 @@ def torque_loop(vehicle: Vehicle, compensation: str | Compensation, gains: Gains
             A, Bm, C, r, M_eq = jacobians(y)
     residual = float(np.max(np.abs(r)))
     if residual > 1e-8:
-        raise FblError(f"{_comp_name(compensation)}: no equilibrium of the tick map through the Python compensation "
-                       f"path (residual {residual:.3g}); the linearisation would be wrong")
+        raise FblError(f"{compensation_name(compensation)}: no equilibrium of the tick map through the Python "
+                       f"compensation path (residual {residual:.3g}); the linearisation would be wrong")
     return TorqueLoop(A, Bm, C, tm.h, y, M_eq, residual)
 
 
@@ -1107,142 +599,5 @@ def margins(vehicle: Vehicle, compensation: str | Compensation, gains: Gains, tr
     loops = {c: loop_margins(loop, c) for c in CHANNELS}
     disk = disk_margin(loop.loop(None))
     g = gains.full(1)
-    return Margins(_comp_name(compensation), float(g[0][0, 0]), float(g[1][0, 0]), float(g[2][0, 0]),
+    return Margins(compensation_name(compensation), float(g[0][0, 0]), float(g[1][0, 0]), float(g[2][0, 0]),
                    _trajectory_name(trajectory), float(rate), loops, disk, loop)
-
-
-# ----------------------------------------------------------------------------- simulated margins
-#: :func:`fbl.analysis.bisection.bisect_batched` under its former name.
-batched_bisection = bisect_batched
-
-
-def _fly_perturbed(vehicle: Vehicle, trajectory: Trajectory, comps: list, gains: Gains, gain: np.ndarray,
-                   delay: np.ndarray, about: np.ndarray, duration: float, rate: float, plant_step: float,
-                   integrator: str, sequence: str, kick: tuple, detector: DetectorSettings) -> FlightResult:
-    from plants.analytic import AnalyticPlant
-
-    B = len(comps)
-    mod = TorqueModifier(comps, B, gain=gain, delay=delay, about=about)
-    ctrl = PerturbedController(vehicle, gains, mod, sequence, rate)
-    plant = AnalyticPlant(vehicle, B, "ne", sequence, plant_step, integrator)
-    q0 = initial_state(trajectory, vehicle.mass, vehicle.gravity, sequence, "reference", kick)
-    return fly(plant, ctrl, trajectory, duration, np.broadcast_to(q0, (B, 12)), detector=detector, fused=False)
-
-
-def simulated_margins(vehicle: Vehicle, compensations: Sequence[str], gains: Gains, trajectory: Trajectory,
-                      channels: Sequence[str] = CHANNELS, duration: float = 4.0, rate: float = 1000.0,
-                      plant_step: float = 1e-3, integrator: str = "rk4", sequence: str = kin.DEFAULT_SEQUENCE,
-                      kick: tuple[float, float, float] = (1e-4, 1e-4, 1e-4),
-                      detector: DetectorSettings | None = None, quantities: Sequence[str] = ("lower", "delay"),
-                      rtol: float = 1e-3, max_delay_ticks: int = 200, candidates: int = 3,
-                      about: dict[str, np.ndarray] | None = None) -> dict:
-    """Simulated loop-at-a-time margins: the gain below 1 (``lower``), above 1 (``upper``) and the whole-tick
-    delay (``delay``) on one torque channel at which the N-E closed loop goes unstable (growth-rate detector).
-
-    Every (compensation, channel, quantity) is one point of one :func:`batched_bisection` (one batched
-    flight per round, :class:`TorqueModifier` on the Python compensation path).  The gain scales the
-    deviation of the channel's torque from ``about[comp]`` (the equilibrium torque; 0 at hover).
-    Returns ``{comp: {channel: {"gain_margin_lower": .., "gain_margin_upper": .., "delay_margin_s": ..,
-    "delay_margin_ticks": [stable, unstable], ...}}}``; the lower margin is bisected on [0.01, 1],
-    the upper on [1, 100], the delay on [0, max_delay_ticks] ticks (its value is the midpoint, h/2 at most off).
-
-    The flights start on the reference with a small attitude ``kick`` [rad]; the detector stops a run
-    as diverged once its attitude error passes 20 kicks (``detector`` default), and a run whose rotor
-    speeds were clipped (w^2 < 0) at any tick counts as unstable: the loop is judged in its linear
-    regime.  Without these, an unstable run grows into rotor-speed clipping, where it settles on a
-    bounded limit cycle that the growth-rate test calls stable (seen on the helix: a 0.03 rad cycle).
-
-    Parameters
-    ----------
-    vehicle : Vehicle
-        Plant and controller model.
-    compensations : sequence of str
-        The compensations to measure.
-    gains : Gains
-        One set.
-    trajectory : Trajectory
-        The operating point (a relative equilibrium).
-    channels : sequence of str, default ("roll", "pitch", "yaw")
-        The torque channels.
-    duration : float, default 4
-        Flight time [s] of each verdict.
-    rate : float, default 1000
-        Control rate [Hz].
-    plant_step : float, default 1e-3
-        The analytic plant's step [s].
-    integrator : str, default "rk4"
-        The plant's fixed-step method.
-    sequence : str, default "ZYX"
-        Euler sequence of eta.
-    kick : tuple of 3 float, default (1e-4, 1e-4, 1e-4)
-        Initial attitude kick [rad].
-    detector : DetectorSettings, optional
-        Default: stop as diverged at 20 kicks.
-    quantities : sequence of str, default ("lower", "delay")
-        Any of ``"lower"``, ``"upper"``, ``"delay"``.
-    rtol : float, default 1e-3
-        Relative width of the final brackets.
-    max_delay_ticks : int, default 200
-        Top of the delay bracket [ticks].
-    candidates : int, default 3
-        Interior values per bracket per round.
-    about : dict of str to ndarray, optional
-        Per compensation, the torque [N m] the gain scales the deviation from (the equilibrium torque); a
-        compensation not in it: 0, right at hover.
-
-    Returns
-    -------
-    dict
-    """
-    detector = detector if detector is not None else DetectorSettings(error_bound=20.0 * float(np.max(np.abs(kick))))
-    for q in quantities:
-        if q not in ("lower", "upper", "delay"):
-            raise ParameterError("quantities", q, "lower, upper, delay")
-    chans = [_channel_index(c) for c in channels]
-    h = 1.0 / rate
-    gains1 = gains.full(1)
-    spec = [(c, ch, q) for c in compensations for ch in chans for q in quantities]
-    ends = {"lower": (1.0, 0.01), "upper": (1.0, 100.0), "delay": (0.0, float(max_delay_ticks))}
-    about = about or {}
-    # per point: its channel, whether it bisects a delay, the torque its gain scales about
-    spec_ch = np.array([ch for _, ch, _ in spec], dtype=np.int64)
-    spec_delay = np.array([q == "delay" for _, _, q in spec], dtype=bool)
-    spec_about = np.zeros((len(spec), 3))
-    for p, (c, _, _) in enumerate(spec):
-        spec_about[p] = np.asarray(about.get(c, np.zeros(3)))
-
-    def fly_round(points: np.ndarray, values: np.ndarray) -> np.ndarray:
-        B = points.size
-        comps = [spec[p][0] for p in points]
-        rows, ch, dl = np.arange(B), spec_ch[points], spec_delay[points]
-        gain = np.ones((B, 3))
-        gain[rows[~dl], ch[~dl]] = values[~dl]
-        delay = np.zeros((B, 3), dtype=np.int64)
-        delay[rows[dl], ch[dl]] = np.rint(values[dl])  # whole ticks (round half to even, as round())
-        ab = spec_about[points]
-        g = Gains(*(np.repeat(x, B, axis=0) for x in gains1))
-        res = _fly_perturbed(vehicle, trajectory, comps, g, gain, delay, ab, duration, rate, plant_step,
-                             integrator, sequence, kick, detector)
-        return res.stable & ~res.saturated  # a run that left the actuators' linear range counts as unstable
-
-    res = batched_bisection(fly_round, np.array([ends[q][0] for _, _, q in spec]),
-                            np.array([ends[q][1] for _, _, q in spec]), rtol=rtol, candidates=candidates,
-                            integer=np.array([q == "delay" for _, _, q in spec]))
-    out: dict = {c: {CHANNELS[ch]: {} for ch in chans} for c in compensations}
-    for p, (c, ch, q) in enumerate(spec):
-        d = out[c][CHANNELS[ch]]
-        if q == "delay":
-            s, u = res["stable"][p], res["unstable"][p]
-            if np.isfinite(s):
-                s, u = int(round(s)), int(round(u))
-            d["delay_margin_ticks"] = [s, u]
-            d["delay_margin_s"] = 0.5 * (s + u) * h if np.isfinite(s) else None
-        else:
-            key = "gain_margin_lower" if q == "lower" else "gain_margin_upper"
-            d[key] = float(res["value"][p]) if np.isfinite(res["value"][p]) else None
-            d[key + "_bracket"] = [res["stable"][p], res["unstable"][p]]
-        d.setdefault("status", {})[q] = res["status"][p]
-    out["flights"] = res["flights"]
-    out["rounds"] = res["rounds"]
-    out["duration_s"] = duration
-    return out

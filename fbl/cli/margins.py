@@ -102,7 +102,8 @@ def spec_from_args(args: argparse.Namespace) -> MarginsSpec:
 
 def point_margins(spec: MarginsSpec) -> dict:
     """The JSON object of one operating point (and its simulated margins with ``verify``)."""
-    from fbl.analysis.frequency_margins import margins, simulated_margins
+    from fbl.analysis.frequency_margins import margins
+    from fbl.analysis.simulated_margins import simulated_margins
     from fbl.dynamics.vehicle import load_vehicle
 
     vehicle = load_vehicle(spec.vehicle)

@@ -1,4 +1,5 @@
-"""Margins of the attitude loop broken at the body-torque input (``fbl.analysis.frequency_margins``).
+"""Margins of the attitude loop broken at the body-torque input (``fbl.analysis.frequency_margins``,
+``fbl.analysis.simulated_margins``, ``fbl.analysis.composition``; ``fbl.analysis.margins`` re-exports them).
 
 Facts checked:
 
@@ -27,7 +28,10 @@ import control as ct
 import numpy as np
 import pytest
 
-from fbl.analysis import frequency_margins as mg
+from fbl.analysis import margins as facade
+from fbl.analysis.composition import CHANNELS, DelayedPlant, PerturbedController, StackedController, TorqueModifier
+from fbl.analysis.frequency_margins import TorqueLoop, margins
+from fbl.analysis.simulated_margins import simulated_margins
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics.vehicle import preset
 from fbl.errors import ParameterError
@@ -44,12 +48,12 @@ HELIX = Helix(5.0, 1.0, 0.5, yaw="tangent")
 
 @pytest.fixture(scope="module")
 def hover_cel():
-    return mg.margins(VEHICLE, "cel", Gains(ki=KI), Hover(), RATE)
+    return margins(VEHICLE, "cel", Gains(ki=KI), Hover(), RATE)
 
 
 @pytest.fixture(scope="module")
 def helix_loops():
-    return {c: mg.margins(VEHICLE, c, Gains(ki=KI), HELIX, RATE) for c in ("el", "cel")}
+    return {c: margins(VEHICLE, c, Gains(ki=KI), HELIX, RATE) for c in ("el", "cel")}
 
 
 def single_axis_margins(kp: float, ki: float, kd: float, h: float) -> tuple[float, float, float, float]:
@@ -84,8 +88,8 @@ def test_hover_yaw_is_the_single_axis_sampled_pid(hover_cel):
 
 
 def test_hover_compensations_agree_and_are_symmetric(hover_cel):
-    el = mg.margins(VEHICLE, "el", Gains(ki=KI), Hover(), RATE)
-    for c in mg.CHANNELS:  # at hover W = I: E-L and c-E-L are the same controller
+    el = margins(VEHICLE, "el", Gains(ki=KI), Hover(), RATE)
+    for c in CHANNELS:  # at hover W = I: E-L and c-E-L are the same controller
         for k in ("gain_margin_lower", "phase_margin_deg", "delay_margin_s"):
             assert el.loops[c][k] == pytest.approx(hover_cel.loops[c][k], rel=1e-6)
     # paper-x has I_xx = I_yy: roll and pitch are mirror images
@@ -120,12 +124,12 @@ def test_disk_margins(hover_cel, helix_loops):
     dm, _dgm, _dpm = ct.disk_margins(L, w, skew=0.0)
     # grid resolution: our worst frequency is refined, python-control's is the 4000-point grid
     assert hover_cel.loops["yaw"]["disk_margin"] == pytest.approx(dm, rel=1e-4)
-    alphas = [hover_cel.loops[c]["disk_margin"] for c in mg.CHANNELS]
+    alphas = [hover_cel.loops[c]["disk_margin"] for c in CHANNELS]
     assert hover_cel.disk["alpha"] == pytest.approx(min(alphas), rel=1e-6)  # decoupled channels
     a = hover_cel.disk["alpha"]
     assert hover_cel.disk["gain"] == pytest.approx([(1 - a / 2) / (1 + a / 2), (1 + a / 2) / (1 - a / 2)])
     for m in helix_loops.values():  # simultaneous perturbations include the single-channel ones
-        assert m.disk["alpha"] <= min(m.loops[c]["disk_margin"] for c in mg.CHANNELS) * (1 + 1e-6)
+        assert m.disk["alpha"] <= min(m.loops[c]["disk_margin"] for c in CHANNELS) * (1 + 1e-6)
 
 
 def test_identity_wrappers_change_nothing():
@@ -133,14 +137,14 @@ def test_identity_wrappers_change_nothing():
     setup = FlightSetup(VEHICLE, HELIX, duration=0.3)
     g = Gains(ki=np.array([8e3, 12e3]))
     ref = fly_gains(setup, g, "el", record=True)
-    mod = mg.TorqueModifier("el", B)
-    ctrl = mg.PerturbedController(VEHICLE, g, mod)
-    plant = mg.DelayedPlant(AnalyticPlant(VEHICLE, B), 0)
+    mod = TorqueModifier("el", B)
+    ctrl = PerturbedController(VEHICLE, g, mod)
+    plant = DelayedPlant(AnalyticPlant(VEHICLE, B), 0)
     q0 = initial_state(HELIX, VEHICLE.mass, VEHICLE.gravity, "ZYX", "reference", setup.kick)
     got = fly(plant, ctrl, HELIX, 0.3, np.broadcast_to(q0, (B, 12)), record=True)
     # the Python compensation path evaluates the same formulas as the kernel: rounding differences only
     assert np.nanmax(np.abs(got.q - ref.q)) < 1e-9
-    stacked = mg.StackedController([Controller(VEHICLE, g.take(np.array([0])), "el"),
+    stacked = StackedController([Controller(VEHICLE, g.take(np.array([0])), "el"),
                                     Controller(VEHICLE, g.take(np.array([1])), "el")])
     got2 = fly(AnalyticPlant(VEHICLE, B), stacked, HELIX, 0.3, np.broadcast_to(q0, (B, 12)), record=True)
     assert np.nanmax(np.abs(got2.q - ref.q)) == 0.0
@@ -157,7 +161,7 @@ def test_delayed_plant_delays_by_whole_ticks():
             self.seen.append(np.array(w))
 
     rec = Recorder()
-    p = mg.DelayedPlant(rec, np.array([0, 2]))
+    p = DelayedPlant(rec, np.array([0, 2]))
     for k in range(5):
         p.step(np.full((2, 4), float(k + 1)), 1e-3)
     got = np.array(rec.seen)[:, :, 0]
@@ -167,15 +171,15 @@ def test_delayed_plant_delays_by_whole_ticks():
 
 def test_bad_input_names_the_parameter():
     with pytest.raises(ParameterError, match="channel"):
-        mg.TorqueLoop(np.eye(2), np.zeros((2, 3)), np.zeros((3, 2)), H, np.zeros(2), np.zeros(3), 0.0).loop("heave")
+        TorqueLoop(np.eye(2), np.zeros((2, 3)), np.zeros((3, 2)), H, np.zeros(2), np.zeros(3), 0.0).loop("heave")
     with pytest.raises(ParameterError, match="delay"):
-        mg.TorqueModifier("cel", 2, delay=-1)
+        TorqueModifier("cel", 2, delay=-1)
     with pytest.raises(ParameterError, match="delay"):
-        mg.TorqueModifier("cel", 2, delay=1.5)
+        TorqueModifier("cel", 2, delay=1.5)
 
 
 def test_simulated_margins_at_hover_match_the_predicted_ones(hover_cel):
-    sim = mg.simulated_margins(VEHICLE, ["el", "cel"], Gains(ki=KI), Hover(), channels=["roll", "yaw"],
+    sim = simulated_margins(VEHICLE, ["el", "cel"], Gains(ki=KI), Hover(), channels=["roll", "yaw"],
                                duration=4.0)
     for comp in ("el", "cel"):
         for ch in ("roll", "yaw"):
@@ -190,10 +194,10 @@ def test_simulated_margins_at_hover_match_the_predicted_ones(hover_cel):
 
 def test_on_the_helix_el_has_less_delay_margin_where_theory_says(helix_loops):
     el, cel = helix_loops["el"].loops, helix_loops["cel"].loops
-    ratio = {c: el[c]["delay_margin_s"] / cel[c]["delay_margin_s"] for c in mg.CHANNELS}
+    ratio = {c: el[c]["delay_margin_s"] / cel[c]["delay_margin_s"] for c in CHANNELS}
     channel = min(ratio, key=ratio.get)
     assert ratio[channel] < 0.9  # theory: E-L's rotated loop gain costs phase on this channel
-    sim = mg.simulated_margins(VEHICLE, ["el", "cel"], Gains(ki=KI), HELIX, channels=[channel],
+    sim = simulated_margins(VEHICLE, ["el", "cel"], Gains(ki=KI), HELIX, channels=[channel],
                                quantities=("delay",), duration=4.0)
     s_el, u_el = sim["el"][channel]["delay_margin_ticks"]
     s_cel, u_cel = sim["cel"][channel]["delay_margin_ticks"]
@@ -219,13 +223,29 @@ def test_cli_json_has_the_documented_keys():
 def test_stacked_members_stop_group_by_group():
     # two controllers and two plants flown as one batch; the first group's only member diverges (K_i far
     # above the boundary) and is dropped: the second group flies on exactly as it does alone
-    from fbl.analysis.frequency_margins import StackedPlant
+    from fbl.analysis.composition import StackedPlant
 
     g_bad, g_ok = Gains(ki=60e3), Gains(ki=8e3)
     q0 = initial_state(Hover(), VEHICLE.mass, VEHICLE.gravity, "ZYX", "reference", (0.02, 0.02, 0.02))
     both = fly(StackedPlant([AnalyticPlant(VEHICLE, 1), AnalyticPlant(VEHICLE, 1)]),
-               mg.StackedController([Controller(VEHICLE, g_bad, "cel"), Controller(VEHICLE, g_ok, "cel")]),
+               StackedController([Controller(VEHICLE, g_bad, "cel"), Controller(VEHICLE, g_ok, "cel")]),
                Hover(), 3.0, np.broadcast_to(q0, (2, 12)), fused=False)
     alone = fly(AnalyticPlant(VEHICLE, 1), Controller(VEHICLE, g_ok, "cel"), Hover(), 3.0, q0, fused=False)
     assert both.status[0] != "completed" and not both.stable[0]
     assert both.stable[1] and both.growth_rate[1] == alone.growth_rate[0]
+
+
+def test_the_former_module_still_exports_every_public_name():
+    # users' scripts import from fbl.analysis.margins: each name there is the object of its new home
+    import importlib
+
+    from fbl.analysis import bisection
+
+    homes = [importlib.import_module(f"fbl.analysis.{m}") for m in ("composition", "frequency_margins",
+                                                                     "simulated_margins")]
+    for name in facade.__all__:
+        if name == "batched_bisection":
+            assert facade.batched_bisection is bisection.bisect_batched
+            continue
+        (home,) = [m for m in homes if name in m.__all__]
+        assert getattr(facade, name) is getattr(home, name), name

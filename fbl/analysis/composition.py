@@ -1,0 +1,549 @@
+"""Composition of plants and controllers with torque perturbations and delays (for margins and robustness).
+
+:class:`TorqueModifier` is a compensation wrapper that scales the commanded torque per channel about its
+equilibrium value and delays it by whole ticks (fractional delays: run the controller faster), served by
+:class:`PerturbedController`; :class:`DelayedPlant` delays the rotor-speed commands (an output delay of the
+whole controller); :class:`StackedController` and :class:`StackedPlant` fly several controllers or plants
+(one per variant) as one batch.  Used by :mod:`fbl.analysis.simulated_margins` and :mod:`sweeps.robustness`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from fbl.control.compensation import Compensation, CompensationInputs, resolve
+from fbl.control.controller import Controller, ControlOutput, Gains
+from fbl.dynamics import kinematics as kin
+from fbl.dynamics.vehicle import Vehicle
+from fbl.errors import FblError, ParameterError, check_finite
+from trajectories.reference import Reference
+
+__all__ = [
+    "CHANNELS",
+    "channel_index",
+    "compensation_name",
+    "TorqueModifier",
+    "PerturbedController",
+    "StackedController",
+    "StackedPlant",
+    "DelayedPlant",
+]
+
+#: The torque channels (body axes): roll = M_x, pitch = M_y, yaw = M_z.
+CHANNELS = ("roll", "pitch", "yaw")
+
+
+def channel_index(channel: str | int) -> int:
+    """The index (0, 1, 2) of a torque channel given by name (roll, pitch, yaw) or index.
+
+    Parameters
+    ----------
+    channel : str or int
+        ``"roll"``, ``"pitch"``, ``"yaw"`` (M_x, M_y, M_z) or 0, 1, 2.
+
+    Returns
+    -------
+    int
+    """
+    if isinstance(channel, (int, np.integer)) and 0 <= int(channel) < 3:
+        return int(channel)
+    if channel in CHANNELS:
+        return CHANNELS.index(channel)
+    raise ParameterError("channel", channel, "one of roll, pitch, yaw (M_x, M_y, M_z) or 0, 1, 2")
+
+
+def compensation_name(comp: str | Compensation) -> str:
+    """The name a compensation is reported under: the string itself, or a callable's ``__name__``.
+
+    Parameters
+    ----------
+    comp : str or callable
+        ``"el"``, ``"cel"``, ``"none"`` or a user compensation ``comp(ctx, v) -> M``.
+
+    Returns
+    -------
+    str
+        The name (``"custom"`` for a callable without ``__name__``).
+    """
+    return comp if isinstance(comp, str) else getattr(comp, "__name__", "custom")
+
+
+# ----------------------------------------------------------------------------- perturbations
+class TorqueModifier:
+    """A compensation wrapper that perturbs the commanded body torque (batch-first).
+
+    ``M_out[k] = about + gain * (M[k - delay] - about) + offset`` per member and channel, where
+    M is the wrapped compensation's torque [N m] (eq. 12 for ``el``, eq. 32 for ``cel``).
+
+    Parameters
+    ----------
+    compensation : name, callable or a list of B of them
+        The compensation(s) wrapped (see :mod:`fbl.control.compensation`).
+    batch_size : int
+        B, the number of vehicles it serves (all of them: it must be the only compensation of its controller).
+    gain : scalar, (3,) or (B, 3)
+        Factor on the torque deviation from ``about`` (1: unchanged).
+    delay : int, (3,) or (B, 3) ints
+        Pure delay [ticks] of each torque channel (0: none).  Before ``delay`` ticks have
+        passed, the first torque computed stands in for the missing past (a constant history).
+    about : (3,) or (B, 3) [N m]
+        The torque the gain scales about (the equilibrium torque: 0 at hover).
+    offset : (B, 3) [N m]
+        Added after the gain (the torque input d of :func:`torque_loop`).
+
+    ``last_torque`` holds the wrapped compensation's M of the last tick (before gain, delay, offset).
+    Use it through :class:`PerturbedController`, which keeps its members in step with the controller's.
+    """
+
+    def __init__(self, compensation: str | Compensation | Sequence[str | Compensation], batch_size: int,
+                 gain: float | np.ndarray = 1.0, delay: int | np.ndarray = 0,
+                 about: np.ndarray | None = None, offset: np.ndarray | None = None) -> None:
+        if not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
+            raise ParameterError("batch_size", batch_size, "an integer >= 1")
+        B = int(batch_size)
+        comps = list(compensation) if isinstance(compensation, (list, tuple)) else [compensation]
+        if len(comps) not in (1, B):
+            raise ParameterError("compensation", comps, f"1 or {B} compensations")
+        comps = comps * B if len(comps) == 1 else comps
+        self._bases = [resolve(c) for c in comps]
+        self._group()
+        self.names = [compensation_name(c) for c in comps]
+        self.__name__ = "torque-modified " + "/".join(sorted(set(self.names)))
+        self.gain = self._per_member("gain", gain, B, float)
+        delay_arr = np.asarray(delay)
+        if not np.all(np.isfinite(delay_arr)) or np.any(delay_arr < 0) or np.any(delay_arr != np.round(delay_arr)):
+            raise ParameterError("delay", delay, "whole ticks >= 0 (run the controller faster for finer delays)")
+        self.delay = self._per_member("delay", delay_arr.astype(np.int64), B, np.int64)
+        self.about = self._per_member("about", 0.0 if about is None else about, B, float)
+        self.offset = self._per_member("offset", 0.0 if offset is None else offset, B, float)
+        self.batch_size = B
+        self.last_torque = np.zeros((B, 3))
+        self.reset()
+
+    @staticmethod
+    def _per_member(name: str, value: object, B: int, dtype: type) -> np.ndarray:
+        arr = np.asarray(check_finite(name, value), dtype=dtype)
+        try:
+            return np.array(np.broadcast_to(arr if arr.ndim != 1 or arr.size == 3 else arr[:, None], (B, 3)),
+                            dtype=dtype)
+        except ValueError as exc:
+            raise ParameterError(name, np.shape(value), f"a scalar, (3,), ({B},) or ({B}, 3)") from exc
+
+    def _group(self) -> None:
+        """The members of each distinct compensation (index arrays), found once, not at every tick."""
+        groups: dict[int, list[int]] = {}
+        for j, fn in enumerate(self._bases):
+            groups.setdefault(id(fn), []).append(j)
+        self._groups = [np.array(js) for js in groups.values()]
+
+    def reset(self) -> None:
+        """Forget the torque history (a new flight)."""
+        depth = int(self.delay.max()) + 1
+        self._history = np.zeros((depth, self.batch_size, 3))
+        self._filled = False
+        self._k = 0
+
+    def keep(self, index: np.ndarray) -> None:
+        """Go on with only the members ``index`` (as :meth:`fbl.control.controller.Controller.keep`).
+
+        Parameters
+        ----------
+        index : ndarray of int
+            Positions in the current batch to keep.
+        """
+        index = np.asarray(index, dtype=np.int64)
+        self._bases = [self._bases[i] for i in index]
+        self._group()
+        self.names = [self.names[i] for i in index]
+        for f in ("gain", "delay", "about", "offset", "last_torque"):
+            setattr(self, f, np.ascontiguousarray(getattr(self, f)[index]))
+        self._history = np.ascontiguousarray(self._history[:, index])
+        self.batch_size = int(index.size)
+
+    def __call__(self, ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
+        B = v.shape[0]
+        if B != self.batch_size:
+            raise FblError(f"TorqueModifier serves {self.batch_size} members but was called with {B}: "
+                           "use it as the only compensation of a PerturbedController")
+        M = np.empty((B, 3))
+        for idx in self._groups:
+            M[idx] = self._bases[idx[0]](ctx.take(idx) if idx.size != B else ctx, v[idx])
+        self.last_torque = M
+        depth = self._history.shape[0]
+        if not self._filled:
+            self._history[:] = M
+            self._filled = True
+        self._history[self._k % depth] = M
+        past = self._history[(self._k - self.delay) % depth, np.arange(B)[:, None], np.arange(3)[None, :]]
+        self._k += 1
+        return self.about + self.gain * (past - self.about) + self.offset
+
+
+class PerturbedController(Controller):
+    """A :class:`~fbl.control.controller.Controller` whose commanded torque goes through a :class:`TorqueModifier`.
+
+    ``PerturbedController(vehicle, gains, modifier, sequence, rate)``; the modifier's members
+    follow the controller's when a flight drops diverged runs (:meth:`keep`) or starts again (:meth:`reset`).
+    The controller runs its Python compensation path (the torque kernels are not changed).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The controller's model of the vehicle.
+    gains : Gains or None
+        Batch B (None: the defaults).
+    modifier : TorqueModifier
+        Wraps the compensation and perturbs its torque; batch B.
+    sequence : str, default "ZYX"
+        Euler sequence of eta.
+    rate : float, default 1000
+        Control rate [Hz].
+    speed_limits : tuple of 2 float, optional
+        Rotor speed limits [rad/s] (see :class:`fbl.control.controller.Controller`).
+    """
+
+    def __init__(self, vehicle: Vehicle, gains: Gains | None, modifier: TorqueModifier,
+                 sequence: str = kin.DEFAULT_SEQUENCE, rate: float = 1000.0,
+                 speed_limits: tuple[float, float] | None = None) -> None:
+        if not isinstance(modifier, TorqueModifier):
+            raise ParameterError("modifier", modifier, "a TorqueModifier")
+        self.modifier = modifier
+        super().__init__(vehicle, gains, modifier, sequence, rate, speed_limits)
+        if self.batch_size != modifier.batch_size:
+            raise ParameterError("modifier.batch_size", modifier.batch_size,
+                                 f"{self.batch_size}, the batch size of the gains")
+
+    def reset(self, xi: np.ndarray | None = None) -> None:
+        """Zero (or set) the integral state and restart the modifier.
+
+        Parameters
+        ----------
+        xi : ndarray, shape (B, 3), optional
+            Integral of the attitude error [rad s]; None: zeros.
+        """
+        super().reset(xi)
+        if hasattr(self, "modifier"):
+            self.modifier.reset()
+
+    def keep(self, index: np.ndarray) -> None:
+        """Keep only the members ``index``, in the controller and the modifier.
+
+        Parameters
+        ----------
+        index : ndarray of int
+            Positions in the current batch to keep.
+        """
+        super().keep(index)
+        self.modifier.keep(index)
+
+
+class StackedController:
+    """Several controllers flown as one batch: members ``[0, n_0)`` by the first, the next ``n_1`` by the second...
+
+    Each may have its own vehicle model (a controller whose model of the vehicle is wrong
+    while the plant is the true one), gains and compensation.  Implements what
+    :func:`fbl.sim.closed_loop.fly` needs of a controller (fly it with ``fused=False``).
+
+    Parameters
+    ----------
+    controllers : sequence of Controller
+        The blocks, in batch order; they share the first one's sequence and rate.
+    """
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        if not controllers:
+            raise ParameterError("controllers", controllers, "at least one Controller")
+        rates = {c.rate for c in controllers}
+        seqs = {c.sequence for c in controllers}
+        if len(rates) != 1 or len(seqs) != 1:
+            raise ParameterError("controllers", (sorted(rates), sorted(seqs)), "one control rate and one sequence")
+        self.controllers = list(controllers)
+        self.vehicle = self.controllers[0].vehicle
+        self.sequence = self.controllers[0].sequence
+        self.rate = self.controllers[0].rate
+        self.period = self.controllers[0].period
+        self._owner = np.concatenate([np.full(c.batch_size, i) for i, c in enumerate(self.controllers)])
+        self.compensation_ids = -np.ones(self._owner.size, dtype=np.int64)  # never the fused engine
+
+    @property
+    def batch_size(self) -> int:
+        """Total members B (the blocks' batch sizes summed)."""
+        return int(self._owner.size)
+
+    def _groups(self):
+        for i, c in enumerate(self.controllers):
+            idx = np.flatnonzero(self._owner == i)
+            if idx.size:
+                yield c, idx
+
+    def reset(self, xi: np.ndarray | None = None) -> None:
+        """Reset every block (:meth:`fbl.control.controller.Controller.reset`).
+
+        Parameters
+        ----------
+        xi : ndarray, shape (B, 3), optional
+            Integral of the attitude error [rad s]; None: zeros.
+        """
+        for c, idx in self._groups():
+            c.reset(None if xi is None else np.broadcast_to(xi, (self.batch_size, 3))[idx])
+
+    def update(self, q: np.ndarray, ref: Reference) -> ControlOutput:
+        """One control tick of every block on its members.
+
+        Parameters
+        ----------
+        q : ndarray, shape (B, 12)
+            Measured generalized state.
+        ref : Reference
+            The reference at this tick.
+
+        Returns
+        -------
+        ControlOutput
+        """
+        B = self.batch_size
+        ref = ref.broadcast(B)
+        w = np.empty((B, self.vehicle.n_rotors))
+        e = np.empty((B, 3))
+        clipped = np.zeros(B, bool)
+        for c, idx in self._groups():
+            out = c.update(q[idx], ref.take(idx))
+            w[idx], e[idx], clipped[idx] = out.rotor_speeds, out.e_eta, out.clipped
+        return ControlOutput(w, e, clipped)
+
+    def attitude_error(self, q: np.ndarray, ref: Reference) -> np.ndarray:
+        """e = eta_d - eta [rad] (B, 3) of every block, no state change.
+
+        Parameters
+        ----------
+        q : ndarray, shape (B, 12)
+            Measured generalized state.
+        ref : Reference
+            The reference at this tick.
+
+        Returns
+        -------
+        ndarray, shape (B, 3)
+        """
+        ref = ref.broadcast(self.batch_size)
+        e = np.empty((self.batch_size, 3))
+        for c, idx in self._groups():
+            e[idx] = c.attitude_error(q[idx], ref.take(idx))
+        return e
+
+    def match_plant(self, plant: object) -> None:
+        """Let each controller invert its own plant's actuator (controllers that can, see ``Controller.match_plant``):
+        a :class:`StackedPlant` (also inside a :class:`DelayedPlant`) with the same blocks pairs them one to one.
+
+        Parameters
+        ----------
+        plant : object
+            The plant to be flown.
+        """
+        inner = getattr(plant, "plant", plant)
+        pair = isinstance(inner, StackedPlant) and [p.batch_size for p in inner.plants] == \
+            [c.batch_size for c in self.controllers]
+        for i, c in enumerate(self.controllers):
+            if hasattr(c, "match_plant"):
+                c.match_plant(inner.plants[i] if pair else plant)
+
+    def keep(self, index: np.ndarray) -> None:
+        """Keep only the members ``index`` (each block keeps its own).
+
+        Parameters
+        ----------
+        index : ndarray of int
+            Positions in the current batch to keep.
+        """
+        index = np.asarray(index, dtype=np.int64)
+        owner = self._owner[index]
+        for i, (c, idx) in enumerate(list(self._groups_all())):
+            local = np.searchsorted(idx, index[owner == i])
+            if local.size:  # a controller whose members all stopped is left as it is (nothing refers to it)
+                c.keep(local)
+        self._owner = owner
+
+    def _groups_all(self):
+        for i, c in enumerate(self.controllers):
+            yield c, np.flatnonzero(self._owner == i)
+
+
+class StackedPlant:
+    """Several plants stepped as one batch: members in blocks, the first ``plants[0].batch_size`` by the
+    first plant and so on (as :class:`StackedController`); each may be built from its own vehicle or kind.
+    ``rotor_time_constant`` is the largest of the plants' (a :class:`StackedController` pairs its
+    controllers with these plants one to one instead, when their blocks agree).
+
+    Parameters
+    ----------
+    plants : sequence of Plant
+        The blocks, in batch order.
+    """
+
+    def __init__(self, plants: Sequence) -> None:
+        self.plants = list(plants)
+        self.vehicle = self.plants[0].vehicle
+        self.sequence = self.plants[0].sequence
+        steps = {getattr(p, "plant_step", None) for p in self.plants}
+        if len(steps) == 1 and None not in steps:
+            self.plant_step = steps.pop()
+        taus = {float(getattr(p, "rotor_time_constant", 0.0) or 0.0) for p in self.plants}
+        self.rotor_time_constant = max(taus)
+        self._owner = np.concatenate([np.full(p.batch_size, i) for i, p in enumerate(self.plants)])
+
+    @property
+    def batch_size(self) -> int:
+        """Number of vehicles B."""
+        return int(self._owner.size)
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s] since :meth:`reset` (the first block's)."""
+        return self.plants[0].time
+
+    def _groups(self):
+        for i, p in enumerate(self.plants):
+            yield p, np.flatnonzero(self._owner == i)
+
+    def reset(self, q0: np.ndarray) -> None:
+        """Set every member's state and the time to 0 (:meth:`plants.base.Plant.reset`).
+
+        Parameters
+        ----------
+        q0 : ndarray, shape (B, 12)
+            Generalized state [p, p_dot, eta, eta_dot] of every member; the time is set to 0.
+        """
+        q0 = np.broadcast_to(q0, (self.batch_size, 12))
+        for p, idx in self._groups():
+            p.reset(q0[idx])
+
+    def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
+        """Advance by ``dt`` holding the commands (:meth:`plants.base.Plant.step`).
+
+        Parameters
+        ----------
+        rotor_speeds : ndarray, shape (B, n)
+            Rotor-speed commands [rad/s], held over the step.
+        dt : float
+            The interval to advance [s] (a control period: a whole number of plant steps).
+        """
+        for p, idx in self._groups():
+            if idx.size:
+                p.step(rotor_speeds[idx], dt)
+
+    def observe(self) -> np.ndarray:
+        """The generalized state q (B, 12) (:meth:`plants.base.Plant.observe`)."""
+        q = np.empty((self.batch_size, 12))
+        for p, idx in self._groups():
+            if idx.size:
+                q[idx] = p.observe()
+        return q
+
+    def keep(self, index: np.ndarray) -> None:
+        """Go on with only the members ``index``; ``batch_size`` shrinks.
+
+        Parameters
+        ----------
+        index : ndarray of int
+            Positions in the current batch to keep.
+        """
+        index = np.asarray(index, dtype=np.int64)
+        owner = self._owner[index]
+        for i, (p, idx) in enumerate(list(self._groups())):
+            local = np.searchsorted(idx, index[owner == i])
+            if local.size:  # a plant whose members all stopped is no longer stepped (some refuse an empty batch)
+                p.keep(local)
+        self._owner = owner
+
+
+class DelayedPlant:
+    """A plant whose rotor-speed commands arrive ``ticks`` control periods late (an output delay).
+
+    ``ticks`` (int or (B,) ints): whole control ticks per member.  Before that many
+    commands have been given, the first one stands in for the missing past.  Wraps any
+    :class:`plants.base.Plant`; the wrapped plant is ``plant``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The wrapped plant.
+    ticks : int or ndarray of int, shape (B,)
+        Delay in whole control ticks, >= 0.
+    """
+
+    def __init__(self, plant, ticks: int | np.ndarray) -> None:
+        t = np.asarray(ticks)
+        if not np.all(np.isfinite(t)) or np.any(t < 0) or np.any(t != np.round(t)):
+            raise ParameterError("ticks", ticks, "whole control ticks >= 0")
+        self.plant = plant
+        self.ticks = np.array(np.broadcast_to(t.astype(np.int64), (plant.batch_size,)))
+        self.vehicle, self.sequence = plant.vehicle, plant.sequence
+        self._reset_history()
+
+    def _reset_history(self) -> None:
+        self._history = np.zeros((int(self.ticks.max()) + 1, self.plant.batch_size, self.vehicle.n_rotors))
+        self._k = 0
+
+    @property
+    def batch_size(self) -> int:
+        """Number of vehicles B."""
+        return self.plant.batch_size
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s] since :meth:`reset` (the wrapped plant's)."""
+        return self.plant.time
+
+    def __getattr__(self, name: str):
+        """Anything else the wrapped plant says about itself (``rotor_time_constant``, ``plant_step`` ...)."""
+        if name == "plant":
+            raise AttributeError(name)
+        return getattr(self.plant, name)
+
+    def reset(self, q0: np.ndarray) -> None:
+        """Set every member's state and the time to 0 (:meth:`plants.base.Plant.reset`).
+
+        Parameters
+        ----------
+        q0 : ndarray, shape (B, 12)
+            Generalized state [p, p_dot, eta, eta_dot] of every member; the time is set to 0.
+        """
+        self.plant.reset(q0)
+        self._reset_history()
+
+    def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
+        """Advance by ``dt`` holding the commands (:meth:`plants.base.Plant.step`).
+
+        Parameters
+        ----------
+        rotor_speeds : ndarray, shape (B, n)
+            Rotor-speed commands [rad/s], held over the step.
+        dt : float
+            The interval to advance [s] (a control period: a whole number of plant steps).
+        """
+        depth = self._history.shape[0]
+        if self._k == 0:
+            self._history[:] = rotor_speeds
+        self._history[self._k % depth] = rotor_speeds
+        past = self._history[(self._k - self.ticks) % depth, np.arange(self.batch_size)]
+        self._k += 1
+        self.plant.step(past, dt)
+
+    def observe(self) -> np.ndarray:
+        """The generalized state q (B, 12) (:meth:`plants.base.Plant.observe`)."""
+        return self.plant.observe()
+
+    def keep(self, index: np.ndarray) -> None:
+        """Go on with only the members ``index``; ``batch_size`` shrinks.
+
+        Parameters
+        ----------
+        index : ndarray of int
+            Positions in the current batch to keep.
+        """
+        index = np.asarray(index, dtype=np.int64)
+        self.plant.keep(index)
+        self.ticks = self.ticks[index]
+        self._history = np.ascontiguousarray(self._history[:, index])

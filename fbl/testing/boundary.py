@@ -1,0 +1,226 @@
+"""Boundary checks: the simulated K_i boundary next to a theory, and the assertion that they agree."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fbl.analysis import theory as _theory
+from fbl.analysis.boundary import simulated_boundary
+from fbl.control.controller import Controller, Gains
+from fbl.dynamics.vehicle import Vehicle
+from fbl.errors import ParameterError
+from fbl.sim.setup import FlightSetup
+from fbl.testing.flight import describe_flight, number_text, resolve_setup
+
+__all__ = ["THEORIES", "BoundaryReport", "ki_boundary", "assert_ki_boundary"]
+
+#: Theories :func:`assert_ki_boundary` compares with (or pass a number).
+THEORIES = ("sampled", "routh-hurwitz", "linearized")
+
+
+@dataclass
+class BoundaryReport:
+    """What :func:`ki_boundary` found: the simulated boundary, its bracket and the theory it is compared with.
+
+    Parameters
+    ----------
+    ki_boundary : float
+        The simulated boundary [1/s^3] (:class:`fbl.analysis.boundary.BoundaryResult`).
+    ki_stable, ki_unstable : float
+        Its bracket [1/s^3].
+    flights : int
+        Flights flown.
+    rtol : float
+        The bisection's relative tolerance.
+    theory : float or None
+        The theory's boundary [1/s^3] (None: no comparison).
+    theory_name : str
+        What the theory is, in words (``"continuous Routh-Hurwitz K_p K_d"``, ``"the given value"``, ``"none"``).
+    lines : list of str
+        What was flown.
+    history : list of dict
+        The bisection's rounds.
+    status : str, default "ok"
+        As :attr:`fbl.analysis.boundary.BoundaryResult.status`.
+    kick : tuple of float
+        The initial attitude kick [rad] of the deciding flights.
+    horizon : float
+        The flight time [s] of the final bisection.
+    horizon_checked : float or None
+        The longer flight [s] that confirmed the bracket.
+    """
+
+    ki_boundary: float
+    ki_stable: float
+    ki_unstable: float
+    flights: int
+    rtol: float
+    theory: float | None
+    theory_name: str
+    lines: list[str]
+    history: list[dict]
+    status: str = "ok"
+    kick: tuple[float, ...] = (0.02, 0.02, 0.02)
+    horizon: float = float("nan")
+    horizon_checked: float | None = None
+
+    @property
+    def relative_gap(self) -> float | None:
+        """``ki_boundary / theory - 1`` (None without a theory; 0 where both are 0, "no stable K_i")."""
+        if self.theory is None:
+            return None
+        if self.theory == 0.0:
+            return 0.0 if self.ki_boundary == 0.0 else float("inf")
+        return self.ki_boundary / self.theory - 1.0
+
+    def _bracket_rates(self) -> tuple[float | None, float | None]:
+        lo = hi = None
+        for entry in self.history:
+            for k, s, g in zip(entry["ki"], entry["stable"], entry["growth_rate"], strict=True):
+                if k == self.ki_stable and s:
+                    lo = g
+                if k == self.ki_unstable and not s:
+                    hi = g
+        return lo, hi
+
+    def message(self) -> str:
+        """The boundary, its bracket with the growth rates at its ends, and the theory (an assertion message)."""
+        lo, hi = self._bracket_rates()
+
+        def fmt(g: float | None) -> str:
+            return "n/a" if g is None else f"{g:+.4g} 1/s"
+
+        out = [f"K_i boundary : {number_text(self.ki_boundary)} (stable at {number_text(self.ki_stable)}, "
+               f"growth rate {fmt(lo)}; "
+               f"unstable at {number_text(self.ki_unstable)}, growth rate {fmt(hi)}; {self.flights} flights, "
+               f"bisection rtol {self.rtol:g})",
+               f"status       : {self.status}; kick {tuple(float(k) for k in self.kick)} rad; horizon "
+               f"{self.horizon:g} s" + (f", confirmed with {self.horizon_checked:g} s flights"
+                                        if self.horizon_checked else "")]
+        if self.theory is not None:
+            gap = 100.0 * self.relative_gap
+            out.append(f"theory       : {self.theory_name} = {number_text(self.theory)}; the boundary is "
+                       f"{abs(gap):.3g} % {'above' if gap >= 0 else 'below'} it")
+        return "\n".join(self.lines + out)
+
+    def __str__(self) -> str:
+        return self.message()
+
+
+def _theory_value(name: object, fs: FlightSetup, compensation: str, kp: float, kd: float, kp_pos: float,
+                  kd_pos: float) -> tuple[float, str]:
+    if isinstance(name, (int, float)) and not isinstance(name, bool):
+        return float(name), "the given value"
+    if name == "routh-hurwitz":
+        return _theory.routh_hurwitz_boundary(kp, kd), "continuous Routh-Hurwitz K_p K_d"
+    if name == "sampled":
+        return (_theory.sampled_boundary(kp, kd, fs.rate),
+                f"sampled-data axis loop at {fs.rate:g} Hz (exact inversion)")
+    if name == "linearized":
+        if not isinstance(compensation, str):
+            raise ParameterError("theory", name, "'sampled', 'routh-hurwitz' or a number for a user compensation")
+        return (_theory.linear_boundary(fs.vehicle, compensation, fs.trajectory, kp, kd, kp_pos, kd_pos, fs.rate,
+                                        fs.plant_step, fs.integrator, fs.sequence),
+                "linearised closed loop at the relative equilibrium")
+    raise ParameterError("theory", name, "one of " + ", ".join(THEORIES) + " or a number")
+
+
+def ki_boundary(compensation: str = "cel", *, kp: float = Gains.kp, kd: float = Gains.kd, kp_pos: float = Gains.kp_pos,
+                kd_pos: float = Gains.kd_pos, plant: str = "analytic", trajectory: object | None = None,
+                vehicle: Vehicle | str = "paper-x", setup: FlightSetup | None = None, theory: object = "sampled",
+                rtol: float = 1e-3, bracket: tuple[float, float] | None = None, candidates: int = 8,
+                **setup_options) -> BoundaryReport:
+    """The simulated K_i boundary (:func:`fbl.analysis.boundary.simulated_boundary`) next to a theory
+    (``"sampled"``, ``"routh-hurwitz"``, ``"linearized"``, a number, or None).
+
+    Parameters
+    ----------
+    compensation : str, default "cel"
+        ``"el"``, ``"cel"`` or ``"none"``.
+    kp : float, default 400
+        Attitude K_p [1/s^2].
+    kd : float, default 40
+        Attitude K_d [1/s].
+    kp_pos : float, default 4
+        Position K_p [1/s^2].
+    kd_pos : float, default 4
+        Position K_d [1/s].
+    plant : str, default "analytic"
+        A plant name (the bisection builds its own plants).
+    trajectory : Trajectory, optional
+        The reference; default ``Helix(5.0, 1.0, 0.5)``.
+    vehicle : Vehicle or str, default "paper-x"
+        A vehicle, preset name or TOML path.
+    setup : FlightSetup, optional
+        A whole setup instead.
+    theory : str, float or None, default "sampled"
+        ``"sampled"`` (:func:`fbl.analysis.theory.sampled_boundary`), ``"routh-hurwitz"`` (K_p K_d),
+        ``"linearized"`` (:func:`fbl.analysis.theory.linear_boundary`), a number [1/s^3], or None.
+    rtol : float, default 1e-3
+        The bisection's relative tolerance.
+    bracket : tuple of 2 float, optional
+        Initial K_i bracket [1/s^3].
+    candidates : int, default 8
+        K_i values per round.
+    **setup_options
+        Fields of :class:`~fbl.sim.setup.FlightSetup` (``duration`` default here 4 s).
+
+    Returns
+    -------
+    BoundaryReport
+    """
+    if not isinstance(plant, str):
+        raise ParameterError("plant", plant, "'analytic' or 'mujoco' (the bisection builds its own plants)")
+    fs = resolve_setup(setup, vehicle, trajectory, plant, setup_options)
+    th, th_name = (None, "none") if theory is None else _theory_value(theory, fs, compensation, kp, kd, kp_pos,
+                                                                       kd_pos)
+    res = simulated_boundary(fs, compensation, kp, kd, kp_pos, kd_pos, bracket=bracket, rtol=rtol,
+                             candidates=candidates)
+    ctrl = Controller(fs.vehicle, Gains(kp=kp, ki=0.0, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos), compensation,
+                      fs.sequence, fs.rate)
+    lines = describe_flight(fs, ctrl, plant) + [f"gains      : K_p = {number_text(kp)}, K_d = {number_text(kd)}; "
+                                                f"position K_p = {number_text(kp_pos)}, K_d = {number_text(kd_pos)}"]
+    return BoundaryReport(res.ki_boundary, res.ki_stable, res.ki_unstable, res.flights, res.rtol, th, th_name,
+                          lines, res.history, res.status, res.kick, res.horizon, res.horizon_checked)
+
+
+def assert_ki_boundary(compensation: str = "cel", *, theory: object = "sampled", within_percent: float = 1.0,
+                       rtol: float | None = None, **kwargs) -> BoundaryReport:
+    """Assert that the simulated K_i boundary is within ``within_percent`` % of ``theory``; returns the report.
+
+    ``rtol`` (the bisection's relative tolerance) defaults to a tenth of the
+    allowance, clipped to [1e-4, 1e-2].  Other keywords as :func:`ki_boundary`.
+
+    Parameters
+    ----------
+    compensation : str, default "cel"
+        ``"el"``, ``"cel"`` or ``"none"``.
+    theory : str or float, default "sampled"
+        As :func:`ki_boundary`.
+    within_percent : float, default 1
+        The allowance [%] on ``ki_boundary / theory - 1``.
+    rtol : float, optional
+        The bisection's relative tolerance.
+    **kwargs
+        As :func:`ki_boundary`.
+
+    Returns
+    -------
+    BoundaryReport
+    """
+    __tracebackhide__ = True
+    within = float(within_percent)
+    if not (np.isfinite(within) and within > 0):
+        raise ParameterError("within_percent", within_percent, "a tolerance > 0 [%]")
+    if theory is None:
+        raise ParameterError("theory", theory, "one of " + ", ".join(THEORIES) + " or a number")
+    if rtol is None:
+        rtol = float(np.clip(within / 1000.0, 1e-4, 1e-2))
+    rep = ki_boundary(compensation, theory=theory, rtol=rtol, **kwargs)
+    gap = 100.0 * rep.relative_gap
+    if not abs(gap) <= within:
+        raise AssertionError(f"the K_i boundary is {abs(gap):.3g} % {'above' if gap >= 0 else 'below'} the theory, "
+                             f"allowed within {within:g} %\n" + rep.message())
+    return rep

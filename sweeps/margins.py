@@ -15,13 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from fbl.analysis.frequency_margins import CHANNELS, margins
+from fbl.analysis.composition import CHANNELS
+from fbl.analysis.frequency_margins import margins
 from fbl.control.controller import Gains
 from fbl.dynamics.vehicle import Vehicle
 from fbl.io.dataset import Dataset
 from fbl.io.results import provenance, save_figure, write_json
 from trajectories.reference import Trajectory
-from trajectories.shapes import Helix
+from trajectories.shapes import Helix, helix_rate_for_tilt
 
 __all__ = ["QUANTITIES", "MarginSweep", "margins_against_ki", "margins_against_tilt", "plot_margins",
            "write_margins"]
@@ -102,7 +103,7 @@ def margins_against_tilt(vehicle: Vehicle, tilts_deg: np.ndarray, ki: float, rad
     g = Gains(kp=kp, ki=ki, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos)
 
     def point(t: float):
-        w = float(np.sqrt(vehicle.gravity * np.tan(np.radians(t)) / radius))
+        w = float(helix_rate_for_tilt(np.radians(t), radius, vehicle.gravity))
         return g, Helix(radius, w, climb, yaw="tangent")
 
     return _sweep(vehicle, comps, "tilt_deg", tilts, point,

@@ -32,7 +32,7 @@ from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_finite, check_positive
 from fbl.io.results import provenance, save_figure, write_json
 from fbl.sim.setup import FlightSetup
-from trajectories.shapes import Helix
+from trajectories.shapes import Helix, helix_rate_for_tilt
 
 __all__ = ["TiltStudy", "tilt_study", "plot_tilt", "write_tilt"]
 
@@ -85,7 +85,7 @@ def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, clim
     tilt_deg = check_tilts("tilt_deg", tilt_deg)
     check_tilts("simulate_at", simulate_at)
     check_positive("radius", radius)
-    W = np.sqrt(vehicle.gravity * np.tan(np.radians(tilt_deg)) / radius)
+    W = helix_rate_for_tilt(np.radians(tilt_deg), radius, vehicle.gravity)
 
     def curve(comp) -> np.ndarray:
         return np.array([theory.linear_boundary(vehicle, comp, Helix(radius, w, climb), kp, kd, kp_pos, kd_pos, rate,
@@ -104,7 +104,7 @@ def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, clim
         eig.append(np.sort(np.linalg.eigvals(theory.el_gain_matrix(d.eta[0], vehicle.inertia))))
     sim: dict[str, dict[float, float]] = {c: {} for c in comps}
     for t in simulate_at:
-        w = float(np.sqrt(vehicle.gravity * np.tan(np.radians(t)) / radius))
+        w = float(helix_rate_for_tilt(np.radians(t), radius, vehicle.gravity))
         setup = FlightSetup(vehicle, Helix(radius, w, climb), duration=sim_duration, rate=rate)
         for c in comps:
             sim[c][float(t)] = simulated_boundary(setup, c, kp, kd, kp_pos, kd_pos, rtol=1e-3).ki_boundary

@@ -17,7 +17,7 @@ from fbl.errors import ParameterError, check_finite, check_positive
 from fbl.kernels.layout import REF_A, REF_J, REF_P, REF_PSI, REF_PSI_DOT, REF_S, REF_SIZE, REF_V
 from trajectories.reference import Reference
 
-__all__ = ["Hover", "Helix", "Circle", "Lissajous", "helix_tilt"]
+__all__ = ["Hover", "Helix", "Circle", "Lissajous", "helix_tilt", "helix_rate_for_tilt"]
 
 
 def _times(times: np.ndarray | float) -> np.ndarray:
@@ -270,3 +270,28 @@ def helix_tilt(radius: np.ndarray | float, rate: np.ndarray | float, gravity: fl
     ndarray
     """
     return np.arctan2(np.asarray(radius, float) * np.asarray(rate, float) ** 2, gravity)
+
+
+def helix_rate_for_tilt(tilt: np.ndarray | float, radius: np.ndarray | float, gravity: float = 9.81) -> np.ndarray:
+    """Helix rate W [rad/s] whose thrust-axis tilt :func:`helix_tilt` is ``tilt``: ``sqrt(g tan(tilt) / r)``.
+
+    Parameters
+    ----------
+    tilt : float or ndarray
+        The tilt [rad], in [0, pi/2) (pi/2 only in the limit W -> infinity).
+    radius : float or ndarray
+        r [m], > 0.
+    gravity : float, default 9.81
+        g [m/s^2].
+
+    Returns
+    -------
+    ndarray
+        W [rad/s].
+    """
+    tilt = np.asarray(check_finite("tilt", tilt), float)
+    bad = ~((tilt >= 0.0) & (tilt < np.pi / 2))
+    if np.any(bad):
+        raise ParameterError("tilt", float(tilt[bad][0]), "helix tilts in [0, pi/2) rad (tilt = atan(r W^2 / g))")
+    radius = np.asarray(check_positive("radius", radius), float)
+    return np.sqrt(gravity * np.tan(tilt) / radius)

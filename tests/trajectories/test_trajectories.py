@@ -17,7 +17,7 @@ import pytest
 from fbl.control.flatness import desired_attitude
 from fbl.errors import ParameterError
 from trajectories.reference import Reference, Trajectory
-from trajectories.shapes import Circle, Helix, Hover, Lissajous, helix_tilt
+from trajectories.shapes import Circle, Helix, Hover, Lissajous, helix_rate_for_tilt, helix_tilt
 
 EPS = np.finfo(float).eps
 G = 9.81
@@ -164,6 +164,23 @@ def test_helix_tilt_is_the_tilt_of_the_flat_attitude(yaw):
         np.testing.assert_allclose(tilt, helix_tilt(r, W, G), rtol=0, atol=1e-12)
     # the figure in the docstring: 5 m at 1 rad/s tilts by atan(5 / 9.81) ~ 27 deg
     assert np.degrees(helix_tilt(5.0, 1.0, G)) == pytest.approx(np.degrees(np.arctan(5.0 / G)), rel=1e-14)
+
+
+def test_helix_rate_for_tilt_inverts_helix_tilt():
+    # W = sqrt(g tan(tilt) / r) is the rate whose tilt atan(r W^2 / g) is tilt, over tilts from level to
+    # steep and radii from 0.2 to 20 m (speeds r W from ~0 to ~45 m/s); a few ulps of tan, sqrt and atan2
+    tilt = np.radians(np.array([0.0, 0.5, 5.0, 27.0, 45.0, 60.0, 80.0, 89.0]))[:, None]
+    r = np.array([0.2, 1.0, 5.0, 20.0])[None, :]
+    W = helix_rate_for_tilt(tilt, r, G)
+    np.testing.assert_allclose(helix_tilt(r, W, G), np.broadcast_to(tilt, W.shape), rtol=1e-14, atol=1e-15)
+    # the figure of helix_tilt's docstring the other way: 27.0 deg on 5 m is about 1 rad/s
+    assert float(helix_rate_for_tilt(np.arctan(5.0 / G), 5.0, G)) == pytest.approx(1.0, rel=1e-14)
+
+
+@pytest.mark.parametrize("tilt, radius", [(np.pi / 2, 5.0), (-0.1, 5.0), (float("nan"), 5.0), (0.3, 0.0)])
+def test_helix_rate_for_tilt_rejects_tilts_no_level_helix_has(tilt, radius):
+    with pytest.raises(ParameterError, match="tilt|radius"):
+        helix_rate_for_tilt(tilt, radius, G)
 
 
 def test_tangent_yaw_points_along_the_horizontal_velocity():

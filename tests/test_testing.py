@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from fbl.control.compensation import cel
-from fbl.errors import FblError
-from fbl.testing import assert_ki_boundary, assert_stable, assert_unstable, check_stability
+from fbl.errors import FblError, ParameterError
+from fbl.testing import assert_ki_boundary, assert_stable, assert_unstable, check_stability, ki_boundary
 from trajectories.reference import Reference
 from trajectories.shapes import Helix, Hover
 
@@ -100,3 +100,35 @@ def test_bad_input_is_an_fbl_error_not_an_assertion():
         assert_ki_boundary("cel", theory="nonsense", trajectory=Hover(), duration=1.0, rtol=0.5)
     with pytest.raises(FblError, match="FlightSetup fields"):
         check_stability("cel", durration=1.0)
+
+
+def test_ki_boundary_takes_the_allowance_its_assertion_takes():
+    # the same keywords as assert_ki_boundary: the report says whether the boundary is within the allowance,
+    # and the bisection's tolerance defaults to a tenth of it (1 % -> rtol 1e-3), as the assertion's does
+    rep = ki_boundary("cel", trajectory=Hover(), theory="sampled", within_percent=1.0)
+    assert rep.within_percent == 1.0 and rep.rtol == pytest.approx(1e-3)
+    assert rep.within is (abs(100.0 * rep.relative_gap) <= 1.0)
+    assert rep.within  # at hover the c-E-L boundary is the sampled-data theory (0.1 %: the test above)
+    with pytest.raises(ParameterError, match="within_percent"):
+        ki_boundary("cel", trajectory=Hover(), within_percent=0.0)
+
+
+@pytest.mark.parametrize("comps", [["el", "cel"], ["cel", "el"]])
+def test_the_report_names_the_compensations_in_the_order_given(comps):
+    rep = check_stability(comps, ki=8e3, trajectory=Hover(), duration=0.2)
+    assert f"controller : {comps[0]}, {comps[1]} compensation" in rep.lines[0]
+
+
+@pytest.mark.parametrize("theory", [float("nan"), float("inf"), -1.0])
+def test_a_theory_that_is_no_boundary_is_a_parameter_error(theory):
+    for check in (ki_boundary, assert_ki_boundary):
+        with pytest.raises(ParameterError, match=r"theory = .*finite K_i >= 0"):
+            check("cel", trajectory=Hover(), theory=theory)
+
+
+@pytest.mark.parametrize("rtol", [0.5, 0.0, -1e-3, float("nan")])
+def test_a_bisection_tolerance_outside_0_to_half_is_a_parameter_error(rtol):
+    # a final bracket as wide as half its lower end says little about where the boundary is
+    for check in (ki_boundary, assert_ki_boundary):
+        with pytest.raises(ParameterError, match=r"rtol = .*\(0, 0.5\) exclusive"):
+            check("cel", trajectory=Hover(), rtol=rtol)

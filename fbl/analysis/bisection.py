@@ -26,10 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fbl.errors import FblError, ParameterError, check_positive
+from fbl.errors import FblError, ParameterError
 
-__all__ = ["OK", "NO_STABLE_VALUE", "NO_UNSTABLE_VALUE", "Bisection", "interior", "midpoint", "narrow", "widen_up",
-           "bisect", "bisect_batched"]
+__all__ = ["OK", "NO_STABLE_VALUE", "NO_UNSTABLE_VALUE", "MAX_RTOL", "Bisection", "check_rtol", "interior",
+           "midpoint", "narrow", "widen_up", "bisect", "bisect_batched"]
 
 #: status of a converged bracket
 OK = "ok"
@@ -69,11 +69,33 @@ class Bisection:
         return self.status == OK
 
 
-def _check_rtol(rtol: float) -> float:
-    rtol = float(check_positive("rtol", rtol))
-    if not rtol < 1.0:
-        raise ParameterError("rtol", rtol, "a relative bracket width in (0, 1)")
-    return rtol
+#: the widest relative bracket a bisection may stop at (exclusive): wider, its midpoint says little
+MAX_RTOL = 0.5
+
+
+def check_rtol(rtol: float, name: str = "rtol") -> float:
+    """``rtol`` as a float, if it is a relative bracket width in (0, :data:`MAX_RTOL`), else a ParameterError.
+
+    Parameters
+    ----------
+    rtol : float
+        The relative width of a final bracket.
+    name : str, default "rtol"
+        The parameter's name in the message.
+
+    Returns
+    -------
+    float
+    """
+    value = float("nan")
+    if not isinstance(rtol, (str, bytes, bool, np.bool_)):
+        try:
+            value = float(rtol)
+        except (TypeError, ValueError):
+            pass
+    if not 0.0 < value < MAX_RTOL:
+        raise ParameterError(name, rtol, f"a relative bracket width in (0, {MAX_RTOL:g}) exclusive")
+    return value
 
 
 def interior(a: np.ndarray, b: np.ndarray, candidates: int, geometric: bool = False,
@@ -240,7 +262,7 @@ def bisect(stable_at: Callable[[float], bool], lo: float, hi: float, rtol: float
     lo, hi : float
         The starting bracket (0 < lo < hi for ``shrink`` or ``geometric``).
     rtol : float
-        Relative width of the final bracket, in (0, 1).
+        Relative width of the final bracket, in (0, 0.5).
     geometric : bool, default False
         Geometric midpoints (``sqrt(a b)``).
     integer : bool, default False
@@ -260,7 +282,7 @@ def bisect(stable_at: Callable[[float], bool], lo: float, hi: float, rtol: float
     -------
     Bisection
     """
-    rtol = _check_rtol(rtol)
+    rtol = check_rtol(rtol)
     if geometric and integer:
         raise ParameterError("geometric, integer", (geometric, integer), "at most one of them")
     if shrink is not None and not float(shrink) > 1.0:
@@ -310,7 +332,7 @@ def bisect_batched(fly_round: Callable[[np.ndarray, np.ndarray], np.ndarray], st
     stable_end, unstable_end : ndarray, shape (P,)
         The brackets' ends, expected stable and unstable.
     rtol : float, default 1e-3
-        Relative width at which a bracket is done, in (0, 1).
+        Relative width at which a bracket is done, in (0, 0.5).
     candidates : int, default 3
         Interior values per bracket per round.
     integer : bool or ndarray of bool, shape (P,)
@@ -326,7 +348,7 @@ def bisect_batched(fly_round: Callable[[np.ndarray, np.ndarray], np.ndarray], st
     -------
     dict
     """
-    rtol = _check_rtol(rtol)
+    rtol = check_rtol(rtol)
     if not (isinstance(candidates, (int, np.integer)) and candidates >= 1):
         raise ParameterError("candidates", candidates, "an integer >= 1")
     a = np.array(stable_end, dtype=float).reshape(-1)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fbl.analysis.bisection import OK, narrow, widen_up
+from fbl.analysis.bisection import OK, check_rtol, narrow, widen_up
 from fbl.control.controller import Gains
 from fbl.errors import FblError, ParameterError, check_positive
 from fbl.sim.setup import FlightSetup, fly_gains
@@ -153,7 +153,7 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
     BoundaryResult
     """
     kp, kd = float(check_positive("kp", kp)), float(check_positive("kd", kd))
-    rtol = float(check_positive("rtol", rtol))
+    rtol = check_rtol(rtol)
     if not (isinstance(candidates, int) and candidates >= 1):
         raise ParameterError("candidates", candidates, "an integer >= 1")
     if setup.duration < 3 * setup.detector.window:

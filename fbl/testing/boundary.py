@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from fbl.analysis import theory as _theory
+from fbl.analysis.bisection import check_rtol
 from fbl.analysis.boundary import simulated_boundary
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics.vehicle import Vehicle
@@ -50,6 +52,8 @@ class BoundaryReport:
         The flight time [s] of the final bisection.
     horizon_checked : float or None
         The longer flight [s] that confirmed the bracket.
+    within_percent : float or None
+        The allowance [%] on :attr:`relative_gap` the boundary is checked against (None: not checked).
     """
 
     ki_boundary: float
@@ -65,6 +69,14 @@ class BoundaryReport:
     kick: tuple[float, ...] = (0.02, 0.02, 0.02)
     horizon: float = float("nan")
     horizon_checked: float | None = None
+    within_percent: float | None = None
+
+    @property
+    def within(self) -> bool | None:
+        """Whether ``|relative_gap|`` is at most ``within_percent`` % (None without a theory or an allowance)."""
+        if self.theory is None or self.within_percent is None:
+            return None
+        return bool(abs(100.0 * self.relative_gap) <= self.within_percent)
 
     @property
     def relative_gap(self) -> float | None:
@@ -111,7 +123,9 @@ class BoundaryReport:
 
 def _theory_value(name: object, fs: FlightSetup, compensation: str, kp: float, kd: float, kp_pos: float,
                   kd_pos: float) -> tuple[float, str]:
-    if isinstance(name, (int, float)) and not isinstance(name, bool):
+    if isinstance(name, numbers.Real) and not isinstance(name, (bool, np.bool_)):
+        if not (np.isfinite(float(name)) and float(name) >= 0.0):
+            raise ParameterError("theory", name, "one of " + ", ".join(THEORIES) + " or a finite K_i >= 0 [1/s^3]")
         return float(name), "the given value"
     if name == "routh-hurwitz":
         return _theory.routh_hurwitz_boundary(kp, kd), "continuous Routh-Hurwitz K_p K_d"
@@ -124,14 +138,23 @@ def _theory_value(name: object, fs: FlightSetup, compensation: str, kp: float, k
         return (_theory.linear_boundary(fs.vehicle, compensation, fs.trajectory, kp, kd, kp_pos, kd_pos, fs.rate,
                                         fs.plant_step, fs.integrator, fs.sequence),
                 "linearised closed loop at the relative equilibrium")
-    raise ParameterError("theory", name, "one of " + ", ".join(THEORIES) + " or a number")
+    raise ParameterError("theory", name, "one of " + ", ".join(THEORIES) + " or a finite K_i >= 0 [1/s^3]")
+
+
+def _check_within(within_percent: object) -> float:
+    within = float("nan")
+    if isinstance(within_percent, numbers.Real) and not isinstance(within_percent, (bool, np.bool_)):
+        within = float(within_percent)
+    if not (np.isfinite(within) and within > 0):
+        raise ParameterError("within_percent", within_percent, "a finite tolerance > 0 [%]")
+    return within
 
 
 def ki_boundary(compensation: str = "cel", *, kp: float = Gains.kp, kd: float = Gains.kd, kp_pos: float = Gains.kp_pos,
                 kd_pos: float = Gains.kd_pos, plant: str = "analytic", trajectory: object | None = None,
                 vehicle: Vehicle | str = "paper-x", setup: FlightSetup | None = None, theory: object = "sampled",
-                rtol: float = 1e-3, bracket: tuple[float, float] | None = None, candidates: int = 8,
-                **setup_options) -> BoundaryReport:
+                within_percent: float | None = None, rtol: float | None = None,
+                bracket: tuple[float, float] | None = None, candidates: int = 8, **setup_options) -> BoundaryReport:
     """The simulated K_i boundary (:func:`fbl.analysis.boundary.simulated_boundary`) next to a theory
     (``"sampled"``, ``"routh-hurwitz"``, ``"linearized"``, a number, or None).
 
@@ -158,8 +181,12 @@ def ki_boundary(compensation: str = "cel", *, kp: float = Gains.kp, kd: float = 
     theory : str, float or None, default "sampled"
         ``"sampled"`` (:func:`fbl.analysis.theory.sampled_boundary`), ``"routh-hurwitz"`` (K_p K_d),
         ``"linearized"`` (:func:`fbl.analysis.theory.linear_boundary`), a number [1/s^3], or None.
-    rtol : float, default 1e-3
-        The bisection's relative tolerance.
+    within_percent : float, optional
+        The allowance [%] on ``ki_boundary / theory - 1`` the report's :attr:`~BoundaryReport.within` checks
+        (as :func:`assert_ki_boundary`, which raises where this only reports).
+    rtol : float, optional
+        The bisection's relative tolerance, in (0, 0.5); default a tenth of ``within_percent`` (as a
+        fraction: ``within_percent / 1000``) clipped to [1e-4, 1e-2], or 1e-3 without it.
     bracket : tuple of 2 float, optional
         Initial K_i bracket [1/s^3].
     candidates : int, default 8
@@ -173,9 +200,13 @@ def ki_boundary(compensation: str = "cel", *, kp: float = Gains.kp, kd: float = 
     """
     if not isinstance(plant, str):
         raise ParameterError("plant", plant, "'analytic' or 'mujoco' (the bisection builds its own plants)")
+    within = None if within_percent is None else _check_within(within_percent)
     fs = resolve_setup(setup, vehicle, trajectory, plant, setup_options)
     th, th_name = (None, "none") if theory is None else _theory_value(theory, fs, compensation, kp, kd, kp_pos,
                                                                        kd_pos)
+    if rtol is None:
+        rtol = 1e-3 if within is None else float(np.clip(within / 1000.0, 1e-4, 1e-2))
+    rtol = check_rtol(rtol)
     res = simulated_boundary(fs, compensation, kp, kd, kp_pos, kd_pos, bracket=bracket, rtol=rtol,
                              candidates=candidates)
     ctrl = Controller(fs.vehicle, Gains(kp=kp, ki=0.0, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos), compensation,
@@ -183,15 +214,15 @@ def ki_boundary(compensation: str = "cel", *, kp: float = Gains.kp, kd: float = 
     lines = describe_flight(fs, ctrl, plant) + [f"gains      : K_p = {number_text(kp)}, K_d = {number_text(kd)}; "
                                                 f"position K_p = {number_text(kp_pos)}, K_d = {number_text(kd_pos)}"]
     return BoundaryReport(res.ki_boundary, res.ki_stable, res.ki_unstable, res.flights, res.rtol, th, th_name,
-                          lines, res.history, res.status, res.kick, res.horizon, res.horizon_checked)
+                          lines, res.history, res.status, res.kick, res.horizon, res.horizon_checked, within)
 
 
 def assert_ki_boundary(compensation: str = "cel", *, theory: object = "sampled", within_percent: float = 1.0,
                        rtol: float | None = None, **kwargs) -> BoundaryReport:
     """Assert that the simulated K_i boundary is within ``within_percent`` % of ``theory``; returns the report.
 
-    ``rtol`` (the bisection's relative tolerance) defaults to a tenth of the
-    allowance, clipped to [1e-4, 1e-2].  Other keywords as :func:`ki_boundary`.
+    :func:`ki_boundary` with the allowance: ``rtol`` (the bisection's relative tolerance) defaults to a
+    tenth of it, clipped to [1e-4, 1e-2].  Other keywords as :func:`ki_boundary`.
 
     Parameters
     ----------
@@ -211,16 +242,11 @@ def assert_ki_boundary(compensation: str = "cel", *, theory: object = "sampled",
     BoundaryReport
     """
     __tracebackhide__ = True
-    within = float(within_percent)
-    if not (np.isfinite(within) and within > 0):
-        raise ParameterError("within_percent", within_percent, "a tolerance > 0 [%]")
     if theory is None:
-        raise ParameterError("theory", theory, "one of " + ", ".join(THEORIES) + " or a number")
-    if rtol is None:
-        rtol = float(np.clip(within / 1000.0, 1e-4, 1e-2))
-    rep = ki_boundary(compensation, theory=theory, rtol=rtol, **kwargs)
-    gap = 100.0 * rep.relative_gap
-    if not abs(gap) <= within:
+        raise ParameterError("theory", theory, "one of " + ", ".join(THEORIES) + " or a finite K_i >= 0 [1/s^3]")
+    rep = ki_boundary(compensation, theory=theory, within_percent=within_percent, rtol=rtol, **kwargs)
+    if not rep.within:
+        gap = 100.0 * rep.relative_gap
         raise AssertionError(f"the K_i boundary is {abs(gap):.3g} % {'above' if gap >= 0 else 'below'} the theory, "
-                             f"allowed within {within:g} %\n" + rep.message())
+                             f"allowed within {rep.within_percent:g} %\n" + rep.message())
     return rep

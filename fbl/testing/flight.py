@@ -113,7 +113,7 @@ def describe_flight(setup: FlightSetup, controller: Controller, plant: object) -
         pl += f", {setup.integrator} step {setup.plant_step:g} s"
     else:
         pl = type(plant).__name__ + " (user plant)"
-    comps = sorted(set(controller.compensation_names))
+    comps = list(dict.fromkeys(controller.compensation_names))  # each once, in the order the user gave
     return [
         f"controller : {', '.join(comps)} compensation at {controller.rate:g} Hz, Euler sequence {controller.sequence}",
         f"plant      : {pl}, vehicle '{v.name}'",

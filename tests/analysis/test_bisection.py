@@ -114,7 +114,7 @@ def test_batched_reports_wrong_ends():
     assert np.isnan(res["value"][1:]).all()
 
 
-@pytest.mark.parametrize("rtol", [0.0, -1e-3, 1.0, float("nan")])
+@pytest.mark.parametrize("rtol", [0.0, -1e-3, 0.5, 1.0, float("nan"), "0.1"])
 def test_rtol_out_of_range_is_a_parameter_error(rtol):
     with pytest.raises(ParameterError, match="rtol"):
         bs.bisect(below(1.0), 0.5, 2.0, rtol)

@@ -111,6 +111,12 @@ def test_ki_boundary_takes_the_allowance_its_assertion_takes():
     assert rep.within  # at hover the c-E-L boundary is the sampled-data theory (0.1 %: the test above)
     with pytest.raises(ParameterError, match="within_percent"):
         ki_boundary("cel", trajectory=Hover(), within_percent=0.0)
+    # one result type for a boundary: the report is the analysis layer's result with the comparison filled in
+    from fbl.analysis.boundary import BoundaryResult
+    from fbl.testing import BoundaryReport
+
+    assert BoundaryReport is BoundaryResult and isinstance(rep, BoundaryResult)
+    assert rep.as_dict()["ki_boundary"] == rep.ki_boundary and "sampled-data axis loop" in rep.message()
 
 
 @pytest.mark.parametrize("comps", [["el", "cel"], ["cel", "el"]])

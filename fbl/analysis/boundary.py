@@ -10,7 +10,7 @@ a factor ``candidates + 1`` per round until its width is ``rtol`` of its lower e
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -20,6 +20,10 @@ from fbl.errors import FblError, ParameterError, check_positive
 from fbl.sim.setup import FlightSetup, fly_gains
 
 __all__ = ["BoundaryResult", "simulated_boundary", "MIN_KICK", "MIN_KI_FRACTION"]
+
+
+def _num(x: float) -> str:
+    return f"{float(x):.6g}"
 
 
 @dataclass
@@ -55,6 +59,14 @@ class BoundaryResult:
     horizon_checked : float or None
         The longer flight [s] (2 x horizon) with which both ends of the bracket got the same verdicts
         (None if not checked).
+    theory : float or None, default None
+        A theory's boundary [1/s^3] the result is compared with (:func:`fbl.testing.ki_boundary` fills it).
+    theory_name : str, default "none"
+        What the theory is, in words (``"continuous Routh-Hurwitz K_p K_d"``, ``"the given value"``, ``"none"``).
+    lines : list of str
+        What was flown, in words (the first lines of :meth:`message`).
+    within_percent : float or None, default None
+        The allowance [%] on :attr:`relative_gap` that :attr:`within` checks (None: not checked).
     """
 
     ki_boundary: float
@@ -69,6 +81,10 @@ class BoundaryResult:
     saturated: bool = False
     horizon: float = float("nan")
     horizon_checked: float | None = None
+    theory: float | None = None
+    theory_name: str = "none"
+    lines: list[str] = field(default_factory=list)
+    within_percent: float | None = None
 
     @property
     def ok(self) -> bool:
@@ -81,6 +97,55 @@ class BoundaryResult:
                 "tolerance": self.rtol, "rounds": self.rounds, "flights": self.flights, "status": self.status,
                 "kick_rad": list(self.kick), "saturated": self.saturated, "horizon_s": self.horizon,
                 "horizon_checked_s": self.horizon_checked}
+
+    @property
+    def within(self) -> bool | None:
+        """Whether ``|relative_gap|`` is at most ``within_percent`` % (None without a theory or an allowance)."""
+        if self.theory is None or self.within_percent is None:
+            return None
+        return bool(abs(100.0 * self.relative_gap) <= self.within_percent)
+
+    @property
+    def relative_gap(self) -> float | None:
+        """``ki_boundary / theory - 1`` (None without a theory; 0 where both are 0, "no stable K_i")."""
+        if self.theory is None:
+            return None
+        if self.theory == 0.0:
+            return 0.0 if self.ki_boundary == 0.0 else float("inf")
+        return self.ki_boundary / self.theory - 1.0
+
+    def _bracket_rates(self) -> tuple[float | None, float | None]:
+        lo = hi = None
+        for entry in self.history:
+            for k, s, g in zip(entry["ki"], entry["stable"], entry["growth_rate"], strict=True):
+                if k == self.ki_stable and s:
+                    lo = g
+                if k == self.ki_unstable and not s:
+                    hi = g
+        return lo, hi
+
+    def message(self) -> str:
+        """The boundary, its bracket with the growth rates at its ends, and the theory (an assertion message)."""
+        lo, hi = self._bracket_rates()
+
+        def fmt(g: float | None) -> str:
+            return "n/a" if g is None else f"{g:+.4g} 1/s"
+
+        out = [f"K_i boundary : {_num(self.ki_boundary)} (stable at {_num(self.ki_stable)}, "
+               f"growth rate {fmt(lo)}; "
+               f"unstable at {_num(self.ki_unstable)}, growth rate {fmt(hi)}; {self.flights} flights, "
+               f"bisection rtol {self.rtol:g})",
+               f"status       : {self.status}; kick {tuple(float(k) for k in self.kick)} rad; horizon "
+               f"{self.horizon:g} s" + (f", confirmed with {self.horizon_checked:g} s flights"
+                                        if self.horizon_checked else "")]
+        if self.theory is not None:
+            gap = 100.0 * self.relative_gap
+            out.append(f"theory       : {self.theory_name} = {_num(self.theory)}; the boundary is "
+                       f"{abs(gap):.3g} % {'above' if gap >= 0 else 'below'} it")
+        return "\n".join(self.lines + out)
+
+    def __str__(self) -> str:
+        return self.message()
 
 
 #: the smallest kick [rad] (largest component) the bisection lowers to before it reports "saturated"

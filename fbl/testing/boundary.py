@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import numbers
-from dataclasses import dataclass
+from dataclasses import replace
 
 import numpy as np
 
 from fbl.analysis import theory as _theory
 from fbl.analysis.bisection import check_rtol
-from fbl.analysis.boundary import simulated_boundary
+from fbl.analysis.boundary import BoundaryResult, simulated_boundary
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError
@@ -22,103 +22,9 @@ __all__ = ["THEORIES", "BoundaryReport", "ki_boundary", "assert_ki_boundary"]
 THEORIES = ("sampled", "routh-hurwitz", "linearized")
 
 
-@dataclass
-class BoundaryReport:
-    """What :func:`ki_boundary` found: the simulated boundary, its bracket and the theory it is compared with.
-
-    Parameters
-    ----------
-    ki_boundary : float
-        The simulated boundary [1/s^3] (:class:`fbl.analysis.boundary.BoundaryResult`).
-    ki_stable, ki_unstable : float
-        Its bracket [1/s^3].
-    flights : int
-        Flights flown.
-    rtol : float
-        The bisection's relative tolerance.
-    theory : float or None
-        The theory's boundary [1/s^3] (None: no comparison).
-    theory_name : str
-        What the theory is, in words (``"continuous Routh-Hurwitz K_p K_d"``, ``"the given value"``, ``"none"``).
-    lines : list of str
-        What was flown.
-    history : list of dict
-        The bisection's rounds.
-    status : str, default "ok"
-        As :attr:`fbl.analysis.boundary.BoundaryResult.status`.
-    kick : tuple of float
-        The initial attitude kick [rad] of the deciding flights.
-    horizon : float
-        The flight time [s] of the final bisection.
-    horizon_checked : float or None
-        The longer flight [s] that confirmed the bracket.
-    within_percent : float or None
-        The allowance [%] on :attr:`relative_gap` the boundary is checked against (None: not checked).
-    """
-
-    ki_boundary: float
-    ki_stable: float
-    ki_unstable: float
-    flights: int
-    rtol: float
-    theory: float | None
-    theory_name: str
-    lines: list[str]
-    history: list[dict]
-    status: str = "ok"
-    kick: tuple[float, ...] = (0.02, 0.02, 0.02)
-    horizon: float = float("nan")
-    horizon_checked: float | None = None
-    within_percent: float | None = None
-
-    @property
-    def within(self) -> bool | None:
-        """Whether ``|relative_gap|`` is at most ``within_percent`` % (None without a theory or an allowance)."""
-        if self.theory is None or self.within_percent is None:
-            return None
-        return bool(abs(100.0 * self.relative_gap) <= self.within_percent)
-
-    @property
-    def relative_gap(self) -> float | None:
-        """``ki_boundary / theory - 1`` (None without a theory; 0 where both are 0, "no stable K_i")."""
-        if self.theory is None:
-            return None
-        if self.theory == 0.0:
-            return 0.0 if self.ki_boundary == 0.0 else float("inf")
-        return self.ki_boundary / self.theory - 1.0
-
-    def _bracket_rates(self) -> tuple[float | None, float | None]:
-        lo = hi = None
-        for entry in self.history:
-            for k, s, g in zip(entry["ki"], entry["stable"], entry["growth_rate"], strict=True):
-                if k == self.ki_stable and s:
-                    lo = g
-                if k == self.ki_unstable and not s:
-                    hi = g
-        return lo, hi
-
-    def message(self) -> str:
-        """The boundary, its bracket with the growth rates at its ends, and the theory (an assertion message)."""
-        lo, hi = self._bracket_rates()
-
-        def fmt(g: float | None) -> str:
-            return "n/a" if g is None else f"{g:+.4g} 1/s"
-
-        out = [f"K_i boundary : {number_text(self.ki_boundary)} (stable at {number_text(self.ki_stable)}, "
-               f"growth rate {fmt(lo)}; "
-               f"unstable at {number_text(self.ki_unstable)}, growth rate {fmt(hi)}; {self.flights} flights, "
-               f"bisection rtol {self.rtol:g})",
-               f"status       : {self.status}; kick {tuple(float(k) for k in self.kick)} rad; horizon "
-               f"{self.horizon:g} s" + (f", confirmed with {self.horizon_checked:g} s flights"
-                                        if self.horizon_checked else "")]
-        if self.theory is not None:
-            gap = 100.0 * self.relative_gap
-            out.append(f"theory       : {self.theory_name} = {number_text(self.theory)}; the boundary is "
-                       f"{abs(gap):.3g} % {'above' if gap >= 0 else 'below'} it")
-        return "\n".join(self.lines + out)
-
-    def __str__(self) -> str:
-        return self.message()
+#: :class:`fbl.analysis.boundary.BoundaryResult` under the name this module gave it: one result type for a
+#: boundary, which :func:`ki_boundary` fills with the theory it is compared with.
+BoundaryReport = BoundaryResult
 
 
 def _theory_value(name: object, fs: FlightSetup, compensation: str, kp: float, kd: float, kp_pos: float,
@@ -213,8 +119,7 @@ def ki_boundary(compensation: str = "cel", *, kp: float = Gains.kp, kd: float = 
                       fs.sequence, fs.rate)
     lines = describe_flight(fs, ctrl, plant) + [f"gains      : K_p = {number_text(kp)}, K_d = {number_text(kd)}; "
                                                 f"position K_p = {number_text(kp_pos)}, K_d = {number_text(kd_pos)}"]
-    return BoundaryReport(res.ki_boundary, res.ki_stable, res.ki_unstable, res.flights, res.rtol, th, th_name,
-                          lines, res.history, res.status, res.kick, res.horizon, res.horizon_checked, within)
+    return replace(res, theory=th, theory_name=th_name, lines=lines, within_percent=within)
 
 
 def assert_ki_boundary(compensation: str = "cel", *, theory: object = "sampled", within_percent: float = 1.0,

@@ -1,10 +1,14 @@
-"""Test markers (``--strict-markers`` in pyproject.toml: an unregistered marker is an error).
+"""Test markers (``--strict-markers`` in pyproject.toml: an unregistered marker is an error) and shared fixtures.
 
 Select or skip groups with ``-m``, e.g. ``python -m pytest -m "not slow and not mujoco"`` for a quick run of the
 analytic core (CI runs everything).
 """
 
 from __future__ import annotations
+
+import pytest
+
+from fbl.dynamics.vehicle import Vehicle, preset
 
 MARKERS = {
     "mujoco": "flies or builds the MuJoCo plant",
@@ -17,3 +21,14 @@ MARKERS = {
 def pytest_configure(config) -> None:
     for name, help_text in MARKERS.items():
         config.addinivalue_line("markers", f"{name}: {help_text}")
+
+
+# ---------------------------------------------------------------- shared fixtures
+@pytest.fixture
+def paper_x() -> Vehicle:
+    """The ``paper-x`` vehicle (:func:`fbl.dynamics.vehicle.preset`), fresh for each test (its arrays are mutable).
+
+    Module-level constants and ``pytest.mark.parametrize`` arguments cannot take fixtures; they call
+    ``preset("paper-x")`` themselves.
+    """
+    return preset("paper-x")

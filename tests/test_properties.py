@@ -443,21 +443,21 @@ def test_closed_loop_flies_or_fails_cleanly_and_shows_no_nan():
 
 
 @pytest.mark.parametrize("duration", [1e300, 1e12, 1e9])
-def test_fly_with_an_absurd_duration_is_a_parameter_error(duration):
+def test_fly_with_an_absurd_duration_is_a_parameter_error(paper_x, duration):
     """A flight whose envelope would not fit in memory is refused up front, naming the duration and its bound."""
     from fbl.errors import ParameterError
 
-    setup = FlightSetup(preset("paper-x"), Hover(), duration=duration)
+    setup = FlightSetup(paper_x, Hover(), duration=duration)
     with pytest.raises(ParameterError, match=r"duration = .* expected a flight time in \(0, .*\] s") as err:
         fly_gains(setup, Gains(), "cel")
     assert err.value.name == "duration"
 
 
-def test_a_shared_gain_set_survives_a_diverged_member():
+def test_a_shared_gain_set_survives_a_diverged_member(paper_x):
     from fbl.sim.closed_loop import fly, initial_state
     from plants.analytic import AnalyticPlant
 
-    vehicle = preset("paper-x")
+    vehicle = paper_x
     helix = Helix(5.0, 1.0, 0.5)
     ctrl = Controller(vehicle, Gains(ki=15.5e3), ["el", "cel"])
     q0 = initial_state(helix, vehicle.mass, vehicle.gravity, kick=(0.02, 0.02, 0.02))

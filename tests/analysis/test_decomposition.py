@@ -18,7 +18,6 @@ from scipy.optimize import brentq
 from fbl.analysis import theory
 from fbl.control.compensation import el_coriolis_error, el_inertia_error
 from fbl.control.flatness import desired_attitude
-from fbl.dynamics.vehicle import preset
 from trajectories.shapes import Helix, helix_tilt
 
 
@@ -28,8 +27,8 @@ def _continuous_rotated_boundary(kp: float, kd: float, angle: float) -> float:
 
 
 @pytest.mark.parametrize("tilt_deg", [10.0, 27.0, 40.0])
-def test_el_inertia_map_is_a_rotation_by_the_tilt(tilt_deg: float) -> None:
-    v = preset("paper-x")
+def test_el_inertia_map_is_a_rotation_by_the_tilt(paper_x, tilt_deg: float) -> None:
+    v = paper_x
     w = np.sqrt(v.gravity * np.tan(np.radians(tilt_deg)) / 5.0)
     r = Helix(5.0, w, 0.5)(0.0)
     d = desired_attitude(r.a, r.j, r.s, r.psi, r.psi_dot, r.psi_ddot, v.mass, v.gravity)
@@ -57,8 +56,8 @@ def test_rotated_axis_boundary_limits(kp: float, kd: float) -> None:
         assert gap[1] < 5e-3 and gap[1] < gap[0] / 5, gap
 
 
-def test_the_loss_is_the_inertia_error_not_the_coriolis_error() -> None:
-    v = preset("paper-x")
+def test_the_loss_is_the_inertia_error_not_the_coriolis_error(paper_x) -> None:
+    v = paper_x
     w = np.sqrt(v.gravity * np.tan(np.radians(27.0)) / 5.0)
     traj = Helix(5.0, w, 0.5)
     b = {name: theory.linear_boundary(v, comp, traj, rtol=1e-4)

@@ -128,11 +128,11 @@ def test_bounded_input_stays_regular(name):
     assert np.max(np.abs(q[:, 9:12])) < 0.5  # visible but slow attitude motion (rad/s)
 
 
-def test_paper_input_on_preset_ends_with_a_status_never_nan():
+def test_paper_input_on_preset_ends_with_a_status_never_nan(paper_x):
     """On the assumed paper-x vehicle the paper's input tumbles the vehicle (roll winds up) but theta
     peaks at 1.452 rad, |det W| >= 0.119, so no stopping condition fires and the run completes 60 s;
     every recorded sample is finite.  (The stop mechanism itself is tested in test_openloop.py.)"""
-    v = preset("paper-x")
+    v = paper_x
     d = run_equivalence(v, "paper", horizon=60.0, steps=(0.01,))
     for label, trs in d.runs.items():
         tr = trs[0]
@@ -155,8 +155,8 @@ class _PitchKick:
         return np.broadcast_to(self.w, np.shape(t) + self.w.shape).copy()
 
 
-def test_study_reports_early_stop_and_common_window():
-    v = preset("paper-x")
+def test_study_reports_early_stop_and_common_window(paper_x):
+    v = paper_x
     d = equivalence_study(v, _PitchKick(v), horizon=2.0, steps=(0.01, 0.001))
     text = json.dumps(d, allow_nan=False)
     loads_strict(text)
@@ -212,8 +212,8 @@ class _NEPlant:
         return self.model.to_generalized(self.x)
 
 
-def test_reference_hook_compares_ne_too():
-    v = preset("paper-x")
+def test_reference_hook_compares_ne_too(paper_x):
+    v = paper_x
     ref = PlantReference("toy-plant", _NEPlant)
     d = equivalence_study(v, "bounded", horizon=1.0, steps=(0.01,), reference=ref)
     assert d["reference"] == "toy-plant"
@@ -291,8 +291,8 @@ def _write_table(path, vehicle, t_end=0.5, dt=0.05):
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_simulate_round_trip(tmp_path, model):
-    v = preset("paper-x")
+def test_simulate_round_trip(paper_x, tmp_path, model):
+    v = paper_x
     table = tmp_path / "rotors.csv"
     _write_table(table, v)
     out = tmp_path / "traj.csv"
@@ -334,8 +334,8 @@ def test_simulate_errors(tmp_path, capsys):
     assert rc == 2 and "--initial" in capsys.readouterr().err
 
 
-def test_simulate_early_stop_writes_rows_and_reason(tmp_path, capsys):
-    v = preset("paper-x")
+def test_simulate_early_stop_writes_rows_and_reason(paper_x, tmp_path, capsys):
+    v = paper_x
     w = _PitchKick(v)(0.0)
     table = tmp_path / "kick.csv"
     table.write_text("t,a,b,c,d\n0," + ",".join(map(repr, map(float, w))) + "\n2," +
@@ -379,6 +379,6 @@ def test_equivalence_out_dir_and_readable(tmp_path, capsys):
     assert rc == 2 and "4-rotor" in capsys.readouterr().err
 
 
-def test_paper_input_is_the_printed_one():
-    u = paper_input(preset("paper-x"))
+def test_paper_input_is_the_printed_one(paper_x):
+    u = paper_input(paper_x)
     np.testing.assert_allclose(u(np.pi / 2), [476.0, 476.3, 476.0, 476.1], rtol=0, atol=1e-12)

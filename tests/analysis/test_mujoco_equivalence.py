@@ -13,7 +13,6 @@ import math
 import pytest
 
 from fbl.analysis.equivalence import QUANTITIES, REFERENCES, equivalence_study
-from fbl.dynamics.vehicle import preset
 
 pytestmark = [pytest.mark.mujoco]
 
@@ -52,9 +51,9 @@ def test_ne_and_cel_agree_with_mujoco_and_el_does_not(study: dict) -> None:
             assert math.log10(el / cel) > 2.5, (k, STEPS[i], el, cel)  # measured 3.1 .. 4.2 orders at 3 s
 
 
-def test_floor_is_the_rotor_dynamics_and_the_input_hold() -> None:
+def test_floor_is_the_rotor_dynamics_and_the_input_hold(paper_x) -> None:
     """Without rotor inertia the residual falls ~h^2 (the plant's ZOH of the input); with it, it does not."""
-    v0 = preset("paper-x").replace(rotor_inertia=0.0, name="paper-x-jr0")
+    v0 = paper_x.replace(rotor_inertia=0.0, name="paper-x-jr0")
     s0 = equivalence_study(v0, "bounded", HORIZON, STEPS, "ode3", reference="mujoco")
     for k in QUANTITIES:
         drop = s0["rmse"]["cel"][k][0] / s0["rmse"]["cel"][k][1]

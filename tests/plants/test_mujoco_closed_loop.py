@@ -27,7 +27,6 @@ import pytest
 
 from fbl.analysis.boundary import simulated_boundary
 from fbl.control.controller import Gains
-from fbl.dynamics.vehicle import preset
 from fbl.sim.setup import FlightSetup, fly_gains
 from trajectories.shapes import Helix, Hover
 
@@ -52,33 +51,33 @@ def _assert_fig3_pattern(res) -> None:
     assert res.status[el155] == "diverged" or res.growth_rate[el155] > 0.1
 
 
-def test_fig3_pattern_on_mujoco_without_rotor_inertia() -> None:
+def test_fig3_pattern_on_mujoco_without_rotor_inertia(paper_x) -> None:
     """No spinning bodies: el unstable at 15.5e3, cel stable at 15.5e3 and 16e3, both stable at 8e3 (3 s)."""
-    _assert_fig3_pattern(_fig3_batch(preset("paper-x").replace(rotor_inertia=0.0, name="paper-x-jr0")))
+    _assert_fig3_pattern(_fig3_batch(paper_x.replace(rotor_inertia=0.0, name="paper-x-jr0")))
 
 
-def test_fig3_pattern_on_mujoco_with_spinning_rotors() -> None:
+def test_fig3_pattern_on_mujoco_with_spinning_rotors(paper_x) -> None:
     """The reaction allocation (the default on this plant) inverts what the rotors do: the paper's pattern."""
-    _assert_fig3_pattern(_fig3_batch(preset("paper-x")))
+    _assert_fig3_pattern(_fig3_batch(paper_x))
 
 
-def test_static_allocation_is_the_ablation_that_fails_on_spinning_rotors() -> None:
+def test_static_allocation_is_the_ablation_that_fails_on_spinning_rotors(paper_x) -> None:
     """Without the reaction torque in the inversion, a change of rotor speed puts an impulse of
     ``J_r sum d_i dw_i`` on the yaw axis (T_y / h ~ 205 times the commanded yaw torque in one tick, spread over
     the servo's 2 ms): every member, even K_i = 8e3 with c-E-L, leaves the small-signal regime at once."""
-    res = _fig3_batch(preset("paper-x"), duration=1.0, allocation="static")
+    res = _fig3_batch(paper_x, duration=1.0, allocation="static")
     assert not np.any(res.stable), [res.summary(i) for i in range(res.batch_size)]
     assert np.all(res.clipped_ticks > 0)
 
 
-def test_hover_boundary_agrees_with_the_analytic_plant_and_the_sampled_theory() -> None:
+def test_hover_boundary_agrees_with_the_analytic_plant_and_the_sampled_theory(paper_x) -> None:
     """Bisection (rtol 2e-3, 2 s flights) on both plants: measured 16250 (analytic) vs 16287 (MuJoCo, +0.23 %);
     the sampled-data axis boundary (fbl.analysis.theory) is 16243."""
     from fbl.analysis import theory
 
     found = {}
     for plant in ("analytic", "mujoco"):
-        setup = FlightSetup(preset("paper-x"), Hover(), duration=2.0, plant=plant)
+        setup = FlightSetup(paper_x, Hover(), duration=2.0, plant=plant)
         found[plant] = simulated_boundary(setup, "cel", rtol=2e-3, bracket=(15.5e3, 17e3)).ki_boundary
     # 0.5 %: two bisections of width 0.2 % (each midpoint within 0.1 % of its plant's boundary) plus the yaw
     # loop's share of the rotor reaction torque that only MuJoCo has (at hover it moves the yaw boundary up a little)
@@ -119,13 +118,13 @@ def test_fbl_fly_writes_csv_and_plots(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "w1_cmd" in head and "w1_act" not in head
 
 
-def test_fly_one_on_the_lumped_plant_records_commanded_speeds_only() -> None:
+def test_fly_one_on_the_lumped_plant_records_commanded_speeds_only(paper_x) -> None:
     """The lumped MuJoCo plant simulates one equivalent rotor body, not the rotors one by one (its
     ``rotor_speeds_actual`` raises): a recorded flight on it (``fbl fly --plant mujoco-lumped``) has the commanded
     speeds of every tick (0.05 s at 1 kHz: 50) and no actual ones."""
     from sweeps.flight import fly_one
 
-    setup = FlightSetup(preset("paper-x"), Helix(5.0, 1.0, 0.5), duration=0.05, plant="mujoco-lumped")
+    setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=0.05, plant="mujoco-lumped")
     f = fly_one(setup, "cel")
     assert f.result.status == ["completed"] and f.w_act is None
     assert f.w_cmd.shape == (50, 4) and np.all(f.w_cmd > 0)

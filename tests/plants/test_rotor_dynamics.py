@@ -34,31 +34,31 @@ def _level_hover_q(B: int = 1) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ the vehicle's actuator data
-def test_actuator_fields_round_trip_through_toml() -> None:
-    v = preset("paper-x").replace(motor_time_constant=0.02, motor_torque_max=0.05, max_rotor_speed=900.0)
+def test_actuator_fields_round_trip_through_toml(paper_x) -> None:
+    v = paper_x.replace(motor_time_constant=0.02, motor_torque_max=0.05, max_rotor_speed=900.0)
     w = Vehicle.from_toml(v.to_toml())
     assert (w.motor_time_constant, w.motor_torque_max, w.max_rotor_speed) == (0.02, 0.05, 900.0)
     assert v.as_dict()["motor_time_constant"] == 0.02
-    p = preset("paper-x")
+    p = paper_x
     assert (p.motor_time_constant, p.motor_torque_max, p.max_rotor_speed) == (0.0, None, None)  # the paper's
 
 
 @pytest.mark.parametrize(("field", "value"), [("motor_time_constant", -1e-3), ("motor_time_constant", 2.0),
                                               ("motor_torque_max", 0.0), ("max_rotor_speed", 400.0)])
-def test_bad_actuator_data_is_refused_naming_the_field(field: str, value: float) -> None:
+def test_bad_actuator_data_is_refused_naming_the_field(paper_x, field: str, value: float) -> None:
     with pytest.raises(ParameterError, match=field):
-        preset("paper-x").replace(**{field: value})
+        paper_x.replace(**{field: value})
 
 
-def test_servo_time_constant_is_the_motor_lag_or_the_stiffest_servo() -> None:
-    assert preset("paper-x").servo_time_constant(H) == IDEAL_SERVO_STEPS * H
-    assert preset("paper-x").replace(motor_time_constant=0.03).servo_time_constant(H) == 0.03
+def test_servo_time_constant_is_the_motor_lag_or_the_stiffest_servo(paper_x) -> None:
+    assert paper_x.servo_time_constant(H) == IDEAL_SERVO_STEPS * H
+    assert paper_x.replace(motor_time_constant=0.03).servo_time_constant(H) == 0.03
     with pytest.raises(ParameterError, match="motor_time_constant"):
-        preset("paper-x").replace(motor_time_constant=1e-3).servo_time_constant(H)
+        paper_x.replace(motor_time_constant=1e-3).servo_time_constant(H)
 
 
-def test_max_rotor_speed_becomes_the_controllers_clip() -> None:
-    v = preset("paper-x").replace(max_rotor_speed=600.0)
+def test_max_rotor_speed_becomes_the_controllers_clip(paper_x) -> None:
+    v = paper_x.replace(max_rotor_speed=600.0)
     assert Controller(v).speed_limits == (0.0, 600.0)
 
 
@@ -75,7 +75,7 @@ def test_without_rotor_inertia_the_rotor_plant_is_the_paper_ne_plant() -> None:
     np.testing.assert_allclose(out[1], out[0], rtol=0, atol=1e-12)  # rounding only
 
 
-def test_yaw_angular_momentum_balance_with_the_reaction_torque() -> None:
+def test_yaw_angular_momentum_balance_with_the_reaction_torque(paper_x) -> None:
     """Level hover, a step of sum_i d_i w_i at constant thrust: the rotors speed up, the airframe spins the other way.
 
     Body z is the world z at a level attitude and stays so (no roll/pitch torque), so the yaw angular momentum
@@ -87,7 +87,7 @@ def test_yaw_angular_momentum_balance_with_the_reaction_torque() -> None:
     1e-12 N m s is rounding with room, while leaving the rotors' momentum gain out (1.1e-3 N m s here) would
     miss it by 1e9 times the bound.
     """
-    v = preset("paper-x")
+    v = paper_x
     plant = RotorPlant(v, 1, plant_step=H)
     plant.reset(_level_hover_q())
     w_h = v.hover_speeds()
@@ -107,7 +107,7 @@ def test_yaw_angular_momentum_balance_with_the_reaction_torque() -> None:
 
 
 @pytest.mark.parametrize("kind", ["analytic-rotors", pytest.param("mujoco", marks=pytest.mark.mujoco)])
-def test_motor_lag_makes_thrust_follow_the_closed_form_speed(kind: str) -> None:
+def test_motor_lag_makes_thrust_follow_the_closed_form_speed(paper_x, kind: str) -> None:
     """Level, a uniform step of every command (no yaw change): ``w(t) = w_c + (w_0 - w_c) e^{-t/tau}``, so the
     climb speed is ``v_z(t) = int_0^t (k_f n w(t')^2 / m - g) dt'`` (closed form below).  RK4 at 1 ms resolves
     the 20 ms lag to ~1e-9 (measured 2e-11 m/s).  MuJoCo's thrust filter is reset to ``k_f w^2`` every tick and
@@ -117,7 +117,7 @@ def test_motor_lag_makes_thrust_follow_the_closed_form_speed(kind: str) -> None:
     = k_f d^2 h / m (1 - e^{-10})`` = 9.81e-7 m/s at a 2 % step (measured 9.808e-7).  The tolerance, 2e-6 m/s on
     a 0.03 m/s signal, is twice that bound."""
     tau = 0.02
-    v = preset("paper-x").replace(motor_time_constant=tau)
+    v = paper_x.replace(motor_time_constant=tau)
     plant = make_plant(kind, v, 1, plant_step=H)
     plant.reset(_level_hover_q())
     w0 = v.hover_speeds()[0]
@@ -136,11 +136,11 @@ def test_motor_lag_makes_thrust_follow_the_closed_form_speed(kind: str) -> None:
 
 
 @pytest.mark.mujoco
-def test_mujoco_and_the_rotor_plant_fly_the_same_closed_loop() -> None:
+def test_mujoco_and_the_rotor_plant_fly_the_same_closed_loop(paper_x) -> None:
     """Same airframe, same rotor servo, same RK4 step: the two plants are one ODE (the MuJoCo rotor bodies' hub
     masses and transverse inertia are folded into the same total mass properties).  Measured agreement over a
     2 s helix flight with the reaction allocation: ~1e-10 rad in eta; tolerance 1e-8."""
-    v = preset("paper-x")
+    v = paper_x
     traj = Helix(5.0, 1.0, 0.5)
     q0 = initial_state(traj, v.mass, v.gravity, kick=(0.02, 0.02, 0.02))
     res = {}
@@ -177,7 +177,7 @@ def _yaw_response(allocation: str, plant_kind: str, M3: float, ticks: int = 40) 
     return np.array(out)
 
 
-def test_reaction_allocation_realises_the_commanded_yaw_torque() -> None:
+def test_reaction_allocation_realises_the_commanded_yaw_torque(paper_x) -> None:
     """Ideal torque source: the paper's N-E plant, where ``J_zz omega_z_dot = M_3`` at a level attitude.  On the
     rotor plant the reaction allocation must give the same yaw-rate response to first order in M_3; the error
     left is second order (``w^2`` linearised about the filter state) plus the servo's slip (``n J_r / J_zz`` ~ 1 %
@@ -187,13 +187,13 @@ def test_reaction_allocation_realises_the_commanded_yaw_torque() -> None:
     ideal = _yaw_response("static", "analytic", M3)
     reaction = _yaw_response("reaction", "analytic-rotors", M3)
     static = _yaw_response("static", "analytic-rotors", M3)
-    np.testing.assert_allclose(ideal, M3 * H * np.arange(1, ideal.size + 1) / preset("paper-x").inertia[2, 2],
+    np.testing.assert_allclose(ideal, M3 * H * np.arange(1, ideal.size + 1) / paper_x.inertia[2, 2],
                                rtol=1e-9)
     assert np.max(np.abs(reaction / ideal - 1.0)) < 0.03
     assert np.max(np.abs(static / ideal)) > 10.0
 
 
-def test_fig3_pattern_on_the_rotor_plant_with_and_without_the_reaction_allocation() -> None:
+def test_fig3_pattern_on_the_rotor_plant_with_and_without_the_reaction_allocation(paper_x) -> None:
     """The analytic plant with rotor dynamics shows what MuJoCo shows (tests/test_mujoco_closed_loop.py):
     with the reaction allocation E-L loses stability at 15.5e3 and 16e3 and c-E-L keeps it; with the static
     allocation every run leaves the linear regime at once (ideal motor)."""
@@ -201,7 +201,7 @@ def test_fig3_pattern_on_the_rotor_plant_with_and_without_the_reaction_allocatio
 
     ki = np.array([8e3, 15.5e3, 16e3] * 2)
     comps = ["el"] * 3 + ["cel"] * 3
-    setup = FlightSetup(preset("paper-x"), Helix(5.0, 1.0, 0.5), duration=3.0, plant="analytic-rotors")
+    setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=3.0, plant="analytic-rotors")
     assert setup.allocation_mode == "reaction"
     res = fly_gains(setup, Gains(ki=ki), comps)
     assert res.stable.tolist() == [True, False, False, True, True, True], [res.summary(i) for i in range(6)]
@@ -210,7 +210,7 @@ def test_fig3_pattern_on_the_rotor_plant_with_and_without_the_reaction_allocatio
     assert not np.any(static.stable)
 
 
-def test_hover_boundary_on_the_rotor_plant_is_the_sampled_theory() -> None:
+def test_hover_boundary_on_the_rotor_plant_is_the_sampled_theory(paper_x) -> None:
     """With the reaction allocation the rotor plant realises the commanded torque, so the hover boundary is the
     sampled-data axis loop's (16243.2 at 400/40, 1 kHz) as on the N-E plant.  Bisection rtol 2e-3 on 2 s flights
     (the N-E plant: 16249, +0.04 %); on the rotor plant the servo's 2 ms momentum lag and slip, which the
@@ -219,14 +219,14 @@ def test_hover_boundary_on_the_rotor_plant_is_the_sampled_theory() -> None:
     from fbl.analysis.theory import sampled_boundary
     from fbl.sim.setup import FlightSetup
 
-    setup = FlightSetup(preset("paper-x"), Hover(), duration=2.0, plant="analytic-rotors", kick=(0.002,) * 3)
+    setup = FlightSetup(paper_x, Hover(), duration=2.0, plant="analytic-rotors", kick=(0.002,) * 3)
     found = simulated_boundary(setup, "cel", rtol=2e-3, bracket=(15.5e3, 17e3)).ki_boundary
     theory = sampled_boundary(400.0, 40.0, 1000.0)
     assert abs(found / theory - 1.0) < 5e-3, (found, theory)
 
 
 @pytest.mark.mujoco
-def test_helix_boundaries_agree_between_mujoco_and_the_rotor_plant() -> None:
+def test_helix_boundaries_agree_between_mujoco_and_the_rotor_plant(paper_x) -> None:
     """The E-L helix boundary (the one the rotors' physics moves) on both plants, same bisection: they are one
     ODE, so they find the same verdicts on the same grid (measured 14630.3 on both at 4 s, rtol 2e-3).  The
     issue's bar is 1 %; the bracket's width here is 0.5 %, so the boundaries must agree within it."""
@@ -235,18 +235,18 @@ def test_helix_boundaries_agree_between_mujoco_and_the_rotor_plant() -> None:
 
     found = {}
     for kind in ("analytic-rotors", "mujoco"):
-        setup = FlightSetup(preset("paper-x"), Helix(5.0, 1.0, 0.5), duration=3.0, plant=kind)
+        setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=3.0, plant=kind)
         found[kind] = simulated_boundary(setup, "el", rtol=5e-3, bracket=(13e3, 16e3)).ki_boundary
     assert abs(found["mujoco"] / found["analytic-rotors"] - 1.0) < 5e-3, found
 
 
 @pytest.mark.parametrize("kind", ["analytic-rotors", pytest.param("mujoco", marks=pytest.mark.mujoco)])
-def test_servo_torque_limit_bounds_the_rotor_acceleration_and_is_reported(kind: str) -> None:
+def test_servo_torque_limit_bounds_the_rotor_acceleration_and_is_reported(paper_x, kind: str) -> None:
     """A uniform speed step (no net yaw: the airframe does not turn) with ``motor_torque_max`` = u: each rotor
     accelerates at exactly u / J_r while limited, so after t its speed has grown by u t / J_r (RK4 integrates a
     constant exactly; MuJoCo's servo sees the same constant torque).  The plant reports the saturation."""
     u = 1e-3  # N m
-    v = preset("paper-x").replace(motor_torque_max=u)
+    v = paper_x.replace(motor_torque_max=u)
     plant = make_plant(kind, v, 1, plant_step=H)
     plant.reset(_level_hover_q())
     w0 = v.hover_speeds()
@@ -261,7 +261,7 @@ def test_servo_torque_limit_bounds_the_rotor_acceleration_and_is_reported(kind: 
 
 @pytest.mark.mujoco
 @pytest.mark.parametrize("rotor_inertia_scale", [1.0, 0.0])
-def test_recorded_allocation_is_the_one_flown_on_every_plant(rotor_inertia_scale):
+def test_recorded_allocation_is_the_one_flown_on_every_plant(paper_x, rotor_inertia_scale):
     """``FlightSetup.allocation_mode`` (what every result file records) decides "auto" from the plant's name and
     the controller (what is flown) from the plant object: both through ``resolve_allocation``, and they agree on
     every plant, with and without rotor inertia."""
@@ -270,7 +270,7 @@ def test_recorded_allocation_is_the_one_flown_on_every_plant(rotor_inertia_scale
     from fbl.sim.setup import FlightSetup
     from plants import PLANTS
 
-    veh = preset("paper-x")
+    veh = paper_x
     veh = replace(veh, rotor_inertia=veh.rotor_inertia * rotor_inertia_scale)
     for name in PLANTS:
         setup = FlightSetup(veh, Hover(), plant=name)

@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from fbl.control.controller import Controller, Gains
-from fbl.dynamics.vehicle import preset
 from fbl.errors import ParameterError
 from fbl.sim.closed_loop import fly, initial_state
 from fbl.sim.setup import FlightSetup, fly_gains
@@ -53,8 +52,8 @@ def test_bad_early_settings_are_refused() -> None:
             DetectorSettings(**kw)
 
 
-def test_fused_and_step_by_step_loops_stop_the_same_members_bit_for_bit() -> None:
-    v = preset("paper-x")
+def test_fused_and_step_by_step_loops_stop_the_same_members_bit_for_bit(paper_x) -> None:
+    v = paper_x
     traj = Helix(5.0, 1.0, 0.5)
     ki = np.array([4e3, 8e3, 12e3, 14.5e3, 15.5e3, 16.5e3, 30e3, 8e3])
     comps = ["el", "cel", "el", "cel", "el", "cel", "cel", "none"]
@@ -72,12 +71,12 @@ def test_fused_and_step_by_step_loops_stop_the_same_members_bit_for_bit() -> Non
 
 @pytest.mark.parametrize(("plant", "duration", "n"), [("analytic", 20.0, 48),
                                                  pytest.param("mujoco", 8.0, 12, marks=pytest.mark.mujoco)])
-def test_verdicts_with_early_stopping_equal_full_length_flights(plant: str, duration: float, n: int) -> None:
+def test_verdicts_with_early_stopping_equal_full_length_flights(paper_x, plant: str, duration: float, n: int) -> None:
     """The default K_i grid of ``fbl sweep`` (8e3 .. 20e3), both compensations, fewer points and (MuJoCo) a shorter
     horizon here; on MuJoCo the sweep's lumped-rotor model, as the sweeps fly it."""
     ki = np.linspace(8e3, 20e3, n)
     comps = ["el"] * n + ["cel"] * n
-    setup = FlightSetup(preset("paper-x"), Helix(5.0, 1.0, 0.5), duration=duration,
+    setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=duration,
                         plant="mujoco-lumped" if plant == "mujoco" else plant)
     full = fly_gains(setup, Gains(ki=np.tile(ki, 2)), comps)
     early = fly_gains(dataclasses.replace(setup, detector=EARLY), Gains(ki=np.tile(ki, 2)), comps)

@@ -59,8 +59,8 @@ def test_fused_loop_is_bit_identical_with_el_cel_mix_and_a_diverging_member():
     assert not fast.stable[2] and np.isfinite(fast.t_end[2]) and fast.t_end[2] < 1.2
 
 
-def test_fused_loop_is_bit_identical_with_clipping_substeps_and_another_sequence():
-    veh = preset("paper-x")
+def test_fused_loop_is_bit_identical_with_clipping_substeps_and_another_sequence(paper_x):
+    veh = paper_x
     w_h = float(veh.hover_speeds()[0])
     slow, fast = _fly_both([8e3, 3e5, 12e3], ["cel", "el", "el"], duration=0.6, speed_limits=(0.9 * w_h, 1.03 * w_h),
                            integrator="ode3", plant_step=5e-4, sequence="XYZ")
@@ -107,9 +107,9 @@ class _Tabulated:
         return np.stack([self.inner(float(t)).packed() for t in times]) * (1 + 1e-15)
 
 
-def test_a_trajectory_with_tabulate_feeds_both_loops_the_same_references():
+def test_a_trajectory_with_tabulate_feeds_both_loops_the_same_references(paper_x):
     traj = _Tabulated()
-    veh = preset("paper-x")
+    veh = paper_x
     q0 = initial_state(traj.inner, veh.mass, veh.gravity, kick=(0.02, 0.02, 0.02))
     out = []
     for fused in (False, True):
@@ -144,10 +144,10 @@ def test_a_batch_of_different_helices_with_a_dropped_member_is_bit_identical():
 
 
 @pytest.mark.parametrize("every", [1, 7])
-def test_recorded_flights_run_fused_and_record_what_the_step_loop_records(every):
+def test_recorded_flights_run_fused_and_record_what_the_step_loop_records(paper_x, every):
     """``record=True`` no longer forces the Python loop: the kernel writes the same series (NaN after a stop,
     the tick times while some member flies), for a batch with a diverging member and ``record_every`` 1 or 7."""
-    veh = preset("paper-x")
+    veh = paper_x
     traj = Helix()
     q0 = initial_state(traj, veh.mass, veh.gravity, kick=(0.02, 0.02, 0.02))
     ki, comps = np.array([8e3, 3e5, 15.5e3]), ["cel", "el", "el"]

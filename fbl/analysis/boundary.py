@@ -10,15 +10,20 @@ a factor ``candidates + 1`` per round until its width is ``rtol`` of its lower e
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from fbl.analysis.bisection import OK, check_rtol, narrow, widen_up
 from fbl.control.controller import Gains
 from fbl.errors import FblError, ParameterError, check_positive
 from fbl.sim.setup import FlightSetup, fly_gains
 
 __all__ = ["BoundaryResult", "simulated_boundary", "MIN_KICK", "MIN_KI_FRACTION"]
+
+
+def _num(x: float) -> str:
+    return f"{float(x):.6g}"
 
 
 @dataclass
@@ -54,6 +59,14 @@ class BoundaryResult:
     horizon_checked : float or None
         The longer flight [s] (2 x horizon) with which both ends of the bracket got the same verdicts
         (None if not checked).
+    theory : float or None, default None
+        A theory's boundary [1/s^3] the result is compared with (:func:`fbl.testing.ki_boundary` fills it).
+    theory_name : str, default "none"
+        What the theory is, in words (``"continuous Routh-Hurwitz K_p K_d"``, ``"the given value"``, ``"none"``).
+    lines : list of str
+        What was flown, in words (the first lines of :meth:`message`).
+    within_percent : float or None, default None
+        The allowance [%] on :attr:`relative_gap` that :attr:`within` checks (None: not checked).
     """
 
     ki_boundary: float
@@ -68,6 +81,10 @@ class BoundaryResult:
     saturated: bool = False
     horizon: float = float("nan")
     horizon_checked: float | None = None
+    theory: float | None = None
+    theory_name: str = "none"
+    lines: list[str] = field(default_factory=list)
+    within_percent: float | None = None
 
     @property
     def ok(self) -> bool:
@@ -80,6 +97,55 @@ class BoundaryResult:
                 "tolerance": self.rtol, "rounds": self.rounds, "flights": self.flights, "status": self.status,
                 "kick_rad": list(self.kick), "saturated": self.saturated, "horizon_s": self.horizon,
                 "horizon_checked_s": self.horizon_checked}
+
+    @property
+    def within(self) -> bool | None:
+        """Whether ``|relative_gap|`` is at most ``within_percent`` % (None without a theory or an allowance)."""
+        if self.theory is None or self.within_percent is None:
+            return None
+        return bool(abs(100.0 * self.relative_gap) <= self.within_percent)
+
+    @property
+    def relative_gap(self) -> float | None:
+        """``ki_boundary / theory - 1`` (None without a theory; 0 where both are 0, "no stable K_i")."""
+        if self.theory is None:
+            return None
+        if self.theory == 0.0:
+            return 0.0 if self.ki_boundary == 0.0 else float("inf")
+        return self.ki_boundary / self.theory - 1.0
+
+    def _bracket_rates(self) -> tuple[float | None, float | None]:
+        lo = hi = None
+        for entry in self.history:
+            for k, s, g in zip(entry["ki"], entry["stable"], entry["growth_rate"], strict=True):
+                if k == self.ki_stable and s:
+                    lo = g
+                if k == self.ki_unstable and not s:
+                    hi = g
+        return lo, hi
+
+    def message(self) -> str:
+        """The boundary, its bracket with the growth rates at its ends, and the theory (an assertion message)."""
+        lo, hi = self._bracket_rates()
+
+        def fmt(g: float | None) -> str:
+            return "n/a" if g is None else f"{g:+.4g} 1/s"
+
+        out = [f"K_i boundary : {_num(self.ki_boundary)} (stable at {_num(self.ki_stable)}, "
+               f"growth rate {fmt(lo)}; "
+               f"unstable at {_num(self.ki_unstable)}, growth rate {fmt(hi)}; {self.flights} flights, "
+               f"bisection rtol {self.rtol:g})",
+               f"status       : {self.status}; kick {tuple(float(k) for k in self.kick)} rad; horizon "
+               f"{self.horizon:g} s" + (f", confirmed with {self.horizon_checked:g} s flights"
+                                        if self.horizon_checked else "")]
+        if self.theory is not None:
+            gap = 100.0 * self.relative_gap
+            out.append(f"theory       : {self.theory_name} = {_num(self.theory)}; the boundary is "
+                       f"{abs(gap):.3g} % {'above' if gap >= 0 else 'below'} it")
+        return "\n".join(self.lines + out)
+
+    def __str__(self) -> str:
+        return self.message()
 
 
 #: the smallest kick [rad] (largest component) the bisection lowers to before it reports "saturated"
@@ -152,7 +218,7 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
     BoundaryResult
     """
     kp, kd = float(check_positive("kp", kp)), float(check_positive("kd", kd))
-    rtol = float(check_positive("rtol", rtol))
+    rtol = check_rtol(rtol)
     if not (isinstance(candidates, int) and candidates >= 1):
         raise ParameterError("candidates", candidates, "an integer >= 1")
     if setup.duration < 3 * setup.detector.window:
@@ -194,6 +260,14 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
         if kis:
             known.update(zip(kis, fly_kis(np.array(kis), duration), strict=True))
 
+    def stable_known(kis):
+        """The verdicts (stable) at one K_i or an array of them, flown where not yet known."""
+        if np.ndim(kis) == 0:
+            fly_known([kis])
+            return known[float(kis)][0]
+        fly_known(kis)
+        return [known[float(k)][0] for k in kis]
+
     def lower() -> bool:
         """Halve the kick (forgetting the verdicts flown with the old one); False if it is already the smallest."""
         nonlocal kick
@@ -229,18 +303,11 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
                 break
             i = grid.index(good[0])
             lo, hi = grid[i], grid[i - 1]
-        while known[hi][0]:
-            lo, hi = hi, 2.0 * hi
-            if hi > 1e3 * kpkd:
-                raise FblError(f"{compensation}: no unstable K_i found up to {hi:g}")
-            fly_known([hi])
-        while hi - lo > rtol * lo:
-            kis = np.linspace(lo, hi, candidates + 2)[1:-1]
-            fly_known(kis)
-            grid = np.concatenate([[lo], kis, [hi]])
-            ok = np.array([True] + [known[float(x)][0] for x in kis] + [False])
-            first_bad = int(np.argmin(ok))  # first unstable in the grid
-            lo, hi = float(grid[first_bad - 1]), float(grid[first_bad])
+        lo, hi, up = widen_up(stable_known, lo, hi, ceiling=1e3 * kpkd)
+        if up != OK:
+            raise FblError(f"{compensation}: no unstable K_i found up to {hi:g}")
+        a, b = narrow(lambda _, kis: np.array(stable_known(kis)), [lo], [hi], rtol, candidates)
+        lo, hi = float(a[0]), float(b[0])
         if known[lo][1] or known[hi][1]:
             if lower():
                 continue

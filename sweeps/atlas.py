@@ -59,10 +59,10 @@ from fbl.errors import ParameterError, check_choice, check_finite
 from fbl.io.dataset import Dataset
 from fbl.io.results import provenance, save_figure, write_json
 from trajectories.registry import TrajectorySpec
-from trajectories.shapes import Helix
+from trajectories.shapes import Helix, helix_rate_for_tilt
 
 __all__ = ["COMPS", "E_REF", "ZETA_BAND", "PUBLISHED_TUNINGS", "Atlas", "rotor_authority", "default_gain_ranges",
-           "helix_rate", "atlas", "reference_tuning", "published_penalties", "draw_cells", "phase_margin",
+           "atlas", "reference_tuning", "published_penalties", "draw_cells", "phase_margin",
            "penalty_at", "verify_cells", "Verification", "atlas_dataset", "plot_atlas", "write_atlas",
            "DATASET_FILE", "NETCDF_FILE", "CSV_FILE"]
 
@@ -85,12 +85,6 @@ PUBLISHED_TUNINGS: dict[str, list[tuple[str, float, float, str]]] = {
         ("RotorPy SE(3) default", 544.0, 46.64, "RotorPy SE3Control default kp_att, kd_att"),
     ],
 }
-
-
-def helix_rate(tilt_deg: np.ndarray | float, radius: float, gravity: float) -> np.ndarray:
-    """The angular rate W [rad/s] of a level helix of radius ``radius`` [m] tilted by ``tilt_deg``:
-    ``W = sqrt(g tan(tilt) / r)`` (the inverse of :func:`trajectories.shapes.helix_tilt`)."""
-    return np.sqrt(gravity * np.tan(np.radians(np.asarray(tilt_deg, dtype=float))) / radius)
 
 
 def rotor_authority(vehicle: Vehicle) -> np.ndarray:
@@ -352,7 +346,7 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
     kd = _check_grid("kd", kd, 0.0, np.inf, "1/s")
     settings = LoopSettings(vehicle, plant, rate, plant_step, integrator, sequence, allocation)
     KP, KD = np.meshgrid(kp, kd, indexing="ij")
-    W = helix_rate(tilts, radius, vehicle.gravity)
+    W = helix_rate_for_tilt(np.radians(tilts), radius, vehicle.gravity)
     groups = [Group(Helix(radius, float(w), climb), c, KP.ravel(), KD.ravel(), kp_pos, kd_pos)
               for w in W for c in COMPS]
     b = ki_boundaries(linearize_groups(settings, groups), rtol)
@@ -557,7 +551,7 @@ class Verification:
 def draw_cells(a: Atlas, n: int, seed: int = 0) -> list[tuple[int, int, int, int, str]]:
     """``n`` cells (tilt, kp, kd, comp indices and why) drawn at random across the atlas's flyable region where the
     boundary exists: a third among the highest-penalty cells (top decile), a third next to a no-stable-K_i cell,
-    the rest uniform.
+    the rest uniform; each third half E-L and half c-E-L where both have cells.
 
     Parameters
     ----------
@@ -598,9 +592,19 @@ def draw_cells(a: Atlas, n: int, seed: int = 0) -> list[tuple[int, int, int, int
                 picks.append((*cell, why))
                 got += 1
 
-    take(high, n // 3, "high penalty")
-    take(ok & near, n // 3, "next to no stable K_i")
-    take(ok, n - len(picks), "uniform")
+    comp_is = np.zeros_like(ok)
+
+    def per_comp(pool: np.ndarray, k: int, why: str) -> None:
+        """Half the quota from each compensation where it has cells (the rest from the other)."""
+        for c in (0, 1):
+            comp_is[:] = False
+            comp_is[..., c] = True
+            take(pool & comp_is, (k + 1 - c) // 2, why)
+        take(pool, k - sum(1 for p in picks if p[4] == why), why)
+
+    per_comp(high, n // 3, "high penalty")
+    per_comp(ok & near, n // 3, "next to no stable K_i")
+    per_comp(ok, n - len(picks), "uniform")
     return picks[:n]
 
 
@@ -639,7 +643,8 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     s = a.settings
     rows = []
     for t, i, j, c, why in (cells if cells is not None else draw_cells(a, n, seed)):
-        traj = Helix(a.radius, float(helix_rate(a.tilts_deg[t], a.radius, a.vehicle.gravity)), a.climb)
+        w = float(helix_rate_for_tilt(np.radians(a.tilts_deg[t]), a.radius, a.vehicle.gravity))
+        traj = Helix(a.radius, w, a.climb)
         setup = FlightSetup(a.vehicle, traj, duration=duration, plant=s.plant, rate=s.rate, plant_step=s.plant_step,
                             integrator=s.integrator, sequence=s.sequence, allocation=s.allocation)
         r = simulated_boundary(setup, COMPS[c], float(a.kp[i]), float(a.kd[j]), a.kp_pos, a.kd_pos, rtol=1e-3)

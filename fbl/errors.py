@@ -33,12 +33,15 @@ class ParameterError(FblError, ValueError):
         The value received.
     valid : str
         A human-readable statement of the valid range.
+    detail : str
+        Why, or what was found (may be empty).
     """
 
     def __init__(self, name: str, value: object, valid: str, detail: str = "") -> None:
         self.name = name
         self.value = value
         self.valid = valid
+        self.detail = detail
         msg = f"{name} = {_short(value)} is invalid: expected {valid}"
         if detail:
             msg += f" ({detail})"

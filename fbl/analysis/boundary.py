@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from fbl.control.controller import Gains
-from fbl.errors import FblError, ParameterError, check_positive
+from fbl.errors import FblError, ParameterError, check_finite, check_positive
 from fbl.sim.setup import FlightSetup, fly_gains
 
 __all__ = ["BoundaryResult", "simulated_boundary", "MIN_KICK", "MIN_KI_FRACTION"]
@@ -88,11 +88,56 @@ MIN_KICK = 1e-6
 MIN_KI_FRACTION = 1e-4
 
 
+#: the most K_i candidates one bisection round flies (one batch)
+MAX_CANDIDATES = 1024
+
+
+def check_rtol(rtol: object, name: str = "rtol") -> float:
+    """A bisection's relative tolerance: finite, in (0, 0.5) (the final bracket's width over its lower end; at
+    0.5 or more the "boundary" is a factor-of-1.5 guess).  Else :class:`ParameterError` naming ``name``."""
+    try:
+        value = float(check_finite(name, rtol))
+    except ParameterError:
+        value = float("nan")  # NaN, infinity or not a number: the range below says what is expected
+    if not 0 < value < 0.5:
+        raise ParameterError(name, rtol, "a relative tolerance in (0, 0.5): the final bracket's width over its "
+                             "lower end")
+    return value
+
+
+def check_candidates(candidates: object, name: str = "candidates") -> int:
+    """K_i values per bisection round: an integer in [1, :data:`MAX_CANDIDATES`], else :class:`ParameterError`."""
+    if isinstance(candidates, bool) or not isinstance(candidates, int | np.integer) \
+            or not 1 <= candidates <= MAX_CANDIDATES:
+        raise ParameterError(name, candidates, f"an integer in [1, {MAX_CANDIDATES}] (K_i values flown per round)")
+    return int(candidates)
+
+
+def check_kick(kick: object, name: str = "setup.kick", allow: str = "allow_zero_kick=True") -> None:
+    """Refuse a kick [rad] with no non-zero component (a bisection needs the attitude modes excited); the
+    message says how to accept one anyway (``allow``)."""
+    if not np.any(check_finite(name, kick) != 0):
+        raise ParameterError(name, tuple(np.ravel(np.asarray(kick, dtype=float)).tolist()),
+                             f"a kick with a component != 0 rad (or {allow})", "a run started on the reference without one may "
+                             "never leave its equilibrium, and every K_i would look stable")
+
+
+def check_max_duration(max_duration: float | None, duration: float, name: str = "max_duration") -> float:
+    """The horizon check's longest flight [s]: default 16 x ``duration``; given, finite and >= ``duration``."""
+    if max_duration is None:
+        return 16.0 * float(duration)
+    value = float(check_finite(name, max_duration))
+    if value < duration:
+        raise ParameterError(name, max_duration, f"a longest flight >= the flight time {duration:g} s")
+    return value
+
+
 def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.kp, kd: float = Gains.kd,
                        kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
                        bracket: tuple[float, float] | None = None, rtol: float = 1e-3, candidates: int = 8,
                        on_round: Callable[[dict], None] | None = None, *, lower_kick: bool = True,
-                       check_horizon: bool = True, max_duration: float | None = None) -> BoundaryResult:
+                       check_horizon: bool = True, max_duration: float | None = None,
+                       allow_zero_kick: bool = False) -> BoundaryResult:
     """Largest K_i for which the closed loop on ``setup`` is stable in the small-signal sense, to ``rtol``.
 
     Bisection on K_i, ``candidates`` values per round flown as one batch; a flight counts as stable only
@@ -146,21 +191,21 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
         Confirm the bracket with flights of twice the horizon (and lengthen it if they disagree).
     max_duration : float, optional
         The longest horizon [s] tried; default 16 x ``setup.duration``.
+    allow_zero_kick : bool, default False
+        Accept ``setup.kick = (0, 0, 0)`` (refused otherwise: only a trajectory's own excitation, if any, would
+        reveal an unstable K_i).
 
     Returns
     -------
     BoundaryResult
     """
     kp, kd = float(check_positive("kp", kp)), float(check_positive("kd", kd))
-    rtol = float(check_positive("rtol", rtol))
-    if not (isinstance(candidates, int) and candidates >= 1):
-        raise ParameterError("candidates", candidates, "an integer >= 1")
-    if setup.duration < 3 * setup.detector.window:
-        raise ParameterError("setup.duration", setup.duration,
-                             f"a flight time >= {3 * setup.detector.window:g} s (3 detector windows, the fewest "
-                             "the growth rate is fitted over)")
-    max_duration = 16.0 * setup.duration if max_duration is None else float(check_positive("max_duration",
-                                                                                        max_duration))
+    rtol = check_rtol(rtol)
+    candidates = check_candidates(candidates)
+    setup.detector.check_duration(setup.duration, "setup.duration")
+    if not allow_zero_kick:
+        check_kick(setup.kick)
+    max_duration = check_max_duration(max_duration, setup.duration)
     kpkd = kp * kd
     lo, hi = bracket if bracket is not None else (0.25 * kpkd, 1.5 * kpkd)
     lo, hi = float(check_positive("bracket[0]", lo)), float(hi)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, field
 
+from fbl.analysis.boundary import check_candidates, check_kick, check_max_duration, check_rtol
 from fbl.cli.common import (
     Formatter,
     OutputSpec,
@@ -31,7 +32,8 @@ class BoundarySpec:
     """One bisection of ``fbl boundary`` (:func:`fbl.analysis.boundary.simulated_boundary`): the setup, the
     compensation, the gains other than K_i (defaults :class:`Gains`), the bisection's relative tolerance,
     candidates per round, whether the kick may be halved (``lower_kick``), whether the bracket is confirmed with
-    longer flights (``check_horizon``, up to ``max_duration`` [s])."""
+    longer flights (``check_horizon``, up to ``max_duration`` [s]), whether a zero kick is accepted
+    (``allow_zero_kick``)."""
 
     setup: FlightSetup
     comp: str = CompensationName.CEL.value
@@ -44,6 +46,7 @@ class BoundarySpec:
     lower_kick: bool = True
     check_horizon: bool = True
     max_duration: float | None = None
+    allow_zero_kick: bool = False
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
@@ -67,6 +70,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="do not confirm the bracket with flights twice as long (nor extend the horizon)")
     p.add_argument("--max-duration", type=float, default=None,
                    help="longest flight [s] the horizon check may use (default 16 x --duration)")
+    p.add_argument("--allow-zero-kick", action="store_true",
+                   help="accept --kick 0 0 0 (refused otherwise: without a kick a run started on the reference may "
+                        "never leave its equilibrium, and every K_i looks stable)")
     add_gain_options(p)
     add_flight_options(p, plant="analytic", duration=8.0)
     add_output_options(p)
@@ -74,11 +80,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def spec_from_args(args: argparse.Namespace) -> BoundarySpec:
-    """The :class:`BoundarySpec` of the parsed options."""
-    return BoundarySpec(setup=setup_from_args(args), comp=args.comp, kp=args.kp, kd=args.kd, kp_pos=args.kp_pos,
+    """The :class:`BoundarySpec` of the parsed options (the bisection's and the horizon's checked here, under the
+    options' names, before any flight)."""
+    setup = setup_from_args(args)
+    check_rtol(args.tolerance, "--tolerance")
+    check_candidates(args.candidates, "--candidates")
+    setup.detector.check_duration(setup.duration, "--duration")
+    if not args.allow_zero_kick:
+        check_kick(setup.kick, "--kick", "--allow-zero-kick")
+    check_max_duration(args.max_duration, setup.duration, "--max-duration")
+    return BoundarySpec(setup=setup, comp=args.comp, kp=args.kp, kd=args.kd, kp_pos=args.kp_pos,
                         kd_pos=args.kd_pos, tolerance=args.tolerance, candidates=args.candidates,
                         lower_kick=not args.keep_kick, check_horizon=not args.no_horizon_check,
-                        max_duration=args.max_duration, output=output_from_args(args))
+                        max_duration=args.max_duration, allow_zero_kick=args.allow_zero_kick,
+                        output=output_from_args(args))
 
 
 def run(spec: BoundarySpec) -> int:
@@ -106,7 +121,8 @@ def _run(spec: BoundarySpec, out) -> int:
     try:
         res = simulated_boundary(setup, comp, kp, kd, kp_pos, kd_pos, rtol=spec.tolerance,
                                  candidates=spec.candidates, on_round=on_round, lower_kick=spec.lower_kick,
-                                 check_horizon=spec.check_horizon, max_duration=spec.max_duration)
+                                 check_horizon=spec.check_horizon, max_duration=spec.max_duration,
+                                 allow_zero_kick=spec.allow_zero_kick)
     finally:
         if bar is not None:
             bar.close()
@@ -151,8 +167,10 @@ def _run(spec: BoundarySpec, out) -> int:
                   "boundary of a saturating loop, not the small-signal boundary")
         elif res.status == "horizon not resolved":
             print("  WARNING: the verdicts near the boundary still changed at the longest horizon tried")
+        lin = (f"{th['linearized']:.6g}" if th["linearized"] is not None
+               else f"not computed ({th.get('linearized_error', 'no result')})")
         print(f"  theory: Routh-Hurwitz {th['routh_hurwitz']:.6g}, sampled axis loop {th['sampled_axis']:.6g}, "
-              f"linearised closed loop {th['linearized']}")
+              f"linearised closed loop {lin}")
         if out is not None:
             print(f"wrote {out}/" + ", ".join(p.name for p in written))
     return 0

@@ -25,6 +25,7 @@ from fbl.dynamics.integrators import INTEGRATORS
 from fbl.dynamics.vehicle import load_vehicle
 from fbl.errors import FblError, ParameterError
 from fbl.io.results import results_dir, to_jsonable, writable_dir
+from fbl.sim.setup import STARTS as SETUP_STARTS
 from fbl.sim.setup import FlightSetup
 from fbl.sim.stability import DetectorSettings
 from plants import PLANTS
@@ -39,7 +40,7 @@ DEFAULT_VEHICLE = "paper-x"
 BASIC_TRAJECTORIES = (TrajectoryName.HELIX.value, TrajectoryName.HOVER.value)
 
 #: How the initial state is chosen (:func:`fbl.sim.closed_loop.initial_state`).
-STARTS = ("reference", "rest")
+STARTS = SETUP_STARTS
 
 
 # ------------------------------------------------------------------------------ option declarations
@@ -150,15 +151,26 @@ def setup_from_args(args: argparse.Namespace) -> FlightSetup:
         raise ParameterError("--duration", args.duration, "a finite flight time > 0 s")
     if not (math.isfinite(args.rate) and args.rate > 0):  # before anything counts ticks (progress bars)
         raise ParameterError("--rate", args.rate, "a finite control rate > 0 Hz")
-    return FlightSetup(
-        vehicle=load_vehicle(args.vehicle), trajectory=trajectory_spec_from_args(args).build(),
-        duration=args.duration, plant=args.plant, rate=args.rate, plant_step=args.plant_step,
-        integrator=args.integrator, sequence=kin.check_sequence(args.sequence), start=args.start,
-        kick=tuple(args.kick),
-        detector=DetectorSettings(window=args.window, sigma_tol=args.sigma_tol, error_bound=args.error_bound,
-                                  amplitude=args.amplitude, decay_tol=args.decay_tol),
-        allocation=getattr(args, "allocation", FlightSetup.allocation),
-    )
+    vehicle, trajectory = load_vehicle(args.vehicle), trajectory_spec_from_args(args).build()
+    try:  # the library checks every field; its errors are reported under the option's name
+        return FlightSetup(
+            vehicle=vehicle, trajectory=trajectory,
+            duration=args.duration, plant=args.plant, rate=args.rate, plant_step=args.plant_step,
+            integrator=args.integrator, sequence=kin.check_sequence(args.sequence), start=args.start,
+            kick=tuple(args.kick),
+            detector=DetectorSettings(window=args.window, sigma_tol=args.sigma_tol, error_bound=args.error_bound,
+                                      amplitude=args.amplitude, decay_tol=args.decay_tol),
+            allocation=getattr(args, "allocation", FlightSetup.allocation),
+        )
+    except ParameterError as exc:
+        raise as_option(exc) from None
+
+
+def as_option(exc: ParameterError) -> ParameterError:
+    """The library's :class:`ParameterError` for a field (``sigma_tol``) renamed to its option (``--sigma-tol``)."""
+    if exc.name.startswith("-") or not exc.name.replace("_", "").isalnum():
+        return exc
+    return ParameterError("--" + exc.name.replace("_", "-"), exc.value, exc.valid, exc.detail)
 
 
 def config_of(args: argparse.Namespace) -> dict:

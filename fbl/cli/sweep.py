@@ -44,6 +44,7 @@ from fbl.cli.common import (
 from fbl.control.compensation import COMPENSATIONS
 from fbl.errors import ParameterError
 from fbl.io.results import write_json
+from fbl.sim.budget import MAX_GRID_POINTS, check_budget, sweep_bytes
 from plants import PLANTS
 from sweeps.distributed import DEFAULT_CHUNK_SIZE, MANIFEST
 from sweeps.stability_map import SweepSpec
@@ -116,9 +117,22 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _grid(name: str, spec) -> np.ndarray:
     lo, hi, n = spec
-    if not (n >= 1 and float(n).is_integer() and 0 < lo <= hi):
-        raise ParameterError(name, list(spec), "MIN MAX N with 0 < MIN <= MAX and an integer N >= 1")
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi and np.isfinite(n) and float(n).is_integer()
+            and 1 <= n <= MAX_GRID_POINTS):
+        raise ParameterError(name, list(spec), f"MIN MAX N with finite 0 < MIN <= MAX and an integer N in "
+                             f"[1, {MAX_GRID_POINTS:g}]")
     return np.linspace(lo, hi, int(n))
+
+
+def check_sweep_budget(grid: SweepSpec) -> None:
+    """Refuse, before any flight, a sweep whose results and flying chunk cannot fit in memory
+    (:func:`fbl.sim.budget.check_budget`), naming the grid options and how to shrink it."""
+    s = grid.setup
+    windows = int(s.duration / s.detector.window) + 1
+    runs = len(grid.plants) * grid.runs_per_plant
+    check_budget("--ki-range/--kp-range", f"{runs:g} runs", sweep_bytes(runs, grid.chunk_size, grid.n_ticks, windows),
+                 "use fewer grid points (N), compensations or plants, or a smaller --chunk-size",
+                 member_steps=float(runs) * grid.n_ticks)
 
 
 def restore_options(args: argparse.Namespace) -> list[str]:
@@ -197,6 +211,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepCommandSpec:
         raise ParameterError("--chunk-size", args.chunk_size, "an integer >= 1")
     grid = SweepSpec(setup, kp, ki, args.kd, tuple(args.comps), plants, args.kp_pos, args.kd_pos, args.chunk_size,
                      lumped=not args.per_rotor)
+    check_sweep_budget(grid)
     return SweepCommandSpec(grid=grid, full_horizon=args.full_horizon, scheduler=args.scheduler,
                             scheduler_file=args.scheduler_file, resume=args.resume is not None,
                             output=output_from_args(args))

@@ -6,19 +6,25 @@ trajectory, plant, timing, start, kick, detector, allocation) and flies a batch 
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from fbl.control.controller import ALLOCATIONS, Controller, Gains, resolve_allocation
 from fbl.dynamics import kinematics as kin
-from fbl.dynamics.vehicle import Vehicle
-from fbl.errors import check_choice
+from fbl.dynamics.integrators import INTEGRATORS
+from fbl.dynamics.vehicle import Vehicle, load_vehicle
+from fbl.errors import ParameterError, check_choice, check_finite
 from fbl.sim.closed_loop import FlightResult, fly, initial_state
 from fbl.sim.stability import DetectorSettings
 from trajectories.reference import Trajectory
 
-__all__ = ["FlightSetup", "fly_gains"]
+__all__ = ["FlightSetup", "fly_gains", "STARTS"]
+
+#: How the initial state is chosen (:func:`fbl.sim.closed_loop.initial_state`).
+STARTS = ("reference", "rest")
 
 
 @dataclass(frozen=True)
@@ -27,8 +33,9 @@ class FlightSetup:
 
     Parameters
     ----------
-    vehicle : Vehicle
-        The vehicle (plant and controller model alike).
+    vehicle : Vehicle or str
+        The vehicle (plant and controller model alike); a preset name or a vehicle .toml file is loaded
+        (:func:`fbl.dynamics.vehicle.load_vehicle`).
     trajectory : Trajectory
         The reference (:mod:`trajectories`).
     duration : float, default 10
@@ -72,7 +79,40 @@ class FlightSetup:
     allocation: str = "auto"
 
     def __post_init__(self) -> None:
+        """Check every field at construction (a bad one fails here, naming it, not later at fly time)."""
+        from plants import PLANTS, ROTOR_DYNAMICS
+
+        if isinstance(self.vehicle, str):  # a preset name or a vehicle .toml file
+            object.__setattr__(self, "vehicle", load_vehicle(self.vehicle))
+        if not isinstance(self.vehicle, Vehicle):
+            raise ParameterError("vehicle", self.vehicle, "a fbl.dynamics.vehicle.Vehicle, a preset name or a "
+                                 "vehicle .toml file")
+        if not isinstance(self.trajectory, Trajectory):
+            raise ParameterError("trajectory", self.trajectory, "a trajectory: an object with __call__(t) -> "
+                                 "Reference and batch_size (trajectories.reference.Trajectory)")
+        for name, valid in (("duration", "a finite flight time > 0 s"), ("rate", "a finite control rate > 0 Hz"),
+                            ("plant_step", "a finite integration step > 0 s")):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value)
+                                                                                      and value > 0):
+                raise ParameterError(name, value, valid)
+            object.__setattr__(self, name, float(value))
+        check_choice("plant", self.plant, PLANTS)
+        check_choice("integrator", self.integrator, tuple(INTEGRATORS))
+        object.__setattr__(self, "sequence", kin.check_sequence(self.sequence))
+        check_choice("start", self.start, STARTS)
+        kick = check_finite("kick", self.kick)
+        if kick.shape != (3,):
+            raise ParameterError("kick", self.kick, "3 angles [rad] (dphi, dtheta, dpsi)")
+        object.__setattr__(self, "kick", tuple(float(k) for k in kick))
+        if not isinstance(self.detector, DetectorSettings):
+            raise ParameterError("detector", self.detector, "a fbl.sim.stability.DetectorSettings")
         check_choice("allocation", self.allocation, ("auto",) + ALLOCATIONS)
+        if self.allocation == "reaction" and self.plant not in ROTOR_DYNAMICS:
+            raise ParameterError("allocation", self.allocation, f"'static' or 'auto' on the {self.plant} plant, or a "
+                                 f"plant with rotor dynamics ({', '.join(ROTOR_DYNAMICS)})",
+                                 "the reaction allocation inverts the rotors' reaction torque and motor lag; this "
+                                 "plant has no rotor states, so it would invert what is not there")
 
     @property
     def allocation_mode(self) -> str:

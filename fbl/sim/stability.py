@@ -167,6 +167,25 @@ class DetectorSettings:
         for name in ("early_margin", "early_z"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ParameterError(name, getattr(self, name), "a finite value >= 0")
+        if not (np.isfinite(self.sigma_tol) and self.sigma_tol >= 0):  # < 0 calls decaying runs unstable
+            raise ParameterError("sigma_tol", self.sigma_tol, "a growth-rate threshold >= 0 1/s (a negative one "
+                                 "calls runs that decay unstable)")
+        if not (np.isfinite(self.floor) and self.floor >= 0):
+            raise ParameterError("floor", self.floor, "an envelope floor >= 0 rad")
+
+    @property
+    def min_duration(self) -> float:
+        """The shortest flight [s] the detector can judge: 3 windows, the fewest a growth rate is fitted over."""
+        return 3.0 * self.window
+
+    def check_duration(self, duration: float, name: str = "duration") -> float:
+        """``duration`` [s] if a flight that long can be judged (>= :attr:`min_duration`), else
+        :class:`ParameterError` naming ``name`` (a shorter flight is "undetermined", a NaN growth rate)."""
+        if not (np.isfinite(duration) and duration >= self.min_duration):
+            raise ParameterError(name, duration, f"a flight time >= {self.min_duration:g} s (3 detector windows of "
+                                 f"{self.window:g} s, the fewest the growth rate is fitted over; a shorter flight "
+                                 "has no verdict)")
+        return float(duration)
 
     def early_constants(self) -> tuple:
         """The flat tuple :func:`early_decision` takes (``early`` first)."""

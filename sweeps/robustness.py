@@ -39,7 +39,7 @@ from fbl.sim.closed_loop import fly, initial_state
 from fbl.sim.stability import DetectorSettings
 from trajectories.reference import Trajectory
 
-__all__ = ["Variant", "FACTORS", "variant", "robustness_curve", "plot_robustness",
+__all__ = ["Variant", "FACTORS", "variant", "check_curve", "robustness_curve", "plot_robustness",
            "write_robustness"]
 
 
@@ -127,6 +127,50 @@ def _fly_variants(variants: list[Variant], comps: list[str], gains: Gains, traje
     return stable
 
 
+def check_curve(factor: str, values: Sequence[float], vehicle: Vehicle, comps: Sequence[str], rate: float,
+                duration: float, rtol: float, candidates: int, detector: DetectorSettings,
+                names: dict[str, str] | None = None, unit_scale: float = 1.0) -> list[Variant]:
+    """Check one curve's request before any flight; returns its variants.
+
+    Each value must make a variant (:func:`variant`), an output delay must be shorter than the flight, the
+    flight at least 3 detector windows long, ``rtol`` in (0, 0.5), ``candidates`` an integer >= 1, and one
+    bisection round (every (compensation, value) point's candidates in one batch, with its delay line) must fit
+    in memory (:func:`fbl.sim.budget.check_budget`).  ``names`` maps the parameters to the options a user typed
+    (``{"rtol": "--tolerance"}``); a :class:`ParameterError` names those, with the values times ``unit_scale``
+    (1e3: the milliseconds of ``--delays-ms``).
+    """
+    from fbl.analysis.boundary import check_candidates, check_rtol
+    from fbl.sim.budget import check_budget, flight_bytes
+
+    names = names or {}
+    n = {k: names.get(k, k) for k in ("values", "duration", "rtol", "candidates")}
+    check_rtol(rtol, n["rtol"])
+    check_candidates(candidates, n["candidates"])
+    detector.check_duration(duration, n["duration"])
+    values = np.atleast_1d(np.asarray(values, dtype=float))
+    if values.ndim != 1 or values.size == 0:
+        raise ParameterError(n["values"], values.tolist(), f"one or more values of {factor}")
+    unit = "ms" if unit_scale == 1e3 else "s"
+    shown = (values * unit_scale).tolist()
+    if factor == "delay" and np.any(values >= duration):
+        raise ParameterError(n["values"], shown, f"output delays shorter than the flight ({duration * unit_scale:g} "
+                             f"{unit}): a longer one never lets the controller act")
+    for v, w in zip(values, shown, strict=True):
+        try:
+            variant(factor, vehicle, v, rate)
+        except ParameterError as exc:
+            raise ParameterError(n["values"], w, exc.valid if unit_scale == 1.0 else
+                                 exc.valid + f" [given in {unit}: x {unit_scale:g}]", exc.detail) from None
+    variants = [variant(factor, vehicle, v, rate) for v in values]
+    batch = len(comps) * values.size * candidates
+    ticks = int(round(duration * rate))
+    delay = max(v.delay_ticks for v in variants)
+    check_budget(n["values"], shown, flight_bytes(batch, ticks, windows=int(duration / detector.window) + 1,
+                                                            delay_ticks=delay, n_rotors=vehicle.n_rotors),
+                 "use fewer values or candidates, or shorter delays", member_steps=float(batch) * ticks)
+    return variants
+
+
 def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, trajectory: Trajectory,
                      trajectory_name: str = "helix", comps: Sequence[str] = ("el", "cel"), kp: float = Gains.kp,
                      kd: float = Gains.kd, kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
@@ -149,7 +193,7 @@ def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, tra
     values = np.asarray(values, dtype=float)
     comps = list(comps)
     detector = detector if detector is not None else DetectorSettings(error_bound=50.0 * float(np.max(np.abs(kick))))
-    variants = [variant(factor, vehicle, v, rate) for v in values]
+    variants = check_curve(factor, values, vehicle, comps, rate, duration, rtol, candidates, detector)
     points = [(c, i) for c in comps for i in range(values.size)]
     lo, hi = bracket if bracket is not None else (0.1 * kp * kd, 1.5 * kp * kd)
 

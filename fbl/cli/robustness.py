@@ -34,6 +34,10 @@ from trajectories.registry import TrajectorySpec
 
 COMPS = (CompensationName.EL.value, CompensationName.CEL.value)
 FACTOR_NAMES = ("delay", "model_error", "inertia_error", "motor_lag")
+#: the option that gives each factor's values
+OPTION_OF = {"delay": "--delays-ms", "model_error": "--scales", "inertia_error": "--scales", "motor_lag": "--lags-ms"}
+#: the attitude kick [rad] of every run (sweeps.robustness.robustness_curve's default)
+KICK = 1e-3
 
 
 @dataclass(frozen=True)
@@ -101,7 +105,8 @@ def spec_from_args(args: argparse.Namespace) -> RobustnessSpec:
 def run(spec: RobustnessSpec) -> int:
     """Compute the curves, write robustness.png and the datasets, report; returns the exit status."""
     from fbl.dynamics.vehicle import load_vehicle
-    from sweeps.robustness import FACTORS, robustness_curve, variant, write_robustness
+    from fbl.sim.stability import DetectorSettings
+    from sweeps.robustness import FACTORS, check_curve, robustness_curve, variant, write_robustness
 
     if not (np.isfinite(spec.duration) and spec.duration > 0):
         raise ParameterError("duration", spec.duration, "a flight time > 0 s")
@@ -111,8 +116,9 @@ def run(spec: RobustnessSpec) -> int:
     values = {"delay": np.array(spec.delays_ms) * 1e-3, "model_error": np.array(spec.scales),
               "inertia_error": np.array(spec.scales),
               "motor_lag": np.array(spec.lags_ms) * 1e-3}
-    curves, pending = [], {}
-    for f in spec.factors:
+    detector = DetectorSettings(error_bound=50.0 * KICK)  # robustness_curve's default at its default kick
+    pending: dict[str, str] = {}
+    for f in spec.factors:  # every curve's request checked before the first flight
         try:
             variant(f, vehicle, float(values[f][0]), spec.rate)
         except ParameterError as exc:
@@ -120,10 +126,18 @@ def run(spec: RobustnessSpec) -> int:
                 pending[f] = str(exc)
                 print(f"fbl robustness: {f} pending: {exc}", file=sys.stderr)
                 continue
-            raise
+            if exc.name != f:
+                raise
+        check_curve(f, values[f], vehicle, spec.comps, spec.rate, spec.duration, spec.tolerance, spec.candidates,
+                    detector, {"values": OPTION_OF[f], "duration": "--duration", "rtol": "--tolerance",
+                               "candidates": "--candidates"}, FACTORS[f][2])
+    curves = []
+    for f in spec.factors:
+        if f in pending:
+            continue
         curves.append(robustness_curve(f, values[f], vehicle, traj, ts.name, tuple(spec.comps), spec.kp,
                                        spec.kd, spec.kp_pos, spec.kd_pos, spec.rate, spec.duration,
-                                       rtol=spec.tolerance, candidates=spec.candidates))
+                                       rtol=spec.tolerance, candidates=spec.candidates, detector=detector))
     o = spec.output
     with output_dir(o, "robustness") as out:
         if out is not None and curves:
@@ -131,7 +145,8 @@ def run(spec: RobustnessSpec) -> int:
     obj = {"curves": {ds.attrs["factor"]: {"values": ds.coords[ds.attrs["factor"]].data,
                                            "comps": ds.coords["comp"].data,
                                            "ki_boundary": ds["ki_boundary"], "ki_stable": ds["ki_stable"],
-                                           "ki_unstable": ds["ki_unstable"], "flights": ds.attrs["flights"]}
+                                           "ki_unstable": ds["ki_unstable"], "status": ds["status"],
+                                           "flights": ds.attrs["flights"]}
                       for ds in curves},
            "pending": pending, "trajectory": ts.name, "out": str(out) if out else None}
     if o.json:
@@ -142,8 +157,21 @@ def run(spec: RobustnessSpec) -> int:
             scale = FACTORS[f][2]
             print(f"{f}: {FACTORS[f][1]}  ({ds.attrs['flights']} flights, {ds.attrs['rounds']} rounds)")
             for j, v in enumerate(ds.coords[f].data):
-                row = "  ".join(f"{c} {ds['ki_boundary'][i, j]:9.0f}" for i, c in enumerate(ds.coords["comp"].data))
+                row = "  ".join(f"{c} {_boundary_text(ds, i, j)}" for i, c in enumerate(ds.coords["comp"].data))
                 print(f"  {v * scale:8.3g}  {row}")
         if out is not None and curves:
-            print(f"wrote {out}/robustness.png and robustness_<factor>.fbl")
+            names = ", ".join(f"robustness_{ds.attrs['factor']}.fbl" for ds in curves)
+            print(f"wrote {out}/robustness.png (+ PDF), {names}, robustness.json")
     return 0
+
+
+def _boundary_text(ds, i: int, j: int) -> str:
+    """The boundary of point (comp i, value j) as printed: a number, or what the bisection found instead (its
+    status: unstable at every K_i of the bracket, stable at its top), never NaN shown as a number."""
+    value, status = float(ds["ki_boundary"][i, j]), str(ds["status"][i, j])
+    lo, hi = ds.attrs["bracket"]
+    if status == "unstable at the stable end":
+        return f"unstable at every K_i >= {lo:g}"
+    if status == "stable at the unstable end":
+        return f"stable up to K_i {hi:g} (the bracket's top)"
+    return f"{value:9.0f}" if np.isfinite(value) else f"{'n/a':>9} ({status})"

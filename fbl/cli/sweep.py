@@ -201,7 +201,11 @@ def spec_from_args(args: argparse.Namespace) -> SweepCommandSpec:
             raise ParameterError("--resume", str(args.resume), "the output directory of an interrupted sweep")
         restore_options(args)
         args.out = args.resume
+    if args.plants and args.plant != _DEFAULTS.get("plant", args.plant) and args.plant not in args.plants:
+        raise ParameterError("--plant", args.plant, f"left out when --plants is given (--plants "
+                             f"{' '.join(args.plants)} is what is flown), or one of them")
     setup = setup_from_args(args)
+    setup.detector.check_duration(setup.duration, "--duration")
     ki = _grid("--ki-range", args.ki_range)
     kp = _grid("--kp-range", args.kp_range) if args.kp_range is not None else np.array([args.kp])
     plants = tuple(args.plants) if args.plants else (args.plant,)

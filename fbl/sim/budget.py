@@ -71,7 +71,17 @@ def memory_limit() -> int:
 
 
 def fmt_bytes(n: float) -> str:
-    """``n`` bytes as a short human-readable size (``1.5 GiB``)."""
+    """``n`` bytes as a short human-readable size (``1.5 GiB``).
+
+    Parameters
+    ----------
+    n : float
+        Bytes.
+
+    Returns
+    -------
+    str
+    """
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if abs(n) < 1024 or unit == "PiB":
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.3g} {unit}"

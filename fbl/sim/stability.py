@@ -180,7 +180,19 @@ class DetectorSettings:
 
     def check_duration(self, duration: float, name: str = "duration") -> float:
         """``duration`` [s] if a flight that long can be judged (>= :attr:`min_duration`), else
-        :class:`ParameterError` naming ``name`` (a shorter flight is "undetermined", a NaN growth rate)."""
+        :class:`ParameterError` naming ``name`` (a shorter flight is "undetermined", a NaN growth rate).
+
+        Parameters
+        ----------
+        duration : float
+            Flight time [s].
+        name : str, default "duration"
+            The parameter (or option) the error names.
+
+        Returns
+        -------
+        float
+        """
         if not (np.isfinite(duration) and duration >= self.min_duration):
             raise ParameterError(name, duration, f"a flight time >= {self.min_duration:g} s (3 detector windows of "
                                  f"{self.window:g} s, the fewest the growth rate is fitted over; a shorter flight "

@@ -73,6 +73,15 @@ def interrupted_message(args: argparse.Namespace) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; its exit status (0, 2 for an error, 130 for Ctrl-C).  No command writes over a file it
+    read (:func:`fbl.io.reading.track_inputs`)."""
+    from fbl.io.reading import track_inputs
+
+    with track_inputs():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     try:
         args = parse_args(parser, argv)  # argv with --config FILE.toml merged in (flags override the file)

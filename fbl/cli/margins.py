@@ -92,12 +92,46 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=as_command(spec_from_args, run))
 
 
+#: K_i [1/s^3] up to this multiple of K_p K_d (the continuous boundary) is analysed; far beyond it the loop's
+#: frequency responses overflow and the margins of a loop that unstable say nothing
+MAX_KI_FACTOR = 100.0
+#: helix tilts [deg] the chart accepts: [0, 90) (at 90 deg the helix rate sqrt(g tan(tilt) / r) is infinite)
+MAX_TILT_DEG = 90.0
+
+
+def check_spec(spec: MarginsSpec) -> None:
+    """Check the gains, the chart's K_i and tilts and the verification flights before any work (under the
+    options' names)."""
+    for name, value in (("--kp", spec.kp), ("--kd", spec.kd), ("--rate", spec.rate)):
+        if not (np.isfinite(value) and value > 0):
+            raise ParameterError(name, value, "a finite value > 0")
+    top = MAX_KI_FACTOR * spec.kp * spec.kd
+    valid = f"K_i in [0, {top:g}] ({MAX_KI_FACTOR:g} K_p K_d: far beyond the loop's boundary K_p K_d)"
+    if not (np.isfinite(spec.ki) and 0 <= spec.ki <= top):
+        raise ParameterError("--ki", spec.ki, valid)
+    kis = np.asarray(spec.kis, dtype=float)
+    if not np.all(np.isfinite(kis) & (kis >= 0) & (kis <= top)):
+        raise ParameterError("--kis", list(spec.kis), "values " + valid)
+    tilts = np.asarray(spec.tilts, dtype=float)
+    if not np.all(np.isfinite(tilts) & (tilts >= 0) & (tilts < MAX_TILT_DEG)):
+        raise ParameterError("--tilts", list(spec.tilts), f"helix tilts in [0, {MAX_TILT_DEG:g}) deg")
+    if spec.verify:
+        from fbl.sim.stability import DetectorSettings
+
+        DetectorSettings().check_duration(spec.duration, "--duration")
+
+
 def spec_from_args(args: argparse.Namespace) -> MarginsSpec:
-    """The :class:`MarginsSpec` of the parsed options."""
-    return MarginsSpec(comp=args.comp, vehicle=args.vehicle, trajectory=trajectory_spec_from_args(args),
+    """The :class:`MarginsSpec` of the parsed options (checked: :func:`check_spec`)."""
+    if args.json and args.out is not None:
+        raise ParameterError("--out", str(args.out), "left out with --json (--json prints the single point's "
+                             "margins and writes no files; without --json the chart and its files go to --out)")
+    spec = MarginsSpec(comp=args.comp, vehicle=args.vehicle, trajectory=trajectory_spec_from_args(args),
                        rate=args.rate, kp=args.kp, ki=args.ki, kd=args.kd, kp_pos=args.kp_pos, kd_pos=args.kd_pos,
                        verify=args.verify, duration=args.duration, channels=tuple(args.channels),
                        kis=tuple(args.kis), tilts=tuple(args.tilts), output=output_from_args(args))
+    check_spec(spec)
+    return spec
 
 
 def point_margins(spec: MarginsSpec) -> dict:
@@ -129,6 +163,7 @@ def _fmt(x, spec: str) -> str:
 
 def run(spec: MarginsSpec) -> int:
     """The margins of the point (JSON), or the table, the charts and their files; returns the exit status."""
+    check_spec(spec)
     obj = point_margins(spec)
     o, ts = spec.output, spec.trajectory
     if o.json:

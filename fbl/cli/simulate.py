@@ -141,10 +141,10 @@ def spec_from_args(args: argparse.Namespace) -> SimulateSpec:
 
 def run(spec: SimulateSpec) -> int:
     """Integrate, write the CSV and its configuration, report; returns the exit status (1: stopped early)."""
+    vehicle = load_vehicle(spec.vehicle)
+    t_tab, w_tab = read_rotor_csv(spec.rotor_speeds)  # the inputs first: an output over one is refused below
     writable_file(spec.out, "--out")  # before the run: a path that cannot be written fails now
     writable_file(config_path(spec.out), "--out")
-    vehicle = load_vehicle(spec.vehicle)
-    t_tab, w_tab = read_rotor_csv(spec.rotor_speeds)
     src = str(spec.rotor_speeds)
     if w_tab.shape[1] != vehicle.n_rotors:
         raise ParameterError(f"{src}: rotor columns", w_tab.shape[1],

@@ -493,7 +493,16 @@ class Controller:
             js_arr = np.array(js)
             fn = self._fns[idx[js_arr[0]]]
             sub = ctx_all.take(js_arr)
-            M[js_arr] = np.asarray(fn(sub, v[idx[js_arr]]), dtype=float)
+            name = self.compensation_names[idx[js_arr[0]]]
+            valid = f"a callable(ctx, v) returning torques M of shape ({js_arr.size}, 3) [N m], one row per member"
+            try:
+                got = np.asarray(fn(sub, v[idx[js_arr]]), dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError("compensation", name, valid, f"its result is not an array of numbers: {exc}") \
+                    from None
+            if got.shape != (js_arr.size, 3):
+                raise ParameterError("compensation", name, valid, f"it returned shape {got.shape}")
+            M[js_arr] = got
         if not np.all(np.isfinite(M)):
             bad = idx[~np.all(np.isfinite(M), axis=1)][0]
             raise ParameterError("compensation", self.compensation_names[bad],

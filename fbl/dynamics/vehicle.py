@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from fbl.errors import ParameterError, check_finite, check_positive
+from fbl.io.reading import note_input
 from fbl.kernels.layout import VehicleArrays
 
 __all__ = ["Vehicle", "preset", "PRESETS", "load_vehicle", "IDEAL_SERVO_STEPS"]
@@ -592,6 +593,7 @@ def load_vehicle(spec: str | Path | Vehicle) -> Vehicle:
         if not path.is_file():
             raise ParameterError("vehicle", text,
                                  "a preset name (" + ", ".join(PRESETS) + ") or an existing .toml file")
+        note_input(path, "the vehicle")
         try:
             content = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:

@@ -9,12 +9,53 @@ raises the same error.
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from fbl.errors import FblError
+from fbl.errors import FblError, ParameterError
 
-__all__ = ["ConfigError", "read_text", "load_result"]
+__all__ = ["ConfigError", "read_text", "load_result", "track_inputs", "note_input", "check_not_input"]
+
+#: The files read by the commands now running (innermost last): resolved path -> what it was read as.
+_INPUTS: list[dict[str, str]] = []
+
+
+@contextmanager
+def track_inputs() -> Iterator[dict[str, str]]:
+    """Within this context every file read through :func:`note_input` is an input, and :func:`check_not_input`
+    (called by every writer, :func:`fbl.io.results.atomic_write`) refuses to write over one.
+
+    The command line runs each command inside one (:func:`fbl.cli.app.main`); outside it (the Python API, a
+    notebook that reads a result and later writes it again) nothing is tracked.
+    """
+    _INPUTS.append({})
+    try:
+        yield _INPUTS[-1]
+    finally:
+        _INPUTS.pop()
+
+
+def _key(path: str | Path) -> str:
+    return os.path.realpath(os.fspath(path))  # links resolved: a link to an input is that input
+
+
+def note_input(path: str | Path, what: str = "an input") -> None:
+    """Record ``path`` as read by the running command (nothing outside :func:`track_inputs`)."""
+    if _INPUTS:
+        _INPUTS[-1].setdefault(_key(path), what)
+
+
+def check_not_input(path: str | Path, name: str = "output") -> None:
+    """Raise :class:`ParameterError` naming ``name`` if ``path`` (links resolved) is a file the running command
+    read: no command writes over its own input."""
+    if _INPUTS:
+        what = _INPUTS[-1].get(_key(path))
+        if what is not None:
+            raise ParameterError(name, str(path), "a file other than the command's inputs",
+                                 f"it is the file read as {what}; writing it would replace that input")
 
 
 class ConfigError(FblError, ValueError):
@@ -32,6 +73,7 @@ class ConfigError(FblError, ValueError):
 def read_text(path: str | Path) -> str:
     """The UTF-8 text of ``path``; a file that cannot be read or decoded raises :class:`ConfigError`."""
     p = Path(path)
+    note_input(p, "a configuration or result file")
     try:
         return p.read_text(encoding="utf-8")
     except OSError as exc:

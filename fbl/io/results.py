@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from fbl.io.reading import check_not_input
+
 __all__ = ["atomic_write", "write_json", "provenance", "build_info", "results_dir", "to_jsonable", "save_figure",
            "writable_dir", "writable_file"]
 
@@ -37,8 +39,11 @@ _DEPENDENCIES = ("numpy", "scipy", "control", "mujoco", "matplotlib", "numba")
 
 
 def atomic_write(path: str | Path, data: str | bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary file in the same folder, then ``os.replace``)."""
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder, then ``os.replace``).
+
+    A file the running command read is never replaced (:func:`fbl.io.reading.check_not_input`)."""
     path = Path(path)
+    check_not_input(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     umask = os.umask(0)
@@ -191,6 +196,7 @@ def writable_file(path: str | Path, name: str = "--out") -> Path:
     from fbl.errors import ParameterError
 
     path = Path(path)
+    check_not_input(path, name)
     if path.is_dir():
         raise ParameterError(name, str(path), "a file path", "it is an existing directory")
     try:

@@ -29,6 +29,7 @@ import numpy as np
 
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_finite
+from fbl.io.reading import note_input
 
 __all__ = [
     "RotorInput",
@@ -372,6 +373,7 @@ def read_rotor_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """
     path = Path(path)
     src = str(path)
+    note_input(path, "the rotor speeds")
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

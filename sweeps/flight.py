@@ -25,7 +25,11 @@ from fbl.sim.closed_loop import FlightResult, fly, initial_state
 from fbl.sim.setup import FlightSetup
 from sweeps.flight_plots import save_flight_plots
 
-__all__ = ["Flight", "fly_one", "write_flight", "flight_csv"]
+__all__ = ["Flight", "fly_one", "write_flight", "flight_csv", "PHYSICAL_FACTOR"]
+
+#: Without a ``max_rotor_speed``, commanded rotor speeds above this many times the hover speed are reported as
+#: outside the physical range (thrust ~ omega^2: 9 x the hover thrust, far beyond any multirotor's motors).
+PHYSICAL_FACTOR = 3.0
 
 
 def _reports_rotor_speeds(plant: object) -> bool:
@@ -109,8 +113,36 @@ class Flight:
         ok = np.all(np.isfinite(self.result.q[:, 0, :]), axis=1)
         return int(np.argmin(ok)) if not ok.all() else int(ok.size)
 
+    def rotor_speed_range(self) -> dict:
+        """Whether the commanded rotor speeds stayed in a physical range: the vehicle's ``max_rotor_speed``, or
+        without one :data:`PHYSICAL_FACTOR` x its largest hover speed (thrust ~ omega^2: 9 x the hover thrust).
+
+        ``{"max_commanded_rad_s", "limit_rad_s", "limit", "within"}`` (``limit`` says where the number comes
+        from); a verdict of a flight outside it is that of a vehicle that could not fly it.
+        """
+        v = self.setup.vehicle
+        w = self.w_cmd[np.all(np.isfinite(self.w_cmd), axis=1)] if self.w_cmd.size else self.w_cmd
+        peak = float(np.max(np.abs(w))) if w.size else float("nan")
+        if v.max_rotor_speed is not None:
+            limit, source = float(v.max_rotor_speed), f"max_rotor_speed of vehicle {v.name!r}"
+        else:
+            hover = float(np.max(v.hover_speeds()))
+            limit = PHYSICAL_FACTOR * hover
+            source = (f"{PHYSICAL_FACTOR:g} x the hover speed {hover:.6g} rad/s; vehicle {v.name!r} has no "
+                      "max_rotor_speed")
+        return {"max_commanded_rad_s": to_jsonable(peak), "limit_rad_s": limit, "limit": source,
+                "within": bool(np.isfinite(peak) and peak <= limit)}
+
+    def warnings(self) -> list[str]:
+        """What the verdict does not say: commanded rotor speeds outside the physical range."""
+        rs = self.rotor_speed_range()
+        if rs["within"] or rs["max_commanded_rad_s"] is None:
+            return []
+        return [f"commanded rotor speeds reached {rs['max_commanded_rad_s']:.6g} rad/s, above {rs['limit_rad_s']:.6g} "
+                f"rad/s = {rs['limit']}: no real vehicle flies this, whatever the verdict"]
+
     def summary(self) -> dict:
-        """The JSON summary of the flight (verdict, errors, gains, plant)."""
+        """The JSON summary of the flight (verdict, errors, gains, plant, rotor-speed range and warnings)."""
         r = self.result
         return {"plant": self.setup.plant, "vehicle": self.setup.vehicle.name, "comp": self.comp,
                 "trajectory": self.trajectory_name, "duration_s": self.setup.duration, **self.gains,
@@ -118,7 +150,8 @@ class Flight:
                 "status": r.status[0], "reason": r.reason[0], "t_end_s": float(r.t_end[0]),
                 "max_error_rad": float(r.max_error[0]), "final_error_rad": to_jsonable(r.final_error[0]),
                 "clipped_ticks": int(r.clipped_ticks[0]), "saturated": bool(r.saturated[0]),
-                "verdict": r.verdict[0], "summary": r.summary(0)}
+                "verdict": r.verdict[0], "summary": r.summary(0), "rotor_speeds": self.rotor_speed_range(),
+                "warnings": self.warnings()}
 
 
 def fly_one(setup: FlightSetup, comp: str, kp: float = Gains.kp, ki: float = Gains.ki, kd: float = Gains.kd,

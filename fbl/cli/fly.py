@@ -156,6 +156,8 @@ def run(spec: FlySpec) -> int:
     else:
         print(f"{spec.comp} on the {setup.plant} plant, {spec.trajectory_name}, K_i = {spec.ki:g}: "
               f"{flight.result.summary(0)}")
+        for w in summary["warnings"]:
+            print(f"  WARNING: {w}")
         if out is not None:
             print(f"wrote {out}/attitude_error.png, path3d.png, rotor_speeds.png (+ PDF), flight.csv, summary.json")
         if video is not None:

@@ -66,8 +66,11 @@ def interrupted_message(args: argparse.Namespace) -> str:
     return :data:`INTERRUPTED`; every other command writes its files only at the end, each one
     atomically, so an interrupted run leaves no partial file and earlier results untouched.
     """
-    out = getattr(args, "out", None)
+    out = getattr(args, "out", None) or getattr(args, "resume", None)
     where = f" in {out}" if out and Path(out).exists() else ""
+    if args.command == "sweep" and out and (Path(out) / "chunks" / "manifest.json").exists():
+        return (f"fbl sweep: interrupted: {out} holds a resumable checkpoint (the chunks finished so far, no partial "
+                f"result file); continue with: fbl sweep --resume {out}")
     return (f"fbl {args.command}: interrupted: nothing partial was kept{where} (result files are written whole, "
             "at the end; earlier results are untouched); run the same command again to redo it")
 

@@ -221,10 +221,27 @@ def spec_from_args(args: argparse.Namespace) -> SweepCommandSpec:
                             output=output_from_args(args))
 
 
+def _write_results(ds, out: Path, setup) -> list[Path] | None:
+    """Write the dataset and charts all-or-nothing (:func:`fbl.io.results.staged_files`); None when Ctrl-C
+    stopped the writing (then nothing of it is kept, and the message says how to finish from the checkpoint)."""
+    from fbl.io.results import staged_files
+    from sweeps.stability_map import write_stability_dataset
+
+    try:
+        with staged_files(out) as stage:
+            names = [p.name for p in write_stability_dataset(ds, stage, setup)]
+    except KeyboardInterrupt:
+        print(f"fbl sweep: interrupted while writing the result files: none of them was kept ({out} holds what it "
+              f"held before); every chunk is stored in {out / 'chunks'}; write the results, flying nothing again, "
+              f"with: fbl sweep --resume {out}", file=sys.stderr)
+        return None
+    return [out / n for n in names]
+
+
 def run(spec: SweepCommandSpec) -> int:
     """Fly the sweep in chunks (resuming from the checkpoint), write the dataset and charts, report; returns the
     exit status (130 when interrupted, with what was kept)."""
-    from sweeps.stability_map import DATASET_FILE, StabilityMap, stability_dataset, write_stability_dataset
+    from sweeps.stability_map import DATASET_FILE, StabilityMap, stability_dataset
 
     if spec.resume and (spec.output.no_files or spec.output.out is None):
         raise ParameterError("resume", True, "a sweep with an output directory (out) to resume")
@@ -257,7 +274,9 @@ def run(spec: SweepCommandSpec) -> int:
                 client.close()
         if bar is not None:
             bar.close()
-        written = write_stability_dataset(ds, out, setup) if out is not None else []
+        written = _write_results(ds, out, setup) if out is not None else []
+        if written is None:
+            return 130
     maps = {p: StabilityMap.from_dataset(ds, p, setup) for p in plants}
     run_info = ds.attrs["run"]
     if o.json:

@@ -22,8 +22,13 @@ import json
 import math
 import os
 import platform
+import shutil
+import signal
 import subprocess
 import tempfile
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -33,7 +38,10 @@ import numpy as np
 from fbl.io.reading import check_not_input
 
 __all__ = ["atomic_write", "write_json", "provenance", "build_info", "results_dir", "to_jsonable", "save_figure",
-           "writable_dir", "writable_file"]
+           "writable_dir", "writable_file", "staged_files", "STAGE_PREFIX"]
+
+#: Name prefix of the hidden folder a set of result files is written into before it is moved into place.
+STAGE_PREFIX = ".fbl-writing."
 
 _DEPENDENCIES = ("numpy", "scipy", "control", "mujoco", "matplotlib", "numba")
 
@@ -240,3 +248,39 @@ def save_figure(fig: Any, path: str | Path, formats: tuple[str, ...] = ("png", "
         fig.savefig(buf, format=fmt, dpi=150, bbox_inches="tight", metadata=meta)
         out.append(atomic_write(path.with_suffix("." + fmt), buf.getvalue()))
     return out
+
+
+@contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Ctrl-C (SIGINT) held back while the block runs (main thread only; elsewhere signals go to the main one)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, lambda *_: None)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+@contextmanager
+def staged_files(out: str | Path) -> Iterator[Path]:
+    """Write a set of result files all-or-nothing.
+
+    Yields a fresh hidden folder inside ``out`` (``.fbl-writing.*``) to write the files into.  When the block
+    ends normally they are moved into ``out`` (one ``os.replace`` each, Ctrl-C held back for those
+    microseconds); when it raises, Ctrl-C included, the folder is removed and ``out`` is exactly as before
+    (earlier files untouched, nothing of the new set).
+    """
+    out = Path(out)
+    stage = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=out))
+    try:
+        yield stage
+        names = sorted(p.name for p in stage.iterdir())
+        for name in names:
+            check_not_input(out / name)
+        with _interrupts_deferred():
+            for name in names:
+                os.replace(stage / name, out / name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)

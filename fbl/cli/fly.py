@@ -133,6 +133,11 @@ def run(spec: FlySpec) -> int:
             from fbl.io.results import writable_file
 
             vpath = video_spec.path if video_spec.path.is_absolute() or out is None else out / video_spec.path
+            inside = out is not None and Path(os.path.abspath(vpath)).is_relative_to(os.path.abspath(out))
+            if not inside and not vpath.parent.is_dir():  # folders are made inside --out only
+                raise ParameterError("--video", str(video_spec.path), "a file in an existing directory, or a "
+                                     "relative path (it goes into the output directory, whose folders are made)",
+                                     f"{vpath.parent} does not exist")
             writable_file(vpath, "--video")
         bar = progress_bar(o, int(round(setup.duration * setup.rate)), "fly")
         flight = fly_one(setup, spec.comp, spec.kp, spec.ki, spec.kd, spec.kp_pos, spec.kd_pos, spec.trajectory_name,

@@ -229,10 +229,27 @@ def output_dir(output: OutputSpec, label: str) -> Iterator[Path | None]:
         raise
 
 
+#: The gain options (dest names) every command checks as typed, before they are batched (:func:`check_gain_options`).
+GAIN_OPTIONS = ("kp", "ki", "kd", "kp_pos", "kd_pos")
+
+
+def check_gain_options(args: argparse.Namespace) -> None:
+    """Each gain option the command has must be finite and >= 0 (the controller's range, :class:`Gains`); the
+    error names the option and the values as typed (not the batch a command builds from them)."""
+    for dest in GAIN_OPTIONS:
+        value = getattr(args, dest, None)
+        if value is None:
+            continue
+        values = value if isinstance(value, list | tuple) else [value]
+        if not all(isinstance(v, int | float) and math.isfinite(v) and v >= 0 for v in values):
+            raise ParameterError("--" + dest.replace("_", "-"), value, "finite gains >= 0")
+
+
 def as_command(spec_from_args: Callable[[argparse.Namespace], Any], run: Callable[[Any], int]) -> Callable:
-    """The argparse ``func`` of a command: parse -> spec -> run."""
+    """The argparse ``func`` of a command: parse -> spec -> run (the gain options checked first)."""
 
     def func(args: argparse.Namespace) -> int:
+        check_gain_options(args)
         return run(spec_from_args(args))
 
     return func

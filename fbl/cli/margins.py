@@ -95,8 +95,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 #: K_i [1/s^3] up to this multiple of K_p K_d (the continuous boundary) is analysed; far beyond it the loop's
 #: frequency responses overflow and the margins of a loop that unstable say nothing
 MAX_KI_FACTOR = 100.0
-#: helix tilts [deg] the chart accepts: [0, 90) (at 90 deg the helix rate sqrt(g tan(tilt) / r) is infinite)
-MAX_TILT_DEG = 90.0
+#: helix tilts [deg] the chart accepts: [0, 60] (at 90 deg the helix rate sqrt(g tan(tilt) / r) is infinite; at 75
+#: deg the E-L loop already has no equilibrium of its tick map to linearise about, after the K_i chart's work)
+MAX_TILT_DEG = 60.0
 
 
 def check_spec(spec: MarginsSpec) -> None:
@@ -113,8 +114,8 @@ def check_spec(spec: MarginsSpec) -> None:
     if not np.all(np.isfinite(kis) & (kis >= 0) & (kis <= top)):
         raise ParameterError("--kis", list(spec.kis), "values " + valid)
     tilts = np.asarray(spec.tilts, dtype=float)
-    if not np.all(np.isfinite(tilts) & (tilts >= 0) & (tilts < MAX_TILT_DEG)):
-        raise ParameterError("--tilts", list(spec.tilts), f"helix tilts in [0, {MAX_TILT_DEG:g}) deg")
+    if not np.all(np.isfinite(tilts) & (tilts >= 0) & (tilts <= MAX_TILT_DEG)):
+        raise ParameterError("--tilts", list(spec.tilts), f"helix tilts in [0, {MAX_TILT_DEG:g}] deg")
     if spec.verify:
         from fbl.sim.stability import DetectorSettings
 

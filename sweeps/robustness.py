@@ -129,21 +129,25 @@ def _fly_variants(variants: list[Variant], comps: list[str], gains: Gains, traje
 
 def check_curve(factor: str, values: Sequence[float], vehicle: Vehicle, comps: Sequence[str], rate: float,
                 duration: float, rtol: float, candidates: int, detector: DetectorSettings,
-                names: dict[str, str] | None = None, unit_scale: float = 1.0) -> list[Variant]:
+                names: dict[str, str] | None = None, unit_scale: float = 1.0,
+                plant_step: float = 1e-3) -> list[Variant]:
     """Check one curve's request before any flight; returns its variants.
 
     Each value must make a variant (:func:`variant`), an output delay must be shorter than the flight, the
-    flight at least 3 detector windows long, ``rtol`` in (0, 0.5), ``candidates`` an integer >= 1, and one
-    bisection round (every (compensation, value) point's candidates in one batch, with its delay line) must fit
-    in memory (:func:`fbl.sim.budget.check_budget`).  ``names`` maps the parameters to the options a user typed
+    flight at least 3 detector windows long, the control period a whole number of plant steps (``plant_step``
+    [s]), ``rtol`` in (0, 0.5), ``candidates`` an integer >= 1, and one bisection round (every (compensation,
+    value) point's candidates in one batch, with its delay line) must fit in memory
+    (:func:`fbl.sim.budget.check_budget`).  ``names`` maps the parameters to the options a user typed
     (``{"rtol": "--tolerance"}``); a :class:`ParameterError` names those, with the values times ``unit_scale``
     (1e3: the milliseconds of ``--delays-ms``).
     """
     from fbl.analysis.boundary import check_candidates, check_rtol
     from fbl.sim.budget import check_budget, flight_bytes
+    from fbl.sim.setup import check_rate
 
     names = names or {}
-    n = {k: names.get(k, k) for k in ("values", "duration", "rtol", "candidates")}
+    n = {k: names.get(k, k) for k in ("values", "duration", "rtol", "candidates", "rate")}
+    check_rate(rate, plant_step, n["rate"])
     check_rtol(rtol, n["rtol"])
     check_candidates(candidates, n["candidates"])
     detector.check_duration(duration, n["duration"])
@@ -193,7 +197,8 @@ def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, tra
     values = np.asarray(values, dtype=float)
     comps = list(comps)
     detector = detector if detector is not None else DetectorSettings(error_bound=50.0 * float(np.max(np.abs(kick))))
-    variants = check_curve(factor, values, vehicle, comps, rate, duration, rtol, candidates, detector)
+    variants = check_curve(factor, values, vehicle, comps, rate, duration, rtol, candidates, detector,
+                           plant_step=plant_step)
     points = [(c, i) for c in comps for i in range(values.size)]
     lo, hi = bracket if bracket is not None else (0.1 * kp * kd, 1.5 * kp * kd)
 

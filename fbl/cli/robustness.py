@@ -130,7 +130,7 @@ def run(spec: RobustnessSpec) -> int:
                 raise
         check_curve(f, values[f], vehicle, spec.comps, spec.rate, spec.duration, spec.tolerance, spec.candidates,
                     detector, {"values": OPTION_OF[f], "duration": "--duration", "rtol": "--tolerance",
-                               "candidates": "--candidates"}, FACTORS[f][2])
+                               "candidates": "--candidates", "rate": "--rate"}, FACTORS[f][2])
     curves = []
     for f in spec.factors:
         if f in pending:

@@ -128,11 +128,13 @@ def check_sweep_budget(grid: SweepSpec) -> None:
     """Refuse, before any flight, a sweep whose results and flying chunk cannot fit in memory
     (:func:`fbl.sim.budget.check_budget`), naming the grid options and how to shrink it."""
     s = grid.setup
-    windows = int(s.duration / s.detector.window) + 1
+    windows = s.duration / s.detector.window + 1.0  # floats: a huge --duration overflows no integer
+    ticks = s.duration * s.rate
     runs = len(grid.plants) * grid.runs_per_plant
-    check_budget("--ki-range/--kp-range", f"{runs:g} runs", sweep_bytes(runs, grid.chunk_size, grid.n_ticks, windows),
-                 "use fewer grid points (N), compensations or plants, or a smaller --chunk-size",
-                 member_steps=float(runs) * grid.n_ticks)
+    check_budget("--ki-range/--kp-range", f"{runs:g} runs of {s.duration:g} s",
+                 sweep_bytes(runs, grid.chunk_size, ticks, windows),
+                 "use fewer grid points (N), compensations or plants, a shorter --duration or a smaller --chunk-size",
+                 member_steps=float(runs) * ticks)
 
 
 def restore_options(args: argparse.Namespace) -> list[str]:

@@ -89,23 +89,23 @@ def fmt_bytes(n: float) -> str:
     return f"{n:.3g} PiB"  # pragma: no cover
 
 
-def flight_bytes(batch: int, n_ticks: int, *, windows: int = 0, record_width: int = 0, record_every: int = 1,
-                 delay_ticks: int = 0, n_rotors: int = 4) -> float:
+def flight_bytes(batch: float, n_ticks: float, *, windows: float = 0, record_width: int = 0, record_every: int = 1,
+                 delay_ticks: float = 0, n_rotors: int = 4) -> float:
     """Bytes one batched flight holds at its peak.
 
     Parameters
     ----------
-    batch : int
+    batch : float
         Members flown together.
-    n_ticks : int
+    n_ticks : float
         Control ticks of the flight.
-    windows : int, default 0
+    windows : float, default 0
         Detector windows (the envelope holds 3 floats per window and member).
     record_width : int, default 0
         Floats recorded per member and recorded tick (0: nothing recorded).
     record_every : int, default 1
         A tick in every ``record_every`` is recorded.
-    delay_ticks : int, default 0
+    delay_ticks : float, default 0
         Output delay in ticks (the delay line holds ``n_rotors`` floats per tick and member).
     n_rotors : int, default 4
         Rotors of the vehicle.
@@ -117,11 +117,11 @@ def flight_bytes(batch: int, n_ticks: int, *, windows: int = 0, record_width: in
     """
     per_member = MEMBER_BYTES + 8.0 * (3 * windows + n_rotors * (delay_ticks + 1))
     if record_width:
-        per_member += 8.0 * record_width * (n_ticks // max(int(record_every), 1) + 1)
+        per_member += 8.0 * record_width * (float(n_ticks) / max(int(record_every), 1) + 1)
     return float(batch) * per_member
 
 
-def sweep_bytes(runs: float, chunk_size: int, n_ticks: int, windows: int) -> float:
+def sweep_bytes(runs: float, chunk_size: int, n_ticks: float, windows: float) -> float:
     """Bytes of a sweep of ``runs`` runs flown ``chunk_size`` at a time (one chunk flying, every result kept).
 
     Parameters
@@ -130,9 +130,9 @@ def sweep_bytes(runs: float, chunk_size: int, n_ticks: int, windows: int) -> flo
         Runs of the whole sweep (plants x compensations x K_p x K_i).
     chunk_size : int
         Runs per batched flight.
-    n_ticks : int
+    n_ticks : float
         Control ticks per run.
-    windows : int
+    windows : float
         Detector windows per run.
 
     Returns

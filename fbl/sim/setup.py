@@ -21,10 +21,32 @@ from fbl.sim.closed_loop import FlightResult, fly, initial_state
 from fbl.sim.stability import DetectorSettings
 from trajectories.reference import Trajectory
 
-__all__ = ["FlightSetup", "fly_gains", "STARTS"]
+__all__ = ["FlightSetup", "fly_gains", "check_rate", "STARTS"]
 
 #: How the initial state is chosen (:func:`fbl.sim.closed_loop.initial_state`).
 STARTS = ("reference", "rest")
+
+
+def check_rate(rate: float, plant_step: float, name: str = "rate") -> None:
+    """Refuse a control rate [Hz] whose period is not a whole number of plant steps [s] (what every plant
+    requires, :func:`plants.analytic.substeps`), naming ``name`` and the fastest rate allowed.
+
+    Parameters
+    ----------
+    rate : float
+        Control rate [Hz].
+    plant_step : float
+        The plant's integration step [s].
+    name : str, default "rate"
+        The parameter (or option) the error names.
+    """
+    from plants.analytic import substeps
+
+    try:
+        substeps(1.0 / float(rate), float(plant_step))
+    except (ParameterError, OverflowError, ZeroDivisionError, ValueError):
+        raise ParameterError(name, rate, f"a control rate whose period is a whole number of plant steps of "
+                             f"{plant_step:g} s (at most {1.0 / plant_step:g} Hz)") from None
 
 
 @dataclass(frozen=True)
@@ -97,6 +119,7 @@ class FlightSetup:
                                                                                       and value > 0):
                 raise ParameterError(name, value, valid)
             object.__setattr__(self, name, float(value))
+        check_rate(self.rate, self.plant_step)
         check_choice("plant", self.plant, PLANTS)
         check_choice("integrator", self.integrator, tuple(INTEGRATORS))
         object.__setattr__(self, "sequence", kin.check_sequence(self.sequence))

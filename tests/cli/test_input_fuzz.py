@@ -80,3 +80,89 @@ def test_truncated_rotor_csv_through_the_command_line(n, tmp_path, capsys):
     f.write_bytes(CSV[:n])
     rc = main(["simulate", "--model", "ne", "--rotor-speeds", str(f), "--out", str(tmp_path / "o.csv")])
     _one_clear_error(rc, capsys.readouterr().err)
+
+
+# ------------------------------------------------------------------------------------------- option values
+# Issue 21: the parsers of sweep, boundary, robustness and margins driven with random option values (ints and
+# floats incl. negative, 0, NaN, infinity, huge) give exit 0 or 2, never a traceback, and never need more than a
+# memory bound before the work starts.  The work itself (the flights, the linearisation) is replaced by a stub
+# that stops the command where it would begin: what is tested is that every value is either refused (2) or
+# reaches the work as a request that fits (the stub's 0), in milliseconds.
+
+class _ReachedWork(Exception):
+    """Raised by the stubs: the request passed every check and the work would start now."""
+
+
+def _stub(*_a, **_k):
+    raise _ReachedWork
+
+
+_WORK = [("fbl.analysis.boundary", "simulated_boundary"), ("sweeps.robustness", "robustness_curve"),
+         ("sweeps.stability_map", "stability_dataset"), ("fbl.analysis.margins", "margins")]
+
+_NUMBERS = st.one_of(
+    st.integers(-10**12, 10**12), st.floats(allow_nan=True, allow_infinity=True, width=64),
+    st.sampled_from(["nan", "inf", "-inf", "0", "-0", "1e308", "1e-308", "1000000000", "-1"]),
+).map(str)
+
+_SCALAR = {
+    "sweep": ["--duration", "--rate", "--kp", "--kd", "--kp-pos", "--kd-pos", "--chunk-size", "--window",
+              "--sigma-tol", "--error-bound", "--amplitude", "--decay-tol", "--plant-step", "--radius",
+              "--helix-rate", "--climb"],
+    "boundary": ["--duration", "--rate", "--kp", "--kd", "--tolerance", "--candidates", "--max-duration",
+                 "--window", "--sigma-tol", "--error-bound", "--plant-step"],
+    "robustness": ["--duration", "--rate", "--kp", "--kd", "--tolerance", "--candidates", "--radius",
+                   "--helix-rate"],
+    "margins": ["--ki", "--kp", "--kd", "--rate", "--duration", "--radius", "--helix-rate"],
+}
+_LISTS = {  # option -> number of values (0: one or more)
+    "sweep": {"--ki-range": 3, "--kp-range": 3, "--kick": 3},
+    "boundary": {"--kick": 3},
+    "robustness": {"--delays-ms": 0, "--scales": 0, "--lags-ms": 0},
+    "margins": {"--kis": 0, "--tilts": 0},
+}
+# what keeps an accepted request cheap to reach the stub with: no files, short flights, a tiny grid
+_BASE = {"sweep": ["--ki-range", "8e3", "2e4", "4", "--duration", "2"], "boundary": ["--duration", "2"],
+         "robustness": ["--factors", "delay", "--delays-ms", "0", "--duration", "2"], "margins": ["--json"]}
+MEMORY_BOUND = 256 * 2**20  # bytes any check may allocate before the work: a grid of 1e6 points is 8 MB
+
+OPTIONS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+def _argv(command: str):
+    scalar = st.tuples(st.sampled_from(_SCALAR[command]), _NUMBERS).map(lambda ov: [ov[0], ov[1]])
+    lists = st.sampled_from(sorted(_LISTS[command])).flatmap(
+        lambda o: st.lists(_NUMBERS, min_size=_LISTS[command][o] or 1, max_size=_LISTS[command][o] or 4)
+        .map(lambda vs: [o, *vs]))
+    return st.lists(st.one_of(scalar, lists), min_size=1, max_size=3).map(
+        lambda parts: [command, *_BASE[command], *[x for p in parts for x in p], "--no-files", "--quiet"])
+
+
+@pytest.mark.parametrize("command", sorted(_SCALAR))
+def test_random_option_values(command, monkeypatch, capsys):
+    import importlib
+    import tracemalloc
+
+    for module, name in _WORK:
+        monkeypatch.setattr(importlib.import_module(module), name, _stub)
+
+    @OPTIONS
+    @given(argv=_argv(command))
+    def check(argv):
+        tracemalloc.start()
+        try:
+            try:
+                rc = _exit_code(argv)
+            except _ReachedWork:
+                rc = 0
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        err = capsys.readouterr().err
+        assert rc in (0, 2), (argv, rc, err)
+        assert "Traceback" not in err, (argv, err)
+        if rc == 2 and not err.startswith("usage:"):  # argparse's own refusals start with the usage line
+            assert ": error: " in err and len(err.strip().splitlines()) == 1, (argv, err)
+        assert peak < MEMORY_BOUND, (argv, peak)
+
+    check()

@@ -105,7 +105,7 @@ def run(spec: BoundarySpec) -> int:
 def _run(spec: BoundarySpec, out) -> int:
     from fbl.analysis import theory
     from fbl.analysis.boundary import simulated_boundary
-    from fbl.io.results import provenance, write_json
+    from fbl.io.results import provenance, staged_files, write_json
     from sweeps.boundary_study import boundary_dataset, write_boundary_dataset
 
     setup, o, comp = spec.setup, spec.output, spec.comp
@@ -147,10 +147,13 @@ def _run(spec: BoundarySpec, out) -> int:
            "verdict": {"ki_stable": _verdict_at(res, res.ki_stable), "ki_unstable": _verdict_at(res, res.ki_unstable)}}
     written = []
     if out is not None:
-        written = [write_json(out / "boundary.json", obj | {"history": res.history, "config": o.config,
-                                                            "setup": setup.as_dict(), "provenance": provenance()})]
-        written += write_boundary_dataset(boundary_dataset(res, setup, comp, kp, kd, kp_pos, kd_pos, th, o.config),
-                                          out)
+        with staged_files(out) as stage:  # all the files or none (Ctrl-C while writing leaves out as it was)
+            names = [write_json(stage / "boundary.json", obj | {"history": res.history, "config": o.config,
+                                                                "setup": setup.as_dict(),
+                                                                "provenance": provenance()}).name]
+            names += [p.name for p in write_boundary_dataset(boundary_dataset(res, setup, comp, kp, kd, kp_pos,
+                                                                              kd_pos, th, o.config), stage)]
+        written = [out / n for n in names]
     if o.json:
         emit_json(obj | {"out": str(out) if out else None, "files": [str(p) for p in written]})
     else:

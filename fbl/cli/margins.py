@@ -197,6 +197,9 @@ def run(spec: MarginsSpec) -> int:
             by_tilt = margins_against_tilt(vehicle, np.array(spec.tilts), spec.ki, ts.radius, ts.climb,
                                            kp=spec.kp, kd=spec.kd, kp_pos=spec.kp_pos, kd_pos=spec.kd_pos,
                                            rate=spec.rate)
-            write_margins(by_ki, by_tilt, out, o.config, obj)
+            from fbl.io.results import staged_files
+
+            with staged_files(out) as stage:  # all the files or none (Ctrl-C while writing leaves out as it was)
+                write_margins(by_ki, by_tilt, stage, o.config, obj)
             print(f"wrote {out}/margins.png, margins_ki.fbl, margins_tilt.fbl, margins.json")
     return 0

@@ -141,7 +141,10 @@ def run(spec: RobustnessSpec) -> int:
     o = spec.output
     with output_dir(o, "robustness") as out:
         if out is not None and curves:
-            write_robustness(curves, out, o.config)
+            from fbl.io.results import staged_files
+
+            with staged_files(out) as stage:  # all the files or none (Ctrl-C while writing leaves out as it was)
+                write_robustness(curves, stage, o.config)
     obj = {"curves": {ds.attrs["factor"]: {"values": ds.coords[ds.attrs["factor"]].data,
                                            "comps": ds.coords["comp"].data,
                                            "ki_boundary": ds["ki_boundary"], "ki_stable": ds["ki_stable"],

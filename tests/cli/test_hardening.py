@@ -144,6 +144,21 @@ def test_ctrl_c_while_a_sweep_writes_leaves_a_resumable_checkpoint(tmp_path, cap
     assert {"stability.npz", "runs.csv", "stability.png"} <= set(os.listdir(out))
 
 
+def test_a_set_of_result_files_is_written_all_or_nothing(tmp_path):
+    from fbl.io.results import atomic_write, staged_files
+
+    (tmp_path / "old.txt").write_text("earlier result")
+    with pytest.raises(KeyboardInterrupt):  # Ctrl-C after one file of the set: out is as it was
+        with staged_files(tmp_path) as stage:
+            atomic_write(stage / "a.json", "{}")
+            raise KeyboardInterrupt
+    assert os.listdir(tmp_path) == ["old.txt"] and (tmp_path / "old.txt").read_text() == "earlier result"
+    with staged_files(tmp_path) as stage:  # finished: every file of the set replaces its namesake
+        atomic_write(stage / "a.json", "{}")
+        atomic_write(stage / "old.txt", "new result")
+    assert sorted(os.listdir(tmp_path)) == ["a.json", "old.txt"] and (tmp_path / "old.txt").read_text() == "new result"
+
+
 def test_fly_makes_no_directory_outside_out(tmp_path, capsys):
     target = tmp_path / "nonexistent" / "dir" / "x.mp4"
     _refused(["fly", "--plant", "analytic", "--duration", "1", "--video", str(target), "--out", str(tmp_path / "o")],

@@ -24,6 +24,7 @@ from fbl.cli.common import (
 )
 from fbl.control.compensation import COMPENSATIONS, CompensationName
 from fbl.control.controller import Gains
+from fbl.sim.budget import check_budget, flight_bytes
 from fbl.sim.setup import FlightSetup
 
 
@@ -88,7 +89,12 @@ def spec_from_args(args: argparse.Namespace) -> BoundarySpec:
     setup.detector.check_duration(setup.duration, "--duration")
     if not args.allow_zero_kick:
         check_kick(setup.kick, "--kick", "--allow-zero-kick")
-    check_max_duration(args.max_duration, setup.duration, "--max-duration")
+    longest = check_max_duration(args.max_duration, setup.duration, "--max-duration")
+    horizon = longest if not args.no_horizon_check else setup.duration
+    check_budget("--candidates/--max-duration", f"{args.candidates} x {horizon:g} s",
+                 flight_bytes(max(args.candidates, 2), horizon * setup.rate, windows=horizon / setup.detector.window),
+                 "use fewer --candidates or a shorter --max-duration",
+                 member_steps=args.candidates * horizon * setup.rate)
     return BoundarySpec(setup=setup, comp=args.comp, kp=args.kp, kd=args.kd, kp_pos=args.kp_pos,
                         kd_pos=args.kd_pos, tolerance=args.tolerance, candidates=args.candidates,
                         lower_kick=not args.keep_kick, check_horizon=not args.no_horizon_check,

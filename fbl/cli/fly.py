@@ -28,6 +28,7 @@ from fbl.cli.common import (
 from fbl.control.compensation import COMPENSATIONS, CompensationName
 from fbl.control.controller import Gains
 from fbl.errors import ParameterError
+from fbl.sim.budget import check_budget, flight_bytes
 from fbl.sim.setup import FlightSetup
 from trajectories.registry import TRAJECTORIES, TrajectoryName
 
@@ -109,9 +110,15 @@ def spec_from_args(args: argparse.Namespace) -> FlySpec:
     if args.csv_every < 1:
         raise ParameterError("--csv-every", args.csv_every, "an integer >= 1")
     trajectory = trajectory_spec_from_args(args)
+    setup = setup_from_args(args)
+    n = setup.vehicle.n_rotors  # recorded per tick: t, e_eta, q, p_ref, commanded and actual speeds (twice)
+    ticks = setup.duration * setup.rate
+    check_budget("--duration", args.duration, flight_bytes(1, ticks, windows=setup.duration / setup.detector.window,
+                                                           record_width=19 + 3 * n),
+                 "fly a shorter --duration (every tick is recorded)", member_steps=ticks)
     video = None if args.video is None else VideoSpec(args.video, args.fps, tuple(args.size), args.camera,
                                                        args.frame, args.frame_time)
-    return FlySpec(setup=setup_from_args(args), comp=args.comp, kp=args.kp, ki=args.ki, kd=args.kd,
+    return FlySpec(setup=setup, comp=args.comp, kp=args.kp, ki=args.ki, kd=args.kd,
                    kp_pos=args.kp_pos, kd_pos=args.kd_pos, trajectory_name=trajectory.name,
                    csv_every=args.csv_every, video=video, output=output_from_args(args))
 

@@ -295,8 +295,10 @@ def run(spec: SweepCommandSpec) -> int:
             b = m.boundary()
             for c, comp in enumerate(m.comps):
                 for j, kpv in enumerate(m.kp):
-                    print(f"{p + ' ' if len(plants) > 1 else ''}{comp:>4} K_p = {kpv:g}: largest stable K_i on "
-                          f"the grid {b[c, j]:.6g} ({int(m.stable[c, j].sum())}/{m.ki.size} stable)")
+                    largest = (f"largest stable K_i on the grid {b[c, j]:.6g}" if np.isfinite(b[c, j])
+                               else f"no stable K_i on the grid (K_i {m.ki[0]:g} .. {m.ki[-1]:g})")
+                    print(f"{p + ' ' if len(plants) > 1 else ''}{comp:>4} K_p = {kpv:g}: {largest} "
+                          f"({int(m.stable[c, j].sum())}/{m.ki.size} stable)")
         if run_info["chunks_reused"]:
             print(f"resumed: {run_info['chunks_reused']} chunk(s) reused, {run_info['chunks_computed']} computed")
         if out is not None:

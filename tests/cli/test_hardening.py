@@ -77,6 +77,14 @@ def test_a_robustness_round_that_cannot_fit_is_refused(capsys, monkeypatch):
              "--delays-ms", "fits in memory")
 
 
+@pytest.mark.parametrize("argv, option", [
+    (["boundary", "--max-duration", "1e9"], "--max-duration"),  # 8 candidates x 1e12 ticks of envelope
+    (["fly", "--duration", "1e7"], "--duration"),                # 1e10 recorded ticks
+])
+def test_other_commands_budget_their_longest_flights(argv, option, capsys):
+    _refused(argv + ["--no-files"], capsys, option, "fits in memory")
+
+
 # ------------------------------------------------------------------------------- tracebacks that were
 @pytest.mark.parametrize("argv, words", [
     (["margins", "--ki", "1e30", "--json"], ("--ki", "[0, 1.6e+06]")),          # was: brentq sign error

@@ -118,7 +118,6 @@ class FlightSetup:
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value)
                                                                                       and value > 0):
                 raise ParameterError(name, value, valid)
-            object.__setattr__(self, name, float(value))
         check_rate(self.rate, self.plant_step)
         check_choice("plant", self.plant, PLANTS)
         check_choice("integrator", self.integrator, tuple(INTEGRATORS))

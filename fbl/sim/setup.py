@@ -121,12 +121,11 @@ class FlightSetup:
         check_rate(self.rate, self.plant_step)
         check_choice("plant", self.plant, PLANTS)
         check_choice("integrator", self.integrator, tuple(INTEGRATORS))
-        object.__setattr__(self, "sequence", kin.check_sequence(self.sequence))
+        kin.check_sequence(self.sequence)
         check_choice("start", self.start, STARTS)
         kick = check_finite("kick", self.kick)
         if kick.shape != (3,):
             raise ParameterError("kick", self.kick, "3 angles [rad] (dphi, dtheta, dpsi)")
-        object.__setattr__(self, "kick", tuple(float(k) for k in kick))
         if not isinstance(self.detector, DetectorSettings):
             raise ParameterError("detector", self.detector, "a fbl.sim.stability.DetectorSettings")
         check_choice("allocation", self.allocation, ("auto",) + ALLOCATIONS)

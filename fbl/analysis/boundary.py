@@ -118,8 +118,9 @@ def check_kick(kick: object, name: str = "setup.kick", allow: str = "allow_zero_
     message says how to accept one anyway (``allow``)."""
     if not np.any(check_finite(name, kick) != 0):
         raise ParameterError(name, tuple(np.ravel(np.asarray(kick, dtype=float)).tolist()),
-                             f"a kick with a component != 0 rad (or {allow})", "a run started on the reference without one may "
-                             "never leave its equilibrium, and every K_i would look stable")
+                             f"a kick with a component != 0 rad (or {allow})",
+                             "a run started on the reference without one may never leave its equilibrium, and every "
+                             "K_i would look stable")
 
 
 def check_max_duration(max_duration: float | None, duration: float, name: str = "max_duration") -> float:

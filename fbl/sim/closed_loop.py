@@ -230,14 +230,18 @@ MEMORY_LIMIT = 4 * 2**30
 def _check_ticks(duration: float, h: float, B: int, detector: DetectorSettings, record: bool,
                  record_every: int) -> int:
     """The number of control ticks of a flight, after checking that its buffers fit in ``MEMORY_LIMIT``."""
+    from fbl.sim.budget import memory_limit
+
+    limit = min(MEMORY_LIMIT, memory_limit())  # never more than the machine can give (fbl.sim.budget)
     tpw = max(1, int(round(detector.window / h)))
     per_tick = B * 8 * (3 / tpw + ((3 + 12 + 3) / record_every if record else 0.0))  # bytes per tick flown
-    max_ticks = int(MEMORY_LIMIT / per_tick)
+    max_ticks = int(limit / per_tick)
     if duration / h > max_ticks:
         raise ParameterError("duration", duration, f"a flight time in (0, {max_ticks * h:.6g}] s",
                              f"{B} members x {duration / h:.3g} ticks of {h:g} s would need "
                              f"{duration / h * per_tick / 2**30:.3g} GiB of envelope{' and records' if record else ''}"
-                             f" (limit {MEMORY_LIMIT / 2**30:g} GiB, fbl.sim.closed_loop.MEMORY_LIMIT)")
+                             f" (limit {limit / 2**30:.3g} GiB: fbl.sim.closed_loop.MEMORY_LIMIT, or "
+                             "fbl.sim.budget.memory_limit() if lower)")
     return int(round(duration / h))
 
 

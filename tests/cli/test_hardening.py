@@ -85,6 +85,14 @@ def test_other_commands_budget_their_longest_flights(argv, option, capsys):
     _refused(argv + ["--no-files"], capsys, option, "fits in memory")
 
 
+def test_a_flight_never_asks_for_more_than_the_machine_limit(capsys, monkeypatch):
+    # fig3's 6 recorded flights of 100 s: ~8 MB of envelope and records, above a 1 MiB limit; the flight's own
+    # bound (fbl.sim.closed_loop.MEMORY_LIMIT, 4 GiB) alone would have let it run
+    monkeypatch.setenv(LIMIT_ENV, "1M")
+    _refused(["fig3", "--plant", "analytic", "--duration", "100", "--no-files"], capsys, "duration",
+             "memory_limit()")
+
+
 # ------------------------------------------------------------------------------- tracebacks that were
 @pytest.mark.parametrize("argv, words", [
     (["margins", "--ki", "1e30", "--json"], ("--ki", "[0, 1.6e+06]")),          # was: brentq sign error

@@ -264,9 +264,12 @@ def run(spec: SweepCommandSpec) -> int:
         except KeyboardInterrupt:
             if bar is not None:
                 bar.close()
-            if checkpoint is not None:
+            if checkpoint is not None and (checkpoint / MANIFEST).exists():
                 print(f"fbl sweep: interrupted: kept {len(done)} chunk(s) finished in this run in {checkpoint}; "
                       f"continue with: fbl sweep --resume {out}", file=sys.stderr)
+            elif checkpoint is not None:  # stopped before the checkpoint was opened: nothing to resume
+                print(f"fbl sweep: interrupted before the first chunk: nothing was flown, {out} holds only "
+                      f"{OPTIONS_FILE}; run the same command again", file=sys.stderr)
             else:
                 print("fbl sweep: interrupted: nothing was kept (--no-files); run the same command again",
                       file=sys.stderr)

@@ -253,13 +253,15 @@ def run(spec: SweepCommandSpec) -> int:
         checkpoint = out / "chunks" if out is not None else None
         if out is not None and not spec.resume and not (out / "chunks" / MANIFEST).exists():
             write_json(out / OPTIONS_FILE, {k: v for k, v in o.config.items() if k not in _NOT_RESTORED})
+        # --resume of a sweep stopped before its checkpoint was opened (options stored, no manifest): start it
+        resume = spec.resume and checkpoint is not None and (checkpoint / MANIFEST).exists()
         client = scheduler_of(spec)
         bar = progress_bar(o, g.n_chunks * g.n_ticks, "sweep")
         done = []
         try:
             ds = stability_dataset(setup, g.kp, g.ki, g.kd, g.comps, g.kp_pos, g.kd_pos, plants,
                                    chunk_size=g.chunk_size, client=client, checkpoint=checkpoint,
-                                   resume=spec.resume, on_chunk=lambda i, _: done.append(i),
+                                   resume=resume, on_chunk=lambda i, _: done.append(i),
                                    progress=bar, config=o.config, early=not spec.full_horizon, lumped=g.lumped)
         except KeyboardInterrupt:
             if bar is not None:
@@ -267,9 +269,10 @@ def run(spec: SweepCommandSpec) -> int:
             if checkpoint is not None and (checkpoint / MANIFEST).exists():
                 print(f"fbl sweep: interrupted: kept {len(done)} chunk(s) finished in this run in {checkpoint}; "
                       f"continue with: fbl sweep --resume {out}", file=sys.stderr)
-            elif checkpoint is not None:  # stopped before the checkpoint was opened: nothing to resume
+            elif checkpoint is not None:  # stopped before the checkpoint was opened: --resume starts it afresh
                 print(f"fbl sweep: interrupted before the first chunk: nothing was flown, {out} holds only "
-                      f"{OPTIONS_FILE}; run the same command again", file=sys.stderr)
+                      f"{OPTIONS_FILE}; start it with: fbl sweep --resume {out} (or run the same command again)",
+                      file=sys.stderr)
             else:
                 print("fbl sweep: interrupted: nothing was kept (--no-files); run the same command again",
                       file=sys.stderr)

@@ -160,20 +160,22 @@ def test_ctrl_c_while_a_sweep_writes_leaves_a_resumable_checkpoint(tmp_path, cap
     assert {"stability.npz", "runs.csv", "stability.png"} <= set(os.listdir(out))
 
 
-def test_ctrl_c_before_the_first_chunk_says_to_run_the_same_command_again(tmp_path, capsys, monkeypatch):
+def test_ctrl_c_before_the_first_chunk_can_be_resumed_or_rerun(tmp_path, capsys, monkeypatch):
     import sweeps.stability_map as sm
 
     def interrupted(*a, **k):  # Ctrl-C while the kernels compile, before the checkpoint is opened
         raise KeyboardInterrupt
 
-    out = tmp_path / "sw"
-    argv = ["sweep", "--ki-range", "8e3", "2e4", "2", "--duration", "1.5", "--quiet", "--out", str(out)]
-    with monkeypatch.context() as m:
-        m.setattr(sm, "stability_dataset", interrupted)
-        assert main(argv) == 130
-    err = capsys.readouterr().err
-    assert "run the same command again" in err and "--resume" not in err  # there is no checkpoint to resume
-    assert main(argv) == 0  # and the same command is not refused
+    base = ["sweep", "--ki-range", "8e3", "2e4", "2", "--duration", "1.5", "--quiet", "--out"]
+    for name, then in (("rerun", base), ("resume", ["sweep", "--quiet", "--resume"])):
+        out = tmp_path / name
+        with monkeypatch.context() as m:
+            m.setattr(sm, "stability_dataset", interrupted)
+            assert main(base + [str(out)]) == 130
+        err = capsys.readouterr().err
+        assert f"fbl sweep --resume {out}" in err and "run the same command again" in err
+        assert main(then + [str(out)]) == 0  # resume was: "nothing to resume ... no manifest.json"
+        assert (out / "stability.npz").exists()
 
 
 def test_a_set_of_result_files_is_written_all_or_nothing(tmp_path):

@@ -28,6 +28,7 @@ from fbl.cli.common import (
 from fbl.control.compensation import COMPENSATIONS, CompensationName
 from fbl.control.controller import Gains
 from fbl.errors import ParameterError
+from fbl.sim.budget import check_budget, flight_bytes
 from fbl.sim.setup import FlightSetup
 from trajectories.registry import TRAJECTORIES, TrajectoryName
 
@@ -109,9 +110,15 @@ def spec_from_args(args: argparse.Namespace) -> FlySpec:
     if args.csv_every < 1:
         raise ParameterError("--csv-every", args.csv_every, "an integer >= 1")
     trajectory = trajectory_spec_from_args(args)
+    setup = setup_from_args(args)
+    n = setup.vehicle.n_rotors  # recorded per tick: t, e_eta, q, p_ref, commanded and actual speeds (twice)
+    ticks = setup.duration * setup.rate
+    check_budget("--duration", args.duration, flight_bytes(1, ticks, windows=setup.duration / setup.detector.window,
+                                                           record_width=19 + 3 * n),
+                 "fly a shorter --duration (every tick is recorded)", member_steps=ticks)
     video = None if args.video is None else VideoSpec(args.video, args.fps, tuple(args.size), args.camera,
                                                        args.frame, args.frame_time)
-    return FlySpec(setup=setup_from_args(args), comp=args.comp, kp=args.kp, ki=args.ki, kd=args.kd,
+    return FlySpec(setup=setup, comp=args.comp, kp=args.kp, ki=args.ki, kd=args.kd,
                    kp_pos=args.kp_pos, kd_pos=args.kd_pos, trajectory_name=trajectory.name,
                    csv_every=args.csv_every, video=video, output=output_from_args(args))
 
@@ -133,6 +140,11 @@ def run(spec: FlySpec) -> int:
             from fbl.io.results import writable_file
 
             vpath = video_spec.path if video_spec.path.is_absolute() or out is None else out / video_spec.path
+            inside = out is not None and Path(os.path.abspath(vpath)).is_relative_to(os.path.abspath(out))
+            if not inside and not vpath.parent.is_dir():  # folders are made inside --out only
+                raise ParameterError("--video", str(video_spec.path), "a file in an existing directory, or a "
+                                     "relative path (it goes into the output directory, whose folders are made)",
+                                     f"{vpath.parent} does not exist")
             writable_file(vpath, "--video")
         bar = progress_bar(o, int(round(setup.duration * setup.rate)), "fly")
         flight = fly_one(setup, spec.comp, spec.kp, spec.ki, spec.kd, spec.kp_pos, spec.kd_pos, spec.trajectory_name,
@@ -156,6 +168,8 @@ def run(spec: FlySpec) -> int:
     else:
         print(f"{spec.comp} on the {setup.plant} plant, {spec.trajectory_name}, K_i = {spec.ki:g}: "
               f"{flight.result.summary(0)}")
+        for w in summary["warnings"]:
+            print(f"  WARNING: {w}")
         if out is not None:
             print(f"wrote {out}/attitude_error.png, path3d.png, rotor_speeds.png (+ PDF), flight.csv, summary.json")
         if video is not None:

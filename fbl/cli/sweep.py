@@ -44,6 +44,7 @@ from fbl.cli.common import (
 from fbl.control.compensation import COMPENSATIONS
 from fbl.errors import ParameterError
 from fbl.io.results import write_json
+from fbl.sim.budget import MAX_GRID_POINTS, check_budget, sweep_bytes
 from plants import PLANTS
 from sweeps.distributed import DEFAULT_CHUNK_SIZE, MANIFEST
 from sweeps.stability_map import SweepSpec
@@ -116,9 +117,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _grid(name: str, spec) -> np.ndarray:
     lo, hi, n = spec
-    if not (n >= 1 and float(n).is_integer() and 0 < lo <= hi):
-        raise ParameterError(name, list(spec), "MIN MAX N with 0 < MIN <= MAX and an integer N >= 1")
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi and np.isfinite(n) and float(n).is_integer()
+            and 1 <= n <= MAX_GRID_POINTS):
+        raise ParameterError(name, list(spec), f"MIN MAX N with finite 0 < MIN <= MAX and an integer N in "
+                             f"[1, {MAX_GRID_POINTS:g}]")
     return np.linspace(lo, hi, int(n))
+
+
+def check_sweep_budget(grid: SweepSpec) -> None:
+    """Refuse, before any flight, a sweep whose results and flying chunk cannot fit in memory
+    (:func:`fbl.sim.budget.check_budget`), naming the grid options and how to shrink it."""
+    s = grid.setup
+    windows = s.duration / s.detector.window + 1.0  # floats: a huge --duration overflows no integer
+    ticks = s.duration * s.rate
+    runs = len(grid.plants) * grid.runs_per_plant
+    check_budget("--ki-range/--kp-range", f"{runs:g} runs of {s.duration:g} s",
+                 sweep_bytes(runs, grid.chunk_size, ticks, windows),
+                 "use fewer grid points (N), compensations or plants, a shorter --duration or a smaller --chunk-size",
+                 member_steps=float(runs) * ticks)
 
 
 def restore_options(args: argparse.Namespace) -> list[str]:
@@ -187,7 +203,11 @@ def spec_from_args(args: argparse.Namespace) -> SweepCommandSpec:
             raise ParameterError("--resume", str(args.resume), "the output directory of an interrupted sweep")
         restore_options(args)
         args.out = args.resume
+    if args.plants and args.plant != _DEFAULTS.get("plant", args.plant) and args.plant not in args.plants:
+        raise ParameterError("--plant", args.plant, f"left out when --plants is given (--plants "
+                             f"{' '.join(args.plants)} is what is flown), or one of them")
     setup = setup_from_args(args)
+    setup.detector.check_duration(setup.duration, "--duration")
     ki = _grid("--ki-range", args.ki_range)
     kp = _grid("--kp-range", args.kp_range) if args.kp_range is not None else np.array([args.kp])
     plants = tuple(args.plants) if args.plants else (args.plant,)
@@ -197,15 +217,33 @@ def spec_from_args(args: argparse.Namespace) -> SweepCommandSpec:
         raise ParameterError("--chunk-size", args.chunk_size, "an integer >= 1")
     grid = SweepSpec(setup, kp, ki, args.kd, tuple(args.comps), plants, args.kp_pos, args.kd_pos, args.chunk_size,
                      lumped=not args.per_rotor)
+    check_sweep_budget(grid)
     return SweepCommandSpec(grid=grid, full_horizon=args.full_horizon, scheduler=args.scheduler,
                             scheduler_file=args.scheduler_file, resume=args.resume is not None,
                             output=output_from_args(args))
 
 
+def _write_results(ds, out: Path, setup) -> list[Path] | None:
+    """Write the dataset and charts all-or-nothing (:func:`fbl.io.results.staged_files`); None when Ctrl-C
+    stopped the writing (then nothing of it is kept, and the message says how to finish from the checkpoint)."""
+    from fbl.io.results import staged_files
+    from sweeps.stability_map import write_stability_dataset
+
+    try:
+        with staged_files(out) as stage:
+            names = [p.name for p in write_stability_dataset(ds, stage, setup)]
+    except KeyboardInterrupt:
+        print(f"fbl sweep: interrupted while writing the result files: none of them was kept ({out} holds what it "
+              f"held before); every chunk is stored in {out / 'chunks'}; write the results, flying nothing again, "
+              f"with: fbl sweep --resume {out}", file=sys.stderr)
+        return None
+    return [out / n for n in names]
+
+
 def run(spec: SweepCommandSpec) -> int:
     """Fly the sweep in chunks (resuming from the checkpoint), write the dataset and charts, report; returns the
     exit status (130 when interrupted, with what was kept)."""
-    from sweeps.stability_map import DATASET_FILE, StabilityMap, stability_dataset, write_stability_dataset
+    from sweeps.stability_map import DATASET_FILE, StabilityMap, stability_dataset
 
     if spec.resume and (spec.output.no_files or spec.output.out is None):
         raise ParameterError("resume", True, "a sweep with an output directory (out) to resume")
@@ -215,20 +253,26 @@ def run(spec: SweepCommandSpec) -> int:
         checkpoint = out / "chunks" if out is not None else None
         if out is not None and not spec.resume and not (out / "chunks" / MANIFEST).exists():
             write_json(out / OPTIONS_FILE, {k: v for k, v in o.config.items() if k not in _NOT_RESTORED})
+        # --resume of a sweep stopped before its checkpoint was opened (options stored, no manifest): start it
+        resume = spec.resume and checkpoint is not None and (checkpoint / MANIFEST).exists()
         client = scheduler_of(spec)
         bar = progress_bar(o, g.n_chunks * g.n_ticks, "sweep")
         done = []
         try:
             ds = stability_dataset(setup, g.kp, g.ki, g.kd, g.comps, g.kp_pos, g.kd_pos, plants,
                                    chunk_size=g.chunk_size, client=client, checkpoint=checkpoint,
-                                   resume=spec.resume, on_chunk=lambda i, _: done.append(i),
+                                   resume=resume, on_chunk=lambda i, _: done.append(i),
                                    progress=bar, config=o.config, early=not spec.full_horizon, lumped=g.lumped)
         except KeyboardInterrupt:
             if bar is not None:
                 bar.close()
-            if checkpoint is not None:
+            if checkpoint is not None and (checkpoint / MANIFEST).exists():
                 print(f"fbl sweep: interrupted: kept {len(done)} chunk(s) finished in this run in {checkpoint}; "
                       f"continue with: fbl sweep --resume {out}", file=sys.stderr)
+            elif checkpoint is not None:  # stopped before the checkpoint was opened: --resume starts it afresh
+                print(f"fbl sweep: interrupted before the first chunk: nothing was flown, {out} holds only "
+                      f"{OPTIONS_FILE}; start it with: fbl sweep --resume {out} (or run the same command again)",
+                      file=sys.stderr)
             else:
                 print("fbl sweep: interrupted: nothing was kept (--no-files); run the same command again",
                       file=sys.stderr)
@@ -238,7 +282,9 @@ def run(spec: SweepCommandSpec) -> int:
                 client.close()
         if bar is not None:
             bar.close()
-        written = write_stability_dataset(ds, out, setup) if out is not None else []
+        written = _write_results(ds, out, setup) if out is not None else []
+        if written is None:
+            return 130
     maps = {p: StabilityMap.from_dataset(ds, p, setup) for p in plants}
     run_info = ds.attrs["run"]
     if o.json:
@@ -255,8 +301,10 @@ def run(spec: SweepCommandSpec) -> int:
             b = m.boundary()
             for c, comp in enumerate(m.comps):
                 for j, kpv in enumerate(m.kp):
-                    print(f"{p + ' ' if len(plants) > 1 else ''}{comp:>4} K_p = {kpv:g}: largest stable K_i on "
-                          f"the grid {b[c, j]:.6g} ({int(m.stable[c, j].sum())}/{m.ki.size} stable)")
+                    largest = (f"largest stable K_i on the grid {b[c, j]:.6g}" if np.isfinite(b[c, j])
+                               else f"no stable K_i on the grid (K_i {m.ki[0]:g} .. {m.ki[-1]:g})")
+                    print(f"{p + ' ' if len(plants) > 1 else ''}{comp:>4} K_p = {kpv:g}: {largest} "
+                          f"({int(m.stable[c, j].sum())}/{m.ki.size} stable)")
         if run_info["chunks_reused"]:
             print(f"resumed: {run_info['chunks_reused']} chunk(s) reused, {run_info['chunks_computed']} computed")
         if out is not None:

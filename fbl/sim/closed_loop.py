@@ -150,9 +150,12 @@ class FlightResult:
         last = np.nanmax(env[:, -1]) if np.isfinite(env[:, -1]).any() else np.nan
         bounded = np.isfinite(sigma) and np.isfinite(last) and sigma <= DetectorSettings.sigma_tol
         if self.status[i] == "completed" and bounded and np.isfinite(env[:, 0]).all():
-            # grew from the kick into a bounded oscillation (fbl.sim.stability's growth_factor rule)
+            # grew from the kick into a bounded oscillation (fbl.sim.stability's growth_factor rule); what bounds it
+            # is said from the same field as `saturated` (clipped rotor speeds), never assumed
+            what = ("by saturation: rotor speeds clipped" if self.saturated[i]
+                    else "by the loop's nonlinearity: no rotor speed clipped")
             return (f"unstable: grew from {np.max(env[:, 0]):.3g} rad into a sustained oscillation of "
-                    f"{last:.3g} rad (growth rate {rate} at the end, bounded by saturation) up to t = "
+                    f"{last:.3g} rad (growth rate {rate} at the end, bounded {what}) up to t = "
                     f"{self.t_end[i]:.3f} s")
         if self.status[i] == "completed":
             return (f"unstable, growth rate {rate}, attitude error {self.final_error[i]:.3g} rad "
@@ -227,14 +230,18 @@ MEMORY_LIMIT = 4 * 2**30
 def _check_ticks(duration: float, h: float, B: int, detector: DetectorSettings, record: bool,
                  record_every: int) -> int:
     """The number of control ticks of a flight, after checking that its buffers fit in ``MEMORY_LIMIT``."""
+    from fbl.sim.budget import memory_limit
+
+    limit = min(MEMORY_LIMIT, memory_limit())  # never more than the machine can give (fbl.sim.budget)
     tpw = max(1, int(round(detector.window / h)))
     per_tick = B * 8 * (3 / tpw + ((3 + 12 + 3) / record_every if record else 0.0))  # bytes per tick flown
-    max_ticks = int(MEMORY_LIMIT / per_tick)
+    max_ticks = int(limit / per_tick)
     if duration / h > max_ticks:
         raise ParameterError("duration", duration, f"a flight time in (0, {max_ticks * h:.6g}] s",
                              f"{B} members x {duration / h:.3g} ticks of {h:g} s would need "
                              f"{duration / h * per_tick / 2**30:.3g} GiB of envelope{' and records' if record else ''}"
-                             f" (limit {MEMORY_LIMIT / 2**30:g} GiB, fbl.sim.closed_loop.MEMORY_LIMIT)")
+                             f" (limit {limit / 2**30:.3g} GiB: fbl.sim.closed_loop.MEMORY_LIMIT, or "
+                             "fbl.sim.budget.memory_limit() if lower)")
     return int(round(duration / h))
 
 

@@ -6,19 +6,47 @@ trajectory, plant, timing, start, kick, detector, allocation) and flies a batch 
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from fbl.control.controller import ALLOCATIONS, Controller, Gains, resolve_allocation
 from fbl.dynamics import kinematics as kin
-from fbl.dynamics.vehicle import Vehicle
-from fbl.errors import check_choice
+from fbl.dynamics.integrators import INTEGRATORS
+from fbl.dynamics.vehicle import Vehicle, load_vehicle
+from fbl.errors import ParameterError, check_choice, check_finite
 from fbl.sim.closed_loop import FlightResult, fly, initial_state
 from fbl.sim.stability import DetectorSettings
 from trajectories.reference import Trajectory
 
-__all__ = ["FlightSetup", "fly_gains"]
+__all__ = ["FlightSetup", "fly_gains", "check_rate", "STARTS"]
+
+#: How the initial state is chosen (:func:`fbl.sim.closed_loop.initial_state`).
+STARTS = ("reference", "rest")
+
+
+def check_rate(rate: float, plant_step: float, name: str = "rate") -> None:
+    """Refuse a control rate [Hz] whose period is not a whole number of plant steps [s] (what every plant
+    requires, :func:`plants.analytic.substeps`), naming ``name`` and the fastest rate allowed.
+
+    Parameters
+    ----------
+    rate : float
+        Control rate [Hz].
+    plant_step : float
+        The plant's integration step [s].
+    name : str, default "rate"
+        The parameter (or option) the error names.
+    """
+    from plants.analytic import substeps
+
+    try:
+        substeps(1.0 / float(rate), float(plant_step))
+    except (ParameterError, OverflowError, ZeroDivisionError, ValueError):
+        raise ParameterError(name, rate, f"a control rate whose period is a whole number of plant steps of "
+                             f"{plant_step:g} s (at most {1.0 / plant_step:g} Hz)") from None
 
 
 @dataclass(frozen=True)
@@ -27,8 +55,9 @@ class FlightSetup:
 
     Parameters
     ----------
-    vehicle : Vehicle
-        The vehicle (plant and controller model alike).
+    vehicle : Vehicle or str
+        The vehicle (plant and controller model alike); a preset name or a vehicle .toml file is loaded
+        (:func:`fbl.dynamics.vehicle.load_vehicle`).
     trajectory : Trajectory
         The reference (:mod:`trajectories`).
     duration : float, default 10
@@ -72,7 +101,39 @@ class FlightSetup:
     allocation: str = "auto"
 
     def __post_init__(self) -> None:
+        """Check every field at construction (a bad one fails here, naming it, not later at fly time)."""
+        from plants import PLANTS, ROTOR_DYNAMICS
+
+        if isinstance(self.vehicle, str):  # a preset name or a vehicle .toml file
+            object.__setattr__(self, "vehicle", load_vehicle(self.vehicle))
+        if not isinstance(self.vehicle, Vehicle):
+            raise ParameterError("vehicle", self.vehicle, "a fbl.dynamics.vehicle.Vehicle, a preset name or a "
+                                 "vehicle .toml file")
+        if not isinstance(self.trajectory, Trajectory):
+            raise ParameterError("trajectory", self.trajectory, "a trajectory: an object with __call__(t) -> "
+                                 "Reference and batch_size (trajectories.reference.Trajectory)")
+        for name, valid in (("duration", "a finite flight time > 0 s"), ("rate", "a finite control rate > 0 Hz"),
+                            ("plant_step", "a finite integration step > 0 s")):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value)
+                                                                                      and value > 0):
+                raise ParameterError(name, value, valid)
+        check_rate(self.rate, self.plant_step)
+        check_choice("plant", self.plant, PLANTS)
+        check_choice("integrator", self.integrator, tuple(INTEGRATORS))
+        kin.check_sequence(self.sequence)
+        check_choice("start", self.start, STARTS)
+        kick = check_finite("kick", self.kick)
+        if kick.shape != (3,):
+            raise ParameterError("kick", self.kick, "3 angles [rad] (dphi, dtheta, dpsi)")
+        if not isinstance(self.detector, DetectorSettings):
+            raise ParameterError("detector", self.detector, "a fbl.sim.stability.DetectorSettings")
         check_choice("allocation", self.allocation, ("auto",) + ALLOCATIONS)
+        if self.allocation == "reaction" and self.plant not in ROTOR_DYNAMICS:
+            raise ParameterError("allocation", self.allocation, f"'static' or 'auto' on the {self.plant} plant, or a "
+                                 f"plant with rotor dynamics ({', '.join(ROTOR_DYNAMICS)})",
+                                 "the reaction allocation inverts the rotors' reaction torque and motor lag; this "
+                                 "plant has no rotor states, so it would invert what is not there")
 
     @property
     def allocation_mode(self) -> str:

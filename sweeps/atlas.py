@@ -43,19 +43,12 @@ from typing import Any
 
 import numpy as np
 
-from fbl.analysis.linear_engine import (
-    LINEAR_PLANTS,
-    STATUS_NO_STABLE,
-    STATUS_OK,
-    Group,
-    LoopSettings,
-    ki_boundaries,
-    linearize_groups,
-)
+from fbl.analysis.linear_engine import STATUS_NO_STABLE, STATUS_OK, LoopSettings
+from fbl.analysis.penalty import COMPS, check_tilts_deg, el_penalty, penalty_of
 from fbl.control.controller import Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
-from fbl.errors import ParameterError, check_choice, check_finite
+from fbl.errors import ParameterError, check_finite
 from fbl.io.dataset import Dataset
 from fbl.io.results import provenance, save_figure, write_json
 from trajectories.registry import TrajectorySpec
@@ -63,10 +56,9 @@ from trajectories.shapes import Helix, helix_rate_for_tilt
 
 __all__ = ["COMPS", "E_REF", "ZETA_BAND", "PUBLISHED_TUNINGS", "Atlas", "rotor_authority", "default_gain_ranges",
            "atlas", "reference_tuning", "published_penalties", "draw_cells", "phase_margin",
-           "penalty_at", "verify_cells", "Verification", "atlas_dataset", "plot_atlas", "write_atlas",
+           "verify_cells", "Verification", "atlas_dataset", "plot_atlas", "write_atlas",
            "DATASET_FILE", "NETCDF_FILE", "CSV_FILE"]
 
-COMPS = ("el", "cel")
 #: The attitude error [rad] the rotor-authority bound refers to: the kick of the boundary flights.
 E_REF = 0.02
 DATASET_FILE = "atlas.npz"
@@ -205,11 +197,8 @@ class Atlas:
 
     @property
     def penalty(self) -> np.ndarray:
-        """(T, P, D): ``1 - K_i,EL / K_i,cEL``; NaN where c-E-L has no stable K_i (nothing to lose)."""
-        el, cel = self.ki[..., 0], self.ki[..., 1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            p = 1.0 - el / cel
-        return np.where(self.status[..., 1] == STATUS_OK, p, np.nan)
+        """(T, P, D): ``1 - K_i,EL / K_i,cEL`` (:func:`fbl.analysis.penalty.penalty_of`)."""
+        return penalty_of(self.ki, self.status)
 
     @property
     def authority_ok(self) -> np.ndarray:
@@ -279,14 +268,12 @@ class Atlas:
         } | self.extra
 
 
-def _check_grid(name: str, values: object, lo: float, hi: float, unit: str) -> np.ndarray:
+def _check_grid(name: str, values: object, unit: str) -> np.ndarray:
     arr = np.atleast_1d(check_finite(name, values)).astype(float)
     if arr.ndim != 1 or arr.size == 0:
         raise ParameterError(name, values, "a 1-D list of at least one value")
-    bad = (arr < lo) | (arr >= hi) if hi == 90.0 else (arr <= lo) | (arr > hi)
-    if np.any(bad):
-        where = "[0, 90)" if hi == 90.0 else f"(0, {hi:g}]"
-        raise ParameterError(name, float(arr[bad][0]), f"values in {where} {unit}")
+    if np.any(arr <= 0):
+        raise ParameterError(name, float(arr[arr <= 0][0]), f"gains > 0 {unit}")
     return arr
 
 
@@ -331,69 +318,24 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
     Atlas
     """
     t0 = time.perf_counter()
-    check_choice("plant", plant, LINEAR_PLANTS)
-    tilts = _check_grid("tilts_deg", tilts_deg, 0.0, 90.0, "deg")
-    radius = float(radius)
-    if not (np.isfinite(radius) and radius > 0):
-        raise ParameterError("radius", radius, "a helix radius > 0 m")
+    tilts = check_tilts_deg("tilts_deg", tilts_deg)
     if kp is None or kd is None:
         kp_d, kd_d, rule = default_gain_ranges(vehicle, rate)
         kp = kp_d if kp is None else kp
         kd = kd_d if kd is None else kd
     else:
         rule = {"rule": "given"}
-    kp = _check_grid("kp", kp, 0.0, np.inf, "1/s^2")
-    kd = _check_grid("kd", kd, 0.0, np.inf, "1/s")
-    settings = LoopSettings(vehicle, plant, rate, plant_step, integrator, sequence, allocation)
+    kp = _check_grid("kp", kp, "1/s^2")
+    kd = _check_grid("kd", kd, "1/s")
     KP, KD = np.meshgrid(kp, kd, indexing="ij")
-    W = helix_rate_for_tilt(np.radians(tilts), radius, vehicle.gravity)
-    groups = [Group(Helix(radius, float(w), climb), c, KP.ravel(), KD.ravel(), kp_pos, kd_pos)
-              for w in W for c in COMPS]
-    b = ki_boundaries(linearize_groups(settings, groups), rtol)
-    shape = (tilts.size, len(COMPS), kp.size, kd.size)
-    ki = np.moveaxis(b.ki.reshape(shape), 1, -1)
-    status = np.moveaxis(b.status.reshape(shape), 1, -1)
+    pen = el_penalty(vehicle, KP.ravel(), KD.ravel(), tilts, plant, radius=radius, climb=climb, kp_pos=kp_pos,
+                     kd_pos=kd_pos, rate=rate, plant_step=plant_step, integrator=integrator, sequence=sequence,
+                     allocation=allocation, rtol=rtol)
+    shape = (tilts.size, kp.size, kd.size, len(COMPS))
+    ki, status, settings = pen.ki.reshape(shape), pen.status.reshape(shape), pen.settings
+    radius = pen.radius
     return Atlas(vehicle, settings, tilts, kp, kd, ki, status, radius, float(climb), float(kp_pos), float(kd_pos),
                  rule, rotor_authority(vehicle), time.perf_counter() - t0)
-
-
-def penalty_at(vehicle: Vehicle, kp: float, kd: float, tilt_deg: float, plant: str = "analytic", *,
-               radius: float = TrajectorySpec.radius, climb: float = TrajectorySpec.climb,
-               kp_pos: float = float(Gains.kp_pos), kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0,
-               rtol: float = 1e-4) -> dict:
-    """E-L's penalty at one (K_p, K_d, tilt): both boundaries, their statuses and ``1 - K_i,EL / K_i,cEL``.
-
-    Parameters
-    ----------
-    vehicle : Vehicle
-        The vehicle.
-    kp, kd : float
-        Attitude gains [1/s^2], [1/s].
-    tilt_deg : float
-        Helix tilt [deg].
-    plant : {"analytic", "analytic-rotors"}, default "analytic"
-        The plant linearised.
-    radius, climb : float
-        Helix radius [m] and climb rate [m/s].
-    kp_pos, kd_pos : float
-        Position gains.
-    rate : float, default 1000
-        Control rate [Hz].
-    rtol : float, default 1e-4
-        Relative tolerance of the boundaries.
-
-    Returns
-    -------
-    dict
-        ``ki_el``, ``ki_cel`` [1/s^3] (0 where none), ``status_el``, ``status_cel`` and ``penalty`` (None where
-        c-E-L has no stable K_i).
-    """
-    a = atlas(vehicle, [tilt_deg], np.array([float(kp)]), np.array([float(kd)]), plant, radius, climb, kp_pos,
-              kd_pos, rate, rtol=rtol)
-    p = float(a.penalty[0, 0, 0])
-    return {"ki_el": float(a.ki[0, 0, 0, 0]), "ki_cel": float(a.ki[0, 0, 0, 1]),
-            "status_el": str(a.status[0, 0, 0, 0]), "status_cel": str(a.status[0, 0, 0, 1]),
-            "penalty": p if np.isfinite(p) else None}
 
 
 def phase_margin(kp: np.ndarray, ki: np.ndarray, kd: np.ndarray, tau: float, h: float,

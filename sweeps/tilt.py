@@ -27,10 +27,11 @@ import numpy as np
 from fbl.analysis import theory
 from fbl.analysis.boundary import simulated_boundary
 from fbl.analysis.linear_engine import Group, LoopSettings, ki_boundaries, linearize_groups
+from fbl.analysis.penalty import check_tilts_deg
 from fbl.control.controller import Gains
 from fbl.control.flatness import desired_attitude
 from fbl.dynamics.vehicle import Vehicle
-from fbl.errors import ParameterError, check_finite, check_positive
+from fbl.errors import check_positive
 from fbl.io.results import provenance, save_figure, write_json
 from fbl.sim.setup import FlightSetup
 from trajectories.shapes import Helix, helix_rate_for_tilt
@@ -63,12 +64,11 @@ class TiltStudy:
 
 
 def check_tilts(name: str, tilts: object) -> np.ndarray:
-    """``tilts`` [deg] as a float array, each in [0, 90); else :class:`ParameterError` naming ``name``."""
-    arr = np.atleast_1d(check_finite(name, tilts))
-    bad = (arr < 0) | (arr >= 90)
-    if np.any(bad):
-        raise ParameterError(name, float(arr[bad][0]), "helix tilts in [0, 90) deg (tilt = atan(r W^2 / g))")
-    return arr
+    """``tilts`` [deg] as a float array, each in [0, 90); else :class:`ParameterError` naming ``name``
+    (:func:`fbl.analysis.penalty.check_tilts_deg`; an empty list is allowed here: no tilts to simulate)."""
+    if np.size(tilts) == 0:
+        return np.zeros(0)
+    return check_tilts_deg(name, tilts)
 
 
 def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, climb: float = 0.5,

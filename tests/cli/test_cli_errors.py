@@ -110,7 +110,8 @@ def test_binary_rotor_csv(data, tmp_path, capsys):
 WORK = {"vehicle": "fbl.cli.vehicle.load_vehicle", "equivalence": "fbl.cli.equivalence.run_equivalence",
         "simulate": "fbl.cli.simulate.integrate", "fig3": "sweeps.fig3.run_fig3",
         "boundary": "fbl.analysis.boundary.simulated_boundary", "sweep": "sweeps.stability_map.stability_dataset",
-        "tilt": "sweeps.tilt.tilt_study", "atlas": "sweeps.atlas.atlas", "bench": "sweeps.bench.run_bench", "fly": "sweeps.flight.fly_one",
+        "tilt": "sweeps.tilt.tilt_study", "atlas": "sweeps.atlas.atlas", "bench": "sweeps.bench.run_bench",
+        "fly": "sweeps.flight.fly_one",
         "margins": "sweeps.margins.margins_against_ki", "robustness": "sweeps.robustness.robustness_curve"}
 
 

@@ -1,0 +1,161 @@
+"""E-L's penalty: the fraction of c-E-L's stable K_i range that compensating with the literature model loses.
+
+``penalty = 1 - K_i,EL / K_i,cEL``, both K_i boundaries from the sampled closed loop linearised at the
+yaw-tangent helix's relative equilibrium of the given tilt (:mod:`fbl.analysis.linear_engine`), for a batch of
+(K_p, K_d) at a batch of tilts in one linearisation.  0: E-L costs nothing; 1: E-L has no stable K_i where c-E-L
+has some; negative: E-L's error happens to widen the range.  Where c-E-L itself has no stable K_i > 0 there is
+nothing to lose and the penalty is NaN (a named status, not a number).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fbl.analysis.linear_engine import LINEAR_PLANTS, STATUS_OK, Group, LoopSettings, ki_boundaries, linearize_groups
+from fbl.control.controller import Gains
+from fbl.dynamics import kinematics as kin
+from fbl.dynamics.vehicle import Vehicle
+from fbl.errors import ParameterError, check_choice, check_finite
+from trajectories.registry import TrajectorySpec
+from trajectories.shapes import Helix, helix_rate_for_tilt
+
+__all__ = ["COMPS", "Penalty", "el_penalty", "penalty_of", "check_tilts_deg"]
+
+#: The two compensations compared, in the order of the last axis of :attr:`Penalty.ki`.
+COMPS = ("el", "cel")
+
+
+def check_tilts_deg(name: str, tilts: object) -> np.ndarray:
+    """``tilts`` [deg] as a 1-D float array, each in [0, 90); else :class:`ParameterError` naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name in the message.
+    tilts : float or array_like
+        Helix tilts [deg].
+    """
+    arr = np.atleast_1d(check_finite(name, tilts)).astype(float)
+    bad = (arr < 0) | (arr >= 90)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ParameterError(name, tilts, "a 1-D list of at least one tilt [deg]")
+    if np.any(bad):
+        raise ParameterError(name, float(arr[bad][0]), "helix tilts in [0, 90) deg (tilt = atan(r W^2 / g))")
+    return arr
+
+
+def penalty_of(ki: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """``1 - K_i,EL / K_i,cEL`` over the leading axes of ``ki`` (..., 2) [E-L, c-E-L]; NaN where c-E-L's ``status``
+    is not ok (no stable K_i: nothing to lose).  1 where only E-L has none (its boundary is 0).
+
+    Parameters
+    ----------
+    ki : ndarray, shape (..., 2)
+        K_i boundaries [1/s^3] of E-L and c-E-L.
+    status : ndarray of str, shape (..., 2)
+        Their statuses (:data:`fbl.analysis.linear_engine.STATUSES`).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = 1.0 - ki[..., 0] / ki[..., 1]
+    return np.where(status[..., 1] == STATUS_OK, p, np.nan)
+
+
+@dataclass
+class Penalty:
+    """Both boundaries and E-L's penalty at M gain pairs and T tilts.
+
+    Parameters
+    ----------
+    tilts_deg : ndarray, shape (T,)
+        Helix tilts [deg].
+    kp, kd : ndarray, shape (M,)
+        The gain pairs [1/s^2], [1/s].
+    ki : ndarray, shape (T, M, 2)
+        K_i boundary [1/s^3] of E-L (last index 0) and c-E-L (1); 0 where there is none.
+    status : ndarray of str, shape (T, M, 2)
+        Each boundary's status (:data:`fbl.analysis.linear_engine.STATUSES`).
+    settings : LoopSettings
+        Vehicle, plant and timing.
+    radius, climb : float
+        The helix [m], [m/s].
+    kp_pos, kd_pos : float
+        Position gains [1/s^2], [1/s].
+    """
+
+    tilts_deg: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    ki: np.ndarray
+    status: np.ndarray
+    settings: LoopSettings
+    radius: float
+    climb: float
+    kp_pos: float
+    kd_pos: float
+
+    @property
+    def penalty(self) -> np.ndarray:
+        """(T, M): :func:`penalty_of` the boundaries."""
+        return penalty_of(self.ki, self.status)
+
+
+def el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray | float,
+               tilts_deg: np.ndarray | float = 30.0, plant: str = "analytic-rotors", *,
+               radius: float = TrajectorySpec.radius, climb: float = TrajectorySpec.climb,
+               kp_pos: float = float(Gains.kp_pos), kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0,
+               plant_step: float = 1e-3, integrator: str = "rk4", sequence: str = kin.DEFAULT_SEQUENCE,
+               allocation: str = "auto", rtol: float = 1e-4) -> Penalty:
+    """E-L's penalty at each (K_p, K_d) pair and tilt: one batched linearisation (module docstring).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle.
+    kp, kd : float or ndarray, shape (M,)
+        Attitude gain pairs [1/s^2], [1/s] (broadcast together).
+    tilts_deg : float or ndarray, default 30
+        Helix tilts [deg], each in [0, 90).
+    plant : {"analytic", "analytic-rotors"}, default "analytic-rotors"
+        The plant linearised (the vehicle's rotor states, motor lag and reaction allocation by default).
+    radius : float, default 5
+        Helix radius [m].
+    climb : float, default 0.5
+        Helix climb rate [m/s].
+    kp_pos, kd_pos : float, default 4
+        Position gains [1/s^2], [1/s].
+    rate : float, default 1000
+        Control rate [Hz].
+    plant_step : float, default 1e-3
+        Plant integration step [s].
+    integrator : str, default "rk4"
+        The plant's fixed-step method.
+    sequence : str, default "ZYX"
+        Euler sequence (first rotation about z).
+    allocation : str, default "auto"
+        The controller's allocation.
+    rtol : float, default 1e-4
+        Relative tolerance of each boundary.
+
+    Returns
+    -------
+    Penalty
+    """
+    check_choice("plant", plant, LINEAR_PLANTS)
+    tilts = check_tilts_deg("tilts_deg", tilts_deg)
+    kp_a, kd_a = np.broadcast_arrays(np.atleast_1d(np.asarray(kp, dtype=float)),
+                                     np.atleast_1d(np.asarray(kd, dtype=float)))
+    radius = float(radius)
+    if not (np.isfinite(radius) and radius > 0):
+        raise ParameterError("radius", radius, "a helix radius > 0 m")
+    settings = LoopSettings(vehicle, plant, rate, plant_step, integrator, sequence, allocation)
+    W = helix_rate_for_tilt(np.radians(tilts), radius, vehicle.gravity)
+    groups = [Group(Helix(radius, float(w), climb), c, kp_a.ravel(), kd_a.ravel(), kp_pos, kd_pos)
+              for w in W for c in COMPS]
+    b = ki_boundaries(linearize_groups(settings, groups), rtol)
+    shape = (tilts.size, len(COMPS), kp_a.size)
+    ki = np.moveaxis(b.ki.reshape(shape), 1, -1)
+    status = np.moveaxis(b.status.reshape(shape), 1, -1)
+    return Penalty(tilts, kp_a.ravel(), kd_a.ravel(), ki, status, settings, radius, float(climb), float(kp_pos),
+                   float(kd_pos))

@@ -138,3 +138,39 @@ def test_a_bisection_tolerance_outside_0_to_half_is_a_parameter_error(rtol):
     for check in (ki_boundary, assert_ki_boundary):
         with pytest.raises(ParameterError, match=r"rtol = .*\(0, 0.5\) exclusive"):
             check("cel", trajectory=Hover(), rtol=rtol)
+
+
+# ------------------------------------------------------------------------------ the penalty check
+def test_penalty_check_passes_and_fails_on_the_numbers(paper_x):
+    """assert_penalty_below compares the atlas's penalty (1 - el/cel of the linearised loop) with the bound: at
+    paper-x 400/40 on the 27 deg helix the N-E plant gives el 14516, cel 16240 (penalty 0.106): it passes 0.2
+    and fails 0.05, and the message names the tilt and both boundaries."""
+    import fbl.testing as ft
+    from fbl.analysis import theory
+    from trajectories.shapes import Helix, helix_rate_for_tilt
+
+    tilt = 27.0
+    rep = ft.assert_penalty_below(0.2, kp=400.0, kd=40.0, tilts_deg=tilt, plant="analytic")
+    w = float(helix_rate_for_tilt(np.radians(tilt), 5.0))
+    el = theory.linear_boundary(paper_x, "el", Helix(5.0, w, 0.5))
+    cel = theory.linear_boundary(paper_x, "cel", Helix(5.0, w, 0.5))
+    assert rep.penalty[0] == pytest.approx(1 - el / cel, abs=2e-4)
+    with pytest.raises(AssertionError, match=r"tilt 27 deg: .* above the bound"):
+        ft.assert_penalty_below(0.05, kp=400.0, kd=40.0, tilts_deg=tilt, plant="analytic")
+
+
+def test_penalty_check_fails_where_the_gains_do_not_fly():
+    """RotorPy's Crazyflie gains 1030/51 with the 72 ms motor: K_d < tau K_p, c-E-L has no stable K_i, so no
+    penalty bound can pass."""
+    import fbl.testing as ft
+
+    rep = ft.check_penalty(1.0, kp=1030.0, kd=51.0, vehicle="crazyflie", tilts_deg=15.0)
+    assert not rep.passed and "do not fly" in str(rep)
+
+
+@pytest.mark.parametrize("bound", [-0.1, 1.5, float("nan")])
+def test_penalty_bound_is_checked(bound):
+    import fbl.testing as ft
+
+    with pytest.raises(ParameterError, match="max_penalty"):
+        ft.check_penalty(bound, kp=400.0, kd=40.0)

@@ -14,6 +14,9 @@
     def test_hover_boundary_is_the_sampled_data_theory():
         assert_ki_boundary("cel", trajectory=Hover(), theory="sampled", within_percent=0.5)
 
+    def test_literature_model_costs_little_at_our_tuning():  # linear theory, no flight (fbl.testing.penalty)
+        assert_penalty_below(0.10, kp=100.0, kd=23.0, vehicle="x500", tilts_deg=(15, 30))
+
 Each function flies the closed loop (:func:`fbl.sim.closed_loop.fly`) and classifies
 it with the package's growth-rate detector (:mod:`fbl.sim.stability`); a failed
 assertion raises :class:`AssertionError` whose message says what was flown,
@@ -49,6 +52,7 @@ from __future__ import annotations
 
 from fbl.testing.boundary import THEORIES, BoundaryReport, assert_ki_boundary, ki_boundary
 from fbl.testing.flight import describe_trajectory
+from fbl.testing.penalty import PenaltyReport, assert_penalty_below, check_penalty
 from fbl.testing.stability import StabilityReport, assert_stable, assert_unstable, check_stability
 
 __all__ = [
@@ -61,4 +65,7 @@ __all__ = [
     "assert_ki_boundary",
     "THEORIES",
     "describe_trajectory",
+    "PenaltyReport",
+    "check_penalty",
+    "assert_penalty_below",
 ]

@@ -1,0 +1,141 @@
+"""A one-line check of E-L's penalty at your gains, for your CI: :func:`assert_penalty_below`.
+
+::
+
+    from fbl.testing import assert_penalty_below
+
+    def test_literature_model_costs_little_at_our_tuning():
+        assert_penalty_below(0.10, kp=100.0, kd=23.0, vehicle="x500", tilts_deg=(15, 30))
+
+The penalty is ``1 - K_i,EL / K_i,cEL`` from the linearised sampled closed loop on the yaw-tangent helix of each
+tilt (:func:`fbl.analysis.penalty.el_penalty`, the atlas's numbers), on the plant with the vehicle's rotor
+dynamics by default.  The check fails where the penalty exceeds the bound, and also where c-E-L itself has no
+stable K_i at those gains (then no bound on the penalty means anything: the gains do not fly).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fbl.analysis.linear_engine import STATUS_OK
+from fbl.analysis.penalty import el_penalty
+from fbl.dynamics.vehicle import Vehicle, load_vehicle
+from fbl.errors import ParameterError, check_finite
+from fbl.testing.flight import number_text
+
+__all__ = ["PenaltyReport", "check_penalty", "assert_penalty_below"]
+
+
+@dataclass
+class PenaltyReport:
+    """E-L's penalty at one gain pair, per tilt, against a bound.
+
+    Parameters
+    ----------
+    vehicle : str
+        The vehicle's name.
+    plant : str
+        The plant linearised.
+    kp, kd : float
+        The gains [1/s^2], [1/s].
+    tilts_deg : ndarray
+        Helix tilts [deg].
+    ki_el, ki_cel : ndarray
+        K_i boundaries [1/s^3] per tilt (0 where none).
+    status_el, status_cel : list of str
+        Their statuses.
+    penalty : ndarray
+        Per tilt; NaN where c-E-L has no stable K_i.
+    bound : float
+        The largest penalty allowed.
+    """
+
+    vehicle: str
+    plant: str
+    kp: float
+    kd: float
+    tilts_deg: np.ndarray
+    ki_el: np.ndarray
+    ki_cel: np.ndarray
+    status_el: list[str]
+    status_cel: list[str]
+    penalty: np.ndarray
+    bound: float
+
+    @property
+    def passed(self) -> bool:
+        """Every tilt's penalty is at most ``bound`` (and c-E-L has a stable K_i there)."""
+        return bool(np.all(np.isfinite(self.penalty)) and np.all(self.penalty <= self.bound))
+
+    def __str__(self) -> str:
+        head = (f"E-L penalty on {self.vehicle} ({self.plant} plant) at K_p = {number_text(self.kp)}, "
+                f"K_d = {number_text(self.kd)}, bound {100 * self.bound:g} %:")
+        lines = [head]
+        for t, p, a, b, sa, sb in zip(self.tilts_deg, self.penalty, self.ki_el, self.ki_cel, self.status_el,
+                                      self.status_cel, strict=True):
+            if sb != STATUS_OK:
+                what = f"c-E-L has {sb} (these gains do not fly there)"
+            else:
+                el = number_text(a) if sa == STATUS_OK else sa
+                what = f"{100 * p:.2f} % (K_i boundary E-L {el}, c-E-L {number_text(b)})"
+                what += "" if p <= self.bound else "  <- above the bound"
+            lines.append(f"  tilt {number_text(t)} deg: {what}")
+        return "\n".join(lines)
+
+
+def check_penalty(max_penalty: float, *, kp: float, kd: float, vehicle: str | Vehicle = "paper-x",
+                  tilts_deg: float | tuple = 30.0, plant: str = "analytic-rotors", **options: object) -> PenaltyReport:
+    """E-L's penalty at ``kp``, ``kd`` on ``vehicle`` at each tilt, as a :class:`PenaltyReport` against ``max_penalty``.
+
+    Parameters
+    ----------
+    max_penalty : float
+        The largest penalty allowed, a fraction in [0, 1].
+    kp, kd : float
+        Attitude gains [1/s^2], [1/s].
+    vehicle : str or Vehicle, default "paper-x"
+        A preset name, a .toml file or a vehicle.
+    tilts_deg : float or tuple, default 30
+        Helix tilts [deg], each in [0, 90).
+    plant : {"analytic", "analytic-rotors"}, default "analytic-rotors"
+        The plant linearised.
+    **options
+        Passed to :func:`fbl.analysis.penalty.el_penalty` (radius, climb, kp_pos, kd_pos, rate, ...).
+
+    Returns
+    -------
+    PenaltyReport
+    """
+    bound = float(check_finite("max_penalty", max_penalty))
+    if not 0.0 <= bound <= 1.0:
+        raise ParameterError("max_penalty", max_penalty, "a fraction of the stable K_i range in [0, 1]")
+    kp, kd = (float(check_finite(n, x)) for n, x in (("kp", kp), ("kd", kd)))
+    veh = load_vehicle(vehicle) if not isinstance(vehicle, Vehicle) else vehicle
+    p = el_penalty(veh, kp, kd, tilts_deg, plant, **options)  # type: ignore[arg-type]
+    return PenaltyReport(veh.name, plant, kp, kd, p.tilts_deg, p.ki[:, 0, 0], p.ki[:, 0, 1],
+                         [str(s) for s in p.status[:, 0, 0]], [str(s) for s in p.status[:, 0, 1]], p.penalty[:, 0],
+                         bound)
+
+
+def assert_penalty_below(max_penalty: float, **kwargs: object) -> PenaltyReport:
+    """Assert that E-L's penalty is at most ``max_penalty`` at every tilt (:func:`check_penalty`'s arguments).
+
+    Parameters
+    ----------
+    max_penalty : float
+        The largest penalty allowed, a fraction in [0, 1].
+    **kwargs
+        ``kp``, ``kd`` (required), ``vehicle``, ``tilts_deg``, ``plant`` and the options of :func:`check_penalty`.
+
+    Returns
+    -------
+    PenaltyReport
+        When it passes.
+    """
+    __tracebackhide__ = True
+    report = check_penalty(max_penalty, **kwargs)  # type: ignore[arg-type]
+    if not report.passed:
+        raise AssertionError(str(report))
+    return report

@@ -469,7 +469,8 @@ class Verification:
     ----------
     rows : list of dict
         Per cell: ``tilt_deg``, ``kp``, ``kd``, ``comp``, ``atlas`` [1/s^3], ``simulated`` [1/s^3], ``status``
-        (the simulation's), ``difference`` (simulated / atlas - 1), ``why`` (how the cell was drawn).
+        (the simulation's: "ok", or why its bracket is not confirmed), ``difference`` (simulated / atlas - 1, also
+        where the status is not "ok"; None where either is 0), ``why`` (how the cell was drawn).
     tolerance : float
         The agreement asked for (relative).
     duration : float
@@ -482,8 +483,10 @@ class Verification:
 
     @property
     def passed(self) -> bool:
-        """Every cell agrees within ``tolerance``."""
-        return all(r["difference"] is not None and abs(r["difference"]) <= self.tolerance for r in self.rows)
+        """Every cell's simulated bisection ended "ok" (bracket confirmed with longer flights) and agrees within
+        ``tolerance``."""
+        return all(r["status"] == "ok" and r["difference"] is not None and abs(r["difference"]) <= self.tolerance
+                   for r in self.rows)
 
     def as_dict(self) -> dict:
         """The JSON form."""
@@ -592,7 +595,7 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
         r = simulated_boundary(setup, COMPS[c], float(a.kp[i]), float(a.kd[j]), a.kp_pos, a.kd_pos, rtol=1e-3)
         lin = float(a.ki[t, i, j, c])
         sim = float(r.ki_boundary)
-        diff = sim / lin - 1.0 if (r.status == "ok" and lin > 0) else None
+        diff = sim / lin - 1.0 if (sim > 0 and lin > 0) else None  # also where the horizon was not confirmed
         row = {"tilt_deg": float(a.tilts_deg[t]), "kp": float(a.kp[i]), "kd": float(a.kd[j]), "comp": COMPS[c],
                "atlas": lin, "simulated": sim, "status": r.status, "difference": diff, "why": why,
                "penalty": None if not np.isfinite(a.penalty[t, i, j]) else float(a.penalty[t, i, j])}

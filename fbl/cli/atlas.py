@@ -182,7 +182,9 @@ def run(spec: AtlasSpec) -> int:
                     d = row["difference"]
                     print(f"  verify tilt {row['tilt_deg']:4.1f} K_p {row['kp']:9.4g} K_d {row['kd']:8.4g} "
                           f"{row['comp']:>3}: atlas {row['atlas']:10.5g}  simulated {row['simulated']:10.5g}  "
-                          + (f"{100 * d:+6.2f}%" if d is not None else row["status"]), file=sys.stderr, flush=True)
+                          + (f"{100 * d:+6.2f}%" if d is not None else "") + ("" if row["status"] == "ok"
+                                                                              else f" ({row['status']})"),
+                          file=sys.stderr, flush=True)
 
             ver = verify_cells(a, spec.verify, spec.seed, spec.verify_duration, progress=show)
         summary = summary_of(a, ref, pub, ver) | {"command_wall_s": time.perf_counter() - t0}

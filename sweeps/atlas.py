@@ -470,11 +470,13 @@ class Verification:
     rows : list of dict
         Per cell: ``tilt_deg``, ``kp``, ``kd``, ``comp``, ``atlas`` [1/s^3], ``simulated`` [1/s^3], ``status``
         (the simulation's: "ok", or why its bracket is not confirmed), ``difference`` (simulated / atlas - 1, also
-        where the status is not "ok"; None where either is 0), ``why`` (how the cell was drawn).
+        where the status is not "ok"; None where either is 0), ``why`` (how the cell was drawn), ``duration_s``
+        (the first horizon flown), ``dsigma_dlnki`` [1/s] and ``sigma_at_simulated`` [1/s] (the linearised growth
+        rate's slope in ln K_i, and its value at the simulated boundary).
     tolerance : float
         The agreement asked for (relative).
     duration : float
-        The flights' first horizon [s].
+        The shortest first horizon [s] (each cell's own is in its row).
     """
 
     rows: list[dict]
@@ -553,13 +555,37 @@ def draw_cells(a: Atlas, n: int, seed: int = 0) -> list[tuple[int, int, int, int
     return picks[:n]
 
 
+#: The growth over the detector's fitted half of a flight, sigma T / 2, below which a flight near the boundary is
+#: called stable (measured: 8 s flights on paper-x put the simulated boundary where the linearised growth rate is
+#: +0.0075 1/s at three cells of very different slopes, sigma T / 2 = 0.03).  The detector's resolution in the
+#: growth rate is then about 2 DETECTOR_GROWTH / T [1/s].
+DETECTOR_GROWTH = 0.03
+#: The longest first horizon [s] a verification flight is given.
+MAX_VERIFY_DURATION = 120.0
+#: The kick [rad] on each Euler angle of the verification flights: small-signal, the atlas's claim.  At the
+#: flights' default 0.02 rad, E-L's slowly growing modes next to its no-stable-K_i region saturate into small limit
+#: cycles (paper-x, 45 deg, 455/18.6: at K_i 10 % above the boundary the growth rate falls from +0.024 1/s at
+#: 0.002 rad to +0.0008 1/s at 0.02 rad over 160 s), which the detector calls stable.
+VERIFY_KICK = 2e-3
+
+
 def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, tolerance: float = 0.01,
-                 cells: list[tuple[int, int, int, int, str]] | None = None, progress: Any = None) -> Verification:
+                 cells: list[tuple[int, int, int, int, str]] | None = None, progress: Any = None,
+                 kick: float = VERIFY_KICK) -> Verification:
     """Check the atlas by simulated bisection at ``n`` cells (:func:`draw_cells`) on the atlas's plant.
 
     Each cell is ``fbl boundary`` on it: :func:`fbl.analysis.boundary.simulated_boundary` with the flight setup
-    of the atlas (vehicle, plant, helix, rate, step, integrator, sequence, allocation), ``duration`` [s] flights
-    (extended by its horizon check), relative tolerance 1e-3.
+    of the atlas (vehicle, plant, helix, rate, step, integrator, sequence, allocation), relative tolerance 1e-3,
+    its horizon check on, the bracket starting at [0.8, 1.25] times the atlas's value (and widening from there),
+    and a small-signal kick (:data:`VERIFY_KICK`).
+    **Horizon.**  The detector resolves a growth rate of about ``2 DETECTOR_GROWTH / T``
+    on flights of T seconds, so a simulated boundary is off by that over ``d sigma / d K_i``; where the growth rate
+    changes slowly with K_i (E-L next to its no-stable-K_i region) 8 s flights put it several percent away.  Each
+    cell's first horizon is therefore ``max(duration, 4 DETECTOR_GROWTH / (tolerance d sigma / d ln K_i))`` (the
+    slope from the cell's linearisation, which sets only the experiment's resolution, at most
+    :data:`MAX_VERIFY_DURATION`), so the detector's bias is at most half the tolerance.  Each row also gives the
+    linearised growth rate at the simulated boundary (``sigma_at_simulated``): the disagreement in the detector's
+    own units.
 
     Parameters
     ----------
@@ -570,19 +596,22 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     seed : int, default 0
         The draw's seed.
     duration : float, default 8
-        First flight horizon [s].
+        Shortest first flight horizon [s].
     tolerance : float, default 0.01
         Relative agreement asked for.
     cells : list, optional
         The cells to check instead of a draw (tuples of :func:`draw_cells`).
     progress : callable, optional
         Called with each finished row.
+    kick : float, default 2e-3
+        The initial kick [rad] on each Euler angle (:data:`VERIFY_KICK`).
 
     Returns
     -------
     Verification
     """
     from fbl.analysis.boundary import simulated_boundary
+    from fbl.analysis.linear_engine import Group, linearize_groups
     from fbl.sim.setup import FlightSetup
 
     s = a.settings
@@ -590,14 +619,26 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     for t, i, j, c, why in (cells if cells is not None else draw_cells(a, n, seed)):
         w = float(helix_rate_for_tilt(np.radians(a.tilts_deg[t]), a.radius, a.vehicle.gravity))
         traj = Helix(a.radius, w, a.climb)
-        setup = FlightSetup(a.vehicle, traj, duration=duration, plant=s.plant, rate=s.rate, plant_step=s.plant_step,
-                            integrator=s.integrator, sequence=s.sequence, allocation=s.allocation)
-        r = simulated_boundary(setup, COMPS[c], float(a.kp[i]), float(a.kd[j]), a.kp_pos, a.kd_pos, rtol=1e-3)
+        kp, kd, comp = float(a.kp[i]), float(a.kd[j]), COMPS[c]
         lin = float(a.ki[t, i, j, c])
+        cell = linearize_groups(s, [Group(traj, comp, [kp], [kd], a.kp_pos, a.kd_pos)])
+        h = 1.0 / s.rate
+        sig = np.log(cell.spectral_radius(np.array([lin, lin * 1.001]), np.array([0, 0]))) / h  # the cell twice
+        slope = max((sig[1] - sig[0]) / np.log(1.001), 1e-12)  # d sigma / d ln K_i [1/s]
+        dur = float(min(max(duration, 4 * DETECTOR_GROWTH / (tolerance * slope)), MAX_VERIFY_DURATION))
+        setup = FlightSetup(a.vehicle, traj, duration=dur, plant=s.plant, rate=s.rate, plant_step=s.plant_step,
+                            integrator=s.integrator, sequence=s.sequence, allocation=s.allocation,
+                            kick=(kick,) * 3)
+        # the bracket starts around the atlas's value (it widens either way if the flights say otherwise): the
+        # default [0.25, 1.5] K_p K_d lies far above a boundary of a few % of K_p K_d, whose violently unstable
+        # flights clip their rotors on long horizons and make the search lower its kick to nothing
+        r = simulated_boundary(setup, comp, kp, kd, a.kp_pos, a.kd_pos, bracket=(0.8 * lin, 1.25 * lin), rtol=1e-3)
         sim = float(r.ki_boundary)
         diff = sim / lin - 1.0 if (sim > 0 and lin > 0) else None  # also where the horizon was not confirmed
-        row = {"tilt_deg": float(a.tilts_deg[t]), "kp": float(a.kp[i]), "kd": float(a.kd[j]), "comp": COMPS[c],
-               "atlas": lin, "simulated": sim, "status": r.status, "difference": diff, "why": why,
+        sig_sim = float(np.log(cell.spectral_radius(sim)[0]) / h) if sim > 0 else None
+        row = {"tilt_deg": float(a.tilts_deg[t]), "kp": kp, "kd": kd, "comp": comp, "atlas": lin, "simulated": sim,
+               "status": r.status, "difference": diff, "why": why, "duration_s": dur,
+               "dsigma_dlnki": float(slope), "sigma_at_simulated": sig_sim,
                "penalty": None if not np.isfinite(a.penalty[t, i, j]) else float(a.penalty[t, i, j])}
         rows.append(row)
         if progress is not None:

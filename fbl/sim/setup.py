@@ -159,8 +159,10 @@ class FlightSetup:
                 f"  detector: window {d.window:g} s, sigma_tol {d.sigma_tol:g} 1/s, error bound {d.error_bound:g} rad)")
 
     def as_dict(self) -> dict:
-        """The setup as plain data (for a result file's configuration)."""
-        return {"vehicle": self.vehicle.name, "duration_s": self.duration, "plant": self.plant, "rate_hz": self.rate,
+        """The setup as plain data (for a result file's configuration): the vehicle by name and with all its
+        parameters, source and notes (:meth:`fbl.dynamics.vehicle.Vehicle.as_dict`)."""
+        return {"vehicle": self.vehicle.name, "vehicle_parameters": self.vehicle.as_dict(),
+                "duration_s": self.duration, "plant": self.plant, "rate_hz": self.rate,
                 "plant_step_s": self.plant_step, "integrator": self.integrator, "sequence": self.sequence,
                 "start": self.start, "kick_rad": list(self.kick), "detector": self.detector.__dict__,
                 "allocation": self.allocation_mode}

@@ -26,9 +26,15 @@ certain) and, on MuJoCo, the lumped-rotor model, as ``fbl sweep`` does; ``extra.
 is the same sweep flown in full (and per rotor), ``extra.sweep_verdict_differences_<plant>`` the number of runs
 whose verdicts differ between the two (must be 0) and ``extra.sweep_member_steps_flown_fraction_<plant>`` the
 share of the member-steps the early verdicts left to fly.
-``extra.analytic_rotors_closed_loop`` is (c) on the analytic plant with rotor dynamics
-(:mod:`plants.rotors`, plant kind ``analytic-rotors``, reaction allocation), which runs the step-by-step
-loop (at most 2000 ticks per batch size).
+``steps_per_s.analytic_rotors_closed_loop`` is (c) on the analytic plant with rotor dynamics
+(:mod:`plants.rotors`, plant kind ``analytic-rotors``, reaction allocation; the fused kernel too),
+``extra.analytic_rotors_to_analytic`` its ratio to (c).  (a) and (b) are measured for both MuJoCo plant kinds:
+one spinning body per rotor (``mujoco_raw``, ``mujoco_closed_loop``) and one lumped body
+(``mujoco_lumped_raw``, ``mujoco_lumped_closed_loop``), each closed loop against its own raw stepping.
+(e) The main job: ``fbl fig3`` (six 20 s flights, B = 6 on MuJoCo, with its default files) timed as a whole
+process (``extra.fig3_process_wall_s``), beside its physics floor (``extra.fig3_physics_floor_s``: raw per-tick
+``Batch.step`` of its member-steps, 6 x 20 s at 1 kHz on the same model, measured in the same run) and its import
+floor (``extra.import_floor_s``: a process that only imports what the command imports and builds its parser).
 
 (a)-(c) are simulated steps per second (members x ticks / wall time) at each
 batch size; every closed-loop member flies a stable gain (K_i = 8e3) so none
@@ -62,6 +68,10 @@ __all__ = ["BenchSettings", "TARGETS", "run_bench", "cpu_name", "format_report"]
 #: The issue's targets on the 2-core machine.
 TARGETS = {
     "mujoco_ratio_at_256": 0.5,
+    "mujoco_ratio_at_1": 0.7,
+    "mujoco_ratio_at_6_and_more": 0.9,
+    "analytic_rotors_to_analytic": 0.5,
+    "fig3_to_floors": 1.5,
     "analytic_steps_per_s_at_256": 2.0e6,
     "sweep_wall_s_analytic": 30.0,
     "sweep_wall_s_mujoco": 60.0,
@@ -85,7 +95,7 @@ class BenchSettings:
     a batch of B flies ``max(min_ticks, work // B)`` ticks, capped at ``max_ticks``.
     """
 
-    batch_sizes: tuple[int, ...] = (1, 64, 256, 1024)
+    batch_sizes: tuple[int, ...] = (1, 6, 64, 256, 1024)
     work: int = 256_000
     min_ticks: int = 100
     max_ticks: int = 4000
@@ -96,11 +106,13 @@ class BenchSettings:
     mujoco: bool = True
     vehicle: str = "paper-x"
     rate: float = 1000.0
+    fig3_duration: float = 20.0
 
     @classmethod
     def quick(cls, **overrides) -> BenchSettings:
         """A smoke run of a few seconds (tiny batches, short sweep)."""
-        base = dict(batch_sizes=(1, 4), work=400, min_ticks=20, max_ticks=200, sweep_ki=4, sweep_duration=0.2)
+        base = dict(batch_sizes=(1, 4), work=400, min_ticks=20, max_ticks=200, sweep_ki=4, sweep_duration=0.2,
+                    fig3_duration=0.0)
         return cls(**(base | overrides))
 
     def __post_init__(self) -> None:
@@ -111,6 +123,8 @@ class BenchSettings:
         bad = [k for k in self.sweep_plants if k not in SWEEP_PLANTS]
         if bad:
             raise ParameterError("sweep_plants", bad, "plants among " + ", ".join(SWEEP_PLANTS))
+        if not (self.fig3_duration >= 0):
+            raise ParameterError("fig3_duration", self.fig3_duration, "a flight time >= 0 s (0: no fig3 timing)")
         if self.sweep_ki < 0 or self.sweep_duration <= 0:
             raise ParameterError("sweep", (self.sweep_ki, self.sweep_duration), "sweep_ki >= 0 (0: no sweep) and a "
                                  "duration > 0 s")
@@ -173,11 +187,11 @@ def _q0(vehicle, trajectory) -> np.ndarray:
     return initial_state(trajectory, vehicle.mass, vehicle.gravity, kick=(0.02, 0.02, 0.02))
 
 
-def _raw_mujoco(vehicle, B: int, ticks: int, q0: np.ndarray) -> dict:
+def _raw_mujoco(vehicle, B: int, ticks: int, q0: np.ndarray, rotors: str = "each") -> dict:
     """Constant-control Batch stepping of the plant's own model: per-tick calls and one call."""
     from plants.mujoco_plant import MujocoPlant
 
-    plant = MujocoPlant(vehicle, B)
+    plant = MujocoPlant(vehicle, B, rotors=rotors)
     plant.reset(np.broadcast_to(q0, (B, 12)))  # hover rotor speeds: the control the Batch holds
     batch = plant.mj_batch  # the plant's mujoco.batch.Batch, stepped directly (read-only use of the plant)
     nstep = int(round(1.0 / (1000.0 * plant.plant_step))) or 1
@@ -231,6 +245,40 @@ def _closed_loop(kind: str, vehicle, B: int, ticks: int, q0: np.ndarray, traject
             "completed": int(sum(s == "completed" for s in res.status))}
 
 
+def _process_wall(argv: list[str]) -> float:
+    """Wall time [s] of ``python argv`` as a process (this interpreter, this package on its path)."""
+    import subprocess
+
+    env = dict(os.environ)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    t = time.perf_counter()
+    subprocess.run([sys.executable, *argv], check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t
+
+
+#: what ``fbl fig3`` imports before it flies: the command line (its parser), the batch and the plant, the figures
+_IMPORTS = ("import fbl.cli.app as a; a.build_parser(); import sweeps.fig3, plants.mujoco_plant, "
+            "fbl.sim.closed_loop, matplotlib.figure")
+
+
+def _fig3(settings: BenchSettings, vehicle, q0: np.ndarray) -> dict:
+    """(e): ``fbl fig3`` as a process with its default files, its physics floor and its import floor."""
+    import tempfile
+
+    ticks = int(round(settings.fig3_duration * settings.rate))
+    raw = _raw_mujoco(vehicle, 6, ticks, q0)  # 6 flights x the horizon, raw per-tick stepping
+    floor = 6 * ticks / raw["per_tick"]
+    imports = min(_process_wall(["-c", _IMPORTS]) for _ in range(2))
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = ["-m", "fbl.cli", "fig3", "--quiet", "--duration", f"{settings.fig3_duration:g}", "--vehicle",
+                settings.vehicle, "--out", os.path.join(tmp, "fig3")]
+        _process_wall(argv)  # warm-up: numba's caches and the files' directory, outside the timing
+        wall = _process_wall(argv)
+    return {"fig3_process_wall_s": wall, "fig3_physics_floor_s": floor, "import_floor_s": imports,
+            "fig3_to_floors": wall / (floor + imports), "fig3_member_steps": 6 * ticks}
+
+
 def _sweep(kind: str, settings: BenchSettings, vehicle, trajectory, early: bool = True, lumped: bool = True) -> dict:
     from fbl.control.controller import Gains
     from fbl.sim.setup import FlightSetup
@@ -276,16 +324,20 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
     load0, t_start = _loadavg(), time.perf_counter()
     memory: dict[str, float] = {"start": _peak_rss_mib()}
     n = len(s.batch_sizes)
-    sps = {"mujoco_raw": [None] * n, "mujoco_closed_loop": [None] * n, "analytic_closed_loop": [None] * n}
+    sps = {"mujoco_raw": [None] * n, "mujoco_closed_loop": [None] * n, "mujoco_lumped_raw": [None] * n,
+           "mujoco_lumped_closed_loop": [None] * n, "analytic_closed_loop": [None] * n,
+           "analytic_rotors_closed_loop": [None] * n}
     extra = {"mujoco_raw_one_call": [None] * n, "cpu_per_wall": {k: [None] * n for k in sps}, "ticks": [],
              "analytic_closed_loop_pretabulated": [None] * n, "reference_us_per_tick": None,
-             "analytic_rotors_closed_loop": [None] * n}
+             "analytic_rotors_to_analytic": [None] * n, "fig3_process_wall_s": None, "fig3_physics_floor_s": None,
+             "import_floor_s": None, "fig3_to_floors": None}
 
     # warm-up: numba's compiled kernels and MuJoCo's model, outside every timing
     _closed_loop("analytic", vehicle, 2, 5, q0, traj, s.rate)
     _closed_loop("analytic-rotors", vehicle, 2, 5, q0, traj, s.rate)
     if mj:
         _closed_loop("mujoco", vehicle, 2, 5, q0, traj, s.rate)
+        _closed_loop("mujoco-lumped", vehicle, 2, 5, q0, traj, s.rate)
     for i, B in enumerate(s.batch_sizes):
         ticks = s.ticks(B)
         extra["ticks"].append(ticks)
@@ -296,9 +348,11 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
         rp = _closed_loop("analytic", vehicle, B, ticks, q0, pre, s.rate)
         extra["analytic_closed_loop_pretabulated"][i] = rp["steps_per_s"]
         extra["reference_us_per_tick"] = pre.us_per_tick
-        # the analytic plant with rotor dynamics (step-by-step loop: its rotor states are not in the fused kernel)
-        rr = _closed_loop("analytic-rotors", vehicle, B, min(ticks, 2000), q0, traj, s.rate)
-        extra["analytic_rotors_closed_loop"][i] = rr["steps_per_s"]
+        # the analytic plant with rotor dynamics (the fused kernel with the rotor states)
+        rr = _closed_loop("analytic-rotors", vehicle, B, ticks, q0, traj, s.rate)
+        sps["analytic_rotors_closed_loop"][i] = rr["steps_per_s"]
+        extra["cpu_per_wall"]["analytic_rotors_closed_loop"][i] = rr["cpu_per_wall"]
+        extra["analytic_rotors_to_analytic"][i] = rr["steps_per_s"] / r["steps_per_s"]
         say(f"B={B:5d} analytic-rotors closed loop {rr['steps_per_s']:12.4g} steps/s")
         say(f"B={B:5d} analytic closed loop {r['steps_per_s']:12.4g} steps/s ({ticks} ticks); reference "
             f"tabulated in advance {rp['steps_per_s']:12.4g}")
@@ -312,10 +366,24 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
             sps["mujoco_closed_loop"][i] = r["steps_per_s"]
             extra["cpu_per_wall"]["mujoco_closed_loop"][i] = r["cpu_per_wall"]
             say(f"B={B:5d} mujoco raw {raw['per_tick']:12.4g} steps/s, closed loop {r['steps_per_s']:12.4g}")
+            raw_l = _raw_mujoco(vehicle, B, ticks, q0, rotors="lumped")
+            sps["mujoco_lumped_raw"][i] = raw_l["per_tick"]
+            extra["cpu_per_wall"]["mujoco_lumped_raw"][i] = raw_l["cpu_per_wall"]
+            r = _closed_loop("mujoco-lumped", vehicle, B, ticks, q0, traj, s.rate)
+            sps["mujoco_lumped_closed_loop"][i] = r["steps_per_s"]
+            extra["cpu_per_wall"]["mujoco_lumped_closed_loop"][i] = r["cpu_per_wall"]
+            say(f"B={B:5d} mujoco-lumped raw {raw_l['per_tick']:12.4g} steps/s, closed loop "
+                f"{r['steps_per_s']:12.4g}")
         memory[f"B={B}"] = _peak_rss_mib()
 
-    def ratio(key: str) -> list:
-        return [None if (a is None or r is None) else a / r for a, r in zip(sps[key], sps["mujoco_raw"], strict=True)]
+    def ratio(key: str, raw: str = "mujoco_raw") -> list:
+        return [None if (a is None or r is None) else a / r for a, r in zip(sps[key], sps[raw], strict=True)]
+
+    if mj and s.fig3_duration > 0:
+        say(f"fbl fig3 ({s.fig3_duration:g} s, with its files) as a process, its physics and import floors ...")
+        extra |= _fig3(s, vehicle, q0)
+        say(f"fbl fig3: {extra['fig3_process_wall_s']:.2f} s; physics floor {extra['fig3_physics_floor_s']:.2f} s, "
+            f"import floor {extra['import_floor_s']:.2f} s")
 
     sweep_wall: dict[str, float | None] = {"analytic": None, "mujoco": None}
     sweeps: dict[str, dict] = {}
@@ -351,6 +419,7 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
         "batch_sizes": list(s.batch_sizes),
         "steps_per_s": sps,
         "ratio_to_raw": {"mujoco_closed_loop": ratio("mujoco_closed_loop"),
+                         "mujoco_lumped_closed_loop": ratio("mujoco_lumped_closed_loop", "mujoco_lumped_raw"),
                          "analytic_closed_loop": ratio("analytic_closed_loop")},
         "sweep_wall_s": sweep_wall,
         "peak_memory_mib": _peak_rss_mib(),
@@ -377,8 +446,18 @@ def _meets(r: dict) -> dict:
     ana = r["steps_per_s"]["analytic_closed_loop"][i] if i is not None else None
     sw = r["sweep_wall_s"]
     full = r["settings"]["sweep_ki"] == 256 and r["settings"]["sweep_duration"] == 20.0
+    both = [x for key in ("mujoco_closed_loop", "mujoco_lumped_closed_loop")
+            for B, x in zip(bs, r["ratio_to_raw"][key], strict=True) if x is not None and B >= 6]
+    at1 = [x for key in ("mujoco_closed_loop", "mujoco_lumped_closed_loop")
+           for B, x in zip(bs, r["ratio_to_raw"][key], strict=True) if x is not None and B == 1]
+    rot = [x for x in r["extra"]["analytic_rotors_to_analytic"] if x is not None]
+    f3 = r["extra"].get("fig3_to_floors")
     return {
         "mujoco_ratio_at_256": None if ratio is None else ratio >= TARGETS["mujoco_ratio_at_256"],
+        "mujoco_ratio_at_1": min(at1) >= TARGETS["mujoco_ratio_at_1"] if at1 else None,
+        "mujoco_ratio_at_6_and_more": min(both) >= TARGETS["mujoco_ratio_at_6_and_more"] if both else None,
+        "analytic_rotors_to_analytic": min(rot) >= TARGETS["analytic_rotors_to_analytic"] if rot else None,
+        "fig3_to_floors": None if f3 is None else f3 <= TARGETS["fig3_to_floors"],
         "analytic_steps_per_s_at_256": None if ana is None else ana >= TARGETS["analytic_steps_per_s_at_256"],
         "sweep_wall_s_analytic": None if (sw["analytic"] is None or not full)
         else sw["analytic"] <= TARGETS["sweep_wall_s_analytic"],
@@ -399,22 +478,30 @@ def format_report(r: dict) -> str:
     """The human-readable table of a report."""
     lines = [f"fbl bench on {r['cpu']} ({r['cpu_count']} CPUs, {r['threads']} numba threads), "
              f"load average {r['load_average']['before']} -> {r['load_average']['after']}",
-             f"{'B':>6} {'mujoco raw':>12} {'mujoco loop':>12} {'ratio':>6} {'analytic loop':>14} {'ratio':>7}"
-             f" {'analytic, ref. pretabulated':>28}"]
-    sps, rat = r["steps_per_s"], r["ratio_to_raw"]
+             f"{'B':>6} {'mujoco raw':>11} {'loop':>11} {'ratio':>5} {'lumped raw':>11} {'loop':>11} {'ratio':>5}"
+             f" {'analytic loop':>13} {'ratio':>6} {'rotor plant':>11} {'/N-E':>5} {'pretabulated':>12}"]
+    sps, rat, ex = r["steps_per_s"], r["ratio_to_raw"], r["extra"]
     for i, B in enumerate(r["batch_sizes"]):
-        lines.append(f"{B:6d} {_fmt(sps['mujoco_raw'][i], '12.4g')} {_fmt(sps['mujoco_closed_loop'][i], '12.4g')} "
-                     f"{_fmt(rat['mujoco_closed_loop'][i], '6.2f')} {_fmt(sps['analytic_closed_loop'][i], '14.4g')} "
-                     f"{_fmt(rat['analytic_closed_loop'][i], '7.1f')} "
-                     f"{_fmt(r['extra']['analytic_closed_loop_pretabulated'][i], '28.4g')}"
-                     f" rotor plant {_fmt(r['extra']['analytic_rotors_closed_loop'][i], '10.4g')}")
-    lines.append("(simulated steps per second; ratios to raw MuJoCo batch stepping; the reference costs "
-                 f"{_fmt(r['extra']['reference_us_per_tick'], '.0f')} us per tick to evaluate)")
+        lines.append(f"{B:6d} {_fmt(sps['mujoco_raw'][i], '11.4g')} {_fmt(sps['mujoco_closed_loop'][i], '11.4g')} "
+                     f"{_fmt(rat['mujoco_closed_loop'][i], '5.2f')} {_fmt(sps['mujoco_lumped_raw'][i], '11.4g')} "
+                     f"{_fmt(sps['mujoco_lumped_closed_loop'][i], '11.4g')} "
+                     f"{_fmt(rat['mujoco_lumped_closed_loop'][i], '5.2f')} "
+                     f"{_fmt(sps['analytic_closed_loop'][i], '13.4g')} {_fmt(rat['analytic_closed_loop'][i], '6.1f')} "
+                     f"{_fmt(sps['analytic_rotors_closed_loop'][i], '11.4g')} "
+                     f"{_fmt(ex['analytic_rotors_to_analytic'][i], '5.2f')} "
+                     f"{_fmt(ex['analytic_closed_loop_pretabulated'][i], '12.4g')}")
+    lines.append("(simulated steps per second; ratios to raw MuJoCo batch stepping of the same model; the rotor "
+                 "plant beside the N-E plant; the reference costs "
+                 f"{_fmt(ex['reference_us_per_tick'], '.0f')} us per tick to evaluate)")
+    if ex.get("fig3_process_wall_s") is not None:
+        lines.append(f"fbl fig3 with its files: {ex['fig3_process_wall_s']:.2f} s as a process; physics floor "
+                     f"{ex['fig3_physics_floor_s']:.2f} s ({ex['fig3_member_steps']} member-steps of raw stepping), "
+                     f"import floor {ex['import_floor_s']:.2f} s: {ex['fig3_to_floors']:.2f} x their sum")
     for kind, sw in r["sweeps"].items():
         lines.append(f"K_i sweep on {kind}: {sw['wall_s']:.1f} s for {sw['runs']} runs x "
                      f"{r['settings']['sweep_duration']:g} s; stable {sw['stable']}")
-    if r["extra"].get("mujoco_sweep_raw_floor_s") is not None:
-        lines.append(f"(raw MuJoCo Batch stepping alone needs {r['extra']['mujoco_sweep_raw_floor_s']:.1f} s for the "
+    if ex.get("mujoco_sweep_raw_floor_s") is not None:
+        lines.append(f"(raw MuJoCo Batch stepping alone needs {ex['mujoco_sweep_raw_floor_s']:.1f} s for the "
                      "sweep's member-steps at the best measured rate, before any run is dropped)")
     lines.append(f"peak memory {r['peak_memory_mib']:.0f} MiB; targets met: "
                  + ", ".join(f"{k}={v}" for k, v in r["meets"].items()))

@@ -166,9 +166,12 @@ def write_fig3(result: Fig3Result, out: str | Path, config: dict) -> list[Path]:
     """
     out = Path(out)
     n = len(result.ki)
-    tasks = [(out / "fig3", lambda fig: plot_fig3(result, fig=fig), (10, 2.6 * n + 0.4), ("png", "pdf"), n / 1.5,
-              False),
-             (out / "fig2", lambda fig: plot_fig2(result, fig=fig), (11, 4.5), ("png", "pdf"), 1.0, True)]
+    # one task per file: savefig draws the figure again for each format anyway, and the PDFs (whose backend
+    # imports fontTools) go to one worker while this process writes the PNGs and the data
+    tasks = [(out / "fig3", lambda fig: plot_fig3(result, fig=fig), (10, 2.6 * n + 0.4), (fmt,), n / 3, False)
+             for fmt in ("png", "pdf")]
+    tasks += [(out / "fig2", lambda fig: plot_fig2(result, fig=fig), (11, 4.5), (fmt,), 0.5, True)
+              for fmt in ("png", "pdf")]
     return save_in_parallel(tasks, then=lambda: _write_data(result, out, config))
 
 

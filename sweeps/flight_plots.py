@@ -243,5 +243,5 @@ def save_flight_plots(f: Flight, out: str | Path, formats: tuple[str, ...] = ("p
             plot(f, ax=fig.add_subplot(1, 1, 1, projection=projection))
             fig.tight_layout()
 
-        tasks.append((out / name, draw, figsize, tuple(formats), 1.0, True))
+        tasks += [(out / name, draw, figsize, (fmt,), 1.0, True) for fmt in formats]  # a file per task
     return save_in_parallel(tasks)

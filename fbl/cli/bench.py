@@ -31,10 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Measures in one run: (a) raw mujoco.batch stepping of the MuJoCo vehicle with a "
                                    "constant control, (b) closed-loop flight on the MuJoCo plant, (c) on the analytic "
                                    "N-E plant, at each batch size, in simulated steps per second; (d) the wall time of "
-                                   "the default K_i sweep (256 K_i x el/cel x 20 s at 1 kHz) on each plant; peak "
+                                   "the default K_i sweep (256 K_i x el/cel x 20 s at 1 kHz) on each plant; (e) `fbl "
+                                   "fig3` as a process beside its physics and import floors; peak "
                                    "memory.  Timings depend on the machine's load: compare ratios.")
     p.add_argument("--quick", action="store_true", help="a smoke run of a few seconds (tiny batches, short sweep)")
-    p.add_argument("--batch-sizes", type=int, nargs="+", default=None, help="batch sizes (default 1 64 256 1024)")
+    p.add_argument("--batch-sizes", type=int, nargs="+", default=None, help="batch sizes (default 1 6 64 256 1024)")
     p.add_argument("--work", type=int, default=None,
                    help="member-steps per throughput measurement (a batch of B flies work/B ticks)")
     p.add_argument("--sweep-ki", type=int, default=None, help="K_i values in the sweep (0: no sweep; default 256)")
@@ -43,6 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    default=None, help="plants to time the sweep on (default all four; mujoco-lumped: one equivalent "
                    "spinning body, same dynamics; mujoco-euler: MuJoCo's first-order Euler integrator, faster, its "
                    "boundary shown beside RK4's)")
+    p.add_argument("--fig3-duration", type=float, default=None,
+                   help="flight time [s] of the timed `fbl fig3` process, beside its physics and import floors "
+                        "(0: not timed; default 20, the command's own; --quick: 0)")
     p.add_argument("--no-mujoco", action="store_true", help="skip everything MuJoCo")
     add_vehicle_option(p)
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
@@ -57,7 +61,8 @@ def spec_from_args(args: argparse.Namespace) -> BenchSpec:
         writable_file(args.out, "--out")  # before the measurements (and before the settings are checked)
     over = {k: v for k, v in {"batch_sizes": tuple(args.batch_sizes) if args.batch_sizes else None,
                               "work": args.work, "sweep_ki": args.sweep_ki, "sweep_duration": args.sweep_duration,
-                              "sweep_plants": tuple(args.sweep_plants) if args.sweep_plants else None}.items()
+                              "sweep_plants": tuple(args.sweep_plants) if args.sweep_plants else None,
+                              "fig3_duration": args.fig3_duration}.items()
             if v is not None}
     over |= {"mujoco": not args.no_mujoco, "vehicle": args.vehicle}
     settings = BenchSettings.quick(**over) if args.quick else BenchSettings(**over)

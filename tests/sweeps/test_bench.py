@@ -15,32 +15,40 @@ pytestmark = [pytest.mark.slow]
 def test_bench_quick_json_has_the_documented_keys(mujoco, capsys):
     if mujoco:
         pytest.importorskip("mujoco.batch")
-    argv = ["bench", "--quick", "--json", "--quiet", "--batch-sizes", "1", "3", "--work", "60",
+    argv = ["bench", "--quick", "--json", "--quiet", "--batch-sizes", "1", "6", "--work", "60",
             "--sweep-ki", "2", "--sweep-duration", "0.05"]
-    if not mujoco:
-        argv.append("--no-mujoco")
+    argv += ["--fig3-duration", "0.05"] if mujoco else ["--no-mujoco"]
     assert main(argv) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["batch_sizes"] == [1, 3]
-    for key in ("mujoco_raw", "mujoco_closed_loop", "analytic_closed_loop"):
+    assert r["batch_sizes"] == [1, 6]
+    for key in ("mujoco_raw", "mujoco_closed_loop", "mujoco_lumped_raw", "mujoco_lumped_closed_loop",
+                "analytic_closed_loop", "analytic_rotors_closed_loop"):
         assert len(r["steps_per_s"][key]) == 2
-    for key in ("mujoco_closed_loop", "analytic_closed_loop"):
+    for key in ("mujoco_closed_loop", "mujoco_lumped_closed_loop", "analytic_closed_loop"):
         assert len(r["ratio_to_raw"][key]) == 2
     assert all(v > 0 for v in r["steps_per_s"]["analytic_closed_loop"])
+    assert all(v > 0 for v in r["steps_per_s"]["analytic_rotors_closed_loop"])
+    assert all(v > 0 for v in r["extra"]["analytic_rotors_to_analytic"])
+    fig3 = ("fig3_process_wall_s", "fig3_physics_floor_s", "import_floor_s", "fig3_to_floors")
     if mujoco:
-        assert all(v > 0 for v in r["steps_per_s"]["mujoco_raw"] + r["ratio_to_raw"]["mujoco_closed_loop"])
+        for key in ("mujoco_raw", "mujoco_lumped_raw"):
+            assert all(v > 0 for v in r["steps_per_s"][key])
+        for key in ("mujoco_closed_loop", "mujoco_lumped_closed_loop"):
+            assert all(v > 0 for v in r["ratio_to_raw"][key])
         assert r["sweep_wall_s"]["mujoco"] > 0
+        assert all(r["extra"][k] > 0 for k in fig3)
+        assert r["meets"]["fig3_to_floors"] in (True, False)
     else:
         assert r["steps_per_s"]["mujoco_raw"] == [None, None] and r["sweep_wall_s"]["mujoco"] is None
+        assert all(r["extra"][k] is None for k in fig3)
     assert set(r["sweep_wall_s"]) == {"analytic", "mujoco"} and r["sweep_wall_s"]["analytic"] > 0
     assert len(r["extra"]["analytic_closed_loop_pretabulated"]) == 2 and r["extra"]["reference_us_per_tick"] > 0
-    rotors = r["extra"]["analytic_rotors_closed_loop"]
-    assert len(rotors) == 2 and all(x > 0 for x in rotors)
     assert r["peak_memory_mib"] > 0
     assert isinstance(r["cpu"], str) and r["cpu"]
     assert isinstance(r["threads"], int) and r["threads"] >= 1
-    assert set(r["meets"]) == {"mujoco_ratio_at_256", "analytic_steps_per_s_at_256", "sweep_wall_s_analytic",
-                               "sweep_wall_s_mujoco", "peak_memory_mib"}
+    assert set(r["meets"]) == {"mujoco_ratio_at_256", "mujoco_ratio_at_1", "mujoco_ratio_at_6_and_more",
+                               "analytic_rotors_to_analytic", "fig3_to_floors", "analytic_steps_per_s_at_256",
+                               "sweep_wall_s_analytic", "sweep_wall_s_mujoco", "peak_memory_mib"}
 
 
 def test_bench_text_report(capsys):

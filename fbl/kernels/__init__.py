@@ -14,5 +14,8 @@ import the ``_``-names below from here (and only from here).
 * :mod:`fbl.kernels.integrate`: the Butcher tableaus and the fixed-step integration of one vehicle;
 * :mod:`fbl.kernels.control`: compensation, flatness, the outer loop, the PID tick and the allocation;
 * :mod:`fbl.kernels.stability`: the early-verdict rule of the detector;
-* :mod:`fbl.kernels.loop`: the fused closed loop (controller, analytic plant and detector in one kernel).
+* :mod:`fbl.kernels.loop`: the fused closed loop (controller, analytic plant and detector in one kernel);
+* :mod:`fbl.kernels.rotors`: the analytic plant with rotor dynamics, one vehicle at a time (its step and the fused
+  loop's);
+* :mod:`fbl.kernels.mujoco_loop`: the compiled MuJoCo closed loop (MuJoCo's ``mj_step`` called from the tick).
 """

@@ -271,9 +271,12 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     The plant must have batch size ``controller.batch_size``; the trajectory
     batch must be 1 or that size.  ``q0`` defaults to starting on the
     reference (:func:`initial_state`).  On a plant that offers a fused kernel
-    (``plant.fused_loop``: the analytic plant) with built-in compensations (recorded or not), the whole
-    flight runs in the fused kernel of :mod:`fbl.sim.fused` (bit-identical, much faster); ``fused=False``
-    forces the step-by-step loop.
+    (``plant.fused_loop``: the analytic plant, with or without rotor dynamics) with built-in compensations
+    (recorded or not), the whole flight runs in the fused kernel of :mod:`fbl.sim.fused`; on the MuJoCo plant
+    (``plant.compiled_loop``) in the compiled MuJoCo loop (:func:`fbl.sim.fused.run_fused_mujoco`: MuJoCo's
+    ``mj_step`` called from the compiled tick).  Both are bit-identical with the step-by-step loop and much
+    faster; ``fused=False`` forces the step-by-step loop, which also flies user callable compensations and
+    plants that offer neither (e.g. a wrapper that must see every ``step``).
 
     The step-by-step loop drops members that stop from ``plant`` and
     ``controller`` (their ``keep``), so afterwards both may hold fewer members
@@ -301,7 +304,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     progress : object, optional
         Anything with ``update(n)`` (a tqdm bar), told the ticks flown.
     fused : bool, default True
-        Use the fused kernel where it applies.
+        Use the fused kernel or the compiled MuJoCo loop where it applies.
 
     Returns
     -------

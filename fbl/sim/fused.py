@@ -12,6 +12,12 @@ removes the Python work between ticks and spreads the batch over the cores
 are skipped, i.e. dropped from the batch).  Nothing is allocated per tick.
 The reference is tabulated block by block (``block`` ticks at a time,
 :func:`reference_table`), so memory stays bounded whatever the horizon.
+
+The analytic plant with rotor dynamics (:class:`plants.rotors.RotorPlant`) offers the same kernel with its
+rotor states (:func:`fbl.kernels.rotors._advance_rotor_k` between ticks).  The MuJoCo plant offers its model
+and per-thread ``mjData`` instead (:meth:`plants.mujoco_plant.MujocoPlant.compiled_loop`):
+:func:`run_fused_mujoco` flies each member's ticks in :mod:`fbl.kernels.mujoco_loop`, which calls MuJoCo's
+``mj_step`` from the compiled tick on the member's ``Batch`` state row (bit-identical with ``Batch.step``).
 """
 
 from __future__ import annotations

@@ -87,3 +87,15 @@ def test_a_user_compensation_flies_the_step_by_step_loop():
     plant = MujocoPlant(VEHICLE, 2)
     assert can_compile(plant, Controller(VEHICLE, Gains(ki=np.full(2, 8e3)), ["cel", "el"]), 1e-3)
     assert not can_compile(plant, Controller(VEHICLE, Gains(ki=np.full(2, 8e3)), ["cel", jw]), 1e-3)
+
+
+def test_compiled_loop_is_the_step_by_step_loop_with_early_verdicts_and_substeps():
+    """Members stopped by the early-verdict rule stop at the same tick; two MuJoCo steps per tick (0.5 ms plant
+    step under a 1 kHz controller) are stepped alike."""
+    det = DetectorSettings(early=True)
+    step, kept_step, compiled, kept_compiled = _both(VEHICLE, ki=np.array([8e3, 15.5e3]), comps=["cel", "el"],
+                                                     duration=4.0, detector=det, rotors="lumped",
+                                                     integrator="Euler", plant_step=5e-4)
+    _same(step, compiled)
+    assert step.decided_early.any()  # the rule decided at least one member before the end
+    assert kept_step == kept_compiled

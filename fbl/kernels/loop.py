@@ -162,3 +162,15 @@ def _run_block(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.nd
         if status[b] == 0:
             _run_member(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
                         outs)
+
+
+@njit(cache=True, error_model="numpy")
+def _run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
+                      comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg,
+                      rot, outs) -> None:
+    """:func:`_run_block` in the calling thread (one member: no hand-over to a worker thread per block)."""
+    status = outs[0]
+    for b in range(x.shape[0]):
+        if status[b] == 0:
+            _run_member(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
+                        outs)

@@ -281,3 +281,14 @@ def _mj_run_block(k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndarray, xi
     for b in prange(qprev.shape[0]):
         if status[b] == 0:
             _mj_member_ticks(b, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj, outs)
+
+
+@njit(cache=True, error_model="numpy")
+def _mj_run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndarray, xi: np.ndarray,
+                         last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh, cfg, mj,
+                         outs) -> None:
+    """:func:`_mj_run_block` in the calling thread (one member: no hand-over to a worker thread per block)."""
+    status = outs[0]
+    for b in range(qprev.shape[0]):
+        if status[b] == 0:
+            _mj_member_ticks(b, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj, outs)

@@ -28,6 +28,7 @@ import numpy as np
 from fbl.errors import ParameterError
 from fbl.kernels.dynamics import _convert_b
 from fbl.kernels.layout import REF_SIZE
+from fbl.kernels.loop import _run_block, _run_block_serial
 
 __all__ = ["run_fused", "run_fused_mujoco", "reference_table", "STATUS", "EARLY"]
 
@@ -148,14 +149,16 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     rec_w = np.full((n_rec, B, veh.n_rotors), np.nan)
     outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p, rec_w)
     comp, dirs = cs.compensation, _plain(va.dirs)
+    run_block = loop.run_block
+    if B == 1 and run_block is _run_block:  # one member: flown in this thread (a worker's wake-up costs more)
+        run_block = _run_block_serial
     for k0 in range(0, n_ticks + 1, block):
         ks = range(k0, min(k0 + block, n_ticks + 1))
         refs = reference_table(trajectory, np.array(ks) * h)
         # members are handed to the threads one at a time (dynamic scheduling): the ones that diverged
         # (dropped: skipped) and the ones still flying are spread evenly whatever their order in the batch
         with numba.parallel_chunksize(1):
-            loop.run_block(k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, vehicle, cfg, rot,
-                           outs)
+            run_block(k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, vehicle, cfg, rot, outs)
         if progress is not None:
             progress.update(min(len(ks), n_ticks - k0))
         if np.all(status != 0):
@@ -205,7 +208,7 @@ def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray
         The per-member outcome arrays (status, envelope, errors, records).
     """
     from fbl.dynamics import kinematics as kin
-    from fbl.kernels.mujoco_loop import _mj_run_block
+    from fbl.kernels.mujoco_loop import _mj_run_block, _mj_run_block_serial
 
     veh = controller.vehicle
     B = controller.batch_size
@@ -239,11 +242,12 @@ def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray
     comp, dirs = cs.compensation, _plain(va.dirs)
     qprev = np.array(loop.observed, dtype=float, order="C")  # the observation at reset, then each tick's
     mj = loop.kernel_tuple()
+    run_block = _mj_run_block_serial if B == 1 else _mj_run_block  # one member: in this thread
     for k0 in range(0, n_ticks + 1, block):
         ks = range(k0, min(k0 + block, n_ticks + 1))
         refs = reference_table(trajectory, np.array(ks) * h)
         with numba.parallel_chunksize(1):
-            _mj_run_block(k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, vehicle, cfg, mj, outs)
+            run_block(k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, vehicle, cfg, mj, outs)
         if progress is not None:
             progress.update(min(len(ks), n_ticks - k0))
         if np.all(status != 0):

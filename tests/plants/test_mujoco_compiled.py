@@ -99,3 +99,9 @@ def test_compiled_loop_is_the_step_by_step_loop_with_early_verdicts_and_substeps
     _same(step, compiled)
     assert step.decided_early.any()  # the rule decided at least one member before the end
     assert kept_step == kept_compiled
+
+
+def test_a_single_member_is_flown_alike():
+    """B = 1 runs in the calling thread (no worker): the same numbers."""
+    step, _, compiled, _ = _both(VEHICLE, ki=np.array([15.5e3]), comps=["el"])
+    _same(step, compiled)

@@ -53,3 +53,12 @@ def test_fused_rotor_plant_is_its_step_loop(kind, integrator):
     # the fused loop hands the advanced state back: the survivors' rotor speeds are where the step loop left them
     keep = [i for i, s in enumerate(res[0].status) if s == "completed"]
     np.testing.assert_array_equal(plants[1].rotor_speeds_actual()[keep], plants[0].rotor_speeds_actual())
+
+
+def test_a_single_member_is_flown_alike():
+    """B = 1 runs the fused kernel in the calling thread (no worker): the same numbers as the step loop."""
+    veh = VEHICLES["ideal"]
+    q0 = initial_state(TRAJ, veh.mass, veh.gravity, kick=(0.02, 0.02, 0.02))
+    res = [fly(RotorPlant(veh, 1), Controller(veh, Gains(ki=15.5e3), "el"), TRAJ, 0.3, q0, record=True,
+               fused=fused) for fused in (False, True)]
+    _same(*res)

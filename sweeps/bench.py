@@ -37,8 +37,9 @@ process (``extra.fig3_process_wall_s``), beside its physics floor (``extra.fig3_
 floor (``extra.import_floor_s``: a process that only imports what the command imports and builds its parser).
 
 (a)-(c) are simulated steps per second (members x ticks / wall time) at each
-batch size; every closed-loop member flies a stable gain (K_i = 8e3) so none
-drops out of the batch during the measurement, and half of them use each
+batch size ((a) and (b) the medians of ``repeats`` raw / closed-loop pairs measured in turn, the ratio the median
+of the pairs' ratios, so that a change of the machine's load moves both sides of a pair); every closed-loop
+member flies a stable gain (K_i = 8e3) so none drops out of the batch during the measurement, and half of them use each
 compensation.  Each measurement is preceded by an untimed warm-up (numba
 cache loading, MuJoCo model compilation).  Peak memory is the process's
 maximum resident set size (``resource.getrusage``), which covers the C
@@ -107,12 +108,13 @@ class BenchSettings:
     vehicle: str = "paper-x"
     rate: float = 1000.0
     fig3_duration: float = 20.0
+    repeats: int = 3
 
     @classmethod
     def quick(cls, **overrides) -> BenchSettings:
         """A smoke run of a few seconds (tiny batches, short sweep)."""
         base = dict(batch_sizes=(1, 4), work=400, min_ticks=20, max_ticks=200, sweep_ki=4, sweep_duration=0.2,
-                    fig3_duration=0.0)
+                    fig3_duration=0.0, repeats=1)
         return cls(**(base | overrides))
 
     def __post_init__(self) -> None:
@@ -123,6 +125,8 @@ class BenchSettings:
         bad = [k for k in self.sweep_plants if k not in SWEEP_PLANTS]
         if bad:
             raise ParameterError("sweep_plants", bad, "plants among " + ", ".join(SWEEP_PLANTS))
+        if isinstance(self.repeats, bool) or not isinstance(self.repeats, int) or self.repeats < 1:
+            raise ParameterError("repeats", self.repeats, "an integer >= 1 (raw / closed-loop pairs per batch size)")
         if not (self.fig3_duration >= 0):
             raise ParameterError("fig3_duration", self.fig3_duration, "a flight time >= 0 s (0: no fig3 timing)")
         if self.sweep_ki < 0 or self.sweep_duration <= 0:
@@ -331,13 +335,13 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
              "analytic_closed_loop_pretabulated": [None] * n, "reference_us_per_tick": None,
              "analytic_rotors_to_analytic": [None] * n, "fig3_process_wall_s": None, "fig3_physics_floor_s": None,
              "import_floor_s": None, "fig3_to_floors": None}
+    pair_ratio = {"mujoco_closed_loop": [None] * n, "mujoco_lumped_closed_loop": [None] * n}
 
-    # warm-up: numba's compiled kernels and MuJoCo's model, outside every timing
-    _closed_loop("analytic", vehicle, 2, 5, q0, traj, s.rate)
-    _closed_loop("analytic-rotors", vehicle, 2, 5, q0, traj, s.rate)
-    if mj:
-        _closed_loop("mujoco", vehicle, 2, 5, q0, traj, s.rate)
-        _closed_loop("mujoco-lumped", vehicle, 2, 5, q0, traj, s.rate)
+    # warm-up: numba's compiled kernels (one member flies a kernel of its own, several the parallel one) and
+    # MuJoCo's model, outside every timing
+    for kind in ("analytic", "analytic-rotors") + (("mujoco", "mujoco-lumped") if mj else ()):
+        for B in (1, 2):
+            _closed_loop(kind, vehicle, B, 5, q0, traj, s.rate)
     for i, B in enumerate(s.batch_sizes):
         ticks = s.ticks(B)
         extra["ticks"].append(ticks)
@@ -357,27 +361,28 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
         say(f"B={B:5d} analytic closed loop {r['steps_per_s']:12.4g} steps/s ({ticks} ticks); reference "
             f"tabulated in advance {rp['steps_per_s']:12.4g}")
         if mj:
-            raw = _raw_mujoco(vehicle, B, ticks, q0)
-            sps["mujoco_raw"][i] = raw["per_tick"]
-            extra["mujoco_raw_one_call"][i] = raw["one_call"]
-            extra["cpu_per_wall"]["mujoco_raw"][i] = raw["cpu_per_wall"]
-            extra.setdefault("mujoco_nthread", []).append(raw["nthread"])
-            r = _closed_loop("mujoco", vehicle, B, ticks, q0, traj, s.rate)
-            sps["mujoco_closed_loop"][i] = r["steps_per_s"]
-            extra["cpu_per_wall"]["mujoco_closed_loop"][i] = r["cpu_per_wall"]
-            say(f"B={B:5d} mujoco raw {raw['per_tick']:12.4g} steps/s, closed loop {r['steps_per_s']:12.4g}")
-            raw_l = _raw_mujoco(vehicle, B, ticks, q0, rotors="lumped")
-            sps["mujoco_lumped_raw"][i] = raw_l["per_tick"]
-            extra["cpu_per_wall"]["mujoco_lumped_raw"][i] = raw_l["cpu_per_wall"]
-            r = _closed_loop("mujoco-lumped", vehicle, B, ticks, q0, traj, s.rate)
-            sps["mujoco_lumped_closed_loop"][i] = r["steps_per_s"]
-            extra["cpu_per_wall"]["mujoco_lumped_closed_loop"][i] = r["cpu_per_wall"]
-            say(f"B={B:5d} mujoco-lumped raw {raw_l['per_tick']:12.4g} steps/s, closed loop "
-                f"{r['steps_per_s']:12.4g}")
+            for kind, rotors, raw_key, loop_key in (("mujoco", "each", "mujoco_raw", "mujoco_closed_loop"),
+                                                    ("mujoco-lumped", "lumped", "mujoco_lumped_raw",
+                                                     "mujoco_lumped_closed_loop")):
+                pairs = []  # raw and closed loop in turn: a load change moves both of a pair
+                for _ in range(s.repeats):
+                    raw = _raw_mujoco(vehicle, B, ticks, q0, rotors=rotors)
+                    r = _closed_loop(kind, vehicle, B, ticks, q0, traj, s.rate)
+                    pairs.append((raw, r))
+                sps[raw_key][i] = float(np.median([p[0]["per_tick"] for p in pairs]))
+                sps[loop_key][i] = float(np.median([p[1]["steps_per_s"] for p in pairs]))
+                pair_ratio[loop_key][i] = float(np.median([p[1]["steps_per_s"] / p[0]["per_tick"] for p in pairs]))
+                extra["cpu_per_wall"][raw_key][i] = float(np.median([p[0]["cpu_per_wall"] for p in pairs]))
+                extra["cpu_per_wall"][loop_key][i] = float(np.median([p[1]["cpu_per_wall"] for p in pairs]))
+                if kind == "mujoco":
+                    extra["mujoco_raw_one_call"][i] = float(np.median([p[0]["one_call"] for p in pairs]))
+                    extra.setdefault("mujoco_nthread", []).append(pairs[0][0]["nthread"])
+                say(f"B={B:5d} {kind} raw {sps[raw_key][i]:12.4g} steps/s, closed loop {sps[loop_key][i]:12.4g} "
+                    f"(median of {s.repeats} pairs; ratio {pair_ratio[loop_key][i]:.2f})")
         memory[f"B={B}"] = _peak_rss_mib()
 
-    def ratio(key: str, raw: str = "mujoco_raw") -> list:
-        return [None if (a is None or r is None) else a / r for a, r in zip(sps[key], sps[raw], strict=True)]
+    def ratio(key: str) -> list:
+        return [None if (a is None or r is None) else a / r for a, r in zip(sps[key], sps["mujoco_raw"], strict=True)]
 
     if mj and s.fig3_duration > 0:
         say(f"fbl fig3 ({s.fig3_duration:g} s, with its files) as a process, its physics and import floors ...")
@@ -418,8 +423,8 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
     report = {
         "batch_sizes": list(s.batch_sizes),
         "steps_per_s": sps,
-        "ratio_to_raw": {"mujoco_closed_loop": ratio("mujoco_closed_loop"),
-                         "mujoco_lumped_closed_loop": ratio("mujoco_lumped_closed_loop", "mujoco_lumped_raw"),
+        "ratio_to_raw": {"mujoco_closed_loop": pair_ratio["mujoco_closed_loop"],
+                         "mujoco_lumped_closed_loop": pair_ratio["mujoco_lumped_closed_loop"],
                          "analytic_closed_loop": ratio("analytic_closed_loop")},
         "sweep_wall_s": sweep_wall,
         "peak_memory_mib": _peak_rss_mib(),

@@ -204,7 +204,7 @@ def _c_api() -> dict | None:
         m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><freejoint/><geom size='.1'/></body>"
                                            "</worldbody></mujoco>")
         d = mujoco.MjData(m)
-        limit = int(mujoco.mjtWarning.mjNWARNING) if hasattr(mujoco.mjtWarning, "mjNWARNING") else len(d.warning)
+        watched = max(int(w) for w in _BAD_WARNINGS) < len(d.warning)  # the kernel reads these counters
         offsets = [-1, -1]
         d.warning[1].number = 0x5A17C0DE  # warning[1].number lies 8 + 4 bytes past warning[0]
         for start in range(0, _WARN_SCAN, 1024):  # read forward in small pieces: never past the struct's end
@@ -217,7 +217,7 @@ def _c_api() -> dict | None:
         if offsets[0] >= 0 and ctypes.c_int32.from_address(d._address + offsets[0] + 12).value == 0x1234ABCD:
             offsets[1] = offsets[0]
         d.warning[1].number = 0
-        if offsets[0] >= 0 and offsets[0] == offsets[1] and limit >= 1:
+        if offsets[0] >= 0 and offsets[0] == offsets[1] and watched:
             addr = [ctypes.cast(getattr(lib, f), ctypes.c_void_p).value for f in ("mj_step", "mj_setState",
                                                                                   "mj_getState")]
             fns = {"fns": np.array(addr, dtype=np.int64), "warning_offset": offsets[0], "lib": lib}

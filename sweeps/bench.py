@@ -35,6 +35,9 @@ one spinning body per rotor (``mujoco_raw``, ``mujoco_closed_loop``) and one lum
 process (``extra.fig3_process_wall_s``), beside its physics floor (``extra.fig3_physics_floor_s``: raw per-tick
 ``Batch.step`` of its member-steps, 6 x 20 s at 1 kHz on the same model, measured in the same run) and its import
 floor (``extra.import_floor_s``: a process that only imports what the command imports and builds its parser).
+(f) The default atlas of the vehicle (:func:`sweeps.atlas.atlas`: 4 tilts x ``atlas_n`` x ``atlas_n`` gains x 2
+compensations, in the process, its kernels warm) on the N-E plant and on the plant with rotor dynamics:
+``extra.atlas_wall_s`` = {"analytic": s, "analytic-rotors": s}, ``extra.atlas_cells`` the boundaries.
 
 (a)-(c) are simulated steps per second (members x ticks / wall time) at each
 batch size ((a) and (b) the medians of ``repeats`` raw / closed-loop pairs measured in turn, the ratio the median
@@ -109,12 +112,13 @@ class BenchSettings:
     rate: float = 1000.0
     fig3_duration: float = 20.0
     repeats: int = 3
+    atlas_n: int = 32
 
     @classmethod
     def quick(cls, **overrides) -> BenchSettings:
         """A smoke run of a few seconds (tiny batches, short sweep)."""
         base = dict(batch_sizes=(1, 4), work=400, min_ticks=20, max_ticks=200, sweep_ki=4, sweep_duration=0.2,
-                    fig3_duration=0.0, repeats=1)
+                    fig3_duration=0.0, repeats=1, atlas_n=2)
         return cls(**(base | overrides))
 
     def __post_init__(self) -> None:
@@ -127,6 +131,8 @@ class BenchSettings:
             raise ParameterError("sweep_plants", bad, "plants among " + ", ".join(SWEEP_PLANTS))
         if isinstance(self.repeats, bool) or not isinstance(self.repeats, int) or self.repeats < 1:
             raise ParameterError("repeats", self.repeats, "an integer >= 1 (raw / closed-loop pairs per batch size)")
+        if isinstance(self.atlas_n, bool) or not isinstance(self.atlas_n, int) or not 0 <= self.atlas_n <= 256:
+            raise ParameterError("atlas_n", self.atlas_n, "an integer in [0, 256] (K_p and K_d points; 0: no atlas)")
         if not (self.fig3_duration >= 0):
             raise ParameterError("fig3_duration", self.fig3_duration, "a flight time >= 0 s (0: no fig3 timing)")
         if self.sweep_ki < 0 or self.sweep_duration <= 0:
@@ -390,6 +396,17 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
         say(f"fbl fig3: {extra['fig3_process_wall_s']:.2f} s; physics floor {extra['fig3_physics_floor_s']:.2f} s, "
             f"import floor {extra['import_floor_s']:.2f} s")
 
+    if s.atlas_n > 0:  # the default atlas (4 tilts x n x n gains x 2 compensations) on both linearised plants
+        from sweeps.atlas import atlas, default_gain_ranges
+
+        kp, kd, _ = default_gain_ranges(vehicle, s.rate, s.atlas_n, s.atlas_n)
+        extra["atlas_cells"] = 4 * s.atlas_n * s.atlas_n * 2
+        extra["atlas_wall_s"] = {}
+        for kind in ("analytic", "analytic-rotors"):
+            extra["atlas_wall_s"][kind] = atlas(vehicle, kp=kp, kd=kd, plant=kind, rate=s.rate).wall_s
+            say(f"atlas of {vehicle.name} on {kind}: {extra['atlas_cells']} boundaries in "
+                f"{extra['atlas_wall_s'][kind]:.1f} s")
+
     sweep_wall: dict[str, float | None] = {"analytic": None, "mujoco": None}
     sweeps: dict[str, dict] = {}
     if s.sweep_ki > 0:
@@ -502,6 +519,9 @@ def format_report(r: dict) -> str:
         lines.append(f"fbl fig3 with its files: {ex['fig3_process_wall_s']:.2f} s as a process; physics floor "
                      f"{ex['fig3_physics_floor_s']:.2f} s ({ex['fig3_member_steps']} member-steps of raw stepping), "
                      f"import floor {ex['import_floor_s']:.2f} s: {ex['fig3_to_floors']:.2f} x their sum")
+    if ex.get("atlas_wall_s"):
+        lines.append(f"atlas of {r['settings']['vehicle']} ({ex['atlas_cells']} boundaries): "
+                     + ", ".join(f"{k} plant {v:.1f} s" for k, v in ex["atlas_wall_s"].items()))
     for kind, sw in r["sweeps"].items():
         lines.append(f"K_i sweep on {kind}: {sw['wall_s']:.1f} s for {sw['runs']} runs x "
                      f"{r['settings']['sweep_duration']:g} s; stable {sw['stable']}")

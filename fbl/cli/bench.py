@@ -47,6 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fig3-duration", type=float, default=None,
                    help="flight time [s] of the timed `fbl fig3` process, beside its physics and import floors "
                         "(0: not timed; default 20, the command's own; --quick: 0)")
+    p.add_argument("--atlas-n", type=int, default=None,
+                   help="K_p and K_d points of the timed atlas (4 tilts x N x N x 2 compensations, N-E and rotor "
+                        "plants; 0: not timed; default 32, --quick: 2)")
     p.add_argument("--no-mujoco", action="store_true", help="skip everything MuJoCo")
     add_vehicle_option(p)
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
@@ -62,7 +65,7 @@ def spec_from_args(args: argparse.Namespace) -> BenchSpec:
     over = {k: v for k, v in {"batch_sizes": tuple(args.batch_sizes) if args.batch_sizes else None,
                               "work": args.work, "sweep_ki": args.sweep_ki, "sweep_duration": args.sweep_duration,
                               "sweep_plants": tuple(args.sweep_plants) if args.sweep_plants else None,
-                              "fig3_duration": args.fig3_duration}.items()
+                              "fig3_duration": args.fig3_duration, "atlas_n": args.atlas_n}.items()
             if v is not None}
     over |= {"mujoco": not args.no_mujoco, "vehicle": args.vehicle}
     settings = BenchSettings.quick(**over) if args.quick else BenchSettings(**over)

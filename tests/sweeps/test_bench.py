@@ -43,6 +43,9 @@ def test_bench_quick_json_has_the_documented_keys(mujoco, capsys):
         assert all(r["extra"][k] is None for k in fig3)
     assert set(r["sweep_wall_s"]) == {"analytic", "mujoco"} and r["sweep_wall_s"]["analytic"] > 0
     assert len(r["extra"]["analytic_closed_loop_pretabulated"]) == 2 and r["extra"]["reference_us_per_tick"] > 0
+    # the atlas on both linearised plants (--quick: 4 tilts x 2 x 2 gains x 2 compensations)
+    assert set(r["extra"]["atlas_wall_s"]) == {"analytic", "analytic-rotors"} and r["extra"]["atlas_cells"] == 32
+    assert all(v > 0 for v in r["extra"]["atlas_wall_s"].values())
     assert r["peak_memory_mib"] > 0
     assert isinstance(r["cpu"], str) and r["cpu"]
     assert isinstance(r["threads"], int) and r["threads"] >= 1

@@ -575,15 +575,15 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     """Check the atlas by simulated bisection at ``n`` cells (:func:`draw_cells`) on the atlas's plant.
 
     Each cell is ``fbl boundary`` on it: :func:`fbl.analysis.boundary.simulated_boundary` with the flight setup
-    of the atlas (vehicle, plant, helix, rate, step, integrator, sequence, allocation), relative tolerance 1e-3,
-    its horizon check on, the bracket starting at [0.8, 1.25] times the atlas's value (and widening from there),
-    and a small-signal kick (:data:`VERIFY_KICK`).
-    **Horizon.**  The detector resolves a growth rate of about ``2 DETECTOR_GROWTH / T``
-    on flights of T seconds, so a simulated boundary is off by that over ``d sigma / d K_i``; where the growth rate
-    changes slowly with K_i (E-L next to its no-stable-K_i region) 8 s flights put it several percent away.  Each
-    cell's first horizon is therefore ``max(duration, 4 DETECTOR_GROWTH / (tolerance d sigma / d ln K_i))`` (the
-    slope from the cell's linearisation, which sets only the experiment's resolution, at most
-    :data:`MAX_VERIFY_DURATION`), so the detector's bias is at most half the tolerance.  Each row also gives the
+    of the atlas (vehicle, plant, helix, rate, step, integrator, sequence, allocation), relative tolerance
+    ``tolerance / 4``, its horizon check on, the bracket starting at [0.8, 1.25] times the atlas's value (and
+    widening from there), and a small-signal kick (:data:`VERIFY_KICK`).  **Horizon.**  The detector resolves a
+    growth rate of about ``2 DETECTOR_GROWTH / T`` on flights of T seconds.  The horizon check flies
+    ``K_i = b (1 -+ rtol / 2)`` for 2 T, whose growth rates are ``+-(d sigma / d ln K_i) rtol / 2``; where the growth
+    rate changes slowly with K_i (E-L next to its no-stable-K_i region) 8 s flights cannot tell them apart, nor put
+    the boundary within a percent.  Each cell's first horizon is therefore
+    ``max(duration, 2 DETECTOR_GROWTH / (rtol d sigma / d ln K_i))`` (the slope from the cell's linearisation,
+    which sets only the experiment's resolution; at most :data:`MAX_VERIFY_DURATION`).  Each row also gives the
     linearised growth rate at the simulated boundary (``sigma_at_simulated``): the disagreement in the detector's
     own units.
 
@@ -615,6 +615,7 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     from fbl.sim.setup import FlightSetup
 
     s = a.settings
+    rtol = tolerance / 4  # the simulated bisection's: a quarter of the agreement asked for
     rows = []
     for t, i, j, c, why in (cells if cells is not None else draw_cells(a, n, seed)):
         w = float(helix_rate_for_tilt(np.radians(a.tilts_deg[t]), a.radius, a.vehicle.gravity))
@@ -625,14 +626,16 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
         h = 1.0 / s.rate
         sig = np.log(cell.spectral_radius(np.array([lin, lin * 1.001]), np.array([0, 0]))) / h  # the cell twice
         slope = max((sig[1] - sig[0]) / np.log(1.001), 1e-12)  # d sigma / d ln K_i [1/s]
-        dur = float(min(max(duration, 4 * DETECTOR_GROWTH / (tolerance * slope)), MAX_VERIFY_DURATION))
+        # the horizon check flies K_i = b (1 -+ rtol / 2) for 2 T: their growth rates +-slope rtol / 2 must exceed the
+        # detector's resolution there, 2 DETECTOR_GROWTH / (2 T); that also puts the bias under rtol / 2 << tolerance
+        dur = float(min(max(duration, 2 * DETECTOR_GROWTH / (slope * rtol)), MAX_VERIFY_DURATION))
         setup = FlightSetup(a.vehicle, traj, duration=dur, plant=s.plant, rate=s.rate, plant_step=s.plant_step,
                             integrator=s.integrator, sequence=s.sequence, allocation=s.allocation,
                             kick=(kick,) * 3)
         # the bracket starts around the atlas's value (it widens either way if the flights say otherwise): the
         # default [0.25, 1.5] K_p K_d lies far above a boundary of a few % of K_p K_d, whose violently unstable
         # flights clip their rotors on long horizons and make the search lower its kick to nothing
-        r = simulated_boundary(setup, comp, kp, kd, a.kp_pos, a.kd_pos, bracket=(0.8 * lin, 1.25 * lin), rtol=1e-3)
+        r = simulated_boundary(setup, comp, kp, kd, a.kp_pos, a.kd_pos, bracket=(0.8 * lin, 1.25 * lin), rtol=rtol)
         sim = float(r.ki_boundary)
         diff = sim / lin - 1.0 if (sim > 0 and lin > 0) else None  # also where the horizon was not confirmed
         sig_sim = float(np.log(cell.spectral_radius(sim)[0]) / h) if sim > 0 else None

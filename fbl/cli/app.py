@@ -86,8 +86,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
-    parser = build_parser()
     try:
+        parser = build_parser()  # imports every command module: a Ctrl-C can land here too
         args = parse_args(parser, argv)  # argv with --config FILE.toml merged in (flags override the file)
     except KeyboardInterrupt:
         print("fbl: interrupted before any work started; nothing was written", file=sys.stderr)

@@ -55,7 +55,7 @@ from trajectories.registry import TrajectorySpec
 from trajectories.shapes import Helix, helix_rate_for_tilt
 
 __all__ = ["COMPS", "E_REF", "ZETA_BAND", "PUBLISHED_TUNINGS", "Atlas", "rotor_authority", "default_gain_ranges",
-           "atlas", "reference_tuning", "published_penalties", "draw_cells", "phase_margin",
+           "atlas", "reference_tuning", "published_penalties", "rotation_rule", "draw_cells", "phase_margin",
            "verify_cells", "Verification", "atlas_dataset", "plot_atlas", "write_atlas",
            "DATASET_FILE", "NETCDF_FILE", "CSV_FILE"]
 
@@ -427,6 +427,34 @@ def reference_tuning(a: Atlas, min_pm_deg: float = 45.0) -> list[dict | None]:
         i, j = (int(x[k]) for x in np.nonzero(f))
         out.append({"kp": float(a.kp[i]), "kd": float(a.kd[j]), "ki": float(ki[k]), "pm_deg": float(pm[k]),
                     "crossover_rad_s": float(wc[k]), "penalty": float(a.penalty[t, i, j]), "rule": rule})
+    return out
+
+
+def rotation_rule(a: Atlas) -> np.ndarray:
+    """(T,) fraction of the cells where c-E-L has a boundary in which "E-L has no stable K_i" coincides with "the PD
+    loop's phase margin is below the tilt".
+
+    E-L's model error at the helix attitude turns the commanded eta_ddot by the tilt in the pitch-yaw plane
+    (``G = W^-1 J^-1 W^T J W`` has eigenvalues ``{1, e^{+-i tilt}}``, :func:`fbl.analysis.theory.el_gain_matrix`):
+    in G's eigenbasis a modal loop is ``e^{i tilt} L``, which no K_i > 0 stabilises where the phase margin of L as
+    K_i -> 0 (the PD loop, :func:`phase_margin` with the motor lag and the hold) is below the tilt.  How often the
+    whole linearised loop agrees with that single-axis rule says how much of E-L's loss the rotation explains.
+
+    Parameters
+    ----------
+    a : Atlas
+        The atlas.
+    """
+    KP, KD = np.meshgrid(a.kp, a.kd, indexing="ij")
+    pm, _ = phase_margin(KP.ravel(), 1e-6 * (KP * KD).ravel(), KD.ravel(), float(a.vehicle.motor_time_constant),
+                         1.0 / a.settings.rate)
+    pm = pm.reshape(KP.shape)
+    out = np.full(a.tilts_deg.size, np.nan)
+    for t, tilt in enumerate(a.tilts_deg):
+        has = a.status[t, ..., 1] == STATUS_OK
+        el_none = a.status[t, ..., 0] == STATUS_NO_STABLE
+        if has.any():
+            out[t] = float(np.mean((el_none == (pm < tilt))[has]))
     return out
 
 

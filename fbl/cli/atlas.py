@@ -148,8 +148,9 @@ def _fmt(p: float | None) -> str:
 
 def summary_of(a, ref, pub, ver) -> dict:
     """The JSON object the command prints and writes (summary.json)."""
-    from sweeps.atlas import E_REF
+    from sweeps.atlas import E_REF, rotation_rule
 
+    rule = rotation_rule(a)
     per_tilt = []
     for t, tilt in enumerate(a.tilts_deg):
         pen = a.penalty[t][a.flyable[t]]
@@ -158,7 +159,8 @@ def summary_of(a, ref, pub, ver) -> dict:
                          "penalty_median": float(np.median(pen)) if pen.size else None,
                          "penalty_max": float(pen.max()) if pen.size else None,
                          "el_no_stable_fraction": float(np.mean(pen >= 1.0)) if pen.size else None,
-                         "max_flyable_kpkd": a.max_flyable_kpkd(t), "reference_tuning": ref[t]})
+                         "max_flyable_kpkd": a.max_flyable_kpkd(t), "reference_tuning": ref[t],
+                         "el_no_stable_where_pd_margin_below_tilt": None if np.isnan(rule[t]) else float(rule[t])})
     return a.as_dict() | {"per_tilt": per_tilt, "published_tunings": pub, "e_ref_rad": E_REF,
                           "verification": None if ver is None else ver.as_dict()}
 

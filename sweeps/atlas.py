@@ -704,50 +704,65 @@ def atlas_dataset(a: Atlas, config: dict | None = None) -> Dataset:
 
 def plot_atlas(a: Atlas, marks: list[dict] | None = None):
     """Penalty maps, one panel per tilt: the flyable region outlined, no-stable-K_i cells hatched, the paper's
-    400/40 and the vehicle's published tunings (``marks``: label, kp, kd) marked; returns the Figure."""
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import Normalize
+    400/40 and the vehicle's published tunings (``marks``: label, kp, kd) marked; returns the Figure.
+
+    Parameters
+    ----------
+    a : Atlas
+        The atlas.
+    marks : list of dict, optional
+        Published tunings to mark (``label``, ``kp``, ``kd``); one outside the plane is drawn at its edge.
+    """
+    from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     T = a.tilts_deg.size
-    fig, axes = plt.subplots(1, T, figsize=(3.6 * T + 1.2, 3.9), sharey=True, squeeze=False)
-    norm = Normalize(0.0, 1.0)
+    fig = Figure(figsize=(3.3 * T + 1.4, 4.4))
+    axes = fig.subplots(1, T, sharey=True, squeeze=False)[0]
+    pen = a.penalty
+    lowest = float(np.nanmin(pen)) if np.isfinite(pen).any() else 0.0
+    norm = TwoSlopeNorm(vmin=min(-0.05, lowest), vcenter=0.0, vmax=1.0)  # blue: E-L better; red/black: E-L worse
     mesh = None
-    for t, ax in enumerate(axes[0]):
-        pen = a.penalty[t]
-        mesh = ax.pcolormesh(a.kd, a.kp, pen, norm=norm, cmap="magma_r", shading="nearest", rasterized=True)
+    for t, ax in enumerate(axes):
+        mesh = ax.pcolormesh(a.kd, a.kp, pen[t], norm=norm, cmap="RdBu_r", shading="nearest", rasterized=True)
         none_cel = a.status[t, ..., 1] == STATUS_NO_STABLE
         none_el = (a.status[t, ..., 0] == STATUS_NO_STABLE) & ~none_cel
         if none_cel.any():
-            ax.contourf(a.kd, a.kp, none_cel.astype(float), levels=[0.5, 1.5], colors="none", hatches=["////"])
+            ax.contourf(a.kd, a.kp, none_cel.astype(float), levels=[0.5, 1.5], colors="0.85", hatches=["////"])
         if none_el.any():
             ax.contourf(a.kd, a.kp, none_el.astype(float), levels=[0.5, 1.5], colors="none", hatches=[".."])
         fly = a.flyable[t].astype(float)
         if 0 < fly.sum() < fly.size:
-            ax.contour(a.kd, a.kp, fly, levels=[0.5], colors="tab:green", linewidths=1.6)
+            ax.contour(a.kd, a.kp, fly, levels=[0.5], colors="tab:green", linewidths=1.8)
         if a.kp[0] <= 400 <= a.kp[-1] and a.kd[0] <= 40 <= a.kd[-1]:
-            ax.plot(40, 400, "o", mfc="none", mec="tab:blue", ms=8, label="paper's 400/40")
+            ax.plot(40, 400, "o", mfc="none", mec="k", ms=8, mew=1.5)
         for m in marks or []:
             kd_m = min(max(m["kd"], a.kd[0]), a.kd[-1])
             kp_m = min(max(m["kp"], a.kp[0]), a.kp[-1])
-            outside = (kd_m, kp_m) != (m["kd"], m["kp"])
-            ax.plot(kd_m, kp_m, "^" if not outside else "v", color="tab:cyan", ms=8,
-                    label=m["label"] + (" (outside range, at edge)" if outside else ""))
+            ax.plot(kd_m, kp_m, "^" if (kd_m, kp_m) == (m["kd"], m["kp"]) else "v", color="tab:olive", ms=8,
+                    mec="k")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel(r"$K_d$ [1/s]")
+        ax.set_xlabel("K_d [1/s]")
         ax.set_title(f"tilt {a.tilts_deg[t]:g} deg", fontsize=10)
-    axes[0][0].set_ylabel(r"$K_p$ [1/s$^2$]")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-    handles += [Line2D([], [], color="tab:green", lw=1.6), Patch(facecolor="white", hatch="////", edgecolor="k"),
-                Patch(facecolor="white", hatch="..", edgecolor="k")]
-    labels += ["flyable region (c-E-L stable, rotor authority)", "no stable K_i (c-E-L)", "no stable K_i (E-L only)"]
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8, frameon=False)
-    fig.colorbar(mesh, ax=axes[0].tolist(), label=r"E-L penalty $1 - K_{i,EL}/K_{i,cEL}$", shrink=0.85)
-    fig.suptitle(f"{a.vehicle.name}: E-L's loss of stable K_i ({a.settings.plant} plant, "
-                 f"motor lag {1e3 * a.vehicle.motor_time_constant:g} ms, {a.settings.rate:g} Hz)", fontsize=11)
-    fig.subplots_adjust(bottom=0.28, top=0.86, left=0.07, right=0.86, wspace=0.08)
+    axes[0].set_ylabel("K_p [1/s^2]")
+    handles = [Line2D([], [], color="tab:green", lw=1.8), Patch(facecolor="0.85", hatch="////", edgecolor="k"),
+               Patch(facecolor="white", hatch="..", edgecolor="k")]
+    labels = ["flyable region", "no stable K_i (c-E-L)", "no stable K_i (E-L only: penalty 1)"]
+    if a.kp[0] <= 400 <= a.kp[-1] and a.kd[0] <= 40 <= a.kd[-1]:
+        handles.append(Line2D([], [], ls="none", marker="o", mfc="none", mec="k", ms=8))
+        labels.append("the paper's assumed 400/40")
+    for m in marks or []:
+        handles.append(Line2D([], [], ls="none", marker="^", color="tab:olive", mec="k", ms=8))
+        labels.append(f"{m['label']} {m['kp']:g}/{m['kd']:g}")
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 3), fontsize=8, frameon=False)
+    fig.subplots_adjust(bottom=0.3, top=0.86, left=0.07, right=0.88, wspace=0.08)
+    cax = fig.add_axes((0.9, 0.3, 0.015, 0.56))
+    fig.colorbar(mesh, cax=cax, label="E-L penalty 1 - K_i,EL / K_i,cEL")
+    fig.suptitle(f"{a.vehicle.name}: E-L's loss of stable K_i ({a.settings.plant} plant, motor lag "
+                 f"{1e3 * a.vehicle.motor_time_constant:g} ms, {a.settings.rate:g} Hz)", fontsize=11)
     return fig
 
 
@@ -770,8 +785,6 @@ def write_atlas(a: Atlas, out: str | Path, config: dict, summary: dict, marks: l
     formats : tuple of str, default ("png",)
         Figure formats.
     """
-    import matplotlib.pyplot as plt
-
     out = Path(out)
     ds = atlas_dataset(a, config)
     paths = [ds.save(out / DATASET_FILE)]
@@ -781,8 +794,6 @@ def write_atlas(a: Atlas, out: str | Path, config: dict, summary: dict, marks: l
         pass
     ds.to_csv(out / CSV_FILE, ("tilt", "kp", "kd", "comp"))
     paths.append(out / CSV_FILE)
-    fig = plot_atlas(a, marks)
-    paths += save_figure(fig, out / "atlas", formats)
-    plt.close(fig)
+    paths += save_figure(plot_atlas(a, marks), out / "atlas", formats)
     paths.append(write_json(out / "summary.json", summary | {"config": config, "provenance": provenance()}))
     return paths

@@ -11,8 +11,11 @@ fraction of c-E-L's stable K_i range that E-L loses.  Cells where c-E-L has no s
 **Default ranges** (:func:`default_gain_ranges`) come from the vehicle, not from paper-x:
 
 * the rotor authority ``alpha_max`` (:func:`rotor_authority`): the largest angular acceleration about the
-  weakest body axis that the rotors can give while holding the hover thrust, within ``[0, max_rotor_speed]``
-  (a linear programme over the squared speeds);
+  weaker of the tilt axes x, y that the rotors can give while holding the hover thrust, within
+  ``[0, max_rotor_speed]`` (a linear programme over the squared speeds).  Yaw's authority, a drag torque, is
+  10-60 times smaller on every preset (paper-x 11.9 against 143 rad/s^2, the Iris 1.7 against 26); it is
+  reported, not used: it bounds the yaw error a gain can correct without clipping, which vehicles tune apart,
+  and the small-signal boundary the atlas maps does not depend on it;
 * ``K_p,auth = alpha_max / e_ref``, the K_p at which an attitude error ``e_ref`` (0.02 rad, the kick of the
   boundary flights) asks for all of it;
 * the motor lag tau: a first-order lag caps the single-axis continuous loop at ``K_i < K_p K_d - tau K_p^2``,
@@ -140,14 +143,14 @@ def default_gain_ranges(vehicle: Vehicle, rate: float, n_kp: int = 32, n_kd: int
     h = 1.0 / float(rate)
     tau = float(vehicle.motor_time_constant)
     alpha = rotor_authority(vehicle)
-    kp_auth = float(np.min(alpha)) / E_REF
+    kp_auth = float(np.min(alpha[:2])) / E_REF
     kd_hi = 0.2 / h if tau <= 0 else min(0.2 / h, 4.0 / tau)
     kp_hi = 4.0 * kp_auth if tau <= 0 else min(4.0 * kp_auth, 2.0 * kd_hi / tau)
     rule = {"alpha_max_rad_s2": alpha.tolist(), "e_ref_rad": E_REF, "kp_authority": kp_auth,
             "motor_time_constant_s": tau, "kd_max": kd_hi, "kp_max": kp_hi,
             "rule": "K_d in [K_d,max/100, K_d,max], K_d,max = min(0.2/h, 4/tau); K_p in [K_p,max/300, K_p,max], "
-                    "K_p,max = min(4 alpha_max/e_ref, 2 K_d,max/tau); alpha_max: rotor authority about the weakest "
-                    "axis at hover thrust; e_ref = 0.02 rad; log-spaced"}
+                    "K_p,max = min(4 alpha_max/e_ref, 2 K_d,max/tau); alpha_max: rotor authority about the weaker tilt "
+                    "axis (x, y) at hover thrust; e_ref = 0.02 rad; log-spaced"}
     return np.geomspace(kp_hi / 300.0, kp_hi, n_kp), np.geomspace(kd_hi / 100.0, kd_hi, n_kd), rule
 
 
@@ -202,8 +205,8 @@ class Atlas:
 
     @property
     def authority_ok(self) -> np.ndarray:
-        """(P,): ``K_p e_ref <= alpha_max`` (the weakest axis)."""
-        return self.kp * E_REF <= float(np.min(self.alpha_max))
+        """(P,): ``K_p e_ref <= alpha_max`` about the weaker of the tilt axes x, y (module docstring)."""
+        return self.kp * E_REF <= float(np.min(self.alpha_max[:2]))
 
     @property
     def fast_enough(self) -> np.ndarray:
@@ -593,8 +596,10 @@ MAX_VERIFY_DURATION = 120.0
 #: The kick [rad] on each Euler angle of the verification flights: small-signal, the atlas's claim.  At the
 #: flights' default 0.02 rad, E-L's slowly growing modes next to its no-stable-K_i region saturate into small limit
 #: cycles (paper-x, 45 deg, 455/18.6: at K_i 10 % above the boundary the growth rate falls from +0.024 1/s at
-#: 0.002 rad to +0.0008 1/s at 0.02 rad over 160 s), which the detector calls stable.
-VERIFY_KICK = 2e-3
+#: 0.002 rad to +0.0008 1/s at 0.02 rad over 160 s), which the detector calls stable; and at 45 deg the hummingbird's
+#: c-E-L loop (179/11.9) grows at 0.002 rad where it decays at 0.0002 rad and in the linearisation (K_i 0.6 %
+#: below the boundary: +0.028 1/s, -0.033 1/s and -0.024 1/s).
+VERIFY_KICK = 2e-4
 
 
 def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, tolerance: float = 0.01,
@@ -610,7 +615,8 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     ``K_i = b (1 -+ rtol / 2)`` for 2 T, whose growth rates are ``+-(d sigma / d ln K_i) rtol / 2``; where the growth
     rate changes slowly with K_i (E-L next to its no-stable-K_i region) 8 s flights cannot tell them apart, nor put
     the boundary within a percent.  Each cell's first horizon is therefore
-    ``max(duration, 2 DETECTOR_GROWTH / (rtol d sigma / d ln K_i))`` (the slope from the cell's linearisation,
+    ``max(duration, 4 DETECTOR_GROWTH / (rtol d sigma / d ln K_i))`` (twice what resolves them; the slope from the
+    cell's linearisation,
     which sets only the experiment's resolution; at most :data:`MAX_VERIFY_DURATION`).  Each row also gives the
     linearised growth rate at the simulated boundary (``sigma_at_simulated``): the disagreement in the detector's
     own units.
@@ -655,8 +661,8 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
         sig = np.log(cell.spectral_radius(np.array([lin, lin * 1.001]), np.array([0, 0]))) / h  # the cell twice
         slope = max((sig[1] - sig[0]) / np.log(1.001), 1e-12)  # d sigma / d ln K_i [1/s]
         # the horizon check flies K_i = b (1 -+ rtol / 2) for 2 T: their growth rates +-slope rtol / 2 must exceed the
-        # detector's resolution there, 2 DETECTOR_GROWTH / (2 T); that also puts the bias under rtol / 2 << tolerance
-        dur = float(min(max(duration, 2 * DETECTOR_GROWTH / (slope * rtol)), MAX_VERIFY_DURATION))
+        # detector's resolution there, 2 DETECTOR_GROWTH / (2 T), twice over; the bias is then under rtol / 4
+        dur = float(min(max(duration, 4 * DETECTOR_GROWTH / (slope * rtol)), MAX_VERIFY_DURATION))
         setup = FlightSetup(a.vehicle, traj, duration=dur, plant=s.plant, rate=s.rate, plant_step=s.plant_step,
                             integrator=s.integrator, sequence=s.sequence, allocation=s.allocation,
                             kick=(kick,) * 3)

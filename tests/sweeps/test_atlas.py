@@ -89,8 +89,8 @@ def test_default_ranges_follow_the_vehicle(name):
     kp, kd, rule = default_gain_ranges(v, 1000.0)
     tau = v.motor_time_constant
     kd_max = 0.2 * 1000.0 if tau == 0 else min(200.0, 4.0 / tau)
-    kp_max = 4 * min(rotor_authority(v)) / E_REF if tau == 0 else min(4 * min(rotor_authority(v)) / E_REF,
-                                                                      2 * kd_max / tau)
+    auth = min(rotor_authority(v)[:2]) / E_REF  # the tilt axes x, y
+    kp_max = 4 * auth if tau == 0 else min(4 * auth, 2 * kd_max / tau)
     assert kd[-1] == pytest.approx(kd_max) and kp[-1] == pytest.approx(kp_max)
     assert kd[0] == pytest.approx(kd_max / 100) and kp[0] == pytest.approx(kp_max / 300)
     assert rule["kd_max"] == pytest.approx(kd_max)
@@ -121,11 +121,14 @@ def test_reference_tuning_meets_its_rule(small):
 
 
 def test_flyable_cells_respect_authority_and_speed(small):
-    """Flyable: c-E-L stable, K_p e_ref within the authority, and the attitude loop faster than the outer loop."""
+    """Flyable: c-E-L stable, K_p e_ref within the tilt axes' authority, and the attitude loop faster than the outer
+    loop; a speed limit close to hover takes gains out of the flyable region."""
     f = small.flyable
     assert np.all(small.status[..., 1][f] == STATUS_OK)
-    assert np.all(np.broadcast_to(small.kp[None, :, None], f.shape)[f] * E_REF <= min(small.alpha_max))
-    assert not f[:, KP == 2500.0].any()  # 2500 x 0.02 rad asks 50 rad/s^2 of paper-x's 11.9 about z
+    assert np.all(np.broadcast_to(small.kp[None, :, None], f.shape)[f] * E_REF <= min(small.alpha_max[:2]))
+    tight = atlas(preset("paper-x").replace(max_rotor_speed=520.0), (30.0,), KP, KD, plant="analytic")
+    alpha = min(tight.alpha_max[:2])  # 9 % above hover: little authority left about x and y
+    assert np.all(~tight.flyable[:, tight.kp * E_REF > alpha]) and (tight.kp * E_REF > alpha).any()
 
 
 def test_simulation_agrees_at_drawn_cells():

@@ -515,15 +515,27 @@ class Verification:
     duration: float
 
     @property
+    def agree(self) -> list[bool]:
+        """Per row: the simulated boundary is within ``tolerance`` of the atlas's, and the simulated bisection ended
+        "ok" or "horizon not resolved" (its final bracket flown, a verdict at one end flipping on flights twice as
+        long within the detector's resolution: :attr:`unconfirmed`), not "saturated" or without a boundary."""
+        return [r["status"] in ("ok", "horizon not resolved") and r["difference"] is not None
+                and abs(r["difference"]) <= self.tolerance for r in self.rows]
+
+    @property
+    def unconfirmed(self) -> int:
+        """Rows whose simulated bisection ended "horizon not resolved"."""
+        return sum(r["status"] == "horizon not resolved" for r in self.rows)
+
+    @property
     def passed(self) -> bool:
-        """Every cell's simulated bisection ended "ok" (bracket confirmed with longer flights) and agrees within
-        ``tolerance``."""
-        return all(r["status"] == "ok" and r["difference"] is not None and abs(r["difference"]) <= self.tolerance
-                   for r in self.rows)
+        """Every row agrees (:attr:`agree`)."""
+        return all(self.agree)
 
     def as_dict(self) -> dict:
         """The JSON form."""
-        return {"rows": self.rows, "tolerance": self.tolerance, "duration_s": self.duration, "passed": self.passed}
+        return {"rows": self.rows, "tolerance": self.tolerance, "duration_s": self.duration, "passed": self.passed,
+                "agree": self.agree, "unconfirmed": self.unconfirmed}
 
 
 def draw_cells(a: Atlas, n: int, seed: int = 0) -> list[tuple[int, int, int, int, str]]:
@@ -592,7 +604,7 @@ def draw_cells(a: Atlas, n: int, seed: int = 0) -> list[tuple[int, int, int, int
 #: growth rate is then about 2 DETECTOR_GROWTH / T [1/s].
 DETECTOR_GROWTH = 0.03
 #: The longest first horizon [s] a verification flight is given.
-MAX_VERIFY_DURATION = 120.0
+MAX_VERIFY_DURATION = 300.0
 #: The kick [rad] on each Euler angle of the verification flights: small-signal, the atlas's claim.  At the
 #: flights' default 0.02 rad, E-L's slowly growing modes next to its no-stable-K_i region saturate into small limit
 #: cycles (paper-x, 45 deg, 455/18.6: at K_i 10 % above the boundary the growth rate falls from +0.024 1/s at

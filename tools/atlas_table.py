@@ -36,9 +36,8 @@ def row(d: dict) -> str:
                     for p in d["published_tunings"]) or "none published"
     kpkd = tilts[0]["max_flyable_kpkd"] if 0 in tilts else None
     v = d.get("verification")
-    ok = 0 if not v else sum(1 for r in v["rows"] if r["status"] == "ok" and r["difference"] is not None
-                             and abs(r["difference"]) <= v["tolerance"])
-    ver = "not run" if not v else f"{ok}/{len(v['rows'])}"
+    ver = "not run" if not v else f"{sum(v['agree'])}/{len(v['rows'])}" + (
+        f" ({v['unconfirmed']} unconfirmed)" if v["unconfirmed"] else "")
     return (f"| {lag} | {1e3 * tau:g} ms | {'n/a' if kpkd is None else f'{kpkd:.3g}'} | {ref_txt} | {ref_pen} | "
             f"{spans[0]} | {spans[1]} | {spans[2]} | {pub} | {d['wall_s']:.0f} s | {ver} |")
 

@@ -206,7 +206,9 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
       bracket while it widens downward) clipped its rotor speeds (:attr:`FlightResult.saturated`), the
       kick ``setup.kick`` is halved and the bracket re-flown, re-widened and re-bisected, until neither end
       saturates (``lower_kick=False`` turns this off).  Below ``MIN_KICK`` it gives up and reports
-      ``status = "saturated"``.  The kick used is in the result.
+      ``status = "saturated"``.  The kick used is in the result.  A flight whose rotor speeds clipped never
+      counts as stable (a violently unstable loop can settle into a saturation-bounded motion that the detector
+      calls stable).
     * **Horizon.**  With ``check_horizon``, K_i = b (1 -+ rtol / 2) around the converged boundary b (a
       tolerance apart, just outside the bracket, which is narrower) are flown again for twice the horizon;
       they must be stable and unstable.  Closer to b than the tolerance the growth rate is within the
@@ -286,7 +288,11 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
         history.append(entry)
         if on_round is not None:
             on_round(entry)
-        return [(bool(a), bool(b)) for a, b in zip(res.stable, res.saturated, strict=True)]
+        # a flight whose rotors clipped is no evidence of small-signal stability: a violently unstable loop can
+        # settle into a saturation-bounded motion the detector calls stable (paper-x, 30 deg, E-L 2615/45.3 at
+        # 1.25 x its boundary: 1038 clipped ticks, growth +6e-5 1/s), so it counts as unstable; where the stable
+        # end of the final bracket clipped, the kick is lowered as before
+        return [(bool(a) and not bool(b), bool(b)) for a, b in zip(res.stable, res.saturated, strict=True)]
 
     def fly_known(kis) -> None:
         kis = [float(k) for k in kis if float(k) not in known]

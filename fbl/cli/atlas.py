@@ -211,8 +211,8 @@ def run(spec: AtlasSpec) -> int:
                                                            else f"c-E-L {x['status_cel']}") for x in p["tilts"])
             print(f"published {p['label']} ({p['kp']:g}/{p['kd']:g}): {cells}")
         if ver is not None:
-            print(f"verification: {len(ver.rows)} cells, " + ("all within" if ver.passed else "NOT all within")
-                  + f" {100 * ver.tolerance:g} %")
+            print(f"verification: {sum(ver.agree)} of {len(ver.rows)} cells within {100 * ver.tolerance:g} % "
+                  f"({ver.unconfirmed} with the simulation's horizon check unresolved)")
         if out is not None:
             print(f"wrote {out}/atlas.png, atlas.npz, atlas.csv, summary.json")
     return 0 if ver is None or ver.passed else 1

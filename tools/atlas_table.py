@@ -22,7 +22,8 @@ def row(d: dict) -> str:
     lag = d["config"].get("vehicle")
     tau = d["gain_ranges"].get("motor_time_constant_s", 0.0)
     ref = tilts.get(30, d["per_tilt"][-1])["reference_tuning"]
-    ref_txt = "none" if ref is None else f"{ref['kp']:.0f} / {ref['kd']:.1f}"
+    ref_txt = "none" if ref is None else (f"{ref['kp']:.0f} / {ref['kd']:.1f} (PM {ref['pm_deg']:.0f} deg"
+                                          + ("" if ref["rule"] == "pm" else f"; {ref['rule']}") + ")")
     ref_pen = " / ".join(pct(tilts[t]["reference_tuning"]["penalty"]) if tilts.get(t) and tilts[t]["reference_tuning"]
                          else "n/a" for t in (15, 30, 45))
     spans = []
@@ -35,11 +36,13 @@ def row(d: dict) -> str:
                        ", ".join(pct(x["penalty"]) for x in p["tilts"] if round(x["tilt_deg"]) in (15, 30, 45)))
                     for p in d["published_tunings"]) or "none published"
     kpkd = tilts[0]["max_flyable_kpkd"] if 0 in tilts else None
+    rot = "/".join("n/a" if tilts.get(t) is None or tilts[t].get("el_no_stable_where_pd_margin_below_tilt") is None
+                   else f"{100 * tilts[t]['el_no_stable_where_pd_margin_below_tilt']:.0f}" for t in (15, 30, 45))
     v = d.get("verification")
     ver = "not run" if not v else f"{sum(v['agree'])}/{len(v['rows'])}" + (
         f" ({v['unconfirmed']} unconfirmed)" if v["unconfirmed"] else "")
     return (f"| {lag} | {1e3 * tau:g} ms | {'n/a' if kpkd is None else f'{kpkd:.3g}'} | {ref_txt} | {ref_pen} | "
-            f"{spans[0]} | {spans[1]} | {spans[2]} | {pub} | {d['wall_s']:.0f} s | {ver} |")
+            f"{spans[0]} | {spans[1]} | {spans[2]} | {pub} | {rot} % | {d['wall_s']:.0f} s | {ver} |")
 
 
 def verification(d: dict) -> str:
@@ -59,8 +62,8 @@ def main(argv: list[str]) -> int:
     data = [json.loads((Path(p) / "summary.json").read_text()) for p in argv]
     print("| vehicle | motor lag | largest flyable K_pK_d (hover) | reference tuning K_p / K_d (30 deg) | "
           "penalty there at 15 / 30 / 45 deg | flyable penalty at 15 deg: median (range) | at 30 deg | at 45 deg | "
-          "published tunings | atlas wall | simulated checks within 1 % |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "published tunings | rotation rule at 15/30/45 deg | atlas wall | simulated checks within 1 % |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for d in data:
         print(row(d))
     if "--verification" in sys.argv:

@@ -324,10 +324,16 @@ def _crossings(f: Callable[[np.ndarray], np.ndarray], w: np.ndarray, values: np.
     """Frequencies where the real function ``f`` changes sign on the grid ``w``, refined by Brent's method."""
     from scipy.optimize import brentq
 
+    def g(lw: float) -> float:
+        return float(f(np.array([np.exp(lw)]))[0])
+
     out = []
     for i in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
-        out.append(float(np.exp(brentq(lambda lw: float(f(np.array([np.exp(lw)]))[0]),
-                                         np.log(w[i]), np.log(w[i + 1]), xtol=1e-12, rtol=1e-12))))
+        a, b = np.log(w[i]), np.log(w[i + 1])
+        if np.sign(g(a)) * np.sign(g(b)) < 0:
+            out.append(float(np.exp(brentq(g, a, b, xtol=1e-12, rtol=1e-12))))
+        else:  # re-evaluated, the ends no longer differ in sign (rounding at absurd gains): the grid's crossing
+            out.append(float(w[i] if abs(values[i]) <= abs(values[i + 1]) else w[i + 1]))
     return out
 
 

@@ -19,7 +19,9 @@ CONFIG = (b'vehicle = "paper-x"\nkp = 400.0\nquiet = true\n[vehicle]\njson = tru
 CSV = b"t,w1,w2,w3,w4\n0,476.05,476.05,476.05,476.05\n0.01,476.1,476.0,476.1,476.0\n0.02,476,476,476,476\n"
 
 # a few hundred examples in all: each is one in-process CLI call that parses a small file (milliseconds)
-FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+# derandomize: the same examples on every run (CI reproducible); explore by hand with more examples and a seed
+FUZZ = settings(max_examples=60, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 def _contents(valid: bytes):
@@ -126,7 +128,8 @@ _BASE = {"sweep": ["--ki-range", "8e3", "2e4", "4", "--duration", "2"], "boundar
          "robustness": ["--factors", "delay", "--delays-ms", "0", "--duration", "2"], "margins": ["--json"]}
 MEMORY_BOUND = 256 * 2**20  # bytes any check may allocate before the work: a grid of 1e6 points is 8 MB
 
-OPTIONS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+OPTIONS = settings(max_examples=25, deadline=None, derandomize=True,
+                   suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 def _argv(command: str):

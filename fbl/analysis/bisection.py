@@ -17,6 +17,14 @@ candidate the linear interior value is ``0.5 (a + b)`` and the geometric one ``s
 [a, b] (a stable, b unstable; either may be the larger) is done when ``|b - a| <= rtol |a|``, or for
 whole numbers when ``|b - a| <= 1``.  Its value is its midpoint of the same kind.  The scalar form is
 the batched one with one bracket: both give the same bits.
+
+A third form searches a *signed* function rather than a verdict: :func:`solve_signed` takes
+``signed(point (N,), value (N,)) -> f (N,)``, negative where stable (e.g. ``log rho`` of a linearised loop's
+spectral radius), for many brackets at once.  It widens each bracket both ways (the stable end divided by
+``shrink`` down to ``floor``, the unstable end multiplied by ``grow`` up to ``ceiling``), then closes it by
+false position on ``f = 0``, checked by two points ``rtol / 4`` either side of the estimate, with a bisection
+step for a bracket that did not halve in the previous round (:func:`false_position`).  Both ends of every
+final bracket are evaluated points.
 """
 
 from __future__ import annotations
@@ -29,7 +37,8 @@ import numpy as np
 from fbl.errors import FblError, ParameterError
 
 __all__ = ["OK", "NO_STABLE_VALUE", "NO_UNSTABLE_VALUE", "MAX_RTOL", "Bisection", "check_rtol", "interior",
-           "midpoint", "narrow", "widen_up", "bisect", "bisect_batched"]
+           "midpoint", "narrow", "widen_up", "bisect", "bisect_batched", "SignedBrackets", "widen_signed",
+           "false_position", "solve_signed"]
 
 #: status of a converged bracket
 OK = "ok"
@@ -380,3 +389,185 @@ def bisect_batched(fly_round: Callable[[np.ndarray, np.ndarray], np.ndarray], st
     value = np.where(live, midpoint(a, b, geometric), np.nan)
     return {"stable": np.where(live, a, np.nan), "unstable": np.where(live, b, np.nan), "value": value,
             "status": status, "rounds": len(history), "flights": flights, "history": history}
+
+
+#: ``signed(point (N,), value (N,)) -> f (N,)``: negative where stable, >= 0 where unstable
+Signed = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass
+class SignedBrackets:
+    """The final brackets of a batched search on a signed function (:func:`solve_signed`).
+
+    Parameters
+    ----------
+    lower, upper : ndarray, shape (P,)
+        The brackets' stable and unstable ends, in the searched quantity's units.
+    f_lower, f_upper : ndarray, shape (P,)
+        The signed function at them (NaN where never evaluated).
+    status : ndarray of object, shape (P,)
+        :data:`OK`, :data:`NO_STABLE_VALUE` or :data:`NO_UNSTABLE_VALUE` per bracket.
+    evaluations : int
+        Points evaluated, all brackets together.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    f_lower: np.ndarray
+    f_upper: np.ndarray
+    status: np.ndarray
+    evaluations: int
+
+
+class _Counted:
+    """A signed function that counts the points it evaluates."""
+
+    def __init__(self, signed: Signed) -> None:
+        self.signed = signed
+        self.evaluations = 0
+
+    def __call__(self, points: np.ndarray, values: np.ndarray) -> np.ndarray:
+        self.evaluations += points.size
+        return np.asarray(self.signed(points, values), dtype=float)
+
+
+def widen_signed(signed: Signed, lo: np.ndarray, hi: np.ndarray, floor: np.ndarray, ceiling: np.ndarray,
+                 shrink: float = 4.0, grow: float = 2.0) -> SignedBrackets:
+    """Widen every bracket [lo, hi] until ``signed(lo) < 0 <= signed(hi)``, or give up at ``floor``/``ceiling``.
+
+    Where ``lo`` is unstable (f >= 0) the old ``lo`` becomes ``hi`` and ``lo`` is divided by ``shrink``
+    (not below ``floor``); unstable at ``floor``: :data:`NO_STABLE_VALUE`.  Then, where ``hi`` is stable (or
+    not yet known), the old ``hi`` becomes ``lo`` and ``hi`` is multiplied by ``grow``; stable at
+    ``ceiling``: :data:`NO_UNSTABLE_VALUE`.  A bound counts as reached within a relative 1e-12.
+
+    Parameters
+    ----------
+    signed : callable
+        ``signed(point, value) -> f``, (N,) each; f < 0 where stable.
+    lo, hi : ndarray, shape (P,)
+        The starting brackets (0 < lo < hi).
+    floor, ceiling : ndarray, shape (P,)
+        The smallest ``lo`` and the largest ``hi`` tried.
+    shrink : float, default 4
+        Factor by which an unstable ``lo`` is divided.
+    grow : float, default 2
+        Factor by which a stable ``hi`` is multiplied.
+
+    Returns
+    -------
+    SignedBrackets
+    """
+    f = signed if isinstance(signed, _Counted) else _Counted(signed)
+    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    floor, ceiling = np.asarray(floor, dtype=float), np.asarray(ceiling, dtype=float)
+    P = lo.size
+    f_lo, f_hi = np.full(P, np.nan), np.full(P, np.nan)  # f at the brackets' ends, once known
+    status = np.full(P, OK, dtype=object)
+    # widen downward where the bottom is unstable
+    todo = np.arange(P)
+    while todo.size:
+        f_lo[todo] = f(todo, lo[todo])
+        bad = todo[f_lo[todo] >= 0.0]
+        if not bad.size:
+            break
+        fl = floor[bad]
+        give_up = lo[bad] <= fl * (1 + 1e-12)
+        status[bad[give_up]] = NO_STABLE_VALUE
+        move = bad[~give_up]
+        hi[move], f_hi[move] = lo[move], f_lo[move]
+        lo[move] = np.maximum(lo[move] / shrink, fl[~give_up])
+        todo = move
+    # widen upward where the top is stable (or not yet known)
+    todo = np.flatnonzero((status == OK) & ~(f_hi >= 0.0))
+    while todo.size:
+        f_hi[todo] = f(todo, hi[todo])
+        todo = todo[f_hi[todo] < 0.0]
+        if not todo.size:
+            break
+        cap = hi[todo] >= ceiling[todo] * (1 - 1e-12)
+        status[todo[cap]] = NO_UNSTABLE_VALUE
+        todo = todo[~cap]
+        lo[todo], f_lo[todo] = hi[todo], f_hi[todo]
+        hi[todo] = grow * hi[todo]
+    return SignedBrackets(lo, hi, f_lo, f_hi, status, f.evaluations)
+
+
+def false_position(signed: Signed, br: SignedBrackets, rtol: float) -> SignedBrackets:
+    """Close the brackets of ``br`` whose status is :data:`OK` until ``upper - lower <= rtol lower``.
+
+    Each round takes the false-position estimate of the crossing of ``f = 0`` in every unfinished bracket
+    and evaluates two points ``rtol / 4`` either side of it (clipped to the bracket; one round closes the
+    bracket when the estimate is within a quarter tolerance); a bracket that did not halve in a round is
+    bisected (its midpoint evaluated) in the next, so none needs more than twice the rounds of bisection.
+    The verdicts are applied in the order of the points: a stable point raises ``lower``, an unstable one
+    lowers ``upper``.  All brackets' points of one round go to ``signed`` in one call.
+
+    Parameters
+    ----------
+    signed : callable
+        ``signed(point, value) -> f``, (N,) each; f < 0 where stable.
+    br : SignedBrackets
+        Brackets with both ends evaluated (:func:`widen_signed`); narrowed in place.
+    rtol : float
+        Relative width of the final brackets.
+
+    Returns
+    -------
+    SignedBrackets
+        ``br``, narrowed, with ``evaluations`` counting this search's points too.
+    """
+    f = _Counted(signed)
+    lo, hi, f_lo, f_hi = br.lower, br.upper, br.f_lower, br.f_upper
+    bisect_next = np.zeros(lo.size, bool)
+    todo = np.flatnonzero(br.status == OK)
+    todo = todo[hi[todo] - lo[todo] > rtol * lo[todo]]
+    while todo.size:
+        width = hi[todo] - lo[todo]
+        bis = bisect_next[todo]
+        fp = todo[~bis]
+        est = lo[fp] + (hi[fp] - lo[fp]) * (-f_lo[fp]) / (f_hi[fp] - f_lo[fp])
+        a = np.clip(est * (1 - rtol / 4), lo[fp], hi[fp])
+        b = np.clip(est * (1 + rtol / 4), lo[fp], hi[fp])
+        mid_cells = todo[bis]
+        mid = 0.5 * (lo[mid_cells] + hi[mid_cells])
+        fv = f(np.concatenate([fp, fp, mid_cells]), np.concatenate([a, b, mid]))
+        for k_pts, f_pts, c_pts in ((a, fv[:fp.size], fp), (b, fv[fp.size:2 * fp.size], fp),
+                                    (mid, fv[2 * fp.size:], mid_cells)):
+            st = f_pts < 0.0
+            up = st & (k_pts > lo[c_pts])
+            lo[c_pts[up]], f_lo[c_pts[up]] = k_pts[up], f_pts[up]
+            dn = ~st & (k_pts < hi[c_pts])
+            hi[c_pts[dn]], f_hi[c_pts[dn]] = k_pts[dn], f_pts[dn]
+        bisect_next[todo] = (hi[todo] - lo[todo]) > 0.5 * width
+        todo = todo[hi[todo] - lo[todo] > rtol * lo[todo]]
+    br.evaluations += f.evaluations
+    return br
+
+
+def solve_signed(signed: Signed, lo: np.ndarray, hi: np.ndarray, rtol: float, floor: np.ndarray,
+                 ceiling: np.ndarray, shrink: float = 4.0, grow: float = 2.0) -> SignedBrackets:
+    """Where a signed function turns from negative (stable) to non-negative, for many brackets at once.
+
+    :func:`widen_signed`, then :func:`false_position`.
+
+    Parameters
+    ----------
+    signed : callable
+        ``signed(point, value) -> f``, (N,) each; f < 0 where stable, monotone in ``value`` near the root.
+    lo, hi : ndarray, shape (P,)
+        The starting brackets (0 < lo < hi).
+    rtol : float
+        Relative width of the final brackets, in (0, 0.5).
+    floor, ceiling : ndarray, shape (P,)
+        The smallest ``lo`` and the largest ``hi`` tried.
+    shrink : float, default 4
+        Factor by which an unstable ``lo`` is divided.
+    grow : float, default 2
+        Factor by which a stable ``hi`` is multiplied.
+
+    Returns
+    -------
+    SignedBrackets
+    """
+    rtol = check_rtol(rtol)
+    return false_position(signed, widen_signed(signed, lo, hi, floor, ceiling, shrink, grow), rtol)

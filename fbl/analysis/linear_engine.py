@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fbl.analysis.bisection import NO_STABLE_VALUE, NO_UNSTABLE_VALUE, OK, check_rtol, solve_signed
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
@@ -53,6 +54,7 @@ LINEAR_PLANTS = ("analytic", "analytic-rotors")
 #: stable; the loop stays stable up to ``ki_ceiling`` K_p K_d (no boundary found there).
 STATUS_OK, STATUS_NO_STABLE, STATUS_NO_UPPER = "ok", "no stable K_i", "no upper bound"
 STATUSES = (STATUS_OK, STATUS_NO_STABLE, STATUS_NO_UPPER)
+_STATUS = {OK: STATUS_OK, NO_STABLE_VALUE: STATUS_NO_STABLE, NO_UNSTABLE_VALUE: STATUS_NO_UPPER}
 
 #: Central-difference steps, relative to max(|y|, 1): those of :meth:`fbl.analysis.theory.TickMap.jacobian`.
 _EPS = 1e-6
@@ -510,11 +512,10 @@ def ki_boundaries(lin: CellLinearization, rtol: float = 1e-4, bracket: tuple[flo
     ``bracket`` K_p K_d; where its bottom is unstable it widens downward (K_i / 4 at a time, the old bottom
     becoming the top) to ``ki_floor`` K_p K_d, and a cell with no stable K_i there is "no stable K_i"
     (boundary 0); where its top is stable the top doubles (the old top becoming the bottom) up to
-    ``ki_ceiling`` K_p K_d ("no upper bound").  Then the bracket closes until ``upper - lower <= rtol lower``:
-    each round takes the false-position estimate of the crossing of ``log rho = 0`` and checks two points
-    ``rtol / 4`` either side of it (one round closes the bracket when the estimate is within a quarter
-    tolerance); a cell whose bracket did not halve in a round is bisected in the next, so no cell needs more
-    than twice the rounds of bisection.  Both ends of every bracket are evaluated points, stable and unstable.
+    ``ki_ceiling`` K_p K_d ("no upper bound").  Then the bracket closes until ``upper - lower <= rtol lower``
+    by false position on ``log rho = 0`` with bisection steps (:func:`fbl.analysis.bisection.solve_signed`,
+    the one search on a signed function).  Both ends of every bracket are evaluated points, stable and
+    unstable.
 
     Parameters
     ----------
@@ -533,78 +534,15 @@ def ki_boundaries(lin: CellLinearization, rtol: float = 1e-4, bracket: tuple[flo
     -------
     BoundarySearch
     """
-    rtol = float(rtol)
-    if not (0 < rtol < 0.5):
-        raise ParameterError("rtol", rtol, "a relative tolerance in (0, 0.5)")
+    rtol = check_rtol(rtol)
     if not (0 < ki_floor <= bracket[0] < bracket[1] <= ki_ceiling):
         raise ParameterError("bracket", (ki_floor, *bracket, ki_ceiling), "0 < ki_floor <= lo < hi <= ki_ceiling")
     kpkd = lin.kp * lin.kd
-    C = kpkd.size
-    lo, hi = bracket[0] * kpkd, bracket[1] * kpkd
-    f_lo, f_hi = np.full(C, np.nan), np.full(C, np.nan)  # log rho at the bracket's ends, once known
-    status = np.full(C, STATUS_OK, dtype=object)
-    matrices = 0
-
-    def log_rho(k: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        nonlocal matrices
-        matrices += cells.size
-        return np.log(lin.spectral_radius(k, cells))
-
-    # widen downward where the bottom is unstable
-    todo = np.arange(C)
-    while todo.size:
-        f_lo[todo] = log_rho(lo[todo], todo)
-        bad = todo[f_lo[todo] >= 0.0]
-        if not bad.size:
-            break
-        floor = ki_floor * kpkd[bad]
-        give_up = lo[bad] <= floor * (1 + 1e-12)
-        status[bad[give_up]] = STATUS_NO_STABLE
-        move = bad[~give_up]
-        hi[move], f_hi[move] = lo[move], f_lo[move]
-        lo[move] = np.maximum(lo[move] / 4.0, floor[~give_up])
-        todo = move
-    # widen upward where the top is stable (or not yet known)
-    todo = np.flatnonzero((status == STATUS_OK) & ~(f_hi >= 0.0))
-    while todo.size:
-        f_hi[todo] = log_rho(hi[todo], todo)
-        todo = todo[f_hi[todo] < 0.0]
-        if not todo.size:
-            break
-        cap = hi[todo] >= ki_ceiling * kpkd[todo] * (1 - 1e-12)
-        status[todo[cap]] = STATUS_NO_UPPER
-        todo = todo[~cap]
-        lo[todo], f_lo[todo] = hi[todo], f_hi[todo]
-        hi[todo] = 2.0 * hi[todo]
-    # refine the bracket [lo (stable), hi (unstable)] of every cell at once: a false-position estimate of the
-    # crossing of log rho = 0, checked by two points a quarter tolerance either side of it (which close the bracket
-    # to the tolerance when the estimate is good); a cell whose bracket did not halve bisects next
-    bisect_next = np.zeros(C, bool)
-    todo = np.flatnonzero(status == STATUS_OK)
-    todo = todo[hi[todo] - lo[todo] > rtol * lo[todo]]
-    while todo.size:
-        width = hi[todo] - lo[todo]
-        bis = bisect_next[todo]
-        fp = todo[~bis]
-        est = lo[fp] + (hi[fp] - lo[fp]) * (-f_lo[fp]) / (f_hi[fp] - f_lo[fp])
-        a = np.clip(est * (1 - rtol / 4), lo[fp], hi[fp])
-        b = np.clip(est * (1 + rtol / 4), lo[fp], hi[fp])
-        mid_cells = todo[bis]
-        mid = 0.5 * (lo[mid_cells] + hi[mid_cells])
-        cells = np.concatenate([fp, fp, mid_cells])
-        points = np.concatenate([a, b, mid])
-        f = log_rho(points, cells)
-        # apply the verdicts in order of the points: a stable point raises lo, an unstable one lowers hi
-        for k_pts, f_pts, c_pts in ((a, f[:fp.size], fp), (b, f[fp.size:2 * fp.size], fp),
-                                    (mid, f[2 * fp.size:], mid_cells)):
-            st = f_pts < 0.0
-            up = st & (k_pts > lo[c_pts])
-            lo[c_pts[up]], f_lo[c_pts[up]] = k_pts[up], f_pts[up]
-            dn = ~st & (k_pts < hi[c_pts])
-            hi[c_pts[dn]], f_hi[c_pts[dn]] = k_pts[dn], f_pts[dn]
-        bisect_next[todo] = (hi[todo] - lo[todo]) > 0.5 * width
-        todo = todo[hi[todo] - lo[todo] > rtol * lo[todo]]
+    br = solve_signed(lambda cells, k: np.log(lin.spectral_radius(k, cells)), bracket[0] * kpkd,
+                      bracket[1] * kpkd, rtol, ki_floor * kpkd, ki_ceiling * kpkd, shrink=4.0, grow=2.0)
+    lo, hi = br.lower, br.upper
+    status = np.array([_STATUS[s] for s in br.status], dtype=object)
     ki = 0.5 * (lo + hi)
     ki[status == STATUS_NO_STABLE] = 0.0
     ki[status == STATUS_NO_UPPER] = hi[status == STATUS_NO_UPPER]
-    return BoundarySearch(ki, lo, hi, status.astype(str), matrices)
+    return BoundarySearch(ki, lo, hi, status.astype(str), br.evaluations)

@@ -118,3 +118,21 @@ def test_batched_reports_wrong_ends():
 def test_rtol_out_of_range_is_a_parameter_error(rtol):
     with pytest.raises(ParameterError, match="rtol"):
         bs.bisect(below(1.0), 0.5, 2.0, rtol)
+
+
+def test_signed_search_brackets_every_root_to_rtol_from_either_side():
+    # f = log(x / x0): negative (stable) below x0; starting brackets below, around and above the roots
+    x0 = np.array([0.003, 0.7, 1.0, 55.0])
+    br = bs.solve_signed(lambda i, x: np.log(x / x0[i]), np.full(4, 0.05), np.full(4, 1.2), RTOL,
+                         np.full(4, 1e-4), np.full(4, 1e3))
+    assert list(br.status) == [bs.OK] * 4
+    assert np.all((br.lower < x0) & (x0 <= br.upper))
+    assert np.all(br.upper - br.lower <= RTOL * br.lower)
+    assert np.all((br.f_lower < 0) & (br.f_upper >= 0))  # both ends are evaluated points
+
+
+def test_signed_search_gives_up_at_its_floor_and_ceiling():
+    br = bs.solve_signed(lambda i, x: np.where(i == 0, 1.0, -1.0), np.full(2, 0.05), np.full(2, 1.2), RTOL,
+                         np.full(2, 1e-4), np.full(2, 1e3))
+    assert list(br.status) == [bs.NO_STABLE_VALUE, bs.NO_UNSTABLE_VALUE]
+    assert br.lower[0] == pytest.approx(1e-4) and br.upper[1] >= 1e3

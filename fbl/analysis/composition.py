@@ -1,5 +1,6 @@
 """Composition of plants and controllers with torque perturbations and delays (for margins and robustness).
 
+:class:`DelayLine` is the one delay line (whole ticks per member and channel);
 :class:`TorqueModifier` is a compensation wrapper that scales the commanded torque per channel about its
 equilibrium value and delays it by whole ticks (fractional delays: run the controller faster), served by
 :class:`PerturbedController`; :class:`DelayedPlant` delays the rotor-speed commands (an output delay of the
@@ -24,6 +25,7 @@ __all__ = [
     "CHANNELS",
     "channel_index",
     "compensation_name",
+    "DelayLine",
     "TorqueModifier",
     "PerturbedController",
     "StackedController",
@@ -71,6 +73,61 @@ def compensation_name(comp: str | Compensation) -> str:
 
 
 # ----------------------------------------------------------------------------- perturbations
+class DelayLine:
+    """A pure delay of whole ticks per member and channel: ``out[k] = x[k - delay]`` (batch-first).
+
+    Before ``delay`` values have been pushed, the first one stands in for the missing past (a constant
+    history).  Used for the delayed torque of :class:`TorqueModifier` and the delayed rotor-speed commands of
+    :class:`DelayedPlant`.
+
+    Parameters
+    ----------
+    delay : ndarray of int, shape (B, m)
+        Delay [ticks] of each member's channels, >= 0.
+    """
+
+    def __init__(self, delay: np.ndarray) -> None:
+        self.delay = np.array(delay, dtype=np.int64)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history (a new flight)."""
+        self._history = np.zeros((int(self.delay.max()) + 1, *self.delay.shape))
+        self._k = 0
+
+    def push(self, x: np.ndarray) -> np.ndarray:
+        """Take this tick's value and return the one ``delay`` ticks old.
+
+        Parameters
+        ----------
+        x : ndarray, shape (B, m)
+            This tick's values.
+
+        Returns
+        -------
+        ndarray, shape (B, m)
+        """
+        depth = self._history.shape[0]
+        if self._k == 0:
+            self._history[:] = x
+        self._history[self._k % depth] = x
+        B, m = self.delay.shape
+        past = self._history[(self._k - self.delay) % depth, np.arange(B)[:, None], np.arange(m)[None, :]]
+        self._k += 1
+        return past
+
+    def keep(self, index: np.ndarray) -> None:
+        """Go on with only the members ``index``.
+
+        Parameters
+        ----------
+        index : ndarray of int
+            Positions in the current batch to keep.
+        """
+        self.delay = np.ascontiguousarray(self.delay[index])
+        self._history = np.ascontiguousarray(self._history[:, index])
+
+
 class TorqueModifier:
     """A compensation wrapper that perturbs the commanded body torque (batch-first).
 
@@ -115,7 +172,7 @@ class TorqueModifier:
         delay_arr = np.asarray(delay)
         if not np.all(np.isfinite(delay_arr)) or np.any(delay_arr < 0) or np.any(delay_arr != np.round(delay_arr)):
             raise ParameterError("delay", delay, "whole ticks >= 0 (run the controller faster for finer delays)")
-        self.delay = self._per_member("delay", delay_arr.astype(np.int64), B, np.int64)
+        self._line = DelayLine(self._per_member("delay", delay_arr.astype(np.int64), B, np.int64))
         self.about = self._per_member("about", 0.0 if about is None else about, B, float)
         self.offset = self._per_member("offset", 0.0 if offset is None else offset, B, float)
         self.batch_size = B
@@ -138,12 +195,14 @@ class TorqueModifier:
             groups.setdefault(id(fn), []).append(j)
         self._groups = [np.array(js) for js in groups.values()]
 
+    @property
+    def delay(self) -> np.ndarray:
+        """(B, 3) delay [ticks] of each member's torque channels."""
+        return self._line.delay
+
     def reset(self) -> None:
         """Forget the torque history (a new flight)."""
-        depth = int(self.delay.max()) + 1
-        self._history = np.zeros((depth, self.batch_size, 3))
-        self._filled = False
-        self._k = 0
+        self._line.reset()
 
     def keep(self, index: np.ndarray) -> None:
         """Go on with only the members ``index`` (as :meth:`fbl.control.controller.Controller.keep`).
@@ -157,9 +216,9 @@ class TorqueModifier:
         self._bases = [self._bases[i] for i in index]
         self._group()
         self.names = [self.names[i] for i in index]
-        for f in ("gain", "delay", "about", "offset", "last_torque"):
+        for f in ("gain", "about", "offset", "last_torque"):
             setattr(self, f, np.ascontiguousarray(getattr(self, f)[index]))
-        self._history = np.ascontiguousarray(self._history[:, index])
+        self._line.keep(index)
         self.batch_size = int(index.size)
 
     def __call__(self, ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
@@ -171,13 +230,7 @@ class TorqueModifier:
         for idx in self._groups:
             M[idx] = self._bases[idx[0]](ctx.take(idx) if idx.size != B else ctx, v[idx])
         self.last_torque = M
-        depth = self._history.shape[0]
-        if not self._filled:
-            self._history[:] = M
-            self._filled = True
-        self._history[self._k % depth] = M
-        past = self._history[(self._k - self.delay) % depth, np.arange(B)[:, None], np.arange(3)[None, :]]
-        self._k += 1
+        past = self._line.push(M)
         return self.about + self.gain * (past - self.about) + self.offset
 
 
@@ -239,7 +292,46 @@ class PerturbedController(Controller):
         self.modifier.keep(index)
 
 
-class StackedController:
+class _Blocks:
+    """Members in blocks: ``[0, n_0)`` are the first block's, the next ``n_1`` the second's, and so on."""
+
+    def _stack(self, blocks: Sequence) -> None:
+        self._owner = np.concatenate([np.full(b.batch_size, i) for i, b in enumerate(blocks)])
+        self._blocks = blocks
+
+    @property
+    def batch_size(self) -> int:
+        """Total members B (the blocks' batch sizes summed)."""
+        return int(self._owner.size)
+
+    def _blocks_all(self):
+        for i, b in enumerate(self._blocks):
+            yield b, np.flatnonzero(self._owner == i)
+
+    def _groups(self):
+        """The blocks that still have members, with their members' positions in the batch."""
+        for b, idx in self._blocks_all():
+            if idx.size:
+                yield b, idx
+
+    def keep(self, index: np.ndarray) -> None:
+        """Keep only the members ``index`` (each block keeps its own).
+
+        Parameters
+        ----------
+        index : ndarray of int
+            Positions in the current batch to keep.
+        """
+        index = np.asarray(index, dtype=np.int64)
+        owner = self._owner[index]
+        for i, (b, idx) in enumerate(list(self._blocks_all())):
+            local = np.searchsorted(idx, index[owner == i])
+            if local.size:  # a block whose members all stopped is left as it is and no longer called
+                b.keep(local)
+        self._owner = owner
+
+
+class StackedController(_Blocks):
     """Several controllers flown as one batch: members ``[0, n_0)`` by the first, the next ``n_1`` by the second...
 
     Each may have its own vehicle model (a controller whose model of the vehicle is wrong
@@ -264,19 +356,8 @@ class StackedController:
         self.sequence = self.controllers[0].sequence
         self.rate = self.controllers[0].rate
         self.period = self.controllers[0].period
-        self._owner = np.concatenate([np.full(c.batch_size, i) for i, c in enumerate(self.controllers)])
+        self._stack(self.controllers)
         self.compensation_ids = -np.ones(self._owner.size, dtype=np.int64)  # never the fused engine
-
-    @property
-    def batch_size(self) -> int:
-        """Total members B (the blocks' batch sizes summed)."""
-        return int(self._owner.size)
-
-    def _groups(self):
-        for i, c in enumerate(self.controllers):
-            idx = np.flatnonzero(self._owner == i)
-            if idx.size:
-                yield c, idx
 
     def reset(self, xi: np.ndarray | None = None) -> None:
         """Reset every block (:meth:`fbl.control.controller.Controller.reset`).
@@ -349,28 +430,8 @@ class StackedController:
             if hasattr(c, "match_plant"):
                 c.match_plant(inner.plants[i] if pair else plant)
 
-    def keep(self, index: np.ndarray) -> None:
-        """Keep only the members ``index`` (each block keeps its own).
 
-        Parameters
-        ----------
-        index : ndarray of int
-            Positions in the current batch to keep.
-        """
-        index = np.asarray(index, dtype=np.int64)
-        owner = self._owner[index]
-        for i, (c, idx) in enumerate(list(self._groups_all())):
-            local = np.searchsorted(idx, index[owner == i])
-            if local.size:  # a controller whose members all stopped is left as it is (nothing refers to it)
-                c.keep(local)
-        self._owner = owner
-
-    def _groups_all(self):
-        for i, c in enumerate(self.controllers):
-            yield c, np.flatnonzero(self._owner == i)
-
-
-class StackedPlant:
+class StackedPlant(_Blocks):
     """Several plants stepped as one batch: members in blocks, the first ``plants[0].batch_size`` by the
     first plant and so on (as :class:`StackedController`); each may be built from its own vehicle or kind.
     ``rotor_time_constant`` is the largest of the plants' (a :class:`StackedController` pairs its
@@ -391,21 +452,12 @@ class StackedPlant:
             self.plant_step = steps.pop()
         taus = {float(getattr(p, "rotor_time_constant", 0.0) or 0.0) for p in self.plants}
         self.rotor_time_constant = max(taus)
-        self._owner = np.concatenate([np.full(p.batch_size, i) for i, p in enumerate(self.plants)])
-
-    @property
-    def batch_size(self) -> int:
-        """Number of vehicles B."""
-        return int(self._owner.size)
+        self._stack(self.plants)
 
     @property
     def time(self) -> float:
         """Simulated time [s] since :meth:`reset` (the first block's)."""
         return self.plants[0].time
-
-    def _groups(self):
-        for i, p in enumerate(self.plants):
-            yield p, np.flatnonzero(self._owner == i)
 
     def reset(self, q0: np.ndarray) -> None:
         """Set every member's state and the time to 0 (:meth:`plants.base.Plant.reset`).
@@ -416,7 +468,7 @@ class StackedPlant:
             Generalized state [p, p_dot, eta, eta_dot] of every member; the time is set to 0.
         """
         q0 = np.broadcast_to(q0, (self.batch_size, 12))
-        for p, idx in self._groups():
+        for p, idx in self._blocks_all():
             p.reset(q0[idx])
 
     def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
@@ -430,32 +482,14 @@ class StackedPlant:
             The interval to advance [s] (a control period: a whole number of plant steps).
         """
         for p, idx in self._groups():
-            if idx.size:
-                p.step(rotor_speeds[idx], dt)
+            p.step(rotor_speeds[idx], dt)
 
     def observe(self) -> np.ndarray:
         """The generalized state q (B, 12) (:meth:`plants.base.Plant.observe`)."""
         q = np.empty((self.batch_size, 12))
         for p, idx in self._groups():
-            if idx.size:
-                q[idx] = p.observe()
+            q[idx] = p.observe()
         return q
-
-    def keep(self, index: np.ndarray) -> None:
-        """Go on with only the members ``index``; ``batch_size`` shrinks.
-
-        Parameters
-        ----------
-        index : ndarray of int
-            Positions in the current batch to keep.
-        """
-        index = np.asarray(index, dtype=np.int64)
-        owner = self._owner[index]
-        for i, (p, idx) in enumerate(list(self._groups())):
-            local = np.searchsorted(idx, index[owner == i])
-            if local.size:  # a plant whose members all stopped is no longer stepped (some refuse an empty batch)
-                p.keep(local)
-        self._owner = owner
 
 
 class DelayedPlant:
@@ -478,13 +512,14 @@ class DelayedPlant:
         if not np.all(np.isfinite(t)) or np.any(t < 0) or np.any(t != np.round(t)):
             raise ParameterError("ticks", ticks, "whole control ticks >= 0")
         self.plant = plant
-        self.ticks = np.array(np.broadcast_to(t.astype(np.int64), (plant.batch_size,)))
         self.vehicle, self.sequence = plant.vehicle, plant.sequence
-        self._reset_history()
+        ticks_b = np.broadcast_to(t.astype(np.int64), (plant.batch_size,))
+        self._line = DelayLine(np.repeat(ticks_b[:, None], self.vehicle.n_rotors, axis=1))
 
-    def _reset_history(self) -> None:
-        self._history = np.zeros((int(self.ticks.max()) + 1, self.plant.batch_size, self.vehicle.n_rotors))
-        self._k = 0
+    @property
+    def ticks(self) -> np.ndarray:
+        """(B,) delay [control ticks] of each member."""
+        return self._line.delay[:, 0]
 
     @property
     def batch_size(self) -> int:
@@ -498,7 +533,7 @@ class DelayedPlant:
 
     def __getattr__(self, name: str):
         """Anything else the wrapped plant says about itself (``rotor_time_constant``, ``plant_step`` ...)."""
-        if name == "plant":
+        if name in ("plant", "_line"):
             raise AttributeError(name)
         return getattr(self.plant, name)
 
@@ -511,7 +546,7 @@ class DelayedPlant:
             Generalized state [p, p_dot, eta, eta_dot] of every member; the time is set to 0.
         """
         self.plant.reset(q0)
-        self._reset_history()
+        self._line.reset()
 
     def step(self, rotor_speeds: np.ndarray, dt: float) -> None:
         """Advance by ``dt`` holding the commands (:meth:`plants.base.Plant.step`).
@@ -523,13 +558,7 @@ class DelayedPlant:
         dt : float
             The interval to advance [s] (a control period: a whole number of plant steps).
         """
-        depth = self._history.shape[0]
-        if self._k == 0:
-            self._history[:] = rotor_speeds
-        self._history[self._k % depth] = rotor_speeds
-        past = self._history[(self._k - self.ticks) % depth, np.arange(self.batch_size)]
-        self._k += 1
-        self.plant.step(past, dt)
+        self.plant.step(self._line.push(rotor_speeds), dt)
 
     def observe(self) -> np.ndarray:
         """The generalized state q (B, 12) (:meth:`plants.base.Plant.observe`)."""
@@ -545,5 +574,4 @@ class DelayedPlant:
         """
         index = np.asarray(index, dtype=np.int64)
         self.plant.keep(index)
-        self.ticks = self.ticks[index]
-        self._history = np.ascontiguousarray(self._history[:, index])
+        self._line.keep(index)

@@ -35,13 +35,15 @@ ratio ``K_d / (2 sqrt(K_p))`` in [0.6, 1.2] (where the tunings in use sit), the 
 loop ``L(s) = (K_d s^2 + K_p s + K_i) / (s^3 (1 + tau s)) e^{-s h / 2}`` at ``K_i`` half its c-E-L boundary
 (6 dB of K_i margin) has a phase margin >= 45 deg, with the largest crossover frequency.  Published
 tunings (:data:`PUBLISHED_TUNINGS`) are evaluated at their own gains, in range or not.
+
+The map, its defaults and tunings are here; the simulated check of its cells is :mod:`sweeps.atlas_verify`, its
+dataset, figure and files :mod:`sweeps.atlas_outputs` (their names are importable from here too).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -52,21 +54,13 @@ from fbl.control.controller import Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_finite
-from fbl.io.dataset import Dataset
-from fbl.io.results import provenance, save_figure, write_json
 from trajectories.registry import TrajectorySpec
-from trajectories.shapes import Helix, helix_rate_for_tilt
 
 __all__ = ["COMPS", "E_REF", "ZETA_BAND", "PUBLISHED_TUNINGS", "Atlas", "rotor_authority", "default_gain_ranges",
-           "atlas", "reference_tuning", "published_penalties", "rotation_rule", "draw_cells", "phase_margin",
-           "verify_cells", "Verification", "atlas_dataset", "plot_atlas", "write_atlas",
-           "DATASET_FILE", "NETCDF_FILE", "CSV_FILE"]
+           "atlas", "reference_tuning", "published_penalties", "rotation_rule", "phase_margin"]
 
 #: The attitude error [rad] the rotor-authority bound refers to: the kick of the boundary flights.
 E_REF = 0.02
-DATASET_FILE = "atlas.npz"
-NETCDF_FILE = "atlas.nc"
-CSV_FILE = "atlas.csv"
 
 #: The damping ratio K_d / (2 sqrt(K_p)) of the PD part that a reference tuning must have: the band of the tunings
 #: in use (the paper's assumed 400/40: 1.0; RotorPy's Crazyflie 544/46.64: 1.0 and 1030/51: 0.79).
@@ -492,326 +486,18 @@ def published_penalties(a: Atlas) -> list[dict]:
     return rows
 
 
-@dataclass
-class Verification:
-    """Simulated boundaries (:func:`fbl.analysis.boundary.simulated_boundary`) at atlas cells.
-
-    Parameters
-    ----------
-    rows : list of dict
-        Per cell: ``tilt_deg``, ``kp``, ``kd``, ``comp``, ``atlas`` [1/s^3], ``simulated`` [1/s^3], ``status``
-        (the simulation's: "ok", or why its bracket is not confirmed), ``difference`` (simulated / atlas - 1, also
-        where the status is not "ok"; None where either is 0), ``why`` (how the cell was drawn), ``duration_s``
-        (the first horizon flown), ``dsigma_dlnki`` [1/s] and ``sigma_at_simulated`` [1/s] (the linearised growth
-        rate's slope in ln K_i, and its value at the simulated boundary).
-    tolerance : float
-        The agreement asked for (relative).
-    duration : float
-        The shortest first horizon [s] (each cell's own is in its row).
-    """
-
-    rows: list[dict]
-    tolerance: float
-    duration: float
-
-    @property
-    def agree(self) -> list[bool]:
-        """Per row: the simulated boundary is within ``tolerance`` of the atlas's, and the simulated bisection ended
-        "ok" or "horizon not resolved" (its final bracket flown, a verdict at one end flipping on flights twice as
-        long within the detector's resolution: :attr:`unconfirmed`), not "saturated" or without a boundary."""
-        return [r["status"] in ("ok", "horizon not resolved") and r["difference"] is not None
-                and abs(r["difference"]) <= self.tolerance for r in self.rows]
-
-    @property
-    def unconfirmed(self) -> int:
-        """Rows whose simulated bisection ended "horizon not resolved"."""
-        return sum(r["status"] == "horizon not resolved" for r in self.rows)
-
-    @property
-    def passed(self) -> bool:
-        """Every row agrees (:attr:`agree`)."""
-        return all(self.agree)
-
-    def as_dict(self) -> dict:
-        """The JSON form."""
-        return {"rows": self.rows, "tolerance": self.tolerance, "duration_s": self.duration, "passed": self.passed,
-                "agree": self.agree, "unconfirmed": self.unconfirmed}
+#: Names that moved to :mod:`sweeps.atlas_verify` and :mod:`sweeps.atlas_outputs`, still importable from here.
+_MOVED = {**{n: "sweeps.atlas_verify" for n in ("Verification", "draw_cells", "verify_cells", "DETECTOR_GROWTH",
+                                                "MAX_VERIFY_DURATION", "VERIFY_KICK")},
+          **{n: "sweeps.atlas_outputs" for n in ("atlas_dataset", "plot_atlas", "write_atlas", "DATASET_FILE",
+                                                 "NETCDF_FILE", "CSV_FILE")}}
 
 
-def draw_cells(a: Atlas, n: int, seed: int = 0) -> list[tuple[int, int, int, int, str]]:
-    """``n`` cells (tilt, kp, kd, comp indices and why) drawn at random across the atlas's flyable region where the
-    boundary exists: a third among the highest-penalty cells (top decile), a third next to a no-stable-K_i cell,
-    the rest uniform; each third half E-L and half c-E-L where both have cells.
+def __getattr__(name: str) -> Any:
+    """The verification and output names of the atlas, from the modules they live in (imported on first use:
+    both import :class:`Atlas` from here)."""
+    if name in _MOVED:
+        import importlib
 
-    Parameters
-    ----------
-    a : Atlas
-        The atlas.
-    n : int
-        How many.
-    seed : int, default 0
-        The random generator's seed (reproducible draws).
-    """
-    rng = np.random.default_rng(seed)
-    # (T, P, D, 2): the flyable cells' boundaries (the numbers the atlas's answers are made of)
-    ok = (a.status == STATUS_OK) & a.flyable[..., None]
-    if not ok.any():
-        raise ParameterError("verify", n, "an atlas with at least one flyable cell that has a boundary")
-    pen = a.penalty
-    finite = np.isfinite(pen)
-    fly = finite & a.flyable
-    top = np.quantile(pen[fly], 0.9) if fly.any() else np.inf
-    high = ok & (fly & (pen >= top))[..., None]
-    none = (a.status != STATUS_OK).any(axis=-1, keepdims=True)  # either compensation has no boundary
-    near = np.zeros_like(ok)
-    for axis in (1, 2):  # a neighbour along K_p or K_d
-        for shift in (1, -1):
-            near |= np.roll(none, shift, axis=axis)
-    picks: list[tuple[int, int, int, int, str]] = []
-    seen: set[tuple[int, int, int, int]] = set()
-
-    def take(pool: np.ndarray, k: int, why: str) -> None:
-        cand = np.argwhere(pool)
-        got = 0
-        for idx in rng.permutation(len(cand)):
-            if got >= k:
-                return
-            cell = (int(cand[idx][0]), int(cand[idx][1]), int(cand[idx][2]), int(cand[idx][3]))
-            if cell not in seen:
-                seen.add(cell)
-                picks.append((*cell, why))
-                got += 1
-
-    comp_is = np.zeros_like(ok)
-
-    def per_comp(pool: np.ndarray, k: int, why: str) -> None:
-        """Half the quota from each compensation where it has cells (the rest from the other)."""
-        for c in (0, 1):
-            comp_is[:] = False
-            comp_is[..., c] = True
-            take(pool & comp_is, (k + 1 - c) // 2, why)
-        take(pool, k - sum(1 for p in picks if p[4] == why), why)
-
-    per_comp(high, n // 3, "high penalty")
-    per_comp(ok & near, n // 3, "next to no stable K_i")
-    per_comp(ok, n - len(picks), "uniform")
-    return picks[:n]
-
-
-#: The growth over the detector's fitted half of a flight, sigma T / 2, below which a flight near the boundary is
-#: called stable (measured: 8 s flights on paper-x put the simulated boundary where the linearised growth rate is
-#: +0.0075 1/s at three cells of very different slopes, sigma T / 2 = 0.03).  The detector's resolution in the
-#: growth rate is then about 2 DETECTOR_GROWTH / T [1/s].
-DETECTOR_GROWTH = 0.03
-#: The longest first horizon [s] a verification flight is given.
-MAX_VERIFY_DURATION = 300.0
-#: The kick [rad] on each Euler angle of the verification flights: small-signal, the atlas's claim.  At the
-#: flights' default 0.02 rad, E-L's slowly growing modes next to its no-stable-K_i region saturate into small limit
-#: cycles (paper-x, 45 deg, 455/18.6: at K_i 10 % above the boundary the growth rate falls from +0.024 1/s at
-#: 0.002 rad to +0.0008 1/s at 0.02 rad over 160 s), which the detector calls stable; and at 45 deg the hummingbird's
-#: c-E-L loop (179/11.9) grows at 0.002 rad where it decays at 0.0002 rad and in the linearisation (K_i 0.6 %
-#: below the boundary: +0.028 1/s, -0.033 1/s and -0.024 1/s).
-VERIFY_KICK = 2e-4
-
-
-def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, tolerance: float = 0.01,
-                 cells: list[tuple[int, int, int, int, str]] | None = None, progress: Any = None,
-                 kick: float = VERIFY_KICK) -> Verification:
-    """Check the atlas by simulated bisection at ``n`` cells (:func:`draw_cells`) on the atlas's plant.
-
-    Each cell is ``fbl boundary`` on it: :func:`fbl.analysis.boundary.simulated_boundary` with the flight setup
-    of the atlas (vehicle, plant, helix, rate, step, integrator, sequence, allocation), relative tolerance
-    ``tolerance / 4``, its horizon check on, the bracket starting at [0.8, 1.25] times the atlas's value (and
-    widening from there), and a small-signal kick (:data:`VERIFY_KICK`).  **Horizon.**  The detector resolves a
-    growth rate of about ``2 DETECTOR_GROWTH / T`` on flights of T seconds.  The horizon check flies
-    ``K_i = b (1 -+ rtol / 2)`` for 2 T, whose growth rates are ``+-(d sigma / d ln K_i) rtol / 2``; where the growth
-    rate changes slowly with K_i (E-L next to its no-stable-K_i region) 8 s flights cannot tell them apart, nor put
-    the boundary within a percent.  Each cell's first horizon is therefore
-    ``max(duration, 4 DETECTOR_GROWTH / (rtol d sigma / d ln K_i))`` (twice what resolves them; the slope from the
-    cell's linearisation,
-    which sets only the experiment's resolution; at most :data:`MAX_VERIFY_DURATION`).  Each row also gives the
-    linearised growth rate at the simulated boundary (``sigma_at_simulated``): the disagreement in the detector's
-    own units.
-
-    Parameters
-    ----------
-    a : Atlas
-        The atlas.
-    n : int, default 24
-        Cells to check.
-    seed : int, default 0
-        The draw's seed.
-    duration : float, default 8
-        Shortest first flight horizon [s].
-    tolerance : float, default 0.01
-        Relative agreement asked for.
-    cells : list, optional
-        The cells to check instead of a draw (tuples of :func:`draw_cells`).
-    progress : callable, optional
-        Called with each finished row.
-    kick : float, default 2e-3
-        The initial kick [rad] on each Euler angle (:data:`VERIFY_KICK`).
-
-    Returns
-    -------
-    Verification
-    """
-    from fbl.analysis.boundary import simulated_boundary
-    from fbl.analysis.linear_engine import Group, linearize_groups
-    from fbl.sim.setup import FlightSetup
-
-    s = a.settings
-    rtol = tolerance / 4  # the simulated bisection's: a quarter of the agreement asked for
-    rows = []
-    for t, i, j, c, why in (cells if cells is not None else draw_cells(a, n, seed)):
-        w = float(helix_rate_for_tilt(np.radians(a.tilts_deg[t]), a.radius, a.vehicle.gravity))
-        traj = Helix(a.radius, w, a.climb)
-        kp, kd, comp = float(a.kp[i]), float(a.kd[j]), COMPS[c]
-        lin = float(a.ki[t, i, j, c])
-        cell = linearize_groups(s, [Group(traj, comp, [kp], [kd], a.kp_pos, a.kd_pos)])
-        h = 1.0 / s.rate
-        sig = np.log(cell.spectral_radius(np.array([lin, lin * 1.001]), np.array([0, 0]))) / h  # the cell twice
-        slope = max((sig[1] - sig[0]) / np.log(1.001), 1e-12)  # d sigma / d ln K_i [1/s]
-        # the horizon check flies K_i = b (1 -+ rtol / 2) for 2 T: their growth rates +-slope rtol / 2 must exceed the
-        # detector's resolution there, 2 DETECTOR_GROWTH / (2 T), twice over; the bias is then under rtol / 4
-        dur = float(min(max(duration, 4 * DETECTOR_GROWTH / (slope * rtol)), MAX_VERIFY_DURATION))
-        setup = FlightSetup(a.vehicle, traj, duration=dur, plant=s.plant, rate=s.rate, plant_step=s.plant_step,
-                            integrator=s.integrator, sequence=s.sequence, allocation=s.allocation,
-                            kick=(kick,) * 3)
-        # the bracket starts around the atlas's value (it widens either way if the flights say otherwise): the
-        # default [0.25, 1.5] K_p K_d lies far above a boundary of a few % of K_p K_d, whose violently unstable
-        # flights clip their rotors on long horizons and make the search lower its kick to nothing
-        r = simulated_boundary(setup, comp, kp, kd, a.kp_pos, a.kd_pos, bracket=(0.8 * lin, 1.25 * lin), rtol=rtol)
-        sim = float(r.ki_boundary)
-        diff = sim / lin - 1.0 if (sim > 0 and lin > 0) else None  # also where the horizon was not confirmed
-        sig_sim = float(np.log(cell.spectral_radius(sim)[0]) / h) if sim > 0 else None
-        row = {"tilt_deg": float(a.tilts_deg[t]), "kp": kp, "kd": kd, "comp": comp, "atlas": lin, "simulated": sim,
-               "status": r.status, "difference": diff, "why": why, "duration_s": dur,
-               "dsigma_dlnki": float(slope), "sigma_at_simulated": sig_sim,
-               "penalty": None if not np.isfinite(a.penalty[t, i, j]) else float(a.penalty[t, i, j])}
-        rows.append(row)
-        if progress is not None:
-            progress(row)
-    return Verification(rows, float(tolerance), float(duration))
-
-
-def atlas_dataset(a: Atlas, config: dict | None = None) -> Dataset:
-    """The atlas as a labelled dataset: dims tilt, kp, kd, comp; every setting as attributes.
-
-    Parameters
-    ----------
-    a : Atlas
-        The atlas.
-    config : dict, optional
-        The command's configuration, stored as an attribute.
-    """
-    d = a.as_dict()
-    attrs = {k: v for k, v in d.items() if k not in ("tilts_deg", "kp", "kd", "ki_boundary", "status", "penalty",
-                                                      "flyable")}
-    attrs |= {"vehicle_parameters": a.vehicle.as_dict(),
-              "config": config or {}, "provenance": provenance(),
-              "penalty_definition": "1 - ki_boundary(el) / ki_boundary(cel); NaN where c-E-L has no stable K_i",
-              "flyable_definition": "c-E-L has a stable K_i > 0 and K_p e_ref <= alpha_max (e_ref = 0.02 rad)"}
-    data = {"ki_boundary": (("tilt", "kp", "kd", "comp"), a.ki),
-            "status": (("tilt", "kp", "kd", "comp"), a.status.astype("U16")),
-            "penalty": (("tilt", "kp", "kd"), a.penalty),
-            "flyable": (("tilt", "kp", "kd"), a.flyable)}
-    coords = {"tilt": a.tilts_deg, "kp": a.kp, "kd": a.kd, "comp": np.array(COMPS)}
-    return Dataset(data, coords, attrs)
-
-
-def plot_atlas(a: Atlas, marks: list[dict] | None = None):
-    """Penalty maps, one panel per tilt: the flyable region outlined, no-stable-K_i cells hatched, the paper's
-    400/40 and the vehicle's published tunings (``marks``: label, kp, kd) marked; returns the Figure.
-
-    Parameters
-    ----------
-    a : Atlas
-        The atlas.
-    marks : list of dict, optional
-        Published tunings to mark (``label``, ``kp``, ``kd``); one outside the plane is drawn at its edge.
-    """
-    from matplotlib.colors import TwoSlopeNorm
-    from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
-    T = a.tilts_deg.size
-    fig = Figure(figsize=(3.3 * T + 1.4, 4.4))
-    axes = fig.subplots(1, T, sharey=True, squeeze=False)[0]
-    pen = a.penalty
-    lowest = float(np.nanmin(pen)) if np.isfinite(pen).any() else 0.0
-    norm = TwoSlopeNorm(vmin=min(-0.05, lowest), vcenter=0.0, vmax=1.0)  # blue: E-L better; red/black: E-L worse
-    mesh = None
-    for t, ax in enumerate(axes):
-        mesh = ax.pcolormesh(a.kd, a.kp, pen[t], norm=norm, cmap="RdBu_r", shading="nearest", rasterized=True)
-        none_cel = a.status[t, ..., 1] == STATUS_NO_STABLE
-        none_el = (a.status[t, ..., 0] == STATUS_NO_STABLE) & ~none_cel
-        if none_cel.any():
-            ax.contourf(a.kd, a.kp, none_cel.astype(float), levels=[0.5, 1.5], colors="0.85", hatches=["////"])
-        if none_el.any():
-            ax.contourf(a.kd, a.kp, none_el.astype(float), levels=[0.5, 1.5], colors="none", hatches=[".."])
-        fly = a.flyable[t].astype(float)
-        if 0 < fly.sum() < fly.size:
-            ax.contour(a.kd, a.kp, fly, levels=[0.5], colors="tab:green", linewidths=1.8)
-        if a.kp[0] <= 400 <= a.kp[-1] and a.kd[0] <= 40 <= a.kd[-1]:
-            ax.plot(40, 400, "o", mfc="none", mec="k", ms=8, mew=1.5)
-        for m in marks or []:
-            kd_m = min(max(m["kd"], a.kd[0]), a.kd[-1])
-            kp_m = min(max(m["kp"], a.kp[0]), a.kp[-1])
-            ax.plot(kd_m, kp_m, "^" if (kd_m, kp_m) == (m["kd"], m["kp"]) else "v", color="tab:olive", ms=8,
-                    mec="k")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("K_d [1/s]")
-        ax.set_title(f"tilt {a.tilts_deg[t]:g} deg", fontsize=10)
-    axes[0].set_ylabel("K_p [1/s^2]")
-    handles = [Line2D([], [], color="tab:green", lw=1.8), Patch(facecolor="0.85", hatch="////", edgecolor="k"),
-               Patch(facecolor="white", hatch="..", edgecolor="k")]
-    labels = ["flyable region", "no stable K_i (c-E-L)", "no stable K_i (E-L only: penalty 1)"]
-    if a.kp[0] <= 400 <= a.kp[-1] and a.kd[0] <= 40 <= a.kd[-1]:
-        handles.append(Line2D([], [], ls="none", marker="o", mfc="none", mec="k", ms=8))
-        labels.append("the paper's assumed 400/40")
-    for m in marks or []:
-        handles.append(Line2D([], [], ls="none", marker="^", color="tab:olive", mec="k", ms=8))
-        labels.append(f"{m['label']} {m['kp']:g}/{m['kd']:g}")
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 3), fontsize=8, frameon=False)
-    fig.subplots_adjust(bottom=0.3, top=0.86, left=0.07, right=0.88, wspace=0.08)
-    cax = fig.add_axes((0.9, 0.3, 0.015, 0.56))
-    fig.colorbar(mesh, cax=cax, label="E-L penalty 1 - K_i,EL / K_i,cEL")
-    fig.suptitle(f"{a.vehicle.name}: E-L's loss of stable K_i ({a.settings.plant} plant, motor lag "
-                 f"{1e3 * a.vehicle.motor_time_constant:g} ms, {a.settings.rate:g} Hz)", fontsize=11)
-    return fig
-
-
-def write_atlas(a: Atlas, out: str | Path, config: dict, summary: dict, marks: list[dict] | None = None,
-                formats: tuple[str, ...] = ("png",)) -> list[Path]:
-    """Write atlas.npz (and atlas.nc with xarray), atlas.csv, the figure and summary.json into ``out``.
-
-    Parameters
-    ----------
-    a : Atlas
-        The atlas.
-    out : str or Path
-        Output directory (exists).
-    config : dict
-        The command's configuration.
-    summary : dict
-        The JSON summary (everything the command reports), written with the configuration and provenance.
-    marks : list of dict, optional
-        Published tunings to mark.
-    formats : tuple of str, default ("png",)
-        Figure formats.
-    """
-    out = Path(out)
-    ds = atlas_dataset(a, config)
-    paths = [ds.save(out / DATASET_FILE)]
-    try:
-        paths.append(ds.to_netcdf(out / NETCDF_FILE))
-    except ImportError:  # xarray is optional (pip install "fbl[xarray]")
-        pass
-    ds.to_csv(out / CSV_FILE, ("tilt", "kp", "kd", "comp"))
-    paths.append(out / CSV_FILE)
-    paths += save_figure(plot_atlas(a, marks), out / "atlas", formats)
-    paths.append(write_json(out / "summary.json", summary | {"config": config, "provenance": provenance()}))
-    return paths
+        return getattr(importlib.import_module(_MOVED[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -35,12 +35,12 @@ Built in: ``"ne"`` (:class:`ModelReference`) and ``"mujoco"`` (paper Tables
 reference other than N-E, N-E itself is compared too and the summary gains
 ``rmse["ne"]`` and ``"reference": "mujoco"``.  docs/mujoco_equivalence.md
 explains the MuJoCo floor.
+
+The tables and the figure of the study are :mod:`fbl.analysis.equivalence_report`.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -73,17 +73,11 @@ __all__ = [
     "EquivalenceResult",
     "run_equivalence",
     "equivalence_study",
-    "markdown_table",
-    "csv_table",
-    "plot_trajectories",
-    "trajectories_figure",
 ]
 
 #: Compared quantities and their slices of q = [p, p_dot, eta, eta_dot].
 QUANTITIES = {"p": slice(0, 3), "eta": slice(6, 9), "dp": slice(3, 6), "deta": slice(9, 12)}
 UNITS = {"p": "m", "eta": "rad", "dp": "m/s", "deta": "rad/s"}
-_LATEX = {"p": "RMSE_p", "eta": "RMSE_eta", "dp": "RMSE_p_dot", "deta": "RMSE_eta_dot"}
-_LABEL = {"ne": "N-E", "el": "E-L", "cel": "c-E-L", "mujoco": "MuJoCo"}
 
 RMSE_DEFINITION = ("RMSE_X = sqrt(mean over the samples t_k = k h of the common completed window "
                    "(t = 0 included) of |X_model(t_k) - X_ref(t_k)|^2), |.| the Euclidean norm of the "
@@ -485,37 +479,14 @@ def _ratios(values: dict[str, dict[str, list[float | None]]], steps: list[float]
     return out
 
 
-def equivalence_study(
-    vehicle: Vehicle | str,
-    input_name: str | RotorInput = "bounded",
-    horizon: float = 60.0,
-    steps: Sequence[float] = (0.01, 0.001),
-    integrator: str = "ode3",
-    sequence: str = "ZYX",
-    *,
-    reference: str | ReferenceSource = "ne",
-    q0: np.ndarray | None = None,
-) -> dict:
-    """Paper Sec. 4.1, Tables 1-2: RMSE of E-L and c-E-L against the reference at each step.
+def equivalence_study(*args: Any, **kwargs: Any) -> dict:
+    """Paper Sec. 4.1, Tables 1-2: RMSE of E-L and c-E-L against the reference at each step: the summary of
+    :func:`run_equivalence` (without the recorded runs).
 
     Parameters
     ----------
-    vehicle : Vehicle or str
-        A vehicle, preset name or TOML path.
-    input_name : {"bounded", "paper"} or input object
-        The open-loop rotor-speed input (:mod:`fbl.sim.inputs`).
-    horizon : float
-        Duration [s] (the paper: 60 s).
-    steps : sequence of float
-        Integration steps h [s] (the paper: 10 ms and 1 ms).
-    integrator : {"euler", "ode3", "rk4"}
-        Fixed-step method of every model (ode3 likely the paper's).
-    sequence : str
-        Euler sequence of eta (the paper: ZYX).
-    reference : str or ReferenceSource
-        ``"ne"`` (default) or a registered / custom reference (module docstring).
-    q0 : array_like (12,), optional
-        Initial generalized state; default at rest at the origin, level.
+    *args, **kwargs
+        Those of :func:`run_equivalence` (vehicle, input, horizon, steps, integrator, sequence; reference, q0).
 
     Returns
     -------
@@ -525,177 +496,17 @@ def equivalence_study(
         window_s, units, rmse_definition, runs`` (status, t_end_s, reason,
         wall_s, attitude extremes of every run), ``ratios``, ``notes``.
     """
-    return run_equivalence(vehicle, input_name, horizon, steps, integrator, sequence,
-                           reference=reference, q0=q0).summary
+    return run_equivalence(*args, **kwargs).summary
 
 
-# -------------------------------------------------------------------- outputs
-def _eng(v: float | None) -> str:
-    """Engineering notation like the paper's tables: 67.976 × 10^-6."""
-    if v is None:
-        return "n/a"
-    if v == 0:
-        return "0"
-    e = int(math.floor(math.log10(abs(v)) / 3) * 3)
-    m = v / 10.0**e
-    if round(abs(m), 3) >= 1000:
-        e += 3
-        m = v / 10.0**e
-    return f"{m:.3f}" if e == 0 else f"{m:.3f} × 10^{e}"
+#: The outputs of the study, in :mod:`fbl.analysis.equivalence_report`, still importable from here.
+_REPORT = ("markdown_table", "csv_table", "plot_trajectories", "trajectories_figure")
 
 
-def markdown_table(summary: dict) -> str:
-    """The summary as Markdown: one table per step, laid out like the paper's Tables 1-2.
+def __getattr__(name: str) -> Any:
+    """The study's tables and figures (:mod:`fbl.analysis.equivalence_report`, which imports this module)."""
+    if name in _REPORT:
+        from fbl.analysis import equivalence_report
 
-    Parameters
-    ----------
-    summary : dict
-        :attr:`EquivalenceResult.summary` (what :func:`equivalence_study` returns).
-
-    Returns
-    -------
-    str
-    """
-    ref = summary["reference"]
-    models = list(summary["rmse"])
-    lines = [
-        f"# Open-loop model equivalence (paper Sec. 4.1, Tables {'1-2' if ref == 'ne' else '3-4'}): "
-        f"reference {_LABEL.get(ref, ref)}",
-        "",
-        f"Vehicle `{summary['vehicle']}`, input `{summary['input']}`, integrator `{summary['integrator']}`, "
-        f"horizon {summary['horizon_s']:g} s, Euler sequence {summary['sequence']}, from rest at the origin.",
-        "",
-        f"RMSE definition: {summary['rmse_definition']}.",
-        "",
-    ]
-    if summary.get("vehicle_notes"):
-        lines += [f"Vehicle: {summary['vehicle_notes']}", ""]
-    for i, h in enumerate(summary["steps"]):
-        lines += [f"**Comparison with {_LABEL.get(ref, ref)} ({h * 1000:g} ms)**", "",
-                  "| | " + " | ".join(_LABEL.get(m, m) for m in models) + " |",
-                  "|---|" + "---|" * len(models)]
-        for k in QUANTITIES:
-            cells = [_eng(summary["rmse"][m][k][i]) for m in models]
-            lines.append(f"| {_LATEX[k]} [{UNITS[k]}] | " + " | ".join(cells) + " |")
-        lines.append("")
-    lines += ["Runs:", ""]
-    for label, infos in summary["runs"].items():
-        for info in infos:
-            lines.append(f"- {_LABEL.get(label, label)}, h = {info['step_s']:g} s: {info['reason']}"
-                         f" (max |phi| = {info['max_abs_phi_rad']:.3f} rad, "
-                         f"max |theta| = {info['max_abs_theta_rad']:.3f} rad)")
-    if summary.get("notes"):
-        lines += ["", "Notes:", ""] + [f"- {n}" for n in summary["notes"]]
-    return "\n".join(lines) + "\n"
-
-
-def csv_table(summary: dict) -> str:
-    """One row per (model, step): the four RMSE values, the window and the run's status.
-
-    Parameters
-    ----------
-    summary : dict
-        :attr:`EquivalenceResult.summary` (what :func:`equivalence_study` returns).
-
-    Returns
-    -------
-    str
-    """
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["model", "reference", "step_s", "rmse_p_m", "rmse_eta_rad", "rmse_dp_m_s", "rmse_deta_rad_s",
-                "window_s", "status", "t_end_s", "reason"])
-    for m, vals in summary["rmse"].items():
-        for i, h in enumerate(summary["steps"]):
-            info = summary["runs"][m][i]
-            w.writerow([m, summary["reference"], repr(h)] + ["" if vals[k][i] is None else repr(vals[k][i])
-                                                             for k in QUANTITIES]
-                       + [repr(summary["window_s"][m][i]), info["status"], repr(info["t_end_s"]), info["reason"]])
-    return buf.getvalue()
-
-
-def plot_trajectories(result: EquivalenceResult, step_index: int = -1) -> bytes:
-    """PNG (bytes) of :func:`trajectories_figure` (what ``fbl equivalence --out`` writes).
-
-    Parameters
-    ----------
-    result : EquivalenceResult
-        What :func:`run_equivalence` returned.
-    step_index : int, default -1
-        Which of the study's steps to plot (default the last, the finest).
-
-    Returns
-    -------
-    bytes
-    """
-    import matplotlib.pyplot as plt
-
-    fig = trajectories_figure(result, step_index)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
-
-
-def trajectories_figure(result: EquivalenceResult, step_index: int = -1):
-    """The matplotlib Figure of p, eta, their rates and the error norms against the reference, at one step:
-    six panels (so no ``ax=``).
-
-    Parameters
-    ----------
-    result : EquivalenceResult
-        What :func:`run_equivalence` returned.
-    step_index : int, default -1
-        Which of the study's steps to plot (default the last, the finest).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-
-    s = result.summary
-    ref = s["reference"]
-    labels = [ref] + [m for m in s["rmse"] if m != ref]
-    styles = {"el": "--", "cel": ":", "ne": "-.", ref: "-"}
-    widths = {"el": 1.0, "cel": 1.4, "ne": 1.0, ref: 2.2}
-    err_color = {"el": "tab:red", "cel": "tab:blue", "ne": "tab:green"}
-    comp = ("tab:blue", "tab:orange", "tab:green")
-    fig, axes = plt.subplots(3, 2, figsize=(12, 10), sharex=True)
-    rt = result.runs[ref][step_index]
-    panels = ((axes[0, 0], 0, ("x", "y", "z")), (axes[0, 1], 6, ("phi", "theta", "psi")),
-              (axes[1, 0], 3, ("vx", "vy", "vz")), (axes[1, 1], 9, ("dphi", "dtheta", "dpsi")))
-    for label in labels:
-        tr = result.runs[label][step_index]
-        stride = max(1, len(tr.t) // 4000)
-        tt, q = tr.t[::stride], tr.q[::stride]
-        ls, lw = styles.get(label, "-."), widths.get(label, 1.0)
-        for ax, j0, _ in panels:
-            for j in range(3):
-                ax.plot(tt, q[:, j0 + j], color=comp[j], ls=ls, lw=lw)
-        if label != ref:
-            K = min(len(tr.t), len(rt.t))
-            for ax, sl, what in ((axes[2, 0], slice(0, 3), "p"), (axes[2, 1], slice(6, 9), "eta")):
-                e = np.linalg.norm(tr.q[:K, sl] - rt.q[:K, sl], axis=1)[::stride]
-                ax.semilogy(tr.t[:K:stride], np.maximum(e, 1e-18), color=err_color.get(label, "k"),
-                            ls=styles.get(label, "-."),
-                            label=f"|{what} {_LABEL.get(label, label)} - {what} {_LABEL.get(ref, ref)}|")
-    model_keys = [Line2D([], [], color="k", ls=styles.get(m, "-."), lw=widths.get(m, 1.0),
-                         label=_LABEL.get(m, m)) for m in labels]
-    for ax, _, names in panels:
-        comp_keys = [Line2D([], [], color=comp[j], lw=2, label=names[j]) for j in range(3)]
-        ax.legend(handles=comp_keys + model_keys, fontsize=7, ncol=2)
-    axes[0, 0].set_ylabel("p [m]")
-    axes[0, 1].set_ylabel("eta [rad]")
-    axes[1, 0].set_ylabel("p_dot [m/s]")
-    axes[1, 1].set_ylabel("eta_dot [rad/s]")
-    axes[2, 0].set_ylabel("position error norm [m]")
-    axes[2, 1].set_ylabel("attitude error norm [rad]")
-    for ax in axes[2]:
-        ax.set_xlabel("t [s]")
-        ax.legend(fontsize=8)
-    fig.suptitle(f"{s['vehicle']}, input {s['input']}, {s['integrator']} h = {rt.step:g} s "
-                 f"(c-E-L lies on N-E; E-L departs)")
-    fig.tight_layout()
-    return fig
+        return getattr(equivalence_report, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

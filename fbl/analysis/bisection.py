@@ -33,12 +33,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from fbl.errors import FblError, ParameterError
 
 __all__ = ["OK", "NO_STABLE_VALUE", "NO_UNSTABLE_VALUE", "MAX_RTOL", "Bisection", "check_rtol", "interior",
            "midpoint", "narrow", "widen_up", "bisect", "bisect_batched", "SignedBrackets", "widen_signed",
-           "false_position", "solve_signed"]
+           "false_position", "solve_signed", "scan"]
 
 #: status of a converged bracket
 OK = "ok"
@@ -165,8 +166,8 @@ def _done(a: np.ndarray, b: np.ndarray, rtol: float, integer: np.ndarray) -> np.
     return np.where(integer, np.abs(b - a) <= 1.0, np.abs(b - a) <= rtol * np.abs(a))
 
 
-def narrow(evaluate: Callable[[np.ndarray, np.ndarray], np.ndarray], stable_end: np.ndarray,
-           unstable_end: np.ndarray, rtol: float, candidates: int = 1, *, integer: bool | np.ndarray = False,
+def narrow(evaluate: Callable[[np.ndarray, np.ndarray], np.ndarray], stable_end: npt.ArrayLike,
+           unstable_end: npt.ArrayLike, rtol: float, candidates: int = 1, *, integer: bool | np.ndarray = False,
            geometric: bool = False, live: np.ndarray | None = None,
            max_rounds: int = 400) -> tuple[np.ndarray, np.ndarray]:
     """Narrow brackets whose ends are known (``stable_end`` stable, ``unstable_end`` unstable) to ``rtol``.
@@ -179,7 +180,7 @@ def narrow(evaluate: Callable[[np.ndarray, np.ndarray], np.ndarray], stable_end:
     ----------
     evaluate : callable
         ``evaluate(point, value) -> stable``: the brackets' indices and the values to judge, (N,) each.
-    stable_end, unstable_end : ndarray, shape (P,)
+    stable_end, unstable_end : array_like, shape (P,)
         The brackets' ends.
     rtol : float
         Relative width at which a bracket is done (``|b - a| <= rtol |a|``).
@@ -225,6 +226,32 @@ def narrow(evaluate: Callable[[np.ndarray, np.ndarray], np.ndarray], stable_end:
         a[todo] = np.where(last_before >= 0, grid[rows, np.maximum(last_before, 0)], a[todo])
         b[todo] = np.where(has_bad, grid[rows, np.minimum(first_bad, grid.shape[1] - 1)], b[todo])
     return a, b
+
+
+def scan(stable_at: Callable[[float], bool], values: np.ndarray,
+         start: float) -> tuple[float, float] | None:
+    """The first of ``values`` (walked in order) at which ``stable_at`` is False, with the value before it
+    (``start`` before the first): a bracket (stable, unstable) on a grid; None if every value is stable.
+
+    Parameters
+    ----------
+    stable_at : callable
+        ``stable_at(x) -> bool``.
+    values : ndarray
+        The grid, walked from its first value (e.g. ``np.geomspace`` away from a stable ``start``).
+    start : float
+        A value known stable, before the grid.
+
+    Returns
+    -------
+    (float, float) or None
+    """
+    prev = start
+    for x in values:
+        if not stable_at(x):
+            return prev, x
+        prev = x
+    return None
 
 
 def widen_up(stable_at: Callable[[float], bool], lo: float, hi: float,

@@ -103,7 +103,8 @@ class BoundaryResult:
         """Whether ``|relative_gap|`` is at most ``within_percent`` % (None without a theory or an allowance)."""
         if self.theory is None or self.within_percent is None:
             return None
-        return bool(abs(100.0 * self.relative_gap) <= self.within_percent)
+        gap = self.relative_gap
+        return None if gap is None else bool(abs(100.0 * gap) <= self.within_percent)
 
     @property
     def relative_gap(self) -> float | None:
@@ -138,8 +139,9 @@ class BoundaryResult:
                f"status       : {self.status}; kick {tuple(float(k) for k in self.kick)} rad; horizon "
                f"{self.horizon:g} s" + (f", confirmed with {self.horizon_checked:g} s flights"
                                         if self.horizon_checked else "")]
-        if self.theory is not None:
-            gap = 100.0 * self.relative_gap
+        rel = self.relative_gap
+        if self.theory is not None and rel is not None:
+            gap = 100.0 * rel
             out.append(f"theory       : {self.theory_name} = {_num(self.theory)}; the boundary is "
                        f"{abs(gap):.3g} % {'above' if gap >= 0 else 'below'} it")
         return "\n".join(self.lines + out)
@@ -166,6 +168,11 @@ def check_candidates(candidates: object, name: str = "candidates") -> int:
     return int(candidates)
 
 
+def _kick3(kick: np.ndarray) -> tuple[float, float, float]:
+    """The kick [rad] (3,) as the tuple a :class:`FlightSetup` holds."""
+    return float(kick[0]), float(kick[1]), float(kick[2])
+
+
 def check_kick(kick: object, name: str = "setup.kick", allow: str = "allow_zero_kick=True") -> None:
     """Refuse a kick [rad] with no non-zero component (a bisection needs the attitude modes excited); the
     message says how to accept one anyway (``allow``)."""
@@ -186,8 +193,8 @@ def check_max_duration(max_duration: float | None, duration: float, name: str = 
     return value
 
 
-def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.kp, kd: float = Gains.kd,
-                       kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
+def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = float(Gains.kp), kd: float = float(Gains.kd),
+                       kp_pos: float = float(Gains.kp_pos), kd_pos: float = float(Gains.kd_pos),
                        bracket: tuple[float, float] | None = None, rtol: float = 1e-3, candidates: int = 8,
                        on_round: Callable[[dict], None] | None = None, *, lower_kick: bool = True,
                        check_horizon: bool = True, max_duration: float | None = None,
@@ -278,10 +285,10 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
     def fly_kis(kis: np.ndarray, dur: float) -> list[tuple[bool, bool]]:
         nonlocal flights
         kis = np.asarray(kis, dtype=float)
-        s = replace(setup, kick=tuple(float(k) for k in kick), duration=dur)
+        s = replace(setup, kick=_kick3(kick), duration=dur)
         res = fly_gains(s, Gains(kp=kp, ki=kis, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos), compensation)
         flights += kis.size
-        entry = {"ki": kis.tolist(), "stable": res.stable.tolist(), "verdict": list(res.verdict),
+        entry = {"ki": kis.tolist(), "stable": res.stable.tolist(), "verdict": list(res.verdict or ()),
                  "growth_rate": [None if not np.isfinite(x) else float(x) for x in res.growth_rate],
                  "saturated": res.saturated.tolist(), "clipped_ticks": [int(c) for c in res.clipped_ticks],
                  "kick_rad": kick.tolist(), "duration_s": dur}
@@ -381,5 +388,5 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = Gains.
         known[lo], known[hi] = longer
     sat = bool(known.get(lo, (False, False))[1] or known.get(hi, (False, False))[1])
     return BoundaryResult(0.5 * (lo + hi) if lo > 0 else 0.0, float(lo), float(hi), rtol,
-                          len(history), flights, history, status, tuple(float(k) for k in kick), sat, duration,
+                          len(history), flights, history, status, _kick3(kick), sat, duration,
                           checked)

@@ -11,6 +11,7 @@ whole controller); :class:`StackedController` and :class:`StackedPlant` fly seve
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any, cast
 
 import numpy as np
 
@@ -160,7 +161,8 @@ class TorqueModifier:
         if not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
             raise ParameterError("batch_size", batch_size, "an integer >= 1")
         B = int(batch_size)
-        comps = list(compensation) if isinstance(compensation, (list, tuple)) else [compensation]
+        comps: list[str | Compensation] = (list(compensation) if isinstance(compensation, (list, tuple))
+                                           else [cast("str | Compensation", compensation)])
         if len(comps) not in (1, B):
             raise ParameterError("compensation", comps, f"1 or {B} compensations")
         comps = comps * B if len(comps) == 1 else comps
@@ -181,12 +183,12 @@ class TorqueModifier:
 
     @staticmethod
     def _per_member(name: str, value: object, B: int, dtype: type) -> np.ndarray:
-        arr = np.asarray(check_finite(name, value), dtype=dtype)
+        arr: np.ndarray = np.asarray(check_finite(name, value), dtype=dtype)
         try:
             return np.array(np.broadcast_to(arr if arr.ndim != 1 or arr.size == 3 else arr[:, None], (B, 3)),
                             dtype=dtype)
         except ValueError as exc:
-            raise ParameterError(name, np.shape(value), f"a scalar, (3,), ({B},) or ({B}, 3)") from exc
+            raise ParameterError(name, arr.shape, f"a scalar, (3,), ({B},) or ({B}, 3)") from exc
 
     def _group(self) -> None:
         """The members of each distinct compensation (index arrays), found once, not at every tick."""
@@ -268,15 +270,17 @@ class PerturbedController(Controller):
             raise ParameterError("modifier.batch_size", modifier.batch_size,
                                  f"{self.batch_size}, the batch size of the gains")
 
-    def reset(self, xi: np.ndarray | None = None) -> None:
+    def reset(self, xi: np.ndarray | None = None, last_rotor_speeds: np.ndarray | None = None) -> None:
         """Zero (or set) the integral state and restart the modifier.
 
         Parameters
         ----------
         xi : ndarray, shape (B, 3), optional
             Integral of the attitude error [rad s]; None: zeros.
+        last_rotor_speeds : ndarray, shape (B, n), optional
+            The previous tick's rotor speeds [rad/s] (:meth:`fbl.control.controller.Controller.reset`).
         """
-        super().reset(xi)
+        super().reset(xi, last_rotor_speeds)
         if hasattr(self, "modifier"):
             self.modifier.reset()
 
@@ -423,7 +427,7 @@ class StackedController(_Blocks):
         plant : object
             The plant to be flown.
         """
-        inner = getattr(plant, "plant", plant)
+        inner: Any = getattr(plant, "plant", plant)
         pair = isinstance(inner, StackedPlant) and [p.batch_size for p in inner.plants] == \
             [c.batch_size for c in self.controllers]
         for i, c in enumerate(self.controllers):

@@ -88,7 +88,10 @@ RMSE_DEFINITION = ("RMSE_X = sqrt(mean over the samples t_k = k h of the common 
 class ReferenceSource(Protocol):
     """A source of reference runs (recorded open-loop runs to compare with) on the fixed grid ``t_k = k h``."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """The reference's name in the results."""
+        ...
 
     def run(self, vehicle: Vehicle, u: RotorInput, *, q0: np.ndarray, horizon: float, step: float,
             integrator: str, sequence: str) -> OpenLoopRun:

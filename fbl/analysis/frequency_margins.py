@@ -43,8 +43,9 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from fbl.analysis.bisection import bisect
+from fbl.analysis.bisection import bisect, scan
 from fbl.analysis.composition import CHANNELS, TorqueModifier, channel_index, compensation_name
+from fbl.analysis.linear_engine import TabulatedTrajectory
 from fbl.control.compensation import Compensation
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics import kinematics as kin
@@ -267,37 +268,17 @@ def torque_loop(vehicle: Vehicle, compensation: str | Compensation, gains: Gains
     return TorqueLoop(A, Bm, C, tm.h, y, M_eq, residual)
 
 
-def linearized_boundary(vehicle: Vehicle, compensation: str, trajectory: Trajectory, kp: float = Gains.kp,
-                        kd: float = Gains.kd, kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
-                        rate: float = 1000.0,
+def linearized_boundary(vehicle: Vehicle, compensation: str, trajectory: TabulatedTrajectory,
+                        kp: float = float(Gains.kp), kd: float = float(Gains.kd), kp_pos: float = float(Gains.kp_pos),
+                        kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0,
                         controller_vehicle: Vehicle | None = None, rtol: float = 1e-4) -> float:
-    """The linear prediction of the K_i boundary when the controller's model is ``controller_vehicle`` and the plant
-    ``vehicle``: :func:`fbl.analysis.theory.linear_boundary` with ``controller_vehicle`` (kept under this name for
-    scripts that use it; new code calls ``theory.linear_boundary``).
+    """Deprecated name of :func:`fbl.analysis.theory.linear_boundary` (kept for scripts; note the positional
+    order: ``controller_vehicle`` follows ``rate`` here).  The K_i [1/s^3] boundary of the linearised loop.
 
     Parameters
     ----------
-    vehicle : Vehicle
-        The vehicle (plant and controller model).
-    compensation : str
-        ``"el"``, ``"cel"`` or ``"none"`` (:mod:`fbl.control.compensation`).
-    trajectory : Trajectory
-        A relative equilibrium (B = 1): :class:`~trajectories.shapes.Hover` or a
-        :class:`~trajectories.shapes.Helix` with ``yaw="tangent"``.
-    kp : float, default 400
-        Attitude K_p [1/s^2].
-    kd : float, default 40
-        Attitude K_d [1/s].
-    kp_pos : float, default 4
-        Position K_p [1/s^2].
-    kd_pos : float, default 4
-        Position K_d [1/s].
-    rate : float, default 1000
-        Control rate [Hz].
-    controller_vehicle : Vehicle, optional
-        The controller's model (default ``vehicle``).
-    rtol : float, default 1e-4
-        Relative width of the search's final bracket.
+    vehicle, compensation, trajectory, kp, kd, kp_pos, kd_pos, rate, controller_vehicle, rtol
+        Those of :func:`fbl.analysis.theory.linear_boundary`.
 
     Returns
     -------
@@ -353,7 +334,7 @@ def _gain_margins(loop: TorqueLoop, channel: str | int | None, candidates: list[
 
     if not stable(1.0):
         return None, None
-    out = []
+    out: list[float | None] = []
     for end in (k_min, k_max):
         side = [c for c in candidates if (c < 1.0 if end < 1 else c > 1.0) and k_min <= c <= k_max]
         if side:
@@ -366,13 +347,7 @@ def _gain_margins(loop: TorqueLoop, channel: str | int | None, candidates: list[
         elif stable(end):
             out.append(None)
             continue
-        grid = np.geomspace(1.0, end, int(50 * abs(np.log10(end))) + 1)[1:]
-        prev, found = 1.0, None
-        for k in grid:
-            if not stable(k):
-                found = (prev, k)
-                break
-            prev = k
+        found = scan(stable, np.geomspace(1.0, end, int(50 * abs(np.log10(end))) + 1)[1:], 1.0)
         if found is None:
             out.append(None)
             continue
@@ -421,6 +396,9 @@ def loop_margins(loop: TorqueLoop, channel: str | int) -> dict:
         pc.append(float(np.pi / loop.h))
         pc_gain.append(float(1.0 / abs(Lw[-1])))
     lower, upper = _gain_margins(loop, channel, pc_gain)
+    phase_margin: float | None
+    crossover: float | None
+    delay: float | None
     if gc:
         pms = np.array([180.0 + np.degrees(np.angle(_siso_response(L, np.array([x]))[0])) for x in gc])
         pms = (pms + 180.0) % 360.0 - 180.0

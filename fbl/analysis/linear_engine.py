@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -44,8 +45,8 @@ from fbl.sim.closed_loop import initial_state
 from plants import make_plant
 from trajectories.reference import Reference, Trajectory
 
-__all__ = ["LINEAR_PLANTS", "LoopSettings", "Group", "CellLinearization", "linearize_groups", "BoundarySearch",
-           "ki_boundaries", "STATUS_OK", "STATUS_NO_STABLE", "STATUS_NO_UPPER", "STATUSES"]
+__all__ = ["LINEAR_PLANTS", "LoopSettings", "TabulatedTrajectory", "Group", "CellLinearization", "linearize_groups",
+           "BoundarySearch", "ki_boundaries", "STATUS_OK", "STATUS_NO_STABLE", "STATUS_NO_UPPER", "STATUSES"]
 
 #: Plants the engine linearises: the paper's N-E plant and the same airframe with rotor dynamics.
 LINEAR_PLANTS = ("analytic", "analytic-rotors")
@@ -119,6 +120,20 @@ class LoopSettings:
         return 15 + n + (n if self.rotor_states else 0)
 
 
+class TabulatedTrajectory(Trajectory, Protocol):
+    """A trajectory that also tabulates its packed reference rows (the shapes of :mod:`trajectories.shapes`)."""
+
+    def tabulate(self, times: np.ndarray) -> np.ndarray:
+        """The packed reference rows (T, B, 18) at ``times`` [s].
+
+        Parameters
+        ----------
+        times : ndarray, shape (T,)
+            Times [s].
+        """
+        ...
+
+
 @dataclass(frozen=True)
 class Group:
     """Cells that share one relative equilibrium: a trajectory (B = 1), a compensation and position gains.
@@ -136,7 +151,7 @@ class Group:
         Position gains [1/s^2], [1/s] (shared by the group: the equilibrium may depend on them).
     """
 
-    trajectory: Trajectory
+    trajectory: TabulatedTrajectory
     compensation: str
     kp: np.ndarray
     kd: np.ndarray

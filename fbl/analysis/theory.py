@@ -34,7 +34,8 @@ import control as ct
 import numpy as np
 
 from fbl.analysis import bisection
-from fbl.analysis.linear_engine import Group, LoopSettings, ki_boundaries, linearize_groups
+from fbl.analysis.linear_engine import Group, LoopSettings, TabulatedTrajectory, ki_boundaries, linearize_groups
+from fbl.control.compensation import Compensation
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
@@ -355,8 +356,8 @@ class TickMap:
         How many y the map evaluates at once (the Jacobian's 2 dim central differences).
     """
 
-    def __init__(self, vehicle: Vehicle, compensation: str, gains: Gains, trajectory: Trajectory, rate: float,
-                 plant_step: float, integrator: str, sequence: str, batch: int) -> None:
+    def __init__(self, vehicle: Vehicle, compensation: str | Compensation, gains: Gains, trajectory: Trajectory,
+                 rate: float, plant_step: float, integrator: str, sequence: str, batch: int) -> None:
         seq = kin.check_sequence(sequence)
         if seq[0] != "Z":
             raise ParameterError("sequence", sequence, "a sequence whose first rotation is about z "
@@ -375,7 +376,7 @@ class TickMap:
     def _frame(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         ref = self.traj(t)
         psi = float(ref.psi[0])
-        return ref.p[0], ref.v[0], kin.elementary(2, psi), psi
+        return ref.p[0], ref.v[0], kin.elementary(2, np.asarray(psi)), psi
 
     def to_state(self, y: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q (m, 12), xi (m, 3), w_prev (m, n)) of coordinates y (m, dim) at time t [s].
@@ -451,7 +452,7 @@ class TickMap:
         return ((F[: self.dim] - F[self.dim:]) / (2 * eps)[:, None]).T  # row j: the step in y_j
 
 
-def closed_loop_linearization(vehicle: Vehicle, compensation: str, gains: Gains, trajectory: Trajectory,
+def closed_loop_linearization(vehicle: Vehicle, compensation: str | Compensation, gains: Gains, trajectory: Trajectory,
                               rate: float = 1000.0, plant_step: float = 1e-3, integrator: str = "rk4",
                               sequence: str = kin.DEFAULT_SEQUENCE, newton_steps: int = 8) -> ClosedLoopLinearization:
     """Linearise one control tick of the closed loop at its relative equilibrium on ``trajectory``.
@@ -505,10 +506,10 @@ def closed_loop_linearization(vehicle: Vehicle, compensation: str, gains: Gains,
     return ClosedLoopLinearization(sys, y, float(np.max(np.abs(ct.poles(sys)))), res)
 
 
-def linear_boundary(vehicle: Vehicle, compensation: str, trajectory: Trajectory, kp: float = Gains.kp,
-                    kd: float = Gains.kd, kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
-                    rate: float = 1000.0, plant_step: float = 1e-3, integrator: str = "rk4",
-                    sequence: str = kin.DEFAULT_SEQUENCE,
+def linear_boundary(vehicle: Vehicle, compensation: str, trajectory: TabulatedTrajectory,
+                    kp: float = float(Gains.kp), kd: float = float(Gains.kd), kp_pos: float = float(Gains.kp_pos),
+                    kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0, plant_step: float = 1e-3,
+                    integrator: str = "rk4", sequence: str = kin.DEFAULT_SEQUENCE,
                     rtol: float = 1e-4, *, plant: str = "analytic", allocation: str = "auto",
                     controller_vehicle: Vehicle | None = None) -> float:
     """Largest K_i at which the sampled closed loop linearised at its relative equilibrium is stable.

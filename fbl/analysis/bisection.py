@@ -575,22 +575,14 @@ def solve_signed(signed: Signed, lo: np.ndarray, hi: np.ndarray, rtol: float, fl
                  ceiling: np.ndarray, shrink: float = 4.0, grow: float = 2.0) -> SignedBrackets:
     """Where a signed function turns from negative (stable) to non-negative, for many brackets at once.
 
-    :func:`widen_signed`, then :func:`false_position`.
+    :func:`widen_signed`, then :func:`false_position`; ``signed`` should be monotone in the value near the root.
 
     Parameters
     ----------
-    signed : callable
-        ``signed(point, value) -> f``, (N,) each; f < 0 where stable, monotone in ``value`` near the root.
-    lo, hi : ndarray, shape (P,)
-        The starting brackets (0 < lo < hi).
+    signed, lo, hi, floor, ceiling, shrink, grow
+        As :func:`widen_signed`.
     rtol : float
         Relative width of the final brackets, in (0, 0.5).
-    floor, ceiling : ndarray, shape (P,)
-        The smallest ``lo`` and the largest ``hi`` tried.
-    shrink : float, default 4
-        Factor by which an unstable ``lo`` is divided.
-    grow : float, default 2
-        Factor by which a stable ``hi`` is multiplied.
 
     Returns
     -------

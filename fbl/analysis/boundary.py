@@ -232,14 +232,10 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = float(
         The experiment: vehicle, trajectory, plant, horizon ``duration`` [s], kick, detector.
     compensation : str
         ``"el"``, ``"cel"`` or ``"none"``.
-    kp : float, default 400
-        Attitude K_p [1/s^2].
-    kd : float, default 40
-        Attitude K_d [1/s].
-    kp_pos : float, default 4
-        Position K_p [1/s^2].
-    kd_pos : float, default 4
-        Position K_d [1/s].
+    kp, kd : float, default 400, 40
+        Attitude K_p [1/s^2], K_d [1/s].
+    kp_pos, kd_pos : float, default 4
+        Position K_p [1/s^2], K_d [1/s].
     bracket : tuple of 2 float, optional
         Initial (lo, hi) K_i [1/s^3]; default (0.25, 1.5) K_p K_d.
     rtol : float, default 1e-3

@@ -275,10 +275,8 @@ class PerturbedController(Controller):
 
         Parameters
         ----------
-        xi : ndarray, shape (B, 3), optional
-            Integral of the attitude error [rad s]; None: zeros.
-        last_rotor_speeds : ndarray, shape (B, n), optional
-            The previous tick's rotor speeds [rad/s] (:meth:`fbl.control.controller.Controller.reset`).
+        xi, last_rotor_speeds : ndarray, optional
+            As :meth:`fbl.control.controller.Controller.reset`.
         """
         super().reset(xi, last_rotor_speeds)
         if hasattr(self, "modifier"):

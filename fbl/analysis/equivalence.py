@@ -142,20 +142,8 @@ class ModelReference:
 
         Parameters
         ----------
-        vehicle : Vehicle
-            The vehicle.
-        u : RotorInput
-            The open-loop rotor-speed input (:mod:`fbl.sim.inputs`), rotor speeds [rad/s] of time [s].
-        q0 : ndarray, shape (12,)
-            Initial generalized state [p, p_dot, eta, eta_dot].
-        horizon : float
-            Duration [s].
-        step : float
-            Integration step h [s].
-        integrator : str
-            Fixed-step method (``euler``, ``ode3``, ``rk4``).
-        sequence : str
-            Euler sequence of eta.
+        vehicle, u, q0, horizon, step, integrator, sequence
+            As :meth:`ReferenceSource.run`.
 
         Returns
         -------
@@ -193,20 +181,8 @@ class PlantReference:
 
         Parameters
         ----------
-        vehicle : Vehicle
-            The vehicle.
-        u : RotorInput
-            The open-loop rotor-speed input (:mod:`fbl.sim.inputs`), rotor speeds [rad/s] of time [s].
-        q0 : ndarray, shape (12,)
-            Initial generalized state [p, p_dot, eta, eta_dot].
-        horizon : float
-            Duration [s].
-        step : float
-            Integration step h [s].
-        integrator : str
-            Fixed-step method (``euler``, ``ode3``, ``rk4``).
-        sequence : str
-            Euler sequence of eta.
+        vehicle, u, q0, horizon, step, integrator, sequence
+            As :meth:`ReferenceSource.run`.
 
         Returns
         -------

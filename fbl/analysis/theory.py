@@ -70,10 +70,8 @@ def routh_hurwitz_boundary(kp: float, kd: float) -> float:
 
     Parameters
     ----------
-    kp : float
-        K_p [1/s^2].
-    kd : float
-        K_d [1/s].
+    kp, kd : float
+        K_p [1/s^2], K_d [1/s].
 
     Returns
     -------
@@ -91,12 +89,8 @@ def continuous_axis_poles(kp: float, ki: float, kd: float) -> np.ndarray:
 
     Parameters
     ----------
-    kp : float
-        K_p [1/s^2].
-    ki : float
-        K_i [1/s^3].
-    kd : float
-        K_d [1/s].
+    kp, ki, kd : float
+        K_p [1/s^2], K_i [1/s^3], K_d [1/s].
 
     Returns
     -------
@@ -129,12 +123,8 @@ def axis_loop(kp: float, ki: float, kd: float, rate: float) -> ct.StateSpace:
 
     Parameters
     ----------
-    kp : float
-        K_p [1/s^2].
-    ki : float
-        K_i [1/s^3].
-    kd : float
-        K_d [1/s].
+    kp, ki, kd : float
+        K_p [1/s^2], K_i [1/s^3], K_d [1/s].
     rate : float
         Control rate [Hz] (sampling period h = 1 / rate, zero-order hold).
 
@@ -152,12 +142,8 @@ def axis_loop_gain(kp: float, ki: float, kd: float, rate: float) -> ct.StateSpac
 
     Parameters
     ----------
-    kp : float
-        K_p [1/s^2].
-    ki : float
-        K_i [1/s^3].
-    kd : float
-        K_d [1/s].
+    kp, ki, kd : float
+        K_p [1/s^2], K_i [1/s^3], K_d [1/s].
     rate : float
         Control rate [Hz] (sampling period h = 1 / rate, zero-order hold).
 
@@ -197,10 +183,8 @@ def sampled_boundary(kp: float, kd: float, rate: float, rtol: float = 1e-6) -> f
 
     Parameters
     ----------
-    kp : float
-        K_p [1/s^2].
-    kd : float
-        K_d [1/s].
+    kp, kd : float
+        K_p [1/s^2], K_d [1/s].
     rate : float
         Control rate [Hz] (sampling period h = 1 / rate, zero-order hold).
     rtol : float, default 1e-6
@@ -233,10 +217,8 @@ def rotated_axis_boundary(kp: float, kd: float, rate: float, angle: float, rtol:
 
     Parameters
     ----------
-    kp : float
-        K_p [1/s^2].
-    kd : float
-        K_d [1/s].
+    kp, kd : float
+        K_p [1/s^2], K_d [1/s].
     rate : float
         Control rate [Hz] (sampling period h = 1 / rate, zero-order hold).
     angle : float
@@ -530,14 +512,10 @@ def linear_boundary(vehicle: Vehicle, compensation: str, trajectory: TabulatedTr
     trajectory : Trajectory
         A relative equilibrium (B = 1): :class:`~trajectories.shapes.Hover` or a
         :class:`~trajectories.shapes.Helix` with ``yaw="tangent"``.
-    kp : float, default 400
-        Attitude K_p [1/s^2].
-    kd : float, default 40
-        Attitude K_d [1/s].
-    kp_pos : float, default 4
-        Position K_p [1/s^2].
-    kd_pos : float, default 4
-        Position K_d [1/s].
+    kp, kd : float, default 400, 40
+        Attitude K_p [1/s^2], K_d [1/s].
+    kp_pos, kd_pos : float, default 4
+        Position K_p [1/s^2], K_d [1/s].
     rate : float, default 1000
         Control rate [Hz].
     plant_step : float, default 1e-3

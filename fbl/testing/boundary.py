@@ -68,14 +68,10 @@ def ki_boundary(compensation: str = "cel", *, kp: float = Gains.kp, kd: float = 
     ----------
     compensation : str, default "cel"
         ``"el"``, ``"cel"`` or ``"none"``.
-    kp : float, default 400
-        Attitude K_p [1/s^2].
-    kd : float, default 40
-        Attitude K_d [1/s].
-    kp_pos : float, default 4
-        Position K_p [1/s^2].
-    kd_pos : float, default 4
-        Position K_d [1/s].
+    kp, kd : float, default 400, 40
+        Attitude K_p [1/s^2], K_d [1/s].
+    kp_pos, kd_pos : float, default 4
+        Position K_p [1/s^2], K_d [1/s].
     plant : str, default "analytic"
         A plant name (the bisection builds its own plants).
     trajectory : Trajectory, optional

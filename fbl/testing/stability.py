@@ -197,6 +197,20 @@ def check_stability(compensation: object = "cel", *, gains: Gains | None = None,
                            lines, members, fs.detector.sigma_tol)
 
 
+def _expect(stable: bool, rep: StabilityReport) -> StabilityReport:
+    """``rep`` if every flight is as expected (stable, or unstable), else an AssertionError naming the others."""
+    __tracebackhide__ = True
+    wrong = ~rep.stable if stable else ~rep.unstable
+    if not wrong.any():
+        return rep
+    bad = [int(i) for i in np.flatnonzero(wrong)]
+    other = ("undetermined" if np.all(rep.undetermined[bad]) else "unstable" if stable else "stable")
+    word = other.upper() if stable else other
+    raise AssertionError(f"expected {'a stable' if stable else 'an unstable'} closed loop, but "
+                         + (f"{len(bad)} of {len(rep.stable)} flights are" if len(rep.stable) > 1 else "it is")
+                         + f" {word}\n" + rep.message(bad))
+
+
 def assert_stable(compensation: object = "cel", **kwargs) -> StabilityReport:
     """Assert that every flight is stable (see :func:`check_stability` for the arguments); returns the report.
 
@@ -204,9 +218,7 @@ def assert_stable(compensation: object = "cel", **kwargs) -> StabilityReport:
 
     Parameters
     ----------
-    compensation : str, callable or sequence, default "cel"
-        As :func:`check_stability`.
-    **kwargs
+    compensation, **kwargs
         As :func:`check_stability`.
 
     Returns
@@ -218,14 +230,7 @@ def assert_stable(compensation: object = "cel", **kwargs) -> StabilityReport:
     >>> assert_stable("cel", ki=8e3)  # doctest: +SKIP
     """
     __tracebackhide__ = True
-    rep = check_stability(compensation, **kwargs)
-    if not rep.all_stable:
-        bad = [int(i) for i in np.flatnonzero(~rep.stable)]
-        word = "UNDETERMINED" if np.all(rep.undetermined[bad]) else "UNSTABLE"
-        raise AssertionError("expected a stable closed loop, but "
-                             + (f"{len(bad)} of {len(rep.stable)} flights are" if len(rep.stable) > 1 else "it is")
-                             + f" {word}\n" + rep.message(bad))
-    return rep
+    return _expect(True, check_stability(compensation, **kwargs))
 
 
 def assert_unstable(compensation: object = "cel", **kwargs) -> StabilityReport:
@@ -234,9 +239,7 @@ def assert_unstable(compensation: object = "cel", **kwargs) -> StabilityReport:
 
     Parameters
     ----------
-    compensation : str, callable or sequence, default "cel"
-        As :func:`check_stability`.
-    **kwargs
+    compensation, **kwargs
         As :func:`check_stability`.
 
     Returns
@@ -244,11 +247,4 @@ def assert_unstable(compensation: object = "cel", **kwargs) -> StabilityReport:
     StabilityReport
     """
     __tracebackhide__ = True
-    rep = check_stability(compensation, **kwargs)
-    if not rep.all_unstable:
-        good = [int(i) for i in np.flatnonzero(~rep.unstable)]
-        word = "undetermined" if np.all(rep.undetermined[good]) else "stable"
-        raise AssertionError("expected an unstable closed loop, but "
-                             + (f"{len(good)} of {len(rep.stable)} flights are" if len(rep.stable) > 1 else "it is")
-                             + f" {word}\n" + rep.message(good))
-    return rep
+    return _expect(False, check_stability(compensation, **kwargs))

@@ -289,26 +289,9 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
         Helix tilts [deg], each in [0, 90).
     kp, kd : ndarray, optional
         The gain grids [1/s^2], [1/s]; default :func:`default_gain_ranges` (32 each).
-    plant : {"analytic", "analytic-rotors"}, default "analytic-rotors"
-        The plant linearised (the vehicle's own rotor physics by default).
-    radius : float, default 5
-        Helix radius [m].
-    climb : float, default 0.5
-        Helix climb rate [m/s].
-    kp_pos, kd_pos : float, default 4
-        Position gains [1/s^2], [1/s].
-    rate : float, default 1000
-        Control rate [Hz].
-    plant_step : float, default 1e-3
-        Plant integration step [s].
-    integrator : str, default "rk4"
-        The plant's fixed-step method.
-    sequence : str, default "ZYX"
-        Euler sequence (first rotation about z).
-    allocation : str, default "auto"
-        The controller's allocation.
-    rtol : float, default 1e-4
-        Relative tolerance of each boundary.
+    plant, radius, climb, kp_pos, kd_pos, rate, plant_step, integrator, sequence, allocation, rtol
+        The loop, the helix and the search, as :func:`fbl.analysis.penalty.el_penalty` takes them (the same
+        defaults; the atlas is that penalty over the grid); ``rate`` [Hz] also sets the default grids.
 
     Returns
     -------

@@ -193,23 +193,10 @@ def torque_loop(vehicle: Vehicle, compensation: str | Compensation, gains: Gains
 
     Parameters
     ----------
-    vehicle : Vehicle
-        The vehicle (plant and controller model).
+    vehicle, gains, trajectory, rate, plant_step, integrator, sequence
+        The loop and its equilibrium, as :func:`fbl.analysis.theory.closed_loop_linearization` takes them.
     compensation : str or callable
         ``"el"``, ``"cel"``, ``"none"`` or a compensation callable.
-    gains : Gains
-        One set (B = 1).
-    trajectory : Trajectory
-        A relative equilibrium (B = 1): :class:`~trajectories.shapes.Hover` or a
-        :class:`~trajectories.shapes.Helix` with ``yaw="tangent"``.
-    rate : float, default 1000
-        Control rate [Hz].
-    plant_step : float, default 1e-3
-        The analytic plant's integration step [s].
-    integrator : str, default "rk4"
-        The plant's fixed-step method (:data:`fbl.dynamics.integrators.INTEGRATORS`).
-    sequence : str, default "ZYX"
-        Euler sequence of eta.
     eps_torque : float, default 1e-6
         Central-difference step in d [N m].
     controller_vehicle : Vehicle, optional
@@ -548,22 +535,8 @@ def margins(vehicle: Vehicle, compensation: str | Compensation, gains: Gains, tr
 
     Parameters
     ----------
-    vehicle : Vehicle
-        The vehicle (plant and controller model).
-    compensation : str or callable
-        ``"el"``, ``"cel"``, ``"none"`` or a compensation callable.
-    gains : Gains
-        One set (B = 1).
-    trajectory : Trajectory
-        The operating point.
-    rate : float, default 1000
-        Control rate [Hz].
-    plant_step : float, default 1e-3
-        The analytic plant's integration step [s].
-    integrator : str, default "rk4"
-        The plant's fixed-step method (:data:`fbl.dynamics.integrators.INTEGRATORS`).
-    sequence : str, default "ZYX"
-        Euler sequence of eta.
+    vehicle, compensation, gains, trajectory, rate, plant_step, integrator, sequence
+        The loop, as :func:`torque_loop` takes it.
 
     Returns
     -------

@@ -138,19 +138,17 @@ def axis_loop(kp: float, ki: float, kd: float, rate: float) -> ct.StateSpace:
 
 
 def axis_loop_gain(kp: float, ki: float, kd: float, rate: float) -> ct.StateSpace:
-    """Loop transfer of one axis broken at v (controller times plant), for ``control.stability_margins``.
+    """Loop transfer of one axis broken at v (controller times plant), for ``control.stability_margins``;
+    discrete (dt = h), as :func:`axis_loop`.
 
     Parameters
     ----------
-    kp, ki, kd : float
-        K_p [1/s^2], K_i [1/s^3], K_d [1/s].
-    rate : float
-        Control rate [Hz] (sampling period h = 1 / rate, zero-order hold).
+    kp, ki, kd, rate : float
+        As :func:`axis_loop`.
 
     Returns
     -------
     control.StateSpace
-        Discrete, dt = h.
     """
     plant, ctrl = _axis_parts(kp, ki, kd, rate)
     return ct.series(plant, -ctrl)

@@ -39,7 +39,7 @@ from fbl.errors import FblError, ParameterError
 
 __all__ = ["OK", "NO_STABLE_VALUE", "NO_UNSTABLE_VALUE", "MAX_RTOL", "Bisection", "check_rtol", "interior",
            "midpoint", "narrow", "widen_up", "bisect", "bisect_batched", "SignedBrackets", "widen_signed",
-           "false_position", "solve_signed", "scan"]
+           "false_position", "solve_signed", "scan", "ladder_down"]
 
 #: status of a converged bracket
 OK = "ok"
@@ -252,6 +252,32 @@ def scan(stable_at: Callable[[float], bool], values: np.ndarray,
             return prev, x
         prev = x
     return None
+
+
+def ladder_down(lo: float, floor: float, shrink: float = 4.0) -> list[float]:
+    """The values below an unstable ``lo`` to try in one batch when widening downward: ``0.9 lo, 0.5 lo``, then
+    ``lo / shrink^k`` while above ``floor``, then ``floor`` (descending; only values below ``lo``).
+
+    Parameters
+    ----------
+    lo : float
+        The unstable bottom of a bracket.
+    floor : float
+        The smallest value tried.
+    shrink : float, default 4
+        The ladder's factor below ``0.5 lo``.
+
+    Returns
+    -------
+    list of float
+    """
+    ladder = [0.9 * lo, 0.5 * lo]
+    k = lo / shrink
+    while k > floor:
+        ladder.append(k)
+        k /= shrink
+    ladder.append(floor)
+    return [x for x in ladder if x < lo]
 
 
 def widen_up(stable_at: Callable[[float], bool], lo: float, hi: float,

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fbl.analysis.bisection import OK, check_rtol, narrow, widen_up
+from fbl.analysis.bisection import OK, check_rtol, ladder_down, narrow, widen_up
 from fbl.control.controller import Gains
 from fbl.errors import FblError, ParameterError, check_finite, check_positive
 from fbl.sim.setup import FlightSetup, fly_gains
@@ -326,13 +326,7 @@ def simulated_boundary(setup: FlightSetup, compensation: str, kp: float = float(
         if not known[lo][0]:
             # (a saturated, unstable bottom is not yet a reason to lower the kick: far above the boundary an
             # unstable run saturates by growing; the ends of the converged bracket are checked below)
-            ladder = [0.9 * lo, 0.5 * lo]
-            k = lo / 4
-            while k > ki_floor:
-                ladder.append(k)
-                k /= 4
-            ladder.append(ki_floor)
-            ladder = [x for x in ladder if x < lo]
+            ladder = ladder_down(lo, ki_floor)
             fly_known(ladder)
             grid = [lo] + ladder  # descending
             good = [x for x in grid if known[x][0]]

@@ -136,3 +136,9 @@ def test_signed_search_gives_up_at_its_floor_and_ceiling():
                          np.full(2, 1e-4), np.full(2, 1e3))
     assert list(br.status) == [bs.NO_STABLE_VALUE, bs.NO_UNSTABLE_VALUE]
     assert br.lower[0] == pytest.approx(1e-4) and br.upper[1] >= 1e3
+
+
+def test_the_downward_ladder_descends_to_its_floor_below_lo():
+    ladder = bs.ladder_down(1.0, 1e-3)
+    assert ladder[:3] == [0.9, 0.5, 0.25] and ladder[-1] == 1e-3
+    assert all(a > b for a, b in zip(ladder, ladder[1:], strict=False)) and max(ladder) < 1.0

@@ -18,13 +18,9 @@ candidate the linear interior value is ``0.5 (a + b)`` and the geometric one ``s
 whole numbers when ``|b - a| <= 1``.  Its value is its midpoint of the same kind.  The scalar form is
 the batched one with one bracket: both give the same bits.
 
-A third form searches a *signed* function rather than a verdict: :func:`solve_signed` takes
-``signed(point (N,), value (N,)) -> f (N,)``, negative where stable (e.g. ``log rho`` of a linearised loop's
-spectral radius), for many brackets at once.  It widens each bracket both ways (the stable end divided by
-``shrink`` down to ``floor``, the unstable end multiplied by ``grow`` up to ``ceiling``), then closes it by
-false position on ``f = 0``, checked by two points ``rtol / 4`` either side of the estimate, with a bisection
-step for a bracket that did not halve in the previous round (:func:`false_position`).  Both ends of every
-final bracket are evaluated points.
+A third form, :func:`solve_signed`, searches a *signed* function (negative where stable, e.g. ``log rho`` of a
+linearised loop's spectral radius) for many brackets at once: widening both ways, then false position with
+bisection steps.  :func:`scan` and :func:`ladder_down` find brackets on a grid.
 """
 
 from __future__ import annotations
@@ -38,8 +34,8 @@ import numpy.typing as npt
 from fbl.errors import FblError, ParameterError
 
 __all__ = ["OK", "NO_STABLE_VALUE", "NO_UNSTABLE_VALUE", "MAX_RTOL", "Bisection", "check_rtol", "interior",
-           "midpoint", "narrow", "widen_up", "bisect", "bisect_batched", "SignedBrackets", "widen_signed",
-           "false_position", "solve_signed", "scan", "ladder_down"]
+           "midpoint", "narrow", "widen_up", "bisect", "bisect_batched", "SignedBrackets",
+           "solve_signed", "scan", "ladder_down"]
 
 #: status of a converged bracket
 OK = "ok"
@@ -238,7 +234,7 @@ def scan(stable_at: Callable[[float], bool], values: np.ndarray,
     stable_at : callable
         ``stable_at(x) -> bool``.
     values : ndarray
-        The grid, walked from its first value (e.g. ``np.geomspace`` away from a stable ``start``).
+        The grid, walked from its first value.
     start : float
         A value known stable, before the grid.
 
@@ -255,8 +251,8 @@ def scan(stable_at: Callable[[float], bool], values: np.ndarray,
 
 
 def ladder_down(lo: float, floor: float, shrink: float = 4.0) -> list[float]:
-    """The values below an unstable ``lo`` to try in one batch when widening downward: ``0.9 lo, 0.5 lo``, then
-    ``lo / shrink^k`` while above ``floor``, then ``floor`` (descending; only values below ``lo``).
+    """The values below an unstable ``lo`` to try in one batch when widening downward, descending: ``0.9 lo,
+    0.5 lo``, ``lo / shrink^k`` while above ``floor``, then ``floor`` (those below ``lo``).
 
     Parameters
     ----------
@@ -484,33 +480,10 @@ class _Counted:
         return np.asarray(self.signed(points, values), dtype=float)
 
 
-def widen_signed(signed: Signed, lo: np.ndarray, hi: np.ndarray, floor: np.ndarray, ceiling: np.ndarray,
-                 shrink: float = 4.0, grow: float = 2.0) -> SignedBrackets:
-    """Widen every bracket [lo, hi] until ``signed(lo) < 0 <= signed(hi)``, or give up at ``floor``/``ceiling``.
-
-    Where ``lo`` is unstable (f >= 0) the old ``lo`` becomes ``hi`` and ``lo`` is divided by ``shrink``
-    (not below ``floor``); unstable at ``floor``: :data:`NO_STABLE_VALUE`.  Then, where ``hi`` is stable (or
-    not yet known), the old ``hi`` becomes ``lo`` and ``hi`` is multiplied by ``grow``; stable at
-    ``ceiling``: :data:`NO_UNSTABLE_VALUE`.  A bound counts as reached within a relative 1e-12.
-
-    Parameters
-    ----------
-    signed : callable
-        ``signed(point, value) -> f``, (N,) each; f < 0 where stable.
-    lo, hi : ndarray, shape (P,)
-        The starting brackets (0 < lo < hi).
-    floor, ceiling : ndarray, shape (P,)
-        The smallest ``lo`` and the largest ``hi`` tried.
-    shrink : float, default 4
-        Factor by which an unstable ``lo`` is divided.
-    grow : float, default 2
-        Factor by which a stable ``hi`` is multiplied.
-
-    Returns
-    -------
-    SignedBrackets
-    """
-    f = signed if isinstance(signed, _Counted) else _Counted(signed)
+def _widen_signed(signed: Signed, lo: np.ndarray, hi: np.ndarray, floor: np.ndarray, ceiling: np.ndarray,
+                  shrink: float, grow: float) -> SignedBrackets:
+    """Widen every bracket until ``signed(lo) < 0 <= signed(hi)`` or a bound is reached (:func:`solve_signed`)."""
+    f = _Counted(signed)
     lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
     floor, ceiling = np.asarray(floor, dtype=float), np.asarray(ceiling, dtype=float)
     P = lo.size
@@ -545,30 +518,8 @@ def widen_signed(signed: Signed, lo: np.ndarray, hi: np.ndarray, floor: np.ndarr
     return SignedBrackets(lo, hi, f_lo, f_hi, status, f.evaluations)
 
 
-def false_position(signed: Signed, br: SignedBrackets, rtol: float) -> SignedBrackets:
-    """Close the brackets of ``br`` whose status is :data:`OK` until ``upper - lower <= rtol lower``.
-
-    Each round takes the false-position estimate of the crossing of ``f = 0`` in every unfinished bracket
-    and evaluates two points ``rtol / 4`` either side of it (clipped to the bracket; one round closes the
-    bracket when the estimate is within a quarter tolerance); a bracket that did not halve in a round is
-    bisected (its midpoint evaluated) in the next, so none needs more than twice the rounds of bisection.
-    The verdicts are applied in the order of the points: a stable point raises ``lower``, an unstable one
-    lowers ``upper``.  All brackets' points of one round go to ``signed`` in one call.
-
-    Parameters
-    ----------
-    signed : callable
-        ``signed(point, value) -> f``, (N,) each; f < 0 where stable.
-    br : SignedBrackets
-        Brackets with both ends evaluated (:func:`widen_signed`); narrowed in place.
-    rtol : float
-        Relative width of the final brackets.
-
-    Returns
-    -------
-    SignedBrackets
-        ``br``, narrowed, with ``evaluations`` counting this search's points too.
-    """
+def _false_position(signed: Signed, br: SignedBrackets, rtol: float) -> SignedBrackets:
+    """Close the :data:`OK` brackets of ``br`` (in place) to ``rtol`` (:func:`solve_signed`)."""
     f = _Counted(signed)
     lo, hi, f_lo, f_hi = br.lower, br.upper, br.f_lower, br.f_upper
     bisect_next = np.zeros(lo.size, bool)
@@ -601,18 +552,34 @@ def solve_signed(signed: Signed, lo: np.ndarray, hi: np.ndarray, rtol: float, fl
                  ceiling: np.ndarray, shrink: float = 4.0, grow: float = 2.0) -> SignedBrackets:
     """Where a signed function turns from negative (stable) to non-negative, for many brackets at once.
 
-    :func:`widen_signed`, then :func:`false_position`; ``signed`` should be monotone in the value near the root.
+    **Widening.**  An unstable (f >= 0) ``lo`` becomes ``hi`` and is divided by ``shrink`` (not below ``floor``;
+    unstable there: :data:`NO_STABLE_VALUE`); then a stable ``hi`` becomes ``lo`` and is multiplied by ``grow``
+    (stable at ``ceiling``: :data:`NO_UNSTABLE_VALUE`); a bound counts as reached within a relative 1e-12.
+    **Closing**, until ``upper - lower <= rtol lower``: each round evaluates, in one call, two points
+    ``rtol / 4`` either side of the false-position estimate of ``f = 0`` in every unfinished bracket (clipped
+    to it: a good estimate closes the bracket in one round), or the midpoint of a bracket that did not halve
+    in the previous round (so none needs more than twice the rounds of bisection); in the order of the
+    points, a stable one raises ``lower``, an unstable one lowers ``upper``.  Both ends of every final
+    bracket are evaluated points.
 
     Parameters
     ----------
-    signed, lo, hi, floor, ceiling, shrink, grow
-        As :func:`widen_signed`.
+    signed : callable
+        ``signed(point, value) -> f``, (N,) each; f < 0 where stable, monotone in ``value`` near the root.
+    lo, hi : ndarray, shape (P,)
+        The starting brackets (0 < lo < hi).
     rtol : float
         Relative width of the final brackets, in (0, 0.5).
+    floor, ceiling : ndarray, shape (P,)
+        The smallest ``lo`` and the largest ``hi`` tried.
+    shrink : float, default 4
+        Factor by which an unstable ``lo`` is divided.
+    grow : float, default 2
+        Factor by which a stable ``hi`` is multiplied.
 
     Returns
     -------
     SignedBrackets
     """
     rtol = check_rtol(rtol)
-    return false_position(signed, widen_signed(signed, lo, hi, floor, ceiling, shrink, grow), rtol)
+    return _false_position(signed, _widen_signed(signed, lo, hi, floor, ceiling, shrink, grow), rtol)

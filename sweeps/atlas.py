@@ -247,7 +247,7 @@ class Atlas:
     def as_dict(self) -> dict:
         """The JSON form: lists indexed [tilt][kp][kd] (null where there is none)."""
         def nulls(a: np.ndarray, ok: np.ndarray) -> list:
-            return np.where(ok, a, None).tolist()
+            return np.where(ok, a, np.array(None)).tolist()
 
         st = self.status
         return {

@@ -102,6 +102,7 @@ def plot_atlas(a: Atlas, marks: list[dict] | None = None):
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 3), fontsize=8, frameon=False)
     fig.subplots_adjust(bottom=0.3, top=0.86, left=0.07, right=0.88, wspace=0.08)
     cax = fig.add_axes((0.9, 0.3, 0.015, 0.56))
+    assert mesh is not None  # the atlas has at least one tilt
     fig.colorbar(mesh, cax=cax, label="E-L penalty 1 - K_i,EL / K_i,cEL")
     fig.suptitle(f"{a.vehicle.name}: E-L's loss of stable K_i ({a.settings.plant} plant, motor lag "
                  f"{1e3 * a.vehicle.motor_time_constant:g} ms, {a.settings.rate:g} Hz)", fontsize=11)

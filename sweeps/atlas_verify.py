@@ -197,7 +197,7 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
         traj = Helix(a.radius, w, a.climb)
         kp, kd, comp = float(a.kp[i]), float(a.kd[j]), COMPS[c]
         lin = float(a.ki[t, i, j, c])
-        cell = linearize_groups(s, [Group(traj, comp, [kp], [kd], a.kp_pos, a.kd_pos)])
+        cell = linearize_groups(s, [Group(traj, comp, np.array([kp]), np.array([kd]), a.kp_pos, a.kd_pos)])
         h = 1.0 / s.rate
         sig = np.log(cell.spectral_radius(np.array([lin, lin * 1.001]), np.array([0, 0]))) / h  # the cell twice
         slope = max((sig[1] - sig[0]) / np.log(1.001), 1e-12)  # d sigma / d ln K_i [1/s]

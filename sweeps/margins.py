@@ -75,8 +75,8 @@ def _sweep(vehicle: Vehicle, comps: tuple[str, ...], coord: str, values: np.ndar
             mimo["disk_phase_deg"][i, j] = m.disk["phase_deg"]
     units = {"phase_margin_deg": "deg", "delay_margin_s": "s", "gain_margin_lower": "1", "gain_margin_upper": "1",
              "disk_margin": "1", "crossover_rad_s": "rad/s"}
-    dv = {q: (("comp", coord, "channel"), a, {"units": units[q], "description": f"loop-at-a-time {q}"})
-          for q, a in data.items()}
+    dv: dict[str, tuple] = {q: (("comp", coord, "channel"), a,
+                                 {"units": units[q], "description": f"loop-at-a-time {q}"}) for q, a in data.items()}
     dv |= {k: (("comp", coord), a, {"description": f"MIMO symmetric disk margin: {k}"}) for k, a in mimo.items()}
     dv["stable"] = (("comp", coord), stable, {"description": "closed loop stable at unit gain"})
     coords = {"comp": np.array(comps), coord: (coord, values, {"units": "1/s^3" if coord == "ki" else "deg"}),
@@ -85,8 +85,9 @@ def _sweep(vehicle: Vehicle, comps: tuple[str, ...], coord: str, values: np.ndar
 
 
 def margins_against_ki(vehicle: Vehicle, kis: np.ndarray, trajectory: Trajectory, trajectory_name: str,
-                       comps: tuple[str, ...] = ("el", "cel"), kp: float = Gains.kp, kd: float = Gains.kd,
-                       kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos, rate: float = 1000.0) -> MarginSweep:
+                       comps: tuple[str, ...] = ("el", "cel"), kp: float = float(Gains.kp),
+                       kd: float = float(Gains.kd), kp_pos: float = float(Gains.kp_pos),
+                       kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0) -> MarginSweep:
     """Margins at each K_i [1/s^3] in ``kis`` on ``trajectory`` (a relative equilibrium)."""
     kis = np.asarray(kis, dtype=float)
     return _sweep(vehicle, comps, "ki", kis,
@@ -95,9 +96,9 @@ def margins_against_ki(vehicle: Vehicle, kis: np.ndarray, trajectory: Trajectory
 
 
 def margins_against_tilt(vehicle: Vehicle, tilts_deg: np.ndarray, ki: float, radius: float = 5.0,
-                         climb: float = 0.5, comps: tuple[str, ...] = ("el", "cel"), kp: float = Gains.kp,
-                         kd: float = Gains.kd, kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
-                         rate: float = 1000.0) -> MarginSweep:
+                         climb: float = 0.5, comps: tuple[str, ...] = ("el", "cel"), kp: float = float(Gains.kp),
+                         kd: float = float(Gains.kd), kp_pos: float = float(Gains.kp_pos),
+                         kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0) -> MarginSweep:
     """Margins on yaw-tangent helices of radius ``radius`` [m] whose tilt atan(r W^2 / g) is ``tilts_deg``."""
     tilts = np.asarray(tilts_deg, dtype=float)
     g = Gains(kp=kp, ki=ki, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos)

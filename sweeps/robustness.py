@@ -128,7 +128,7 @@ def _fly_variants(variants: list[Variant], comps: list[str], gains: Gains, traje
     return stable
 
 
-def check_curve(factor: str, values: Sequence[float], vehicle: Vehicle, comps: Sequence[str], rate: float,
+def check_curve(factor: str, values: Sequence[float] | np.ndarray, vehicle: Vehicle, comps: Sequence[str], rate: float,
                 duration: float, rtol: float, candidates: int, detector: DetectorSettings,
                 names: dict[str, str] | None = None, unit_scale: float = 1.0,
                 plant_step: float = 1e-3) -> list[Variant]:
@@ -153,22 +153,22 @@ def check_curve(factor: str, values: Sequence[float], vehicle: Vehicle, comps: S
     check_rtol(rtol, n["rtol"])
     check_candidates(candidates, n["candidates"])
     detector.check_duration(duration, n["duration"])
-    values = np.atleast_1d(np.asarray(values, dtype=float))
-    if values.ndim != 1 or values.size == 0:
-        raise ParameterError(n["values"], values.tolist(), f"one or more values of {factor}")
+    vals = np.atleast_1d(np.asarray(values, dtype=float))
+    if vals.ndim != 1 or vals.size == 0:
+        raise ParameterError(n["values"], vals.tolist(), f"one or more values of {factor}")
     unit = "ms" if unit_scale == 1e3 else "s"
-    shown = (values * unit_scale).tolist()
-    if factor == "delay" and np.any(values >= duration):
+    shown = (vals * unit_scale).tolist()
+    if factor == "delay" and np.any(vals >= duration):
         raise ParameterError(n["values"], shown, f"output delays shorter than the flight ({duration * unit_scale:g} "
                              f"{unit}): a longer one never lets the controller act")
-    for v, w in zip(values, shown, strict=True):
+    for v, w in zip(vals, shown, strict=True):
         try:
             variant(factor, vehicle, v, rate)
         except ParameterError as exc:
             raise ParameterError(n["values"], w, exc.valid if unit_scale == 1.0 else
                                  exc.valid + f" [given in {unit}: x {unit_scale:g}]", exc.detail) from None
-    variants = [variant(factor, vehicle, v, rate) for v in values]
-    batch = len(comps) * values.size * candidates
+    variants = [variant(factor, vehicle, v, rate) for v in vals]
+    batch = len(comps) * vals.size * candidates
     ticks = int(round(duration * rate))
     delay = max(v.delay_ticks for v in variants)
     check_budget(n["values"], shown, flight_bytes(batch, ticks, windows=int(duration / detector.window) + 1,
@@ -178,9 +178,10 @@ def check_curve(factor: str, values: Sequence[float], vehicle: Vehicle, comps: S
 
 
 def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, trajectory: Trajectory,
-                     trajectory_name: str = "helix", comps: Sequence[str] = ("el", "cel"), kp: float = Gains.kp,
-                     kd: float = Gains.kd, kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
-                     rate: float = 1000.0, duration: float = 8.0, plant_step: float = 1e-3, integrator: str = "rk4",
+                     trajectory_name: str = "helix", comps: Sequence[str] = ("el", "cel"), kp: float = float(Gains.kp),
+                     kd: float = float(Gains.kd), kp_pos: float = float(Gains.kp_pos),
+                     kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0, duration: float = 8.0,
+                     plant_step: float = 1e-3, integrator: str = "rk4",
                      sequence: str = kin.DEFAULT_SEQUENCE, kick: tuple[float, float, float] = (1e-3, 1e-3, 1e-3),
                      detector: DetectorSettings | None = None, bracket: tuple[float, float] | None = None,
                      rtol: float = 1e-2, candidates: int = 3,
@@ -196,12 +197,12 @@ def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, tra
     ``ki_unstable`` over (comp, value) and the configuration in its attrs.
     """
     check_choice("factor", factor, tuple(FACTORS))
-    values = np.asarray(values, dtype=float)
+    vals = np.asarray(values, dtype=float)
     comps = list(comps)
     detector = detector if detector is not None else DetectorSettings(error_bound=50.0 * float(np.max(np.abs(kick))))
-    variants = check_curve(factor, values, vehicle, comps, rate, duration, rtol, candidates, detector,
+    variants = check_curve(factor, vals, vehicle, comps, rate, duration, rtol, candidates, detector,
                            plant_step=plant_step)
-    points = [(c, i) for c in comps for i in range(values.size)]
+    points = [(c, i) for c in comps for i in range(vals.size)]
     lo, hi = bracket if bracket is not None else (0.1 * kp * kd, 1.5 * kp * kd)
 
     def fly_round(pidx: np.ndarray, kis: np.ndarray) -> np.ndarray:
@@ -211,12 +212,13 @@ def robustness_curve(factor: str, values: Sequence[float], vehicle: Vehicle, tra
 
     res = bisect_batched(fly_round, np.full(len(points), lo), np.full(len(points), hi), rtol=rtol,
                             candidates=candidates, on_round=on_round)
-    shape = (len(comps), values.size)
+    shape = (len(comps), vals.size)
     label, scale = FACTORS[factor][1], FACTORS[factor][2]
-    data = {k: (("comp", factor), np.asarray(res[src], dtype=float).reshape(shape), {"units": "1/s^3"})
+    data: dict[str, tuple] = {k: (("comp", factor), np.asarray(res[src], dtype=float).reshape(shape),
+                                  {"units": "1/s^3"})
             for k, src in (("ki_boundary", "value"), ("ki_stable", "stable"), ("ki_unstable", "unstable"))}
     data["status"] = (("comp", factor), np.array(res["status"]).reshape(shape))
-    coords = {"comp": np.array(comps), factor: (factor, values, {"label": label, "chart_scale": scale})}
+    coords = {"comp": np.array(comps), factor: (factor, vals, {"label": label, "chart_scale": scale})}
     attrs = {"factor": factor, "trajectory": trajectory_name, "vehicle": vehicle.name, "kp": kp, "kd": kd,
              "kp_pos": kp_pos, "kd_pos": kd_pos, "rate_hz": rate, "duration_s": duration, "rtol": rtol,
              "candidates": candidates, "bracket": [lo, hi], "kick_rad": list(kick),

@@ -100,17 +100,18 @@ class StabilityMap:
                 raise ParameterError("plant", plant, f"one of {plants} (the dataset has several plants)")
             plant = plants[0]
         p = ds.index("plant", plant)
+        map_setup: Any  # a FlightSetup, or a stand-in with what a plot needs
         if setup is None:
             info = ds.attrs.get("setup", {})
-            setup = SimpleNamespace(plant=plant, rate=float(info.get("rate_hz", 1000.0)),  # type: ignore[assignment]
-                                    as_dict=lambda: dict(info, plant=plant))
+            map_setup = SimpleNamespace(plant=plant, rate=float(info.get("rate_hz", 1000.0)),
+                                        as_dict=lambda: dict(info, plant=plant))
         else:
-            setup = dataclasses.replace(setup, plant=plant)
+            map_setup = dataclasses.replace(setup, plant=plant)
         def opt(name: str) -> np.ndarray | None:  # (datasets written before it: none)
             return ds[name][p] if name in ds.data_vars else None
 
         return cls(tuple(ds["comp"].tolist()), ds["kp"], ds["ki"], float(ds.attrs["kd"]), ds["stable"][p],
-                   ds["growth_rate"][p], ds["max_error"][p], setup, opt("verdict"), opt("t_end"),
+                   ds["growth_rate"][p], ds["max_error"][p], map_setup, opt("verdict"), opt("t_end"),
                    opt("decided_early"))
 
 
@@ -132,11 +133,11 @@ class SweepSpec:
     setup: FlightSetup
     kp: np.ndarray
     ki: np.ndarray
-    kd: float = Gains.kd
+    kd: float = float(Gains.kd)
     comps: tuple[str, ...] = ("el", "cel")
     plants: tuple[str, ...] = ("analytic",)
-    kp_pos: float = Gains.kp_pos
-    kd_pos: float = Gains.kd_pos
+    kp_pos: float = float(Gains.kp_pos)
+    kd_pos: float = float(Gains.kd_pos)
     chunk_size: int = DEFAULT_CHUNK_SIZE
     lumped: bool = True
 
@@ -237,9 +238,9 @@ _UNITS = {"stable": ("", "verdict of the growth-rate detector (fbl.sim.stability
           "decided_early": ("", "stopped by the early-verdict rule once its verdict was certain (t_end: when)")}
 
 
-def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd: float = Gains.kd,
-                      comps: tuple[str, ...] = ("el", "cel"), kp_pos: float = Gains.kp_pos,
-                      kd_pos: float = Gains.kd_pos, plants: tuple[str, ...] | None = None, *,
+def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd: float = float(Gains.kd),
+                      comps: tuple[str, ...] = ("el", "cel"), kp_pos: float = float(Gains.kp_pos),
+                      kd_pos: float = float(Gains.kd_pos), plants: tuple[str, ...] | None = None, *,
                       chunk_size: int = DEFAULT_CHUNK_SIZE,
                       client: Any = None, checkpoint: str | Path | None = None, resume: bool = False,
                       on_chunk: Any = None, progress: object | None = None, config: dict | None = None,
@@ -260,7 +261,7 @@ def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray
     from sweeps.distributed import run_chunks
 
     setup = dataclasses.replace(setup, detector=dataclasses.replace(setup.detector, early=bool(early)))
-    spec = SweepSpec(setup, kp, ki, float(kd), tuple(comps), tuple(plants) if plants else (setup.plant,),
+    spec = SweepSpec(setup, np.atleast_1d(kp), ki, float(kd), tuple(comps), tuple(plants) if plants else (setup.plant,),
                      kp_pos, kd_pos, chunk_size, bool(lumped))
     cfg = spec.config()
     run = run_chunks(fly_chunk, spec, spec.n_chunks, config=cfg, client=client, checkpoint=checkpoint,
@@ -298,9 +299,9 @@ def stability_dataset(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray
     return Dataset(data, coords, attrs)
 
 
-def stability_map(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd: float = Gains.kd,
-                  comps: tuple[str, ...] = ("el", "cel"), kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
-                  progress: object | None = None, **kwargs: Any) -> StabilityMap:
+def stability_map(setup: FlightSetup, kp: np.ndarray | float, ki: np.ndarray, kd: float = float(Gains.kd),
+                  comps: tuple[str, ...] = ("el", "cel"), kp_pos: float = float(Gains.kp_pos),
+                  kd_pos: float = float(Gains.kd_pos), progress: object | None = None, **kwargs: Any) -> StabilityMap:
     """Fly every (comp, kp, ki) of the grid on ``setup.plant`` and classify each flight.
 
     ``kwargs`` go to :func:`stability_dataset` (``chunk_size``, ``client``, ``checkpoint``, ...).

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from fbl.analysis import theory
 from fbl.analysis.boundary import simulated_boundary
@@ -47,8 +48,8 @@ class TiltStudy:
     linear: dict[str, np.ndarray]
     simulated: dict[str, dict[float, float]] = field(default_factory=dict)
     gain_eigenvalues: np.ndarray | None = None
-    kp: float = Gains.kp
-    kd: float = Gains.kd
+    kp: float = float(Gains.kp)
+    kd: float = float(Gains.kd)
     rate: float = 1000.0
     decomposition: dict[str, np.ndarray] = field(default_factory=dict)
 
@@ -63,7 +64,7 @@ class TiltStudy:
                 "sampled_axis": theory.sampled_boundary(self.kp, self.kd, self.rate)}
 
 
-def check_tilts(name: str, tilts: object) -> np.ndarray:
+def check_tilts(name: str, tilts: npt.ArrayLike) -> np.ndarray:
     """``tilts`` [deg] as a float array, each in [0, 90); else :class:`ParameterError` naming ``name``
     (:func:`fbl.analysis.penalty.check_tilts_deg`; an empty list is allowed here: no tilts to simulate)."""
     if np.size(tilts) == 0:
@@ -72,8 +73,8 @@ def check_tilts(name: str, tilts: object) -> np.ndarray:
 
 
 def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, climb: float = 0.5,
-               kp: float = Gains.kp, kd: float = Gains.kd, kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos,
-               rate: float = 1000.0,
+               kp: float = float(Gains.kp), kd: float = float(Gains.kd), kp_pos: float = float(Gains.kp_pos),
+               kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0,
                comps: tuple[str, ...] = ("el", "cel"), simulate_at: tuple[float, ...] = (),
                sim_duration: float = 4.0, rtol: float = 1e-4, decompose: bool = False) -> TiltStudy:
     """Linearised (and optionally simulated) K_i boundary against helix tilt [deg] (``decompose``: see above).

@@ -36,6 +36,7 @@ from typing import Protocol
 import numpy as np
 
 from fbl.analysis.bisection import NO_STABLE_VALUE, NO_UNSTABLE_VALUE, OK, check_rtol, solve_signed
+from fbl.control.compensation import Compensation
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
@@ -143,7 +144,7 @@ class Group:
     trajectory : Trajectory
         A relative equilibrium (B = 1): :class:`~trajectories.shapes.Hover` or a
         :class:`~trajectories.shapes.Helix` with ``yaw="tangent"``.
-    compensation : str
+    compensation : str or callable
         ``"el"``, ``"cel"`` or ``"none"`` (or an inertia-error variant of :mod:`fbl.control.compensation`).
     kp, kd : ndarray, shape (G,)
         Attitude K_p [1/s^2] and K_d [1/s] of the group's cells.
@@ -152,7 +153,7 @@ class Group:
     """
 
     trajectory: TabulatedTrajectory
-    compensation: str
+    compensation: str | Compensation
     kp: np.ndarray
     kd: np.ndarray
     kp_pos: float = float(Gains.kp_pos)
@@ -203,7 +204,7 @@ class CellLinearization:
     kp: np.ndarray
     kd: np.ndarray
     group: np.ndarray
-    compensation: list[str]
+    compensation: list[str | Compensation]
     h: float
 
     def jacobian(self, ki: np.ndarray | float) -> np.ndarray:
@@ -337,7 +338,7 @@ class _Cells:
 
     refs0: np.ndarray
     refs1: np.ndarray
-    comps: list[str]
+    comps: list[str | Compensation]
     kp: np.ndarray
     kd: np.ndarray
     kp_pos: np.ndarray

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import numbers
 from dataclasses import replace
+from typing import cast
 
 import numpy as np
 
 from fbl.analysis import theory as _theory
 from fbl.analysis.bisection import check_rtol
 from fbl.analysis.boundary import BoundaryResult, simulated_boundary
+from fbl.analysis.linear_engine import TabulatedTrajectory
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError
@@ -41,7 +43,8 @@ def _theory_value(name: object, fs: FlightSetup, compensation: str, kp: float, k
     if name == "linearized":
         if not isinstance(compensation, str):
             raise ParameterError("theory", name, "'sampled', 'routh-hurwitz' or a number for a user compensation")
-        return (_theory.linear_boundary(fs.vehicle, compensation, fs.trajectory, kp, kd, kp_pos, kd_pos, fs.rate,
+        traj = cast(TabulatedTrajectory, fs.trajectory)  # a relative equilibrium (Hover, a tangent Helix)
+        return (_theory.linear_boundary(fs.vehicle, compensation, traj, kp, kd, kp_pos, kd_pos, fs.rate,
                                         fs.plant_step, fs.integrator, fs.sequence),
                 "linearised closed loop at the relative equilibrium")
     raise ParameterError("theory", name, "one of " + ", ".join(THEORIES) + " or a finite K_i >= 0 [1/s^3]")
@@ -56,8 +59,9 @@ def _check_within(within_percent: object) -> float:
     return within
 
 
-def ki_boundary(compensation: str = "cel", *, kp: float = Gains.kp, kd: float = Gains.kd, kp_pos: float = Gains.kp_pos,
-                kd_pos: float = Gains.kd_pos, plant: str = "analytic", trajectory: object | None = None,
+def ki_boundary(compensation: str = "cel", *, kp: float = float(Gains.kp), kd: float = float(Gains.kd),
+                kp_pos: float = float(Gains.kp_pos), kd_pos: float = float(Gains.kd_pos), plant: str = "analytic",
+                trajectory: object | None = None,
                 vehicle: Vehicle | str = "paper-x", setup: FlightSetup | None = None, theory: object = "sampled",
                 within_percent: float | None = None, rtol: float | None = None,
                 bracket: tuple[float, float] | None = None, candidates: int = 8, **setup_options) -> BoundaryReport:
@@ -147,7 +151,7 @@ def assert_ki_boundary(compensation: str = "cel", *, theory: object = "sampled",
         raise ParameterError("theory", theory, "one of " + ", ".join(THEORIES) + " or a finite K_i >= 0 [1/s^3]")
     rep = ki_boundary(compensation, theory=theory, within_percent=within_percent, rtol=rtol, **kwargs)
     if not rep.within:
-        gap = 100.0 * rep.relative_gap
+        gap = 100.0 * (rep.relative_gap or 0.0)  # within is None only without a theory, refused above
         raise AssertionError(f"the K_i boundary is {abs(gap):.3g} % {'above' if gap >= 0 else 'below'} the theory, "
                              f"allowed within {rep.within_percent:g} %\n" + rep.message())
     return rep

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import numpy as np
 
+from fbl.control.compensation import Compensation
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError
@@ -50,7 +52,7 @@ class StabilityReport:
     @property
     def undetermined(self) -> np.ndarray:
         """(B,) bool: runs that completed but were too short to fit a growth rate (neither stable nor unstable)."""
-        return np.array([v == "undetermined" for v in self.result.verdict], bool)
+        return np.array([v == "undetermined" for v in self.result.verdict or ()], bool)
 
     @property
     def unstable(self) -> np.ndarray:
@@ -89,7 +91,7 @@ class StabilityReport:
         if self.undetermined[i]:
             word = (f"UNDETERMINED (too short to fit a growth rate: fewer than 3 windows of {r.window:g} s; "
                     "fly longer)")
-        elif r.verdict[i] == "limit cycle":
+        elif r.verdict is not None and r.verdict[i] == "limit cycle":
             word = "LIMIT CYCLE (not stable: a large attitude-error envelope that does not decay)"
         else:
             word = "stable" if self.stable[i] else "UNSTABLE"
@@ -166,12 +168,13 @@ def check_stability(compensation: object = "cel", *, gains: Gains | None = None,
     fs = resolve_setup(setup, vehicle, trajectory, plant, setup_options)
     if controller is None:
         g = resolve_gains(gains, kp, ki, kd, kp_pos, kd_pos)
-        n_comp = 1 if isinstance(compensation, str) or callable(compensation) else len(compensation)
+        comp = cast("str | Compensation | Sequence[str | Compensation]", compensation)
+        n_comp = 1 if isinstance(comp, str) or callable(comp) else len(comp)
         if g.batch_size == 1 and n_comp > 1:
             # one gain set for a batch of compensations: give every member its own copy (Controller.keep cannot
             # drop a diverged member of a batch whose gains are shared; see tests/test_properties.py)
             g = Gains(*g.full(n_comp))
-        controller = Controller(fs.vehicle, g, compensation, fs.sequence, fs.rate)
+        controller = Controller(fs.vehicle, g, comp, fs.sequence, fs.rate)
     elif not isinstance(controller, Controller):
         raise ParameterError("controller", controller, "an fbl.control.controller.Controller")
     else:

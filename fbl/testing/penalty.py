@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fbl.analysis.linear_engine import STATUS_OK
-from fbl.analysis.penalty import el_penalty
+from fbl.analysis.penalty import Penalty, el_penalty
 from fbl.dynamics.vehicle import Vehicle, load_vehicle
 from fbl.errors import ParameterError, check_finite
 from fbl.testing.flight import number_text
@@ -30,39 +30,69 @@ __all__ = ["PenaltyReport", "check_penalty", "assert_penalty_below"]
 
 @dataclass
 class PenaltyReport:
-    """E-L's penalty at one gain pair, per tilt, against a bound.
+    """E-L's penalty at one gain pair, per tilt, against a bound: the analysis result
+    (:class:`fbl.analysis.penalty.Penalty`, one gain pair) and the bound, with the pair's numbers by name.
 
     Parameters
     ----------
-    vehicle : str
-        The vehicle's name.
-    plant : str
-        The plant linearised.
-    kp, kd : float
-        The gains [1/s^2], [1/s].
-    tilts_deg : ndarray
-        Helix tilts [deg].
-    ki_el, ki_cel : ndarray
-        K_i boundaries [1/s^3] per tilt (0 where none).
-    status_el, status_cel : list of str
-        Their statuses.
-    penalty : ndarray
-        Per tilt; NaN where c-E-L has no stable K_i.
+    result : Penalty
+        :func:`fbl.analysis.penalty.el_penalty` at the gain pair (M = 1).
     bound : float
         The largest penalty allowed.
     """
 
-    vehicle: str
-    plant: str
-    kp: float
-    kd: float
-    tilts_deg: np.ndarray
-    ki_el: np.ndarray
-    ki_cel: np.ndarray
-    status_el: list[str]
-    status_cel: list[str]
-    penalty: np.ndarray
+    result: Penalty
     bound: float
+
+    @property
+    def vehicle(self) -> str:
+        """The vehicle's name."""
+        return self.result.settings.vehicle.name
+
+    @property
+    def plant(self) -> str:
+        """The plant linearised."""
+        return self.result.settings.plant
+
+    @property
+    def kp(self) -> float:
+        """Attitude K_p [1/s^2]."""
+        return float(self.result.kp[0])
+
+    @property
+    def kd(self) -> float:
+        """Attitude K_d [1/s]."""
+        return float(self.result.kd[0])
+
+    @property
+    def tilts_deg(self) -> np.ndarray:
+        """Helix tilts [deg]."""
+        return self.result.tilts_deg
+
+    @property
+    def ki_el(self) -> np.ndarray:
+        """E-L's K_i boundary [1/s^3] per tilt (0 where none)."""
+        return self.result.ki[:, 0, 0]
+
+    @property
+    def ki_cel(self) -> np.ndarray:
+        """c-E-L's K_i boundary [1/s^3] per tilt (0 where none)."""
+        return self.result.ki[:, 0, 1]
+
+    @property
+    def status_el(self) -> list[str]:
+        """E-L's boundary status per tilt."""
+        return [str(x) for x in self.result.status[:, 0, 0]]
+
+    @property
+    def status_cel(self) -> list[str]:
+        """c-E-L's boundary status per tilt."""
+        return [str(x) for x in self.result.status[:, 0, 1]]
+
+    @property
+    def penalty(self) -> np.ndarray:
+        """Per tilt; NaN where c-E-L has no stable K_i."""
+        return self.result.penalty[:, 0]
 
     @property
     def passed(self) -> bool:
@@ -114,9 +144,7 @@ def check_penalty(max_penalty: float, *, kp: float, kd: float, vehicle: str | Ve
     kp, kd = (float(check_finite(n, x)) for n, x in (("kp", kp), ("kd", kd)))
     veh = load_vehicle(vehicle) if not isinstance(vehicle, Vehicle) else vehicle
     p = el_penalty(veh, kp, kd, tilts_deg, plant, **options)  # type: ignore[arg-type]
-    return PenaltyReport(veh.name, plant, kp, kd, p.tilts_deg, p.ki[:, 0, 0], p.ki[:, 0, 1],
-                         [str(s) for s in p.status[:, 0, 0]], [str(s) for s in p.status[:, 0, 1]], p.penalty[:, 0],
-                         bound)
+    return PenaltyReport(p, bound)
 
 
 def assert_penalty_below(max_penalty: float, **kwargs: object) -> PenaltyReport:

@@ -6,7 +6,7 @@ produce it:
 
 * ``el``  (literature, eq. 12):  ``M = J_R v + C eta_dot - tau_g``
 * ``cel`` (corrected, eq. 32):   ``M = W^-T (J_R v + C eta_dot) - tau_g``
-* ``none`` (inertia only):       ``M = J W v``
+* ``inertia`` (inertia only):    ``M = J W v``  (``none``: its old name, a deprecated alias still accepted)
 
 ``tau_g`` is the rotor gyroscopic torque, compensated the same way as the
 model it belongs to (it enters c-E-L premultiplied by W^T, so inverting W^T
@@ -30,16 +30,50 @@ from fbl.errors import ParameterError
 from fbl.kernels.algebra import _m3, _store_v3, _v3
 from fbl.kernels.control import _torque_k
 
-__all__ = ["CompensationName", "CompensationInputs", "Compensation", "COMPENSATIONS", "COMPENSATION_ID", "el", "cel",
-           "none", "resolve", "el_inertia_error", "el_coriolis_error"]
+__all__ = ["CompensationName", "CompensationInputs", "Compensation", "KernelCompensation", "COMPENSATIONS",
+           "COMPENSATION_ID", "COMPENSATION_ALIASES", "canonical_name", "el", "cel", "inertia", "none", "resolve",
+           "el_inertia_error", "el_coriolis_error"]
 
 
 class CompensationName(StrEnum):
-    """The built-in compensations, one spelling each (a member equals its string, ``CompensationName.CEL == "cel"``)."""
+    """The built-in compensations, one spelling each (a member equals its string, ``CompensationName.CEL == "cel"``).
+
+    ``NONE`` is a deprecated alias of ``INERTIA`` (the same member): the inertia-only compensation was first called
+    ``"none"``; ``CompensationName("none")`` still gives ``INERTIA`` (:data:`COMPENSATION_ALIASES`).
+    """
 
     EL = "el"
     CEL = "cel"
-    NONE = "none"
+    INERTIA = "inertia"
+    NONE = "inertia"  # deprecated alias of INERTIA (the old name of the inertia-only compensation)
+
+    @classmethod
+    def _missing_(cls, value: object) -> CompensationName | None:
+        alias = COMPENSATION_ALIASES.get(value) if isinstance(value, str) else None
+        return cls(alias) if alias is not None else None
+
+
+#: Deprecated spellings of the built-in compensations, still accepted wherever a name is typed (CLI ``--comp``,
+#: TOML, a Python string): ``"none"``, the first name of the inertia-only compensation ``M = J W v``.  Results
+#: echo the name as given (a script that asks for ``none`` reads ``none`` back); the controller reports the
+#: canonical name (:func:`canonical_name`).
+COMPENSATION_ALIASES = {"none": "inertia"}
+
+
+def canonical_name(name: str) -> str:
+    """The canonical spelling of a compensation name: a deprecated alias (:data:`COMPENSATION_ALIASES`) mapped to
+    its name, any other string returned as it is.
+
+    Parameters
+    ----------
+    name : str
+        A compensation name (``"el"``, ``"cel"``, ``"inertia"``, or the deprecated ``"none"``).
+
+    Returns
+    -------
+    str
+    """
+    return COMPENSATION_ALIASES.get(name, name)
 
 
 COMPENSATION_ID = {CompensationName.EL.value: 0, CompensationName.CEL.value: 1, CompensationName.NONE.value: 2}
@@ -134,64 +168,50 @@ class CompensationInputs:
 Compensation = Callable[[CompensationInputs, np.ndarray], np.ndarray]
 
 
-def _apply(comp: str, ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
-    c = np.ascontiguousarray
-    return _torque_b(COMPENSATION_ID[comp], c(ctx.W), c(ctx.C_eta_dot), c(ctx.tau_g),
-                     ctx.vehicle.kernel_arrays().J, c(np.asarray(v, dtype=float)), kin.axes(ctx.sequence))
+class KernelCompensation:
+    """A built-in compensation the kernels compute (:func:`fbl.kernels.control._torque_k`, code ``COMPENSATION_ID``).
 
-
-def el(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
-    """Literature E-L inversion ``M = J_R v + C eta_dot - tau_g`` (eq. 12).
-
-    Parameters
-    ----------
-    ctx : CompensationInputs
-        The model terms at the measured attitude (:meth:`CompensationInputs.build`).
-    v : ndarray, shape (B, 3)
-        The commanded eta_ddot [rad/s^2] of the attitude PID.
-
-    Returns
-    -------
-    ndarray, shape (B, 3)
-        The body torque M [N m] to command.
-    """
-    return _apply("el", ctx, v)
-
-
-def cel(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
-    """Corrected E-L inversion ``M = W^-T (J_R v + C eta_dot) - tau_g`` (eq. 32).
+    Called as any compensation, ``comp(ctx, v) -> M``: ``ctx`` the model terms at the measured attitude
+    (:class:`CompensationInputs`, from :meth:`CompensationInputs.build`), ``v`` (B, 3) the commanded eta_ddot
+    [rad/s^2] of the attitude PID; returns the body torque M (B, 3) [N m] to command.  The three instances are
+    :data:`el`, :data:`cel` and :data:`inertia`; the controller's fused loop evaluates the same kernel.
 
     Parameters
     ----------
-    ctx : CompensationInputs
-        The model terms at the measured attitude (:meth:`CompensationInputs.build`).
-    v : ndarray, shape (B, 3)
-        The commanded eta_ddot [rad/s^2] of the attitude PID.
-
-    Returns
-    -------
-    ndarray, shape (B, 3)
-        The body torque M [N m] to command.
+    name : str
+        The compensation's name, a key of ``COMPENSATION_ID``.
+    equation : str
+        What it computes, in the paper's terms (shown in ``help`` and ``repr``).
     """
-    return _apply("cel", ctx, v)
+
+    def __init__(self, name: str, equation: str) -> None:
+        self.name = self.__name__ = name
+        self.equation = equation
+        self.__doc__ = f"{equation}: the compensation {name!r} (a :class:`KernelCompensation`)."
+
+    def __call__(self, ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
+        """The body torque M (B, 3) [N m] for the commanded eta_ddot ``v`` (B, 3) [rad/s^2] under ``ctx``."""
+        c = np.ascontiguousarray
+        return _torque_b(COMPENSATION_ID[self.name], c(ctx.W), c(ctx.C_eta_dot), c(ctx.tau_g),
+                         ctx.vehicle.kernel_arrays().J, c(np.asarray(v, dtype=float)), kin.axes(ctx.sequence))
+
+    def __repr__(self) -> str:
+        return f"KernelCompensation({self.name!r}, {self.equation!r})"
+
+    def __reduce__(self) -> str:
+        return self.name  # pickled by reference, as a function is: the module attribute of that name
 
 
-def none(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
-    """Inertia-only inversion ``M = J W v`` (no Coriolis or gyroscopic compensation).
-
-    Parameters
-    ----------
-    ctx : CompensationInputs
-        The model terms at the measured attitude (:meth:`CompensationInputs.build`).
-    v : ndarray, shape (B, 3)
-        The commanded eta_ddot [rad/s^2] of the attitude PID.
-
-    Returns
-    -------
-    ndarray, shape (B, 3)
-        The body torque M [N m] to command.
-    """
-    return _apply("none", ctx, v)
+#: Literature E-L inversion ``M = J_R v + C eta_dot - tau_g`` (eq. 12).
+el = KernelCompensation(CompensationName.EL.value, "Literature E-L inversion M = J_R v + C eta_dot - tau_g (eq. 12)")
+#: Corrected E-L inversion ``M = W^-T (J_R v + C eta_dot) - tau_g`` (eq. 32).
+cel = KernelCompensation(CompensationName.CEL.value,
+                         "Corrected E-L inversion M = W^-T (J_R v + C eta_dot) - tau_g (eq. 32)")
+#: Inertia-only inversion ``M = J W v`` (no Coriolis or gyroscopic compensation).
+inertia = KernelCompensation(CompensationName.INERTIA.value,
+                             "Inertia-only inversion M = J W v (no Coriolis or gyroscopic compensation)")
+#: Deprecated alias of :data:`inertia` (its old name).
+none = inertia
 
 
 def _solve_WT(ctx: CompensationInputs, b: np.ndarray) -> np.ndarray:
@@ -227,22 +247,23 @@ def el_coriolis_error(ctx: CompensationInputs, v: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    ctx : CompensationInputs
-        The model terms at the measured attitude (:meth:`CompensationInputs.build`).
-    v : ndarray, shape (B, 3)
-        The commanded eta_ddot [rad/s^2] of the attitude PID.
+    ctx, v
+        As for :func:`el_inertia_error`: the model terms and the commanded eta_ddot [rad/s^2], (B, 3).
 
     Returns
     -------
     ndarray, shape (B, 3)
-        The body torque M [N m] to command.
+        M [N m].
     """
     v = np.asarray(v, dtype=float)
     return _solve_WT(ctx, np.einsum("bij,bj->bi", ctx.J_R, v)) + ctx.C_eta_dot - ctx.tau_g
 
 
+#: The built-in compensations by name, and the deprecated aliases (:data:`COMPENSATION_ALIASES`) of their old names
+#: (so that ``--comp none`` and ``compensation = "none"`` still parse).
 COMPENSATIONS: dict[str, Compensation] = {CompensationName.EL.value: el, CompensationName.CEL.value: cel,
-                                          CompensationName.NONE.value: none}
+                                          CompensationName.INERTIA.value: inertia}
+COMPENSATIONS |= {old: COMPENSATIONS[new] for old, new in COMPENSATION_ALIASES.items()}
 
 
 def resolve(comp: str | Compensation) -> Compensation:
@@ -251,7 +272,8 @@ def resolve(comp: str | Compensation) -> Compensation:
     Parameters
     ----------
     comp : str or callable
-        ``"el"``, ``"cel"``, ``"none"`` (``COMPENSATIONS``) or a callable ``(ctx, v) -> M``.
+        ``"el"``, ``"cel"``, ``"inertia"`` (``COMPENSATIONS``; ``"none"`` a deprecated alias of ``"inertia"``) or
+        a callable ``(ctx, v) -> M``.
 
     Returns
     -------

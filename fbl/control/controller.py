@@ -39,7 +39,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from fbl.control.compensation import COMPENSATION_ID, Compensation, CompensationInputs, resolve
+from fbl.control.compensation import COMPENSATION_ID, Compensation, CompensationInputs, canonical_name, resolve
 from fbl.control.flatness import DesiredAttitude
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
@@ -248,7 +248,8 @@ class Controller:
         The compensation model and allocation read this object.
     gains : Gains
     compensation : str, callable, or a sequence of B of them
-        ``el``, ``cel``, ``none`` or a user callable (see :mod:`fbl.control.compensation`).
+        ``el``, ``cel``, ``inertia`` (``none``, its deprecated alias) or a user callable (see
+        :mod:`fbl.control.compensation`).
     sequence : str
         Euler sequence of eta.
     rate : float
@@ -310,7 +311,8 @@ class Controller:
             comps = list(compensation)
         else:
             raise ParameterError("compensation", compensation,
-                                 "a name (el, cel, none), a callable(ctx, v) -> M, or a list of them")
+                                 "a name (el, cel, inertia), a callable(ctx, v) -> M, or a list of them")
+        comps = [canonical_name(c) if isinstance(c, str) else c for c in comps]  # "none": the old "inertia"
         fns = [resolve(c) for c in comps]
         self.batch_size = max(self.gains.batch_size, len(comps))
         if len(comps) not in (1, self.batch_size) or self.gains.batch_size not in (1, self.batch_size):

@@ -11,11 +11,11 @@ with the printed J_R read as its time derivative).  The expected torques (SI, N 
 * c-E-L (eq. 32 is N-E rewritten): ``M = J (W v + W_dot eta_dot) + omega x (J omega + h_r)``, i.e.
   the torque for which Newton-Euler ``J omega_dot + omega x (J omega + h_r) = M`` gives eta_ddot = v;
 * E-L (eq. 12, the literature): ``M = J_R v + C eta_dot - tau_g`` with ``tau_g = -omega x h_r``;
-* none: ``M = J W v``.
+* inertia: ``M = J W v``.
 
 Checked over all 12 sequences, random attitudes with |det W| >= 0.3 (away from gimbal lock), random
 rates, a non-diagonal symmetric positive-definite J and h_r != 0: at the level of the public
-functions ``fbl.control.compensation.el/cel/none`` (with the :class:`CompensationInputs` fbl builds, whose
+functions ``fbl.control.compensation.el/cel/inertia`` (with the :class:`CompensationInputs` fbl builds, whose
 fields are compared too) and through the public :class:`fbl.control.controller.Controller`, whose commanded
 torque is recovered from its rotor speeds with the vehicle's forward map ``[T, M] = A w^2``.
 
@@ -105,7 +105,7 @@ def expected_torque(name: str, eta, eta_dot, v, h_r, J, seq):
         return J @ (Wm @ v + Wd_eta_dot) + np.cross(omega, J @ omega + h_r)
     if name == "el":
         return JR @ v + C_eta_dot + np.cross(omega, h_r)  # - tau_g = + omega x h_r
-    assert name == "none"
+    assert name == "inertia"
     return J @ Wm @ v
 
 
@@ -167,7 +167,7 @@ def test_compensation_inputs_are_the_independent_model_terms(seq):
 
 
 @pytest.mark.parametrize("seq", SEQUENCES)
-@pytest.mark.parametrize("name", ["cel", "el", "none"])
+@pytest.mark.parametrize("name", ["cel", "el", "inertia"])
 def test_compensation_is_its_formula(name, seq):
     eta, eta_dot, v, h_r = _draw(seq)
     ctx = CompensationInputs.build(VEHICLE, seq, eta, eta_dot, h_r)
@@ -185,10 +185,10 @@ def test_every_term_of_the_formulas_is_large_enough_to_be_seen():
         eta, eta_dot, v, h_r = _draw(seq)
         for b in range(eta.shape[0]):
             omega, Wm, Wd_ed, JR, C_ed = _terms(eta[b], eta_dot[b], J_FULL, seq)
-            M = {n: expected_torque(n, eta[b], eta_dot[b], v[b], h_r[b], J_FULL, seq) for n in ("cel", "el", "none")}
+            M = {n: expected_torque(n, eta[b], eta_dot[b], v[b], h_r[b], J_FULL, seq) for n in ("cel", "el", "inertia")}
             scale = max(np.abs(m).max() for m in M.values())
             for term in (C_ed, np.cross(omega, J_FULL @ omega), np.cross(omega, h_r[b]), J_FULL @ Wd_ed,
-                         M["cel"] - M["el"], M["el"] - M["none"], J_FULL @ (Wm - np.eye(3)) @ v[b]):
+                         M["cel"] - M["el"], M["el"] - M["inertia"], J_FULL @ (Wm - np.eye(3)) @ v[b]):
                 assert np.abs(term).max() > 1e-3 * scale, seq
 
 
@@ -232,7 +232,7 @@ def _controller_state(ctrl, ref, seq, rng):
 
 
 @pytest.mark.parametrize("seq", SEQUENCES)
-@pytest.mark.parametrize("name", ["cel", "el", "none"])
+@pytest.mark.parametrize("name", ["cel", "el", "inertia"])
 def test_controller_commands_the_formula_torque(name, seq):
     rng = np.random.default_rng([1, SEQUENCES.index(seq)])
     # gains small enough that the commanded torque stays well inside what the rotors give (no clipping)
@@ -265,6 +265,23 @@ def test_controller_at_level_hover_all_compensations_agree_and_hover():
     # at level ZYX and rest W = I, W_dot = 0, omega = 0: the three inversions are the same map, and the
     # hover state commands the hover speeds (M = 0, T = m g)
     q = np.zeros((3, 12))
-    ctrl = Controller(VEHICLE, Gains(), ["cel", "el", "none"], "ZYX")
+    ctrl = Controller(VEHICLE, Gains(), ["cel", "el", "inertia"], "ZYX")
     w = ctrl.update(q, Hover()(0.0)).rotor_speeds
     np.testing.assert_allclose(w, np.tile(VEHICLE.hover_speeds(), (3, 1)), rtol=1e-14)
+
+
+def test_none_is_a_deprecated_alias_of_inertia_everywhere_a_name_is_typed():
+    # the inertia-only compensation M = J W v was first called "none": the old spelling still resolves to the same
+    # compensation (a Python string, the enum, the CLI choices built from COMPENSATIONS), and a controller flying
+    # "none" commands the same rotor speeds as one flying "inertia", reporting the canonical name
+    assert comp.resolve("none") is comp.resolve("inertia") is comp.inertia is comp.none
+    assert comp.CompensationName("none") is comp.CompensationName.INERTIA is comp.CompensationName.NONE
+    assert "none" in comp.COMPENSATIONS and comp.canonical_name("none") == "inertia"
+    rng = np.random.default_rng(5)
+    q = np.zeros((1, 12))
+    q[:, 6:9] = rng.uniform(-0.4, 0.4, (1, 3))
+    q[:, 9:12] = rng.uniform(-1.0, 1.0, (1, 3))
+    old = Controller(VEHICLE, Gains(), "none", "ZYX")
+    new = Controller(VEHICLE, Gains(), "inertia", "ZYX")
+    assert old.compensation_names == new.compensation_names == ["inertia"]
+    np.testing.assert_array_equal(old.update(q, Hover()(0.0)).rotor_speeds, new.update(q, Hover()(0.0)).rotor_speeds)

@@ -225,9 +225,9 @@ def test_position_dynamics_identical_across_models(seq):
 
 
 @pytest.mark.parametrize("name", models.MODELS)
-def test_hover_is_an_equilibrium(name):
+def test_hover_is_an_equilibrium(paper_x, name):
     """Level attitude (ZYX), at rest, all rotors at hover speed: every derivative vanishes."""
-    for veh in (preset("paper"), preset("paper-x"), preset("hexa"), preset("crazyflie")):
+    for veh in (preset("paper"), paper_x, preset("hexa"), preset("crazyflie")):
         m = models.make_model(name, veh, "ZYX")
         x = np.zeros((1, 12))
         x[0, 8] = 0.7  # any yaw

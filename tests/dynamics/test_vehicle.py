@@ -160,7 +160,7 @@ def test_preset_hovers_at_documented_speed(name):
     np.testing.assert_allclose(M, 0.0, rtol=0, atol=1e-13 * veh.weight * np.max(veh.arm_lengths()))
 
 
-def test_paper_presets_match_the_papers_input():
+def test_paper_presets_match_the_papers_input(paper_x):
     """Notes: the paper's input u ~ 476 rad/s is near hover, so m / k_f ~ 9.24e4 (m g = 4 k_f 476^2)."""
     for name in ("paper", "paper-x"):
         veh = preset(name)
@@ -170,7 +170,7 @@ def test_paper_presets_match_the_papers_input():
         np.testing.assert_allclose(veh.arm_lengths(), 0.225, rtol=1e-12)
         np.testing.assert_array_equal(veh.inertia, np.diag([0.0131, 0.0131, 0.0234]))
         assert "ASSUMED" in veh.notes
-    x = preset("paper-x").rotor_positions
+    x = paper_x.rotor_positions
     np.testing.assert_allclose(np.abs(x[:, 0]), np.abs(x[:, 1]), atol=1e-12)  # X layout: on the diagonals
 
 
@@ -222,9 +222,9 @@ def test_cli_vehicle_prints_toml_that_parses_back(name, capsys):
     _same_parameters(Vehicle.from_toml(out), preset(name))
 
 
-def test_cli_vehicle_default_is_paper_x(capsys):
+def test_cli_vehicle_default_is_paper_x(paper_x, capsys):
     assert cli.main(["vehicle"]) == 0
-    _same_parameters(Vehicle.from_toml(capsys.readouterr().out), preset("paper-x"))
+    _same_parameters(Vehicle.from_toml(capsys.readouterr().out), paper_x)
 
 
 def test_cli_vehicle_bad_file_reports_the_file(tmp_path, capsys):

@@ -124,7 +124,7 @@ def _printed(name: str, capsys) -> str:
     return capsys.readouterr().out
 
 
-def test_edited_preset_file_loads_and_says_it_was_edited(tmp_path, capsys):
+def test_edited_preset_file_loads_and_says_it_was_edited(paper_x, tmp_path, capsys):
     """`fbl vehicle paper-x > my.toml`, change the mass, load it: no derived line blocks the edit, and the vehicle
     is no longer called "paper-x" (results would otherwise record the preset)."""
     text = _printed("paper-x", capsys)
@@ -135,7 +135,7 @@ def test_edited_preset_file_loads_and_says_it_was_edited(tmp_path, capsys):
     loaded = Vehicle.from_toml(capsys.readouterr().out)
     assert loaded.mass == 1.3
     assert loaded.name == "paper-x (edited: mass)" and "Edited from the preset 'paper-x'" in loaded.notes
-    np.testing.assert_allclose(loaded.hover_speeds(), np.sqrt(1.3 * 9.81 / (4 * preset("paper-x").k_f)), rtol=1e-12)
+    np.testing.assert_allclose(loaded.hover_speeds(), np.sqrt(1.3 * 9.81 / (4 * paper_x.k_f)), rtol=1e-12)
 
 
 def test_unedited_preset_file_keeps_the_preset_name(tmp_path, capsys):
@@ -151,14 +151,14 @@ def test_edited_copy_lists_every_changed_parameter(tmp_path):
     assert load_vehicle(mine).name == "x500 (edited: k_f, motor_time_constant)"
 
 
-def test_wrong_documented_hover_speed_says_which_line_to_delete():
+def test_wrong_documented_hover_speed_says_which_line_to_delete(paper_x):
     """A hand-written hover_speed is a check; when it disagrees the message gives the implied value and the line."""
-    text = preset("paper-x").to_toml().replace("mass = 1.2 ", "mass = 1.3 ", 1)
+    text = paper_x.to_toml().replace("mass = 1.2 ", "mass = 1.3 ", 1)
     text = text.replace("gravity =", "hover_speed = 476.05\ngravity =", 1)
     with pytest.raises(ParameterError) as exc:
         Vehicle.from_toml(text, source="my.toml")
     msg = str(exc.value)
-    implied = np.sqrt(1.3 * 9.81 / (4 * preset("paper-x").k_f))
+    implied = np.sqrt(1.3 * 9.81 / (4 * paper_x.k_f))
     assert "my.toml" in msg and "hover_speed" in msg and f"{implied:.6g}" in msg and "delete the line" in msg
 
 

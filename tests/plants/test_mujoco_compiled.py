@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from fbl.control.controller import Controller, Gains
-from fbl.dynamics.vehicle import preset
 from fbl.sim.closed_loop import can_compile, fly, initial_state
 from fbl.sim.stability import DetectorSettings
 from plants.mujoco_plant import MujocoPlant
@@ -23,7 +22,6 @@ from trajectories.shapes import Helix
 
 pytestmark = [pytest.mark.mujoco]
 
-VEHICLE = preset("paper-x")
 TRAJ = Helix()
 #: stable, near the boundary, and far past it (the last diverges within the 0.3 s flight)
 KI = np.array([8e3, 15.5e3, 16e3, 1e6])
@@ -55,45 +53,45 @@ def _both(vehicle, ki=KI, comps=COMPS, duration: float = 0.3, detector=None, **p
 
 @pytest.mark.parametrize("rotors", ["each", "lumped"])
 @pytest.mark.parametrize("integrator", ["RK4", "Euler", "implicitfast", "implicit"])
-def test_compiled_loop_is_the_step_by_step_loop_ideal_motors(rotors, integrator):
-    step, kept_step, compiled, kept_compiled = _both(VEHICLE, integrator=integrator, rotors=rotors)
+def test_compiled_loop_is_the_step_by_step_loop_ideal_motors(paper_x, rotors, integrator):
+    step, kept_step, compiled, kept_compiled = _both(paper_x, integrator=integrator, rotors=rotors)
     _same(step, compiled)
     assert step.status[3] == "diverged"  # the batch dropped a member on the way
     assert kept_step == kept_compiled  # and both leave the plant and the controller with the members still flying
 
 
 @pytest.mark.parametrize("rotors", ["each", "lumped"])
-def test_compiled_loop_is_the_step_by_step_loop_with_a_motor_lag_and_a_torque_limit(rotors):
-    veh = VEHICLE.replace(motor_time_constant=0.02, motor_torque_max=0.01, name="paper-x-lag-limited")
+def test_compiled_loop_is_the_step_by_step_loop_with_a_motor_lag_and_a_torque_limit(paper_x, rotors):
+    veh = paper_x.replace(motor_time_constant=0.02, motor_torque_max=0.01, name="paper-x-lag-limited")
     step, _, compiled, _ = _both(veh, rotors=rotors)
     _same(step, compiled)
     assert np.any(step.clipped_ticks > 0)  # the servo limit was met (counted on both paths alike)
 
 
-def test_compiled_loop_is_the_step_by_step_loop_when_mujoco_declares_a_simulation_unstable():
+def test_compiled_loop_is_the_step_by_step_loop_when_mujoco_declares_a_simulation_unstable(paper_x):
     """With the attitude-error bound lifted, a wildly unstable member grows until MuJoCo warns (bad qpos / qvel
     / qacc) and resets it; both loops mark it "non-finite state" at the same tick."""
     det = DetectorSettings(error_bound=1e12)
-    step, _, compiled, _ = _both(VEHICLE, ki=np.array([8e3, 3e8]), comps=["cel", "el"], duration=0.2, detector=det)
+    step, _, compiled, _ = _both(paper_x, ki=np.array([8e3, 3e8]), comps=["cel", "el"], duration=0.2, detector=det)
     _same(step, compiled)
     assert step.status == ["completed", "non-finite state"]
 
 
-def test_a_user_compensation_flies_the_step_by_step_loop():
+def test_a_user_compensation_flies_the_step_by_step_loop(paper_x):
     """The compiled loop runs built-in compensations only: a callable falls back to the step-by-step loop."""
     def jw(ctx, v):
         return np.einsum("ij,bj->bi", ctx.J, np.einsum("bij,bj->bi", ctx.W, v))
 
-    plant = MujocoPlant(VEHICLE, 2)
-    assert can_compile(plant, Controller(VEHICLE, Gains(ki=np.full(2, 8e3)), ["cel", "el"]), 1e-3)
-    assert not can_compile(plant, Controller(VEHICLE, Gains(ki=np.full(2, 8e3)), ["cel", jw]), 1e-3)
+    plant = MujocoPlant(paper_x, 2)
+    assert can_compile(plant, Controller(paper_x, Gains(ki=np.full(2, 8e3)), ["cel", "el"]), 1e-3)
+    assert not can_compile(plant, Controller(paper_x, Gains(ki=np.full(2, 8e3)), ["cel", jw]), 1e-3)
 
 
-def test_compiled_loop_is_the_step_by_step_loop_with_early_verdicts_and_substeps():
+def test_compiled_loop_is_the_step_by_step_loop_with_early_verdicts_and_substeps(paper_x):
     """Members stopped by the early-verdict rule stop at the same tick; two MuJoCo steps per tick (0.5 ms plant
     step under a 1 kHz controller) are stepped alike."""
     det = DetectorSettings(early=True)
-    step, kept_step, compiled, kept_compiled = _both(VEHICLE, ki=np.array([8e3, 15.5e3]), comps=["cel", "el"],
+    step, kept_step, compiled, kept_compiled = _both(paper_x, ki=np.array([8e3, 15.5e3]), comps=["cel", "el"],
                                                      duration=4.0, detector=det, rotors="lumped",
                                                      integrator="Euler", plant_step=5e-4)
     _same(step, compiled)
@@ -101,7 +99,7 @@ def test_compiled_loop_is_the_step_by_step_loop_with_early_verdicts_and_substeps
     assert kept_step == kept_compiled
 
 
-def test_a_single_member_is_flown_alike():
+def test_a_single_member_is_flown_alike(paper_x):
     """B = 1 runs in the calling thread (no worker): the same numbers."""
-    step, _, compiled, _ = _both(VEHICLE, ki=np.array([15.5e3]), comps=["el"])
+    step, _, compiled, _ = _both(paper_x, ki=np.array([15.5e3]), comps=["el"])
     _same(step, compiled)

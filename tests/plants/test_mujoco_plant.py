@@ -277,8 +277,8 @@ def _excitation(v: Vehicle, t: float, delta: float, A: float = 0.5) -> np.ndarra
     return w
 
 
-def test_newton_euler_agrees_with_mujoco_and_needs_the_gyroscopic_term() -> None:
-    v = preset("paper-x")
+def test_newton_euler_agrees_with_mujoco_and_needs_the_gyroscopic_term(paper_x) -> None:
+    v = paper_x
     dt, t_end = 1e-3, 2.0
     deltas = np.array([0.0, 10.0])  # member 0: h_r = 0; member 1: h_r = 4 J_r delta e3
     plant = MujocoPlant(v, batch_size=2, plant_step=dt)
@@ -471,7 +471,7 @@ def test_render_frames_without_a_gl_backend_raises_fbl_error() -> None:
 
 
 # ------------------------------------------------------------- lumped rotors
-def test_lumped_rotors_fly_the_same_closed_loop_as_one_body_per_rotor() -> None:
+def test_lumped_rotors_fly_the_same_closed_loop_as_one_body_per_rotor(paper_x) -> None:
     """One equivalent spinning body (n J_r, servo gain n kv, command mean(d_i w_i)) is the same multibody ODE as
     n identical rotors on parallel axes: total rotor momentum, servo reaction torque and mass properties are
     sums of the same linear terms.  Only rounding separates the two (measured 2e-13 over a 2 s flight)."""
@@ -480,7 +480,7 @@ def test_lumped_rotors_fly_the_same_closed_loop_as_one_body_per_rotor() -> None:
     from plants import make_plant
     from trajectories.shapes import Helix
 
-    v, traj = preset("paper-x"), Helix()
+    v, traj = paper_x, Helix()
     q0 = initial_state(traj, v.mass, v.gravity, kick=(0.02, 0.02, 0.02))
     res = {}
     for kind in ("mujoco", "mujoco-lumped"):
@@ -496,6 +496,6 @@ def test_lumped_rotors_fly_the_same_closed_loop_as_one_body_per_rotor() -> None:
         plant.rotor_speeds_actual()
 
 
-def test_unknown_rotor_model_is_refused() -> None:
+def test_unknown_rotor_model_is_refused(paper_x) -> None:
     with pytest.raises(ParameterError, match="rotors"):
-        mjcf(preset("paper-x"), rotors="some")
+        mjcf(paper_x, rotors="some")

@@ -38,11 +38,27 @@ def _batch(names: tuple[str, ...], *arrays: np.ndarray) -> int:
 
 
 class _Tabulated:
-    """A shape whose ``tabulate(times)`` holds its equations; ``__call__`` is the one-row table."""
+    """A shape whose ``_table(t)`` holds its equations; ``tabulate`` checks the times, ``__call__`` is the one-row
+    table."""
 
     batch_size: int
 
-    def tabulate(self, times: np.ndarray) -> np.ndarray:  # pragma: no cover - every shape defines it
+    def tabulate(self, times: np.ndarray | float) -> np.ndarray:
+        """The packed references at ``times`` in one vectorised call (rows of :meth:`Reference.packed`).
+
+        Parameters
+        ----------
+        times : ndarray, shape (K,), or float
+            Times [s].
+
+        Returns
+        -------
+        ndarray, shape (K, B, 18)
+        """
+        return self._table(_times(times))
+
+    def _table(self, t: np.ndarray) -> np.ndarray:  # pragma: no cover - every shape defines it
+        """The shape's equations at the checked times ``t`` (K,) [s]: the (K, B, 18) table."""
         raise NotImplementedError
 
     def __call__(self, t: float) -> Reference:
@@ -68,19 +84,7 @@ class Hover(_Tabulated):
         self.psi = np.atleast_1d(check_finite("psi", psi))
         self.batch_size = max(self.centre.shape[0], self.psi.shape[0])
 
-    def tabulate(self, times: np.ndarray) -> np.ndarray:
-        """The packed references at ``times`` in one vectorised call (rows of :meth:`Reference.packed`).
-
-        Parameters
-        ----------
-        times : ndarray, shape (K,)
-            Times [s].
-
-        Returns
-        -------
-        ndarray, shape (K, B, 18)
-        """
-        t = _times(times)
+    def _table(self, t: np.ndarray) -> np.ndarray:
         out = np.zeros((t.size, self.batch_size, REF_SIZE))
         out[:, :, REF_P] = self.centre
         out[:, :, REF_PSI] = self.psi
@@ -136,19 +140,8 @@ class Helix(_Tabulated):
         self.batch_size = _batch(names, self.radius, self.rate, self.climb, self.phase, self.centre,
                                  *(() if isinstance(self.yaw, str) else (self.yaw,)))
 
-    def tabulate(self, times: np.ndarray) -> np.ndarray:
-        """The packed references at ``times`` in one vectorised call (rows of :meth:`Reference.packed`).
-
-        Parameters
-        ----------
-        times : ndarray, shape (K,)
-            Times [s].
-
-        Returns
-        -------
-        ndarray, shape (K, B, 18)
-        """
-        t = _times(times)[:, None]
+    def _table(self, t: np.ndarray) -> np.ndarray:
+        t = t[:, None]
         B = self.batch_size
         r, w, c, ph = (np.broadcast_to(a, (B,)) for a in (self.radius, self.rate, self.climb, self.phase))
         ang = w * t + ph  # (K, B)
@@ -179,14 +172,8 @@ def Circle(radius: np.ndarray | float = 2.0, rate: np.ndarray | float = 1.0,
     ----------
     radius : float or ndarray, shape (B,), default 2
         r [m].
-    rate : float or ndarray, shape (B,), default 1
-        W [rad/s].
-    centre : array_like, shape (3,) or (B, 3), default (0, 0, 0)
-        [m], inertial frame.
-    phase : float or ndarray, shape (B,), default 0
-        [rad] at t = 0.
-    yaw : "tangent" or float, default "tangent"
-        As :class:`Helix`.
+    rate, centre, phase, yaw
+        As for :class:`Helix` (and its defaults: 1 rad/s, the origin, 0 rad, ``"tangent"``).
 
     Returns
     -------
@@ -226,19 +213,8 @@ class Lissajous(_Tabulated):
         self.psi = float(check_finite("psi", psi))
         self.batch_size = _batch(("amplitude", "rate", "centre"), self.amplitude, self.rate, self.centre)
 
-    def tabulate(self, times: np.ndarray) -> np.ndarray:
-        """The packed references at ``times`` in one vectorised call (rows of :meth:`Reference.packed`).
-
-        Parameters
-        ----------
-        times : ndarray, shape (K,)
-            Times [s].
-
-        Returns
-        -------
-        ndarray, shape (K, B, 18)
-        """
-        t = _times(times)[:, None, None]
+    def _table(self, t: np.ndarray) -> np.ndarray:
+        t = t[:, None, None]
         B = self.batch_size
         A, w = np.broadcast_to(self.amplitude, (B, 3)), np.broadcast_to(self.rate, (B, 3))
         ang = w * t + self.phase  # (K, B, 3)

@@ -220,7 +220,8 @@ def _command_b(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.nd
     out = np.empty((q.shape[0], DA_SIZE))
     axt = (ax[0], ax[1], ax[2])
     for b in range(q.shape[0]):
-        _pack_desired_k(_command_k(q[b], ref[b], kp_pos[b], kd_pos[b], mass, g, axt), out[b])
+        # the kernel takes the axes as a tuple of ints (as every kernel does); its annotation says ndarray
+        _pack_desired_k(_command_k(q[b], ref[b], kp_pos[b], kd_pos[b], mass, g, axt), out[b])  # type: ignore[arg-type]
     return out
 
 
@@ -474,7 +475,8 @@ class Controller:
         clipped = np.zeros(B, dtype=np.bool_)
         lo, hi = self.speed_limits if self.speed_limits is not None else (0.0, np.inf)
         k = veh.kernel_arrays()
-        _control_b(q, ref.broadcast(B).packed(), *self._full_gains, self.xi, self._last_w, self._comp_id,
+        kp, ki, kd, kp_pos, kd_pos = self._full_gains
+        _control_b(q, ref.broadcast(B).packed(), kp, ki, kd, kp_pos, kd_pos, self.xi, self._last_w, self._comp_id,
                    self.period, k.mass, k.gravity, k.J, k.A_pinv, k.j_r, k.dirs, self._ax, lo, hi,
                    self.speed_limits is not None, self._act, w, e, v, T, clipped)
         custom = np.flatnonzero(self._comp_id < 0)

@@ -242,7 +242,8 @@ def load_vehicle(spec: str | Path | Vehicle) -> Vehicle:
         try:
             content = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
-            why = exc.strerror if isinstance(exc, OSError) else "it looks binary or is in another encoding"
+            binary = "it looks binary or is in another encoding"
+            why = (exc.strerror or str(exc)) if isinstance(exc, OSError) else binary
             raise ParameterError("vehicle", text, "a readable UTF-8 TOML vehicle file", why) from None
         return Vehicle.from_toml(content, source=str(path))
     return preset(text)

@@ -42,6 +42,7 @@ import math
 import os
 import warnings
 from collections.abc import Iterator
+from typing import TypedDict, Unpack
 
 import mujoco
 import numpy as np
@@ -59,6 +60,7 @@ __all__ = [
     "PLANT_STEP_MAX",
     "check_plant_step",
     "mass_split",
+    "ModelOptions",
     "mjcf",
     "model_spec",
     "quat_from_matrix",
@@ -422,17 +424,26 @@ def model_spec(
     return spec
 
 
-def mjcf(
-    vehicle: Vehicle,
-    *,
-    plant_step: float = 0.001,
-    integrator: str = "RK4",
-    ground: bool = False,
-    offscreen: tuple[int, int] = (640, 480),
-    rotor_radius: float | None = None,
-    rotor_time_constant: float | None = None,
-    rotors: str = "each",
-) -> str:
+class ModelOptions(TypedDict, total=False):
+    """The keyword options of :func:`model_spec` (their meaning and defaults are documented there), which
+    :func:`mjcf` passes on as they are.
+
+    Parameters
+    ----------
+    plant_step, integrator, ground, offscreen, rotor_radius, rotor_time_constant, rotors
+        As :func:`model_spec`.
+    """
+
+    plant_step: float
+    integrator: str
+    ground: bool
+    offscreen: tuple[int, int]
+    rotor_radius: float | None
+    rotor_time_constant: float | None
+    rotors: str
+
+
+def mjcf(vehicle: Vehicle, **options: Unpack[ModelOptions]) -> str:
     """The model of ``vehicle`` written as MJCF text (:meth:`mujoco.MjSpec.to_xml` of :func:`model_spec`).
 
     Takes the parameters of :func:`model_spec`.  MuJoCo's XML writer prints numbers with 6
@@ -443,16 +454,18 @@ def mjcf(
 
     Parameters
     ----------
-    vehicle, plant_step, integrator, ground, offscreen, rotor_radius, rotor_time_constant, rotors
-        As :func:`model_spec`.
+    vehicle : Vehicle
+        The parameters; nothing else is read.
+    **options
+        The keyword options of :func:`model_spec` (:class:`ModelOptions`: plant_step, integrator, ground,
+        offscreen, rotor_radius, rotor_time_constant, rotors), with its defaults.
 
     Raises
     ------
     ParameterError
         As :func:`model_spec`.
     """
-    spec = model_spec(vehicle, plant_step=plant_step, integrator=integrator, ground=ground, offscreen=offscreen,
-                      rotor_radius=rotor_radius, rotor_time_constant=rotor_time_constant, rotors=rotors)
+    spec = model_spec(vehicle, **options)
     with _xml_digits(17):
         return spec.to_xml()
 

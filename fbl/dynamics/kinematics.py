@@ -34,6 +34,8 @@ call for a 3 x 3 product) and numba inlines them into their callers.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numba import njit
 
@@ -111,19 +113,15 @@ def axes(sequence: str) -> np.ndarray:
 
 # ---------------------------------------------------------- batch wrappers
 # of the one-attitude kernels of fbl.kernels.euler
-@njit(cache=True, error_model="numpy")
-def _rotation_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
-    out = np.empty((eta.shape[0], 3, 3))
-    for b in range(eta.shape[0]):
-        _store_m3(out[b], _rotation_k(eta[b], ax))
-    return out
+_ROTATION, _W = 0, 1  # which matrix _matrix_b builds
 
 
 @njit(cache=True, error_model="numpy")
-def _W_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
+def _matrix_b(eta: np.ndarray, ax: np.ndarray, which: int) -> np.ndarray:
+    """R(eta) (``which = _ROTATION``) or W(eta) (``_W``) of every attitude of the batch, (B, 3, 3)."""
     out = np.empty((eta.shape[0], 3, 3))
     for b in range(eta.shape[0]):
-        _store_m3(out[b], _W_k(eta[b], ax))
+        _store_m3(out[b], _rotation_k(eta[b], ax) if which == _ROTATION else _W_k(eta[b], ax))
     return out
 
 
@@ -161,6 +159,14 @@ def _flat(a: np.ndarray, tail: tuple[int, ...], name: str) -> tuple[np.ndarray, 
         raise ParameterError(name, a.shape, f"an array whose trailing shape is {tail}")
     lead = a.shape[: a.ndim - len(tail)]
     return np.ascontiguousarray(a.reshape((-1,) + tail)), lead
+
+
+def _per_attitude(batch: Callable[..., np.ndarray], eta: np.ndarray, sequence: str, tail: tuple[int, ...],
+                  *args: int) -> np.ndarray:
+    """``batch`` (a ``_*_b`` wrapper above) on the attitudes eta (..., 3): flattened to (B, 3), the result's
+    trailing shape ``tail``, the leading axes restored."""
+    e, lead = _flat(eta, (3,), "eta")
+    return batch(e, axes(sequence), *args).reshape(lead + tail)
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -240,8 +246,7 @@ def rotation(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
     -------
     ndarray, shape (..., 3, 3)
     """
-    e, lead = _flat(eta, (3,), "eta")
-    return _rotation_b(e, axes(sequence)).reshape(lead + (3, 3))
+    return _per_attitude(_matrix_b, eta, sequence, (3, 3), _ROTATION)
 
 
 def W(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
@@ -252,18 +257,14 @@ def W(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
 
     Parameters
     ----------
-    eta : ndarray, shape (..., 3)
-        Euler angles [rad] in the paper's order: ``eta[0]`` is the angle of the sequence's last rotation (closest to
-        the body), ``eta[2]`` of its first; for ZYX eta = [phi, theta, psi] (roll, pitch, yaw).
-    sequence : str, default "ZYX"
-        Euler sequence, one of ``SEQUENCES`` (six Tait-Bryan, six proper Euler; case-insensitive).
+    eta, sequence
+        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
 
     Returns
     -------
     ndarray, shape (..., 3, 3)
     """
-    e, lead = _flat(eta, (3,), "eta")
-    return _W_b(e, axes(sequence)).reshape(lead + (3, 3))
+    return _per_attitude(_matrix_b, eta, sequence, (3, 3), _W)
 
 
 def dW_deta(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
@@ -274,18 +275,14 @@ def dW_deta(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
 
     Parameters
     ----------
-    eta : ndarray, shape (..., 3)
-        Euler angles [rad] in the paper's order: ``eta[0]`` is the angle of the sequence's last rotation (closest to
-        the body), ``eta[2]`` of its first; for ZYX eta = [phi, theta, psi] (roll, pitch, yaw).
-    sequence : str, default "ZYX"
-        Euler sequence, one of ``SEQUENCES`` (six Tait-Bryan, six proper Euler; case-insensitive).
+    eta, sequence
+        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
 
     Returns
     -------
     ndarray, shape (..., 3, 3, 3)
     """
-    e, lead = _flat(eta, (3,), "eta")
-    return _dW_b(e, axes(sequence)).reshape(lead + (3, 3, 3))
+    return _per_attitude(_dW_b, eta, sequence, (3, 3, 3))
 
 
 def W_dot(eta: np.ndarray, eta_dot: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
@@ -293,13 +290,10 @@ def W_dot(eta: np.ndarray, eta_dot: np.ndarray, sequence: str = DEFAULT_SEQUENCE
 
     Parameters
     ----------
-    eta : ndarray, shape (..., 3)
-        Euler angles [rad] in the paper's order: ``eta[0]`` is the angle of the sequence's last rotation (closest to
-        the body), ``eta[2]`` of its first; for ZYX eta = [phi, theta, psi] (roll, pitch, yaw).
+    eta, sequence
+        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
     eta_dot : ndarray, shape (..., 3)
         Euler-angle rates [rad/s].
-    sequence : str, default "ZYX"
-        Euler sequence, one of ``SEQUENCES`` (six Tait-Bryan, six proper Euler; case-insensitive).
 
     Returns
     -------
@@ -313,18 +307,14 @@ def det_W(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
 
     Parameters
     ----------
-    eta : ndarray, shape (..., 3)
-        Euler angles [rad] in the paper's order: ``eta[0]`` is the angle of the sequence's last rotation (closest to
-        the body), ``eta[2]`` of its first; for ZYX eta = [phi, theta, psi] (roll, pitch, yaw).
-    sequence : str, default "ZYX"
-        Euler sequence, one of ``SEQUENCES`` (six Tait-Bryan, six proper Euler; case-insensitive).
+    eta, sequence
+        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
 
     Returns
     -------
     ndarray, shape (...)
     """
-    e, lead = _flat(eta, (3,), "eta")
-    return _det_W_b(e, axes(sequence)).reshape(lead)
+    return _per_attitude(_det_W_b, eta, sequence, ())
 
 
 def check_regular(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE, t: float | None = None) -> None:
@@ -332,11 +322,8 @@ def check_regular(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE, t: float | 
 
     Parameters
     ----------
-    eta : ndarray, shape (..., 3)
-        Euler angles [rad] in the paper's order: ``eta[0]`` is the angle of the sequence's last rotation (closest to
-        the body), ``eta[2]`` of its first; for ZYX eta = [phi, theta, psi] (roll, pitch, yaw).
-    sequence : str, default "ZYX"
-        Euler sequence, one of ``SEQUENCES`` (six Tait-Bryan, six proper Euler; case-insensitive).
+    eta, sequence
+        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
     t : float, optional
         Simulated time [s] reported in the error (``None``: not known).
 
@@ -356,11 +343,8 @@ def W_inv(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
 
     Parameters
     ----------
-    eta : ndarray, shape (..., 3)
-        Euler angles [rad] in the paper's order: ``eta[0]`` is the angle of the sequence's last rotation (closest to
-        the body), ``eta[2]`` of its first; for ZYX eta = [phi, theta, psi] (roll, pitch, yaw).
-    sequence : str, default "ZYX"
-        Euler sequence, one of ``SEQUENCES`` (six Tait-Bryan, six proper Euler; case-insensitive).
+    eta, sequence
+        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
 
     Returns
     -------

@@ -26,6 +26,7 @@ member did); the simulation loop checks ``det W`` and stops that member.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numba import njit
@@ -45,6 +46,7 @@ __all__ = [
     "coriolis_closed_form",
     "gyroscopic_torque",
     "Model",
+    "ModelConstructor",
     "NewtonEuler",
     "LiteratureEL",
     "CorrectedEL",
@@ -90,12 +92,8 @@ def rotated_inertia(eta: np.ndarray, J: np.ndarray, sequence: str = kin.DEFAULT_
 
     Parameters
     ----------
-    eta : ndarray, shape (..., 3)
-        Euler angles [rad] (order of :mod:`fbl.dynamics.kinematics`: for ZYX [phi, theta, psi]).
-    J : ndarray, shape (3, 3)
-        Body inertia matrix [kg m^2] (constant, symmetric).
-    sequence : str, default "ZYX"
-        Euler sequence of eta (one of :data:`fbl.dynamics.kinematics.SEQUENCES`).
+    eta, J, sequence
+        As for :func:`coriolis`: Euler angles [rad] (..., 3), body inertia [kg m^2] (3, 3), Euler sequence.
 
     Returns
     -------
@@ -141,14 +139,8 @@ def coriolis_closed_form(eta: np.ndarray, eta_dot: np.ndarray, J: np.ndarray,
 
     Parameters
     ----------
-    eta : ndarray, shape (..., 3)
-        Euler angles [rad] (order of :mod:`fbl.dynamics.kinematics`: for ZYX [phi, theta, psi]).
-    eta_dot : ndarray, shape (..., 3)
-        Euler-angle rates [rad/s].
-    J : ndarray, shape (3, 3)
-        Body inertia matrix [kg m^2] (constant, symmetric).
-    sequence : str, default "ZYX"
-        Euler sequence of eta (one of :data:`fbl.dynamics.kinematics.SEQUENCES`).
+    eta, eta_dot, J, sequence
+        As for :func:`coriolis`.
 
     Returns
     -------
@@ -293,55 +285,36 @@ class Model:
         return _convert_b(self.model_id, q2, kin.axes(self.sequence), False).reshape(np.shape(q))
 
 
-def NewtonEuler(vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> Model:
-    """N-E model (eqs. 2-3) with state ``[p, v_body, eta, omega]``.
+class ModelConstructor(Protocol):
+    """What :data:`NewtonEuler`, :data:`LiteratureEL` and :data:`CorrectedEL` are: ``(vehicle, sequence) -> Model``."""
 
-    Parameters
-    ----------
-    vehicle : Vehicle
-        Mass, inertia, rotor layout and coefficients.
-    sequence : str, default "ZYX"
-        Euler sequence of eta (one of :data:`fbl.dynamics.kinematics.SEQUENCES`).
-
-    Returns
-    -------
-    Model
-    """
-    return Model(vehicle, sequence, "ne")
+    def __call__(self, vehicle: Vehicle, sequence: str = ...) -> Model: ...
 
 
-def LiteratureEL(vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> Model:
-    """Literature E-L model (eqs. 4, 12): ``J_R eta_ddot + C eta_dot = M``.
+def _constructor(name: str, function: str, summary: str) -> ModelConstructor:
+    """The constructor ``function(vehicle, sequence="ZYX")`` of the model ``name``: ``Model(vehicle, sequence,
+    name)``, documented (``help``) like a function of its own."""
 
-    Parameters
-    ----------
-    vehicle : Vehicle
-        Mass, inertia, rotor layout and coefficients.
-    sequence : str, default "ZYX"
-        Euler sequence of eta (one of :data:`fbl.dynamics.kinematics.SEQUENCES`).
+    def construct(vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> Model:
+        return Model(vehicle, sequence, name)
 
-    Returns
-    -------
-    Model
-    """
-    return Model(vehicle, sequence, "el")
+    construct.__name__ = construct.__qualname__ = function
+    construct.__doc__ = (f"{summary}: ``Model(vehicle, sequence, {name!r})``.\n\n"
+                         "Parameters\n----------\nvehicle : Vehicle\n"
+                         "    Mass, inertia, rotor layout and coefficients.\n"
+                         'sequence : str, default "ZYX"\n    Euler sequence of eta (one of '
+                         ":data:`fbl.dynamics.kinematics.SEQUENCES`).\n\nReturns\n-------\nModel\n")
+    return construct
 
 
-def CorrectedEL(vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> Model:
-    """Corrected E-L model, c-E-L (eq. 32): ``J_R eta_ddot + C eta_dot = W^T M``.
-
-    Parameters
-    ----------
-    vehicle : Vehicle
-        Mass, inertia, rotor layout and coefficients.
-    sequence : str, default "ZYX"
-        Euler sequence of eta (one of :data:`fbl.dynamics.kinematics.SEQUENCES`).
-
-    Returns
-    -------
-    Model
-    """
-    return Model(vehicle, sequence, "cel")
+#: N-E model (eqs. 2-3) with state ``[p, v_body, eta, omega]``: ``NewtonEuler(vehicle, sequence="ZYX")``.
+NewtonEuler = _constructor("ne", "NewtonEuler", "N-E model (eqs. 2-3) with state ``[p, v_body, eta, omega]``")
+#: Literature E-L model (eqs. 4, 12): ``J_R eta_ddot + C eta_dot = M``.
+LiteratureEL = _constructor("el", "LiteratureEL",
+                            "Literature E-L model (eqs. 4, 12): ``J_R eta_ddot + C eta_dot = M``")
+#: Corrected E-L model, c-E-L (eq. 32): ``J_R eta_ddot + C eta_dot = W^T M``.
+CorrectedEL = _constructor("cel", "CorrectedEL",
+                           "Corrected E-L model, c-E-L (eq. 32): ``J_R eta_ddot + C eta_dot = W^T M``")
 
 
 def make_model(name: str, vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE) -> Model:
@@ -351,10 +324,8 @@ def make_model(name: str, vehicle: Vehicle, sequence: str = kin.DEFAULT_SEQUENCE
     ----------
     name : {"ne", "el", "cel"}
         N-E (eqs. 2-3), literature E-L (eq. 12) or corrected E-L (eq. 32).
-    vehicle : Vehicle
-        Mass, inertia, rotor layout and coefficients.
-    sequence : str, default "ZYX"
-        Euler sequence of eta (one of :data:`fbl.dynamics.kinematics.SEQUENCES`).
+    vehicle, sequence
+        As for :class:`Model`.
 
     Returns
     -------

@@ -81,16 +81,9 @@ def make_trajectory(name: str, radius: float = _HELIX["radius"].default, rate: f
 
     Parameters
     ----------
-    name : str
-        One of :data:`TRAJECTORIES` (``"helix"``, ``"hover"``, ``"circle"``, ``"lissajous"``).
-    radius : float
-        Helix and circle radius [m]; the Lissajous figure's size (half-widths ``radius / 2.5``, ``radius / 5``).
-    rate : float
-        Angular rate along the path [rad/s].
-    climb : float
-        Climb rate [m/s] (helix only).
-    yaw : str or float
-        ``"tangent"`` (heading along the path) or a constant heading [rad].
+    name, radius, rate, climb, yaw
+        As the fields of :class:`TrajectorySpec`: the name, radius [m], angular rate [rad/s], climb rate [m/s],
+        ``"tangent"`` or a heading [rad].
 
     Returns
     -------

@@ -154,16 +154,17 @@ class Gains:
         return tuple(np.ascontiguousarray(np.broadcast_to(getattr(self, n), (batch_size, 3))) for n in _GAIN_NAMES)
 
     def take(self, index: np.ndarray) -> Gains:
-        """The gains of the batch members ``index``.
+        """The gains of the batch members ``index`` (numpy indexing of the batch axis: ints or a mask).
 
         Parameters
         ----------
         index : ndarray of int or bool
-            Members to keep (numpy indexing of the batch axis).
+            Members whose gains to keep.
 
         Returns
         -------
         Gains
+            Each gain (len(index), 3).
         """
         return Gains(*(g[index] for g in self.full(self.batch_size)))
 
@@ -437,10 +438,8 @@ class Controller:
 
         Parameters
         ----------
-        q : ndarray, shape (B, 12)
-            Measured generalized state [p, p_dot, eta, eta_dot] (m, m/s, rad, rad/s).
-        ref : Reference
-            The reference at this tick (batch B or 1; :class:`trajectories.reference.Reference`).
+        q, ref
+            As for :meth:`command`.
 
         Returns
         -------
@@ -455,10 +454,8 @@ class Controller:
 
         Parameters
         ----------
-        q : ndarray, shape (B, 12)
-            Measured generalized state [p, p_dot, eta, eta_dot] (m, m/s, rad, rad/s).
-        ref : Reference
-            The reference at this tick (batch B or 1; :class:`trajectories.reference.Reference`).
+        q, ref
+            As for :meth:`command`: the measured generalized state (B, 12) and the reference at this tick.
 
         Returns
         -------

@@ -276,7 +276,7 @@ def dW_deta(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
     Parameters
     ----------
     eta, sequence
-        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
+        As for :func:`W`, whose partial derivatives these are.
 
     Returns
     -------
@@ -308,7 +308,7 @@ def det_W(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
     Parameters
     ----------
     eta, sequence
-        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
+        As for :func:`W`, whose determinant this is.
 
     Returns
     -------
@@ -323,7 +323,7 @@ def check_regular(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE, t: float | 
     Parameters
     ----------
     eta, sequence
-        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
+        As for :func:`det_W`, which is checked.
     t : float, optional
         Simulated time [s] reported in the error (``None``: not known).
 
@@ -344,7 +344,7 @@ def W_inv(eta: np.ndarray, sequence: str = DEFAULT_SEQUENCE) -> np.ndarray:
     Parameters
     ----------
     eta, sequence
-        As for :func:`rotation`: Euler angles [rad], shape (..., 3), in the paper's order, and the sequence.
+        As for :func:`W`, whose inverse this is.
 
     Returns
     -------

@@ -101,10 +101,10 @@ def _crazyflie() -> Vehicle:
 
 
 def _crazyflie_brushless() -> Vehicle:
-    return Vehicle(
-        name="crazyflie-brushless", mass=0.044, inertia=np.diag([3.3e-5, 3.6e-5, 5.9e-5]),
-        rotor_positions=0.043 * _ROTORPY_X, rotor_directions=_ROTORPY_DIRS, k_f=4.052e-8, k_m=7.8e-10,
-        rotor_inertia=3.5e-8, motor_time_constant=0.05, max_rotor_speed=3100.0,
+    # the Crazyflie 2.x's rotor layout, k_m and rotor inertia, carried over (the notes say where from)
+    return _crazyflie().replace(
+        name="crazyflie-brushless", mass=0.044, inertia=np.diag([3.3e-5, 3.6e-5, 5.9e-5]), k_f=4.052e-8,
+        motor_time_constant=0.05, max_rotor_speed=3100.0,
         source="RotorPy rotorpy/vehicles/crazyfliebrushless_params.py (Crazyflie 2.1 Brushless with propeller "
                "guards: mass, inertia, k_eta, tau_m, rotor_speed_max), which cites Grafe et al. 2026, "
                "arXiv 2603.05944",

@@ -207,7 +207,7 @@ class Vehicle:
         Parameters
         ----------
         rotor_speeds : ndarray, shape (B, n)
-            Rotor speeds w [rad/s], signed as the commands (>= 0 for a normal rotor).
+            As for :meth:`wrench` [rad/s].
 
         Returns
         -------
@@ -240,10 +240,8 @@ class Vehicle:
 
         Parameters
         ----------
-        thrust : ndarray, shape (B,)
-            Total thrust T [N] along body z.
-        torque : ndarray, shape (B, 3)
-            Body torque M [N m].
+        thrust, torque
+            As for :meth:`rotor_speeds_squared`: T [N], (B,), and M [N m], (B, 3).
 
         Returns
         -------

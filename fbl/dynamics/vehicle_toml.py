@@ -115,12 +115,10 @@ def from_toml(text: str, *, source: str = "<string>", cls: type[Vehicle] = Vehic
 
     Parameters
     ----------
-    text : str
-        The TOML text (the form :func:`to_toml` writes).
-    source : str, default "<string>"
-        Where the text comes from (a file name), for the error messages.
-    cls : type, default Vehicle
-        The class to build (a subclass of :class:`~fbl.dynamics.vehicle.Vehicle`).
+    text, source
+        As for :meth:`Vehicle.from_toml <fbl.dynamics.vehicle.Vehicle.from_toml>`.
+    cls
+        As for :func:`from_dict`.
 
     Returns
     -------
@@ -132,15 +130,14 @@ def from_toml(text: str, *, source: str = "<string>", cls: type[Vehicle] = Vehic
         raise ParameterError(f"{source}", "<TOML>", "valid TOML", str(exc)) from exc
     return from_dict(data, source=source, cls=cls)
 
+
 def from_dict(data: dict, *, source: str = "<dict>", cls: type[Vehicle] = Vehicle) -> Vehicle:
     """Build a vehicle from the dictionary form of the TOML file.
 
     Parameters
     ----------
-    data : dict
-        The parsed TOML: ``name``, ``mass``, ``inertia``, ``k_f``, ``k_m`` and ``rotor`` required.
-    source : str, default "<dict>"
-        Where the data comes from, for the error messages.
+    data, source
+        As for :meth:`Vehicle.from_dict <fbl.dynamics.vehicle.Vehicle.from_dict>`.
     cls : type, default Vehicle
         The class to build (a subclass of :class:`~fbl.dynamics.vehicle.Vehicle`).
 

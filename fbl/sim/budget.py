@@ -191,8 +191,8 @@ def check_count(name: str, value: object, low: int = 1, high: int = MAX_GRID_POI
     -------
     int
     """
-    ok = (not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(value)
-          and float(value).is_integer() and low <= value <= high)
+    ok = (not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(float(value))
+          and float(value).is_integer() and low <= float(value) <= high)
     if not ok:
         raise ParameterError(name, value, f"an integer in [{low}, {high:g}]")
     return int(value)  # type: ignore[call-overload]

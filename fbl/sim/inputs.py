@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol, runtime_checkable
@@ -62,8 +63,13 @@ TABLE_TIME_TOL = 1e-9
 class RotorInput(Protocol):
     """What the integrators need from an input: ``u(t) -> t.shape + (n,)`` rotor speeds [rad/s]."""
 
-    name: str
-    n_rotors: int
+    @property
+    def name(self) -> str:
+        """The input's name in results."""
+
+    @property
+    def n_rotors(self) -> int:
+        """Rotors the input drives."""
 
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
         """Rotor speeds [rad/s] at time(s) ``t`` [s]."""
@@ -424,7 +430,7 @@ def read_rotor_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ------------------------------------------------------------------- registry
-INPUTS = {"paper": paper_input, "bounded": bounded_input}
+INPUTS: dict[str, Callable[[Vehicle], RotorInput]] = {"paper": paper_input, "bounded": bounded_input}
 """Named open-loop inputs: name -> factory ``f(vehicle) -> input``."""
 
 

@@ -33,7 +33,7 @@ over the batch; a user callable gets a :class:`~fbl.control.compensation.Compens
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -119,11 +119,11 @@ class Gains:
         Outer position derivative gain [1/s].
     """
 
-    kp: np.ndarray | float = 400.0
-    ki: np.ndarray | float = 8e3
-    kd: np.ndarray | float = 40.0
-    kp_pos: np.ndarray | float = 4.0
-    kd_pos: np.ndarray | float = 4.0
+    kp: np.ndarray | float = field(default=400.0, metadata={"help": "attitude K_p", "unit": "1/s^2"})
+    ki: np.ndarray | float = field(default=8e3, metadata={"help": "attitude K_i", "unit": "1/s^3"})
+    kd: np.ndarray | float = field(default=40.0, metadata={"help": "attitude K_d", "unit": "1/s"})
+    kp_pos: np.ndarray | float = field(default=4.0, metadata={"help": "position K_p", "unit": "1/s^2"})
+    kd_pos: np.ndarray | float = field(default=4.0, metadata={"help": "position K_d", "unit": "1/s"})
 
     def __post_init__(self) -> None:
         for name in _GAIN_NAMES:

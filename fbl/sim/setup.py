@@ -87,18 +87,25 @@ class FlightSetup:
         otherwise (:attr:`allocation_mode`).
     """
 
-    vehicle: Vehicle
-    trajectory: Trajectory
-    duration: float = 10.0
-    plant: str = "analytic"
-    rate: float = 1000.0
-    plant_step: float = 1e-3
-    integrator: str = "rk4"
-    sequence: str = kin.DEFAULT_SEQUENCE
-    start: str = "reference"
-    kick: tuple[float, float, float] = (0.02, 0.02, 0.02)
-    detector: DetectorSettings = field(default_factory=DetectorSettings)
-    allocation: str = "auto"
+    vehicle: Vehicle = field(metadata={"help": "preset name or vehicle .toml file"})
+    trajectory: Trajectory = field(metadata={"help": "reference trajectory"})
+    duration: float = field(default=10.0, metadata={"help": "flight time", "unit": "s"})
+    plant: str = field(default="analytic", metadata={
+        "help": "analytic: the paper's N-E truth plant; analytic-rotors: N-E with rotor dynamics (reaction torque, "
+                "motor lag); mujoco: multibody simulation of the same vehicle"})
+    rate: float = field(default=1000.0, metadata={"help": "controller rate", "unit": "Hz", "note": "(zero-order hold)"})
+    plant_step: float = field(default=1e-3, metadata={"help": "plant integration step", "unit": "s"})
+    integrator: str = field(default="rk4", metadata={"help": "plant integrator"})
+    sequence: str = field(default=kin.DEFAULT_SEQUENCE, metadata={"help": "Euler sequence of eta"})
+    start: str = field(default="reference", metadata={
+        "help": "start on the reference (matched state) or at rest at its first point"})
+    kick: tuple[float, float, float] = field(default=(0.02, 0.02, 0.02), metadata={
+        "help": "initial attitude perturbation that excites the attitude modes", "unit": "rad"})
+    detector: DetectorSettings = field(default_factory=DetectorSettings, metadata={"help": "divergence detector"})
+    allocation: str = field(default="auto", metadata={
+        "help": "rotor allocation: static (w^2 = A^+ [T, M], the paper's), reaction (also inverts the rotors' "
+                "reaction torque and the motor lag's share of the yaw torque); auto: reaction on the plants with "
+                "rotor dynamics when J_r > 0, static otherwise"})
 
     def __post_init__(self) -> None:
         """Check every field at construction (a bad one fails here, naming it, not later at fly time)."""

@@ -81,7 +81,7 @@ Why ``amplitude = 0.1 rad`` and ``decay_tol = 0.05 1/s`` (the defaults):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -131,13 +131,18 @@ class DetectorSettings:
         Standard errors of the fitted growth rate in that bound.
     """
 
-    window: float = 0.5
+    window: float = field(default=0.5, metadata={"help": "envelope window", "unit": "s"})
     fit_from: float = 0.5
-    sigma_tol: float = 1e-3
+    sigma_tol: float = field(default=1e-3, metadata={"help": "growth rate above which a run is unstable",
+                                                      "unit": "1/s"})
     floor: float = 1e-9
-    error_bound: float = 1.0
-    amplitude: float = 0.1
-    decay_tol: float = 0.05
+    error_bound: float = field(default=1.0, metadata={"help": "attitude error at which a run is stopped as diverged",
+                                                       "unit": "rad"})
+    amplitude: float = field(default=0.1, metadata={
+        "help": "attitude-error envelope above which a run that does not decay is a limit cycle", "unit": "rad",
+        "note": "(not stable)"})
+    decay_tol: float = field(default=0.05, metadata={
+        "help": "decay rate a run above the amplitude must exceed to count as decaying", "unit": "1/s"})
     growth_factor: float = 2.0
     early: bool = False
     early_windows: int = 6

@@ -158,15 +158,16 @@ class Flight:
                 "warnings": self.warnings()}
 
 
-def fly_one(setup: FlightSetup, comp: str, kp: float = Gains.kp, ki: float = Gains.ki, kd: float = Gains.kd,
-            kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos, trajectory_name: str = "helix",
+def fly_one(setup: FlightSetup, comp: str, gains: Gains | None = None, trajectory_name: str = "helix",
             progress: object | None = None) -> Flight:
-    """Fly one configuration on ``setup`` and record every tick (see :class:`Flight`)."""
+    """Fly one configuration (``gains``: one set, default :class:`Gains`) on ``setup`` and record every tick (see
+    :class:`Flight`)."""
     from plants import make_plant
 
-    gains = {"kp": float(kp), "ki": float(ki), "kd": float(kd), "kp_pos": float(kp_pos), "kd_pos": float(kd_pos)}
-    ctrl = Controller(setup.vehicle, Gains(**gains), comp, setup.sequence, setup.rate,
-                      allocation=setup.allocation)
+    gains = Gains() if gains is None else gains
+    if gains.batch_size != 1:
+        raise ParameterError("gains", gains.batch_size, "one set of gains (batch size 1)")
+    ctrl = Controller(setup.vehicle, gains, comp, setup.sequence, setup.rate, allocation=setup.allocation)
     plant = make_plant(setup.plant, setup.vehicle, 1, setup.sequence, setup.plant_step, setup.integrator)
     # a plant that reports its rotors' speeds is wrapped to record them too; the others (the analytic N-E plant,
     # so that the recorded flight runs in the fused kernel; a lumped MuJoCo plant) are not: fly() records the
@@ -184,7 +185,9 @@ def fly_one(setup: FlightSetup, comp: str, kp: float = Gains.kp, ki: float = Gai
         w = res.rotor_speeds[:, 0]
         flown = np.isfinite(w).all(axis=1)
         w_cmd, w_act = w[: int(np.argmin(flown)) if not flown.all() else len(w)], None
-    return Flight(setup, comp, gains, trajectory_name, res, w_cmd, w_act)
+    recorded = {name: float(a.flat[0]) if np.all(a == a.flat[0]) else a[0].tolist()  # a number where it is one
+                for name, a in ((name, np.asarray(v)) for name, v in vars(gains).items())}
+    return Flight(setup, comp, recorded, trajectory_name, res, w_cmd, w_act)
 
 
 # --------------------------------------------------------------------------------------------- CSV

@@ -10,8 +10,9 @@ the path, or a constant heading [rad]); the other shapes are derived from the sa
 from __future__ import annotations
 
 import inspect
+import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
 
 from fbl.errors import ParameterError
@@ -113,20 +114,29 @@ class TrajectorySpec:
         One of :data:`TRAJECTORIES` (``"helix"``, ``"hover"``, ``"circle"``, ``"lissajous"``).
     radius : float
         Helix and circle radius [m]; the Lissajous figure's size (half-widths ``radius / 2.5``, ``radius / 5``).
-    rate : float
-        Angular rate along the path [rad/s].
+    helix_rate : float
+        Angular rate along the path [rad/s] (the helix's W; ``rate`` before, still readable).
     climb : float
         Climb rate [m/s] (helix only).
     yaw : str or float
         ``"tangent"`` (heading along the path) or a constant heading [rad].
     """
 
-    name: str = TrajectoryName.HELIX.value
-    radius: float = _HELIX["radius"].default
-    rate: float = _HELIX["rate"].default
-    climb: float = _HELIX["climb"].default
-    yaw: str | float = _HELIX["yaw"].default
+    name: str = field(default=TrajectoryName.HELIX.value, metadata={"help": "reference trajectory"})
+    radius: float = field(default=_HELIX["radius"].default, metadata={"help": "helix radius", "unit": "m"})
+    helix_rate: float = field(default=_HELIX["rate"].default, metadata={"help": "helix angular rate",
+                                                                        "unit": "rad/s"})
+    climb: float = field(default=_HELIX["climb"].default, metadata={"help": "helix climb rate", "unit": "m/s"})
+    yaw: str | float = field(default=_HELIX["yaw"].default, metadata={
+        "help": "'tangent' (heading along the path) or a constant heading", "unit": "rad"})
+
+    @property
+    def rate(self) -> float:
+        """Deprecated spelling of :attr:`helix_rate` [rad/s] (a control rate is :attr:`FlightSetup.rate`)."""
+        warnings.warn("TrajectorySpec.rate is deprecated: use TrajectorySpec.helix_rate", DeprecationWarning,
+                      stacklevel=2)
+        return self.helix_rate
 
     def build(self) -> Trajectory:
         """The trajectory (:func:`make_trajectory`)."""
-        return make_trajectory(self.name, self.radius, self.rate, self.climb, self.yaw)
+        return make_trajectory(self.name, self.radius, self.helix_rate, self.climb, self.yaw)

@@ -14,7 +14,7 @@ import importlib
 import sys
 from pathlib import Path
 
-from fbl.cli.config import HelpFormatter, add_config_option, parse_args
+from fbl.cli.config import CommandParser, add_config_option, parse_args
 from fbl.errors import FblError
 
 #: Exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
@@ -37,18 +37,19 @@ COMMAND_MODULES = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def build_parser() -> CommandParser:
+    """The ``fbl`` parser: one subcommand per module of :data:`COMMAND_MODULES`, each with ``--config``."""
+    parser = CommandParser(
         prog="fbl",
         description="Feedback-linearization control of multirotors: E-L versus corrected E-L (Martini et al. 2024).",
     )
     parser.add_argument("--version", action="version", version=_version_line())
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=CommandParser)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
-    for command_parser in sub.choices.values():  # every command reads a TOML file (fbl.cli.config)
+    parser.commands = {name: command for name, command in sub.choices.items() if isinstance(command, CommandParser)}
+    for command_parser in parser.commands.values():  # every command reads a TOML file (fbl.cli.config)
         add_config_option(command_parser)
-        command_parser.formatter_class = HelpFormatter  # defaults shown as typed, never "(default: None)"
     return parser
 
 

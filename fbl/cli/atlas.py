@@ -1,4 +1,10 @@
-"""``fbl atlas``: E-L's penalty over a vehicle's whole (K_p, K_d) plane and helix tilt, from linear theory.
+"""``fbl atlas``: E-L's penalty over the (K_p, K_d) plane and helix tilt (linear theory).
+
+For every (tilt, K_p, K_d), the K_i boundary of E-L and of c-E-L from the sampled closed loop linearised at the
+yaw-tangent helix's relative equilibrium (one batched linearisation), and the penalty 1 - K_i,EL / K_i,cEL.
+Default gain ranges from the vehicle's rotor authority, motor lag and the sampling.
+
+E-L's penalty over a vehicle's whole (K_p, K_d) plane and helix tilt, from linear theory.
 
 Parse -> :class:`AtlasSpec` -> :func:`run`.  The study is :mod:`sweeps.atlas`.
 """
@@ -10,31 +16,22 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from fbl.cli.common import (
-    DEFAULT_VEHICLE,
-    Formatter,
-    OutputSpec,
-    add_output_options,
-    add_rate_option,
-    add_vehicle_option,
-    as_command,
-    emit_json,
-    output_dir,
-    output_from_args,
-)
+from fbl.cli import common
+from fbl.cli.common import OutputSpec, emit_json, output_dir, scalar_gains
 from fbl.control.controller import Gains
-from fbl.dynamics import kinematics as kin
 from fbl.dynamics.integrators import INTEGRATORS
-from fbl.dynamics.vehicle import load_vehicle
 from fbl.errors import ParameterError
 from fbl.sim.setup import FlightSetup
 from trajectories.registry import TrajectorySpec
 
 #: The plants the atlas linearises (:data:`fbl.analysis.linear_engine.LINEAR_PLANTS`).
 ATLAS_PLANTS = ("analytic", "analytic-rotors")
+#: The plant the atlas linearises by default.
+DEFAULT_PLANT = "analytic-rotors"
 #: The most cells one atlas may have (tilts x K_p x K_d x 2 compensations): each cell holds two (N, N) Jacobians
 #: (~8 kB); 2^20 cells are ~9 GB.
 MAX_CELLS = 1 << 20
@@ -42,23 +39,18 @@ MAX_CELLS = 1 << 20
 
 @dataclass(frozen=True)
 class AtlasSpec:
-    """One atlas (:func:`sweeps.atlas.atlas`): vehicle (preset or .toml), tilts [deg], the K_p and K_d grids as
-    (min, max, n) log ranges (None: the vehicle's defaults), the plant, the helix, position gains, timing, and
-    ``verify`` cells checked by simulated bisection (``verify_duration`` [s] flights, draw ``seed``)."""
+    """One atlas (:func:`sweeps.atlas.atlas`): the ``setup`` (vehicle, preset or .toml; plant, controller rate [Hz],
+    plant step [s], integrator, Euler sequence; its reference the ``helix`` whose radius [m] and climb [m/s] every
+    tilt's helix has), tilts [deg], the K_p and K_d grids as (min, max, n) log ranges (None: the vehicle's
+    defaults), the position ``gains`` (K_p, K_i and K_d are the grids), and ``verify`` cells checked by simulated
+    bisection (``verify_duration`` [s] flights, draw ``seed``)."""
 
-    vehicle: str = DEFAULT_VEHICLE
+    setup: FlightSetup
+    helix: TrajectorySpec = TrajectorySpec()
     tilts: tuple[float, ...] = (0.0, 15.0, 30.0, 45.0)
     kp_range: tuple[float, float, int] | None = None
     kd_range: tuple[float, float, int] | None = None
-    plant: str = "analytic-rotors"
-    radius: float = TrajectorySpec.radius
-    climb: float = TrajectorySpec.climb
-    kp_pos: float = float(Gains.kp_pos)
-    kd_pos: float = float(Gains.kd_pos)
-    rate: float = FlightSetup.rate
-    plant_step: float = FlightSetup.plant_step
-    integrator: str = FlightSetup.integrator
-    sequence: str = FlightSetup.sequence
+    gains: Gains = field(default_factory=Gains)
     verify: int = 0
     verify_duration: float = 8.0
     seed: int = 0
@@ -66,30 +58,24 @@ class AtlasSpec:
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("atlas", help="E-L's penalty over the (K_p, K_d) plane and helix tilt (linear theory)",
-                       formatter_class=Formatter,
-                       description="For every (tilt, K_p, K_d), the K_i boundary of E-L and of c-E-L from the "
-                                   "sampled closed loop linearised at the yaw-tangent helix's relative equilibrium "
-                                   "(one batched linearisation), and the penalty 1 - K_i,EL / K_i,cEL.  Default "
-                                   "gain ranges from the vehicle's rotor authority, motor lag and the sampling.")
-    add_vehicle_option(p)
+def register(sub: Any) -> None:
+    p = common.add_command(sub, __doc__, spec_from_args, run)
+    common.add_vehicle_option(p)
     p.add_argument("--tilts", type=float, nargs="+", default=list(AtlasSpec.tilts), help="helix tilts [deg]")
     p.add_argument("--kp-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
                    help="log-spaced K_p grid [1/s^2] (default: from the vehicle, said in the output)")
     p.add_argument("--kd-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
                    help="log-spaced K_d grid [1/s] (default: from the vehicle)")
-    p.add_argument("--plant", choices=ATLAS_PLANTS, default=AtlasSpec.plant,
-                   help="analytic-rotors: the vehicle's rotor states, motor lag and the reaction allocation; "
-                        "analytic: the paper's N-E plant")
-    p.add_argument("--radius", type=float, default=AtlasSpec.radius, help="helix radius [m]")
-    p.add_argument("--climb", type=float, default=AtlasSpec.climb, help="helix climb rate [m/s]")
-    p.add_argument("--kp-pos", type=float, default=AtlasSpec.kp_pos, help="position K_p [1/s^2]")
-    p.add_argument("--kd-pos", type=float, default=AtlasSpec.kd_pos, help="position K_d [1/s]")
-    add_rate_option(p)
-    p.add_argument("--plant-step", type=float, default=AtlasSpec.plant_step, help="plant integration step [s]")
-    p.add_argument("--integrator", choices=INTEGRATORS, default=AtlasSpec.integrator, help="plant integrator")
-    p.add_argument("--sequence", default=AtlasSpec.sequence, help="Euler sequence (first rotation about z)")
+    common.add_field_options(p, FlightSetup, ("plant",), defaults={"plant": DEFAULT_PLANT},
+                             helps={"plant": "analytic-rotors: the vehicle's rotor states, motor lag and the reaction "
+                                             "allocation; analytic: the paper's N-E plant"},
+                             extra={"plant": {"choices": ATLAS_PLANTS}})
+    common.add_trajectory_options(p, choices=(), helix=("radius", "climb"), yaw=False)
+    common.add_gain_options(p, ("kp_pos", "kd_pos"))
+    common.add_rate_option(p)
+    common.add_field_options(p, FlightSetup, ("plant_step", "integrator", "sequence"),
+                             helps={"sequence": "Euler sequence (first rotation about z)"},
+                             extra={"integrator": {"choices": INTEGRATORS}})
     p.add_argument("--verify", type=int, default=0, metavar="N",
                    help="check N cells drawn across the atlas by simulated bisection (fbl boundary on the same "
                         "plant); the atlas must agree within 1 %%")
@@ -97,8 +83,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="first flight horizon [s] of the simulated checks")
     p.add_argument("--seed", type=int, default=0, help="seed of the verification draw")
     p.add_argument("--pdf", action="store_true", help="also write the figure as PDF")
-    add_output_options(p)
-    p.set_defaults(func=as_command(spec_from_args, run))
+    common.add_output_options(p)
 
 
 def _range(name: str, r: list[float] | None) -> tuple[float, float, int] | None:
@@ -130,12 +115,11 @@ def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
             raise ParameterError(name, v, "a finite value > 0")
     if not (0 <= args.verify <= 1000):
         raise ParameterError("--verify", args.verify, "a number of cells in [0, 1000]")
-    return AtlasSpec(vehicle=args.vehicle, tilts=tuple(args.tilts), kp_range=kp_range, kd_range=kd_range,
-                     plant=args.plant, radius=args.radius, climb=args.climb, kp_pos=args.kp_pos, kd_pos=args.kd_pos,
-                     rate=args.rate, plant_step=args.plant_step, integrator=args.integrator,
-                     sequence=kin.check_sequence(args.sequence), verify=args.verify,
+    helix = common.trajectory_spec_from_args(args)
+    return AtlasSpec(setup=common.setup_from_args(args, helix), helix=helix, tilts=tuple(args.tilts),
+                     kp_range=kp_range, kd_range=kd_range, gains=common.gains_from_args(args), verify=args.verify,
                      verify_duration=args.verify_duration, seed=args.seed,
-                     formats=("png", "pdf") if args.pdf else ("png",), output=output_from_args(args))
+                     formats=("png", "pdf") if args.pdf else ("png",), output=common.output_from_args(args))
 
 
 def _grid(r: tuple[float, float, int] | None) -> np.ndarray | None:
@@ -171,10 +155,12 @@ def run(spec: AtlasSpec) -> int:
 
     t0 = time.perf_counter()
     o = spec.output
-    vehicle = load_vehicle(spec.vehicle)
+    setup, g = spec.setup, scalar_gains(spec.gains)
+    vehicle = setup.vehicle
     with output_dir(o, "atlas") as out:
-        a = atlas(vehicle, spec.tilts, _grid(spec.kp_range), _grid(spec.kd_range), spec.plant, spec.radius,
-                  spec.climb, spec.kp_pos, spec.kd_pos, spec.rate, spec.plant_step, spec.integrator, spec.sequence)
+        a = atlas(vehicle, spec.tilts, _grid(spec.kp_range), _grid(spec.kd_range), setup.plant, spec.helix.radius,
+                  spec.helix.climb, g["kp_pos"], g["kd_pos"], setup.rate, setup.plant_step, setup.integrator,
+                  setup.sequence)
         ref = reference_tuning(a)
         pub = published_penalties(a)
         ver = None

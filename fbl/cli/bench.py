@@ -1,4 +1,12 @@
-"""``fbl bench``: simulated steps per second against raw MuJoCo batch stepping, and the K_i sweep's wall time.
+"""``fbl bench``: throughput: raw MuJoCo batch stepping vs our closed loops; K_i sweep time.
+
+Measures in one run: (a) raw mujoco.batch stepping of the MuJoCo vehicle with a constant control, (b)
+closed-loop flight on the MuJoCo plant, (c) on the analytic N-E plant, at each batch size, in simulated steps
+per second; (d) the wall time of the default K_i sweep (256 K_i x el/cel x 20 s at 1 kHz) on each plant; (e)
+`fbl fig3` as a process beside its physics and import floors; peak memory. Timings depend on the machine's load:
+compare ratios.
+
+Simulated steps per second against raw MuJoCo batch stepping, and the K_i sweep's wall time.
 
 Parse -> :class:`BenchSpec` (the measurements: :class:`sweeps.bench.BenchSettings`) -> :func:`run`.
 """
@@ -8,8 +16,9 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import dataclass
+from typing import Any
 
-from fbl.cli.common import Formatter, add_vehicle_option, as_command, emit_json
+from fbl.cli.common import add_command, add_vehicle_option, emit_json
 from fbl.io.results import provenance, writable_file, write_json
 from sweeps.bench import BenchSettings
 
@@ -25,15 +34,8 @@ class BenchSpec:
     quiet: bool = False
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="throughput: raw MuJoCo batch stepping vs our closed loops; K_i sweep time",
-                       formatter_class=Formatter,
-                       description="Measures in one run: (a) raw mujoco.batch stepping of the MuJoCo vehicle with a "
-                                   "constant control, (b) closed-loop flight on the MuJoCo plant, (c) on the analytic "
-                                   "N-E plant, at each batch size, in simulated steps per second; (d) the wall time of "
-                                   "the default K_i sweep (256 K_i x el/cel x 20 s at 1 kHz) on each plant; (e) `fbl "
-                                   "fig3` as a process beside its physics and import floors; peak "
-                                   "memory.  Timings depend on the machine's load: compare ratios.")
+def register(sub: Any) -> None:
+    p = add_command(sub, __doc__, spec_from_args, run)
     p.add_argument("--quick", action="store_true", help="a smoke run of a few seconds (tiny batches, short sweep)")
     p.add_argument("--batch-sizes", type=int, nargs="+", default=None, help="batch sizes (default 1 6 64 256 1024)")
     p.add_argument("--work", type=int, default=None,
@@ -55,7 +57,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
     p.add_argument("--out", default=None, help="also write the report (with provenance) to this JSON file")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.set_defaults(func=as_command(spec_from_args, run))
 
 
 def spec_from_args(args: argparse.Namespace) -> BenchSpec:

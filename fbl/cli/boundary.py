@@ -1,4 +1,11 @@
-"""``fbl boundary``: the largest stable K_i, found by batched bisection, next to linear theory.
+"""``fbl boundary``: find the K_i stability boundary by bisection, with theory.
+
+Bisection on K_i (candidates flown as one batch per round) with the growth-rate detector; the bracket widens
+both ways, the kick is halved while flights at its ends clip their rotor speeds, and the bracket is confirmed
+with flights twice as long (the horizon extended until the verdicts agree). Reports the Routh-Hurwitz,
+sampled-data and linearised boundaries too.
+
+The largest stable K_i, found by batched bisection, next to linear theory.
 
 Parse -> :class:`BoundarySpec` -> :func:`run`.
 """
@@ -7,22 +14,13 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 from fbl.analysis.bisection import check_rtol
 from fbl.analysis.boundary import check_candidates, check_kick, check_max_duration
-from fbl.cli.common import (
-    Formatter,
-    OutputSpec,
-    add_flight_options,
-    add_gain_options,
-    add_output_options,
-    as_command,
-    emit_json,
-    output_dir,
-    output_from_args,
-    progress_bar,
-    setup_from_args,
-)
+from fbl.cli import common
+from fbl.cli.common import OutputSpec, emit_json, output_dir, progress_bar, scalar_gains
 from fbl.control.compensation import COMPENSATIONS, CompensationName
 from fbl.control.controller import Gains
 from fbl.sim.budget import check_budget, flight_bytes
@@ -32,17 +30,14 @@ from fbl.sim.setup import FlightSetup
 @dataclass(frozen=True)
 class BoundarySpec:
     """One bisection of ``fbl boundary`` (:func:`fbl.analysis.boundary.simulated_boundary`): the setup, the
-    compensation, the gains other than K_i (defaults :class:`Gains`), the bisection's relative tolerance,
+    compensation, the ``gains`` (their K_i is not used: it is what is found), the bisection's relative tolerance,
     candidates per round, whether the kick may be halved (``lower_kick``), whether the bracket is confirmed with
     longer flights (``check_horizon``, up to ``max_duration`` [s]), whether a zero kick is accepted
     (``allow_zero_kick``)."""
 
     setup: FlightSetup
     comp: str = CompensationName.CEL.value
-    kp: float = Gains.kp
-    kd: float = Gains.kd
-    kp_pos: float = Gains.kp_pos
-    kd_pos: float = Gains.kd_pos
+    gains: Gains = field(default_factory=Gains)
     tolerance: float = 1e-3
     candidates: int = 8
     lower_kick: bool = True
@@ -52,14 +47,8 @@ class BoundarySpec:
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("boundary", help="find the K_i stability boundary by bisection, with theory",
-                       formatter_class=Formatter,
-                       description="Bisection on K_i (candidates flown as one batch per round) with the growth-rate "
-                                   "detector; the bracket widens both ways, the kick is halved while flights at "
-                                   "its ends clip their rotor speeds, and the bracket is confirmed with flights "
-                                   "twice as long (the horizon extended until the verdicts agree).  Reports the "
-                                   "Routh-Hurwitz, sampled-data and linearised boundaries too.")
+def register(sub: Any) -> None:
+    p = common.add_command(sub, __doc__, spec_from_args, run)
     p.add_argument("--comp", choices=tuple(COMPENSATIONS), default=BoundarySpec.comp, help="compensation")
     p.add_argument("--tolerance", type=float, default=BoundarySpec.tolerance,
                    help="relative tolerance of the bisection")
@@ -75,16 +64,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--allow-zero-kick", action="store_true",
                    help="accept --kick 0 0 0 (refused otherwise: without a kick a run started on the reference may "
                         "never leave its equilibrium, and every K_i looks stable)")
-    add_gain_options(p)
-    add_flight_options(p, plant="analytic", duration=8.0)
-    add_output_options(p)
-    p.set_defaults(func=as_command(spec_from_args, run))
+    common.add_gain_options(p)
+    common.add_flight_options(p, plant="analytic", duration=8.0)
+    common.add_output_options(p)
 
 
 def spec_from_args(args: argparse.Namespace) -> BoundarySpec:
     """The :class:`BoundarySpec` of the parsed options (the bisection's and the horizon's checked here, under the
     options' names, before any flight)."""
-    setup = setup_from_args(args)
+    setup = common.setup_from_args(args)
     check_rtol(args.tolerance, "--tolerance")
     check_candidates(args.candidates, "--candidates")
     setup.detector.check_duration(setup.duration, "--duration")
@@ -96,11 +84,11 @@ def spec_from_args(args: argparse.Namespace) -> BoundarySpec:
                  flight_bytes(max(args.candidates, 2), horizon * setup.rate, windows=horizon / setup.detector.window),
                  "use fewer --candidates or a shorter --max-duration",
                  member_steps=args.candidates * horizon * setup.rate)
-    return BoundarySpec(setup=setup, comp=args.comp, kp=args.kp, kd=args.kd, kp_pos=args.kp_pos,
-                        kd_pos=args.kd_pos, tolerance=args.tolerance, candidates=args.candidates,
+    return BoundarySpec(setup=setup, comp=args.comp, gains=common.gains_from_args(args), tolerance=args.tolerance,
+                        candidates=args.candidates,
                         lower_kick=not args.keep_kick, check_horizon=not args.no_horizon_check,
                         max_duration=args.max_duration, allow_zero_kick=args.allow_zero_kick,
-                        output=output_from_args(args))
+                        output=common.output_from_args(args))
 
 
 def run(spec: BoundarySpec) -> int:
@@ -109,14 +97,15 @@ def run(spec: BoundarySpec) -> int:
         return _run(spec, out)
 
 
-def _run(spec: BoundarySpec, out) -> int:
+def _run(spec: BoundarySpec, out: Path | None) -> int:
     from fbl.analysis import theory
     from fbl.analysis.boundary import simulated_boundary
     from fbl.io.results import provenance, staged_files, write_json
     from sweeps.boundary_study import boundary_dataset, write_boundary_dataset
 
     setup, o, comp = spec.setup, spec.output, spec.comp
-    kp, kd, kp_pos, kd_pos = spec.kp, spec.kd, spec.kp_pos, spec.kd_pos
+    g = scalar_gains(spec.gains)
+    kp, kd, kp_pos, kd_pos = g["kp"], g["kd"], g["kp_pos"], g["kd_pos"]
     bar = progress_bar(o, None, "boundary", unit="round")  # on stderr, also with --json (a terminal only)
 
     def on_round(entry: dict) -> None:
@@ -133,8 +122,8 @@ def _run(spec: BoundarySpec, out) -> int:
     finally:
         if bar is not None:
             bar.close()
-    th = {"routh_hurwitz": theory.routh_hurwitz_boundary(kp, kd),
-          "sampled_axis": theory.sampled_boundary(kp, kd, setup.rate)}
+    th: dict[str, Any] = {"routh_hurwitz": theory.routh_hurwitz_boundary(kp, kd),
+                          "sampled_axis": theory.sampled_boundary(kp, kd, setup.rate)}
     try:
         th["linearized"] = theory.linear_boundary(setup.vehicle, comp, setup.trajectory, kp, kd, kp_pos, kd_pos,
                                                   setup.rate, setup.plant_step, setup.integrator, setup.sequence)
@@ -142,6 +131,7 @@ def _run(spec: BoundarySpec, out) -> int:
         th["linearized"] = None
         th["linearized_error"] = str(exc)
     ref = th["linearized"] if th["linearized"] is not None else th["sampled_axis"]
+    gap: float | None
     if ref > 0:
         gap = res.ki_boundary / ref - 1.0
     else:  # the theory has no stable K_i either: no gap if the simulation agrees, else none defined
@@ -186,7 +176,7 @@ def _run(spec: BoundarySpec, out) -> int:
     return 0
 
 
-def _verdict_at(res, ki: float) -> str | None:
+def _verdict_at(res: Any, ki: float) -> str | None:
     """The verdict of the last flight at ``ki`` in the bisection's history (None if K_i was not flown)."""
     for entry in reversed(res.history):
         for k, v in zip(entry["ki"], entry["verdict"], strict=True):

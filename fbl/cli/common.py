@@ -11,14 +11,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import Field, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from fbl.cli.config import HelpFormatter
+import numpy as np
+
+from fbl.cli.config import CommandParser
 from fbl.control.controller import ALLOCATIONS, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.integrators import INTEGRATORS
@@ -31,8 +34,6 @@ from fbl.sim.stability import DetectorSettings
 from plants import PLANTS
 from trajectories.registry import TrajectoryName, TrajectorySpec
 
-Formatter = HelpFormatter
-
 #: The vehicle every command flies unless told otherwise (a preset of :data:`fbl.dynamics.vehicle.PRESETS`).
 DEFAULT_VEHICLE = "paper-x"
 
@@ -43,88 +44,132 @@ BASIC_TRAJECTORIES = (TrajectoryName.HELIX.value, TrajectoryName.HOVER.value)
 STARTS = SETUP_STARTS
 
 
+# ------------------------------------------------------------------------------ options from dataclass fields
+def option_of(name: str) -> str:
+    """The option of a dataclass field: ``kp_pos`` -> ``--kp-pos`` (its dest is the field's name again)."""
+    return "--" + name.replace("_", "-")
+
+
+def field_help(f: Field[Any]) -> str:
+    """A field's help text from its metadata: ``help``, then ``[unit]``, then ``note``."""
+    m = f.metadata
+    return (str(m.get("help", f.name)) + (f" [{m['unit']}]" if "unit" in m else "")
+            + (f" {m['note']}" if "note" in m else ""))
+
+
+def add_field_options(g: Any, cls: type, names: Sequence[str], *, defaults: dict[str, Any] | None = None,
+                      helps: dict[str, str] | None = None, extra: dict[str, dict[str, Any]] | None = None) -> None:
+    """One option per field ``names`` of the dataclass ``cls`` (into a parser or a group): ``--field-name``, its
+    default the field's (or ``defaults[name]``), its help and unit the field's metadata (or ``helps[name]``), its
+    type and number of values those of the default (a flag for a bool); ``extra[name]`` adds ``add_argument``
+    arguments (``choices``, ``metavar``, ``flag``: another option name)."""
+    by_name = {f.name: f for f in fields(cls)}
+    for name in names:
+        f = by_name[name]
+        default = (defaults or {}).get(name, f.default)
+        kwargs: dict[str, Any] = {"default": default, "help": (helps or {}).get(name) or field_help(f)}
+        if isinstance(default, bool):
+            kwargs["action"] = "store_true"
+        elif isinstance(default, int | float):
+            kwargs["type"] = type(default)
+        elif isinstance(default, tuple):
+            kwargs |= {"type": type(default[0]), "nargs": len(default)}
+        more = dict((extra or {}).get(name, {}))
+        flag = more.pop("flag", option_of(name))
+        g.add_argument(flag, **(kwargs | more))
+
+
+def values_of(args: argparse.Namespace, cls: type, names: Sequence[str] | None = None,
+              dests: dict[str, str] | None = None) -> dict[str, Any]:
+    """The parsed values of the fields of ``cls`` that the command has options for (``names`` only, when given),
+    by field name; ``dests`` maps a field to another option's dest (``name`` -> ``trajectory``)."""
+    out = {}
+    for f in fields(cls):
+        dest = (dests or {}).get(f.name, f.name)
+        if (names is None or f.name in names) and hasattr(args, dest):
+            value = getattr(args, dest)
+            out[f.name] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
+def built(cls: type, **values: Any) -> Any:
+    """``cls(**values)``, the library's :class:`ParameterError` for a field reported under its option's name."""
+    try:
+        return cls(**values)
+    except ParameterError as exc:
+        raise as_option(exc) from None
+
+
 # ------------------------------------------------------------------------------ option declarations
-def add_vehicle_option(g: Any, help: str = "preset name or vehicle .toml file") -> None:
-    """``--vehicle`` (into a parser or an argument group)."""
-    g.add_argument("--vehicle", default=DEFAULT_VEHICLE, help=help)
+#: The detector settings the flight commands have options for (:class:`DetectorSettings` fields).
+DETECTOR_OPTIONS = ("window", "sigma_tol", "error_bound", "amplitude", "decay_tol")
+#: Every gain (:class:`Gains` fields, in order): the gain options every command checks as typed, before they are
+#: batched (:func:`check_gain_options`).
+GAIN_OPTIONS = tuple(f.name for f in fields(Gains))
+#: The gains but K_i (the options of the commands that find K_i, or fly several).
+PD_GAINS = ("kp", "kd", "kp_pos", "kd_pos")
 
 
-def add_rate_option(g: Any, help: str = "controller rate [Hz] (zero-order hold)") -> None:
+def add_vehicle_option(g: Any, help: str | None = None) -> None:
+    """``--vehicle`` (into a parser or an argument group): :attr:`FlightSetup.vehicle`, default
+    :data:`DEFAULT_VEHICLE`."""
+    add_field_options(g, FlightSetup, ("vehicle",), defaults={"vehicle": DEFAULT_VEHICLE},
+                      helps={"vehicle": help} if help else None)
+
+
+def add_rate_option(g: Any) -> None:
     """``--rate``: the controller rate, :attr:`FlightSetup.rate` by default."""
-    g.add_argument("--rate", type=float, default=FlightSetup.rate, help=help)
+    add_field_options(g, FlightSetup, ("rate",))
 
 
 def add_trajectory_options(g: Any, *, choices: tuple[str, ...] = BASIC_TRAJECTORIES,
-                           default: str = TrajectorySpec.name, help: str = "reference trajectory",
-                           yaw: bool = True) -> None:
-    """``--trajectory`` and the helix's ``--radius``, ``--helix-rate``, ``--climb`` (and ``--yaw``), with the
-    defaults of :class:`trajectories.registry.TrajectorySpec`."""
-    g.add_argument("--trajectory", choices=choices, default=default, help=help)
-    g.add_argument("--radius", type=float, default=TrajectorySpec.radius, help="helix radius [m]")
-    g.add_argument("--helix-rate", type=float, default=TrajectorySpec.rate, help="helix angular rate [rad/s]")
-    g.add_argument("--climb", type=float, default=TrajectorySpec.climb, help="helix climb rate [m/s]")
-    if yaw:
-        g.add_argument("--yaw", default=TrajectorySpec.yaw,
-                       help="'tangent' (heading along the path) or a constant heading [rad]")
+                           default: str = TrajectorySpec.name, help: str | None = None, yaw: bool = True,
+                           helix: Sequence[str] = ("radius", "helix_rate", "climb")) -> None:
+    """``--trajectory`` and the helix's ``--radius``, ``--helix-rate``, ``--climb`` (and ``--yaw``): the fields of
+    :class:`trajectories.registry.TrajectorySpec` with its defaults (``helix``: which of the helix's; no
+    ``--trajectory`` when ``choices`` is empty: the helix)."""
+    names = (("name",) if choices else ()) + tuple(helix) + (("yaw",) if yaw else ())
+    add_field_options(g, TrajectorySpec, names, defaults={"name": default}, helps={"name": help} if help else None,
+                      extra={"name": {"flag": "--trajectory", "choices": choices}})
 
 
-def add_flight_options(p: argparse.ArgumentParser, *, plant: str = FlightSetup.plant, duration: float = 20.0,
+def add_flight_options(p: CommandParser, *, plant: str = FlightSetup.plant, duration: float = 20.0,
                        trajectories: tuple[str, ...] = BASIC_TRAJECTORIES,
-                       trajectory_help: str = "reference trajectory") -> None:
-    """Vehicle, plant, trajectory, timing and detector options (defaults: :class:`FlightSetup`,
-    :class:`~trajectories.registry.TrajectorySpec`, :class:`DetectorSettings`)."""
-    g = p.add_argument_group("vehicle and plant")
+                       trajectory_help: str | None = None) -> None:
+    """Vehicle, plant, trajectory, timing and detector options: the fields of :class:`FlightSetup`,
+    :class:`~trajectories.registry.TrajectorySpec` and :class:`DetectorSettings`, with their defaults."""
+    g = p.group("vehicle and plant")
     add_vehicle_option(g)
-    g.add_argument("--plant", choices=PLANTS, default=plant,
-                   help="analytic: the paper's N-E truth plant; analytic-rotors: N-E with rotor dynamics "
-                        "(reaction torque, motor lag); mujoco: multibody simulation of the same vehicle")
-    g.add_argument("--allocation", choices=("auto", *ALLOCATIONS), default=FlightSetup.allocation,
-                   help="rotor allocation: static (w^2 = A^+ [T, M], the paper's), reaction (also inverts the "
-                        "rotors' reaction torque and the motor lag's share of the yaw torque); auto: reaction on "
-                        "the plants with rotor dynamics when J_r > 0, static otherwise")
-    g.add_argument("--sequence", default=FlightSetup.sequence, help="Euler sequence of eta")
-    add_rate_option(g)
-    g.add_argument("--plant-step", type=float, default=FlightSetup.plant_step, help="plant integration step [s]")
-    g.add_argument("--integrator", default=FlightSetup.integrator, help="plant integrator: " + ", ".join(INTEGRATORS))
-    t = p.add_argument_group("trajectory")
+    integrator = field_help(_field(FlightSetup, "integrator")) + ": " + ", ".join(INTEGRATORS)
+    add_field_options(g, FlightSetup, ("plant", "allocation", "sequence", "rate", "plant_step", "integrator"),
+                      defaults={"plant": plant}, helps={"integrator": integrator},
+                      extra={"plant": {"choices": PLANTS}, "allocation": {"choices": ("auto", *ALLOCATIONS)}})
+    t = p.group("trajectory")
     add_trajectory_options(t, choices=trajectories, help=trajectory_help)
-    t.add_argument("--start", choices=STARTS, default=FlightSetup.start,
-                   help="start on the reference (matched state) or at rest at its first point")
-    t.add_argument("--kick", type=float, nargs=3, default=FlightSetup.kick, metavar=("DPHI", "DTHETA", "DPSI"),
-                   help="initial attitude perturbation [rad] that excites the attitude modes")
-    t.add_argument("--duration", type=float, default=duration, help="flight time [s]")
-    d = p.add_argument_group("divergence detector")
-    d.add_argument("--window", type=float, default=DetectorSettings.window, help="envelope window [s]")
-    d.add_argument("--sigma-tol", type=float, default=DetectorSettings.sigma_tol,
-                   help="growth rate [1/s] above which a run is unstable")
-    d.add_argument("--error-bound", type=float, default=DetectorSettings.error_bound,
-                   help="attitude error [rad] at which a run is stopped as diverged")
-    d.add_argument("--amplitude", type=float, default=DetectorSettings.amplitude,
-                   help="attitude-error envelope [rad] above which a run that does not decay is a limit cycle "
-                        "(not stable)")
-    d.add_argument("--decay-tol", type=float, default=DetectorSettings.decay_tol,
-                   help="decay rate [1/s] a run above --amplitude must exceed to count as decaying")
+    add_field_options(t, FlightSetup, ("start", "kick", "duration"), defaults={"duration": duration},
+                      extra={"start": {"choices": STARTS}, "kick": {"metavar": ("DPHI", "DTHETA", "DPSI")}})
+    add_field_options(p.group("divergence detector"), DetectorSettings, DETECTOR_OPTIONS)
 
 
-def add_gain_options(p: argparse.ArgumentParser, *, ki: bool = False,
-                     kp_help: str = "attitude K_p [1/s^2]") -> None:
-    """``--kp``, ``--kd`` (``--ki``), ``--kp-pos``, ``--kd-pos`` with the defaults of :class:`Gains`."""
-    g = p.add_argument_group("gains (paper's values unpublished; K_p K_d = 16000 fits its K_i)")
-    g.add_argument("--kp", type=float, default=Gains.kp, help=kp_help)
-    g.add_argument("--kd", type=float, default=Gains.kd, help="attitude K_d [1/s]")
-    if ki:
-        g.add_argument("--ki", type=float, default=Gains.ki, help="attitude K_i [1/s^3]")
-    g.add_argument("--kp-pos", type=float, default=Gains.kp_pos, help="position K_p [1/s^2]")
-    g.add_argument("--kd-pos", type=float, default=Gains.kd_pos, help="position K_d [1/s]")
+def add_gain_options(p: CommandParser, names: Sequence[str] = PD_GAINS,
+                     kp_help: str | None = None) -> None:
+    """The gain options ``names`` (:class:`Gains` fields: ``--kp``, ``--kd``, ``--ki``, ``--kp-pos``,
+    ``--kd-pos``) with its defaults."""
+    g = p.group("gains (paper's values unpublished; K_p K_d = 16000 fits its K_i)")
+    add_field_options(g, Gains, names, helps={"kp": kp_help} if kp_help else None)
 
 
-def add_output_options(p: argparse.ArgumentParser) -> None:
-    o = p.add_argument_group("output")
+def add_output_options(p: CommandParser) -> None:
+    o = p.group("output")
     o.add_argument("--out", type=Path, default=None,
                    help="directory for figures, CSV and JSON (default: a fresh results/<command>-<time> folder)")
     o.add_argument("--no-files", action="store_true", help="write no files (with --json, print only)")
     o.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
     o.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _field(cls: type, name: str) -> Field[Any]:
+    return next(f for f in fields(cls) if f.name == name)
 
 
 # ------------------------------------------------------------------------------ options -> objects
@@ -139,31 +184,35 @@ def yaw_from_args(args: argparse.Namespace) -> str | float:
 
 
 def trajectory_spec_from_args(args: argparse.Namespace) -> TrajectorySpec:
-    """``--trajectory`` with ``--radius``, ``--helix-rate``, ``--climb``, ``--yaw`` (a command without ``--yaw``,
-    one that needs a relative equilibrium, gets the heading along the path)."""
-    yaw = yaw_from_args(args) if hasattr(args, "yaw") else TrajectorySpec.yaw
-    return TrajectorySpec(name=args.trajectory, radius=args.radius, rate=args.helix_rate, climb=args.climb, yaw=yaw)
+    """``--trajectory`` with ``--radius``, ``--helix-rate``, ``--climb``, ``--yaw`` (the fields a command has no
+    option for keep :class:`TrajectorySpec`'s defaults: a command without ``--yaw``, one that needs a relative
+    equilibrium, gets the heading along the path; one without ``--trajectory`` the helix)."""
+    values = values_of(args, TrajectorySpec, dests={"name": "trajectory"})
+    if "yaw" in values:
+        values["yaw"] = yaw_from_args(args)
+    return TrajectorySpec(**values)
 
 
-def setup_from_args(args: argparse.Namespace) -> FlightSetup:
-    """The FlightSetup the options describe (validated by the library)."""
-    if not (math.isfinite(args.duration) and args.duration > 0):
-        raise ParameterError("--duration", args.duration, "a finite flight time > 0 s")
+def gains_from_args(args: argparse.Namespace, names: Sequence[str] = GAIN_OPTIONS) -> Gains:
+    """The :class:`Gains` of the gain options ``names`` the command has (the others at their defaults)."""
+    return built(Gains, **values_of(args, Gains, names))
+
+
+def setup_from_args(args: argparse.Namespace, trajectory: TrajectorySpec | None = None) -> FlightSetup:
+    """The FlightSetup the options describe (validated by the library, its errors under the options' names): the
+    fields the command has options for, the others at their defaults; the reference ``trajectory`` (default: the
+    one the options describe, :func:`trajectory_spec_from_args`)."""
+    duration = getattr(args, "duration", FlightSetup.duration)
+    if not (math.isfinite(duration) and duration > 0):
+        raise ParameterError("--duration", duration, "a finite flight time > 0 s")
     if not (math.isfinite(args.rate) and args.rate > 0):  # before anything counts ticks (progress bars)
         raise ParameterError("--rate", args.rate, "a finite control rate > 0 Hz")
-    vehicle, trajectory = load_vehicle(args.vehicle), trajectory_spec_from_args(args).build()
-    try:  # the library checks every field; its errors are reported under the option's name
-        return FlightSetup(
-            vehicle=vehicle, trajectory=trajectory,
-            duration=args.duration, plant=args.plant, rate=args.rate, plant_step=args.plant_step,
-            integrator=args.integrator, sequence=kin.check_sequence(args.sequence), start=args.start,
-            kick=tuple(args.kick),
-            detector=DetectorSettings(window=args.window, sigma_tol=args.sigma_tol, error_bound=args.error_bound,
-                                      amplitude=args.amplitude, decay_tol=args.decay_tol),
-            allocation=getattr(args, "allocation", FlightSetup.allocation),
-        )
-    except ParameterError as exc:
-        raise as_option(exc) from None
+    values = values_of(args, FlightSetup) | {"vehicle": load_vehicle(args.vehicle)}
+    if "sequence" in values:
+        values["sequence"] = kin.check_sequence(values["sequence"])
+    detector = built(DetectorSettings, **values_of(args, DetectorSettings, DETECTOR_OPTIONS))
+    traj = (trajectory or trajectory_spec_from_args(args)).build()
+    return built(FlightSetup, **(values | {"trajectory": traj, "detector": detector}))
 
 
 def as_option(exc: ParameterError) -> ParameterError:
@@ -229,10 +278,6 @@ def output_dir(output: OutputSpec, label: str) -> Iterator[Path | None]:
         raise
 
 
-#: The gain options (dest names) every command checks as typed, before they are batched (:func:`check_gain_options`).
-GAIN_OPTIONS = ("kp", "ki", "kd", "kp_pos", "kd_pos")
-
-
 def check_gain_options(args: argparse.Namespace) -> None:
     """Each gain option the command has must be finite and >= 0 (the controller's range, :class:`Gains`); the
     error names the option and the values as typed (not the batch a command builds from them)."""
@@ -245,7 +290,8 @@ def check_gain_options(args: argparse.Namespace) -> None:
             raise ParameterError("--" + dest.replace("_", "-"), value, "finite gains >= 0")
 
 
-def as_command(spec_from_args: Callable[[argparse.Namespace], Any], run: Callable[[Any], int]) -> Callable:
+def as_command(spec_from_args: Callable[[argparse.Namespace], Any],
+               run: Callable[[Any], int]) -> Callable[[argparse.Namespace], int]:
     """The argparse ``func`` of a command: parse -> spec -> run (the gain options checked first)."""
 
     def func(args: argparse.Namespace) -> int:
@@ -253,6 +299,43 @@ def as_command(spec_from_args: Callable[[argparse.Namespace], Any], run: Callabl
         return run(spec_from_args(args))
 
     return func
+
+
+def add_command(sub: Any, doc: str | None, spec_from_args: Callable[[argparse.Namespace], Any],
+                run: Callable[[Any], int], *, help: str | None = None, description: str | None = None) -> CommandParser:
+    r"""The parser of a command (a :class:`CommandParser` of the subparsers ``sub``) whose ``func`` is parse ->
+    ``spec_from_args`` -> ``run`` (:func:`as_command`).
+
+    Its module's docstring ``doc`` names it and says what it does, for ``--help``: it opens with
+    ``\`\`fbl NAME\`\`: HELP.`` and its second paragraph is the description (``help`` and ``description``
+    replace them).
+    """
+    paragraphs = [" ".join(part.split()) for part in (doc or "").split("\n\n")]
+    head = re.match(r"``fbl (\S+)[^`]*``: (.*)", paragraphs[0])
+    if head is None:
+        raise ValueError(f"a command module's docstring opens with ``fbl NAME``: HELP, not {paragraphs[0]!r}")
+    text = help or head.group(2).rstrip(".")
+    about = description or (_plain(paragraphs[1]) if len(paragraphs) > 1 else text)
+    p = sub.add_parser(head.group(1), help=text, description=about)
+    p.set_defaults(func=as_command(spec_from_args, run))
+    return p
+
+
+def _plain(text: str) -> str:
+    """reST markup as ``--help`` shows it: ``:role:`x``` and ````x```` as ``x``."""
+    return re.sub(r"(?::\w+:)?``?([^`]+)``?", r"\1", text)
+
+
+def scalar_gains(gains: Gains) -> dict[str, float]:
+    """The five gains of a one-member :class:`Gains`, the same on every axis, as floats by name (what a study that
+    takes scalar gains is given, and what a command reports)."""
+    out = {}
+    for name in GAIN_OPTIONS:
+        arr = np.asarray(getattr(gains, name), dtype=float)
+        if arr.size and not np.all(arr == arr.flat[0]):
+            raise ParameterError(name, arr.tolist(), "one gain for every axis and batch member (a scalar)")
+        out[name] = float(arr.flat[0])
+    return out
 
 
 COMPILING = "compiling kernels (first run only)"

@@ -47,7 +47,8 @@ from typing import Any
 from fbl.io.reading import ConfigError
 from fbl.io.reading import read_text as _read
 
-__all__ = ["ConfigError", "load_config", "config_for", "parse_args", "add_config_option", "line_of", "HelpFormatter"]
+__all__ = ["ConfigError", "load_config", "config_for", "parse_args", "add_config_option", "line_of", "HelpFormatter",
+           "CommandParser"]
 
 
 _TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")
@@ -98,44 +99,78 @@ def _shown(value: Any) -> str:
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows ``(default: X)`` only where it says something: not for None, False or help that states its default."""
+    """Shows ``(default: X)`` only where it says something: not for None, False, a flag or help that states its
+    default."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         default = action.default
         if (default is None or default is False or default is argparse.SUPPRESS or "default" in text
-                or isinstance(default, (list, tuple)) and not default):
-            return text
-        if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction, argparse._HelpAction,
-                               argparse._VersionAction)):
+                or isinstance(default, (list, tuple)) and not default or action.nargs == 0):  # nargs 0: a flag
             return text
         return text + " (default: " + _shown(default).replace("%", "%%") + ")"
 
-def add_config_option(parser: argparse.ArgumentParser) -> None:
+
+class OptionGroup:
+    """A titled group of a :class:`CommandParser`'s options (``--help`` lists them together); what is added to it
+    is recorded in the parser's :attr:`~CommandParser.options` too."""
+
+    def __init__(self, parser: CommandParser, title: str) -> None:
+        self.parser = parser
+        self.group = argparse.ArgumentParser.add_argument_group(parser, title)
+
+    def add_argument(self, *flags: str, **kwargs: Any) -> argparse.Action:
+        """``add_argument`` of the group, recorded (:meth:`CommandParser.add_argument`)."""
+        action = self.group.add_argument(*flags, **kwargs)
+        self.parser.record(action, kwargs.get("action"))
+        return action
+
+
+class CommandParser(argparse.ArgumentParser):
+    """The parser of ``fbl`` and of each command: it keeps the options it was given (:attr:`options`, in the
+    order declared) and its subcommands (:attr:`commands`), so that a configuration file is checked and merged
+    against them without argparse's private lists; its help shows defaults (:class:`HelpFormatter`)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.options: list[argparse.Action] = []  # before argparse's __init__ adds -h through add_argument
+        self.kinds: dict[str, str] = {}
+        self.commands: dict[str, CommandParser] = {}
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *flags: str, **kwargs: Any) -> argparse.Action:
+        """``ArgumentParser.add_argument``, the action recorded in :attr:`options`."""
+        action = super().add_argument(*flags, **kwargs)
+        self.record(action, kwargs.get("action"))
+        return action
+
+    def record(self, action: argparse.Action, kind: object) -> None:
+        """Keep ``action`` in :attr:`options` and what ``action=`` declared it (:attr:`kinds`, by dest)."""
+        self.options.append(action)
+        self.kinds[action.dest] = kind if isinstance(kind, str) else "store"
+
+    def group(self, title: str) -> OptionGroup:
+        """A titled group of options (``add_argument_group``), recorded like the others."""
+        return OptionGroup(self, title)
+
+    def has_option(self, flag: str) -> bool:
+        """Whether an option spelled ``flag`` was added."""
+        return any(flag in a.option_strings for a in self.options)
+
+
+def add_config_option(parser: CommandParser) -> None:
     """Add ``--config FILE.toml`` to a (sub)command's parser."""
-    if any("--config" in a.option_strings for a in parser._actions):
+    if parser.has_option("--config"):
         return
-    g = parser.add_argument_group("configuration")
+    g = parser.group("configuration")
     g.add_argument("--config", type=Path, default=None, metavar="FILE.toml",
                    help="TOML file of option values (top-level keys, or a [command] table); "
                         "flags on the command line override it")
 
 
-def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return dict(action.choices)
-    return {}
-
-
-def _options(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:
+def _options(parser: CommandParser) -> dict[str, argparse.Action]:
     """Config keys (dest names, with '-' and '_' both accepted) -> actions of a command."""
-    out: dict[str, argparse.Action] = {}
-    for a in parser._actions:
-        if a.dest in (argparse.SUPPRESS, "help", "config") or isinstance(a, argparse._HelpAction):
-            continue
-        out[a.dest] = a
-    return out
+    return {a.dest: a for a in parser.options if a.dest not in (argparse.SUPPRESS, "help", "version", "config")}
 
 
 def _normal(key: str) -> str:
@@ -159,12 +194,16 @@ def _convert_one(action: argparse.Action, value: Any) -> Any:
         return value
     if isinstance(value, bool):
         raise TypeError("not a boolean")
-    return action.type(value if isinstance(value, str) else str(value))
+    convert = action.type
+    if not callable(convert):
+        raise TypeError("a value of a known type")
+    return convert(value if isinstance(value, str) else str(value))
 
 
-def _convert(action: argparse.Action, value: Any) -> Any:
-    """A TOML value as argparse would have produced it from the command line (raises TypeError/ValueError)."""
-    if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+def _convert(action: argparse.Action, kind: str, value: Any) -> Any:
+    """A TOML value as argparse would have produced it from the command line for an option declared with
+    ``action=kind`` (raises TypeError/ValueError)."""
+    if kind in ("store_true", "store_false"):
         if not isinstance(value, bool):
             raise TypeError("true or false")
         return value
@@ -181,7 +220,7 @@ def _convert(action: argparse.Action, value: Any) -> Any:
                 if v not in action.choices:
                     raise ValueError(f"values among {', '.join(map(str, action.choices))}")
         return out
-    if isinstance(action, argparse._AppendAction):
+    if kind == "append":
         items = value if isinstance(value, list) else [value]
         return [_convert_one(action, v) for v in items]
     out = _convert_one(action, value)
@@ -190,8 +229,8 @@ def _convert(action: argparse.Action, value: Any) -> Any:
     return out
 
 
-def config_for(path: str | Path, command: str, parser: argparse.ArgumentParser,
-               all_commands: dict[str, argparse.ArgumentParser] | None = None) -> dict[str, Any]:
+def config_for(path: str | Path, command: str, parser: CommandParser,
+               all_commands: dict[str, CommandParser] | None = None) -> dict[str, Any]:
     """The option values (dest -> value) the file gives ``command``, validated against its parser.
 
     Top-level keys no command knows, tables not named after a command, and keys
@@ -232,7 +271,7 @@ def config_for(path: str | Path, command: str, parser: argparse.ArgumentParser,
         action = opts[k]
         table_name, key = origin[k]
         try:
-            out[action.dest] = _convert(action, value)
+            out[action.dest] = _convert(action, parser.kinds.get(action.dest, "store"), value)
         except (TypeError, ValueError) as exc:
             shown = key if table_name is None else f"{table_name}.{key}"
             raise ConfigError(path, f"expected {exc} (for {'/'.join(action.option_strings) or action.dest}), "
@@ -240,7 +279,7 @@ def config_for(path: str | Path, command: str, parser: argparse.ArgumentParser,
     return out
 
 
-def other_tables_note(path: str | Path, command: str, commands: dict[str, argparse.ArgumentParser]) -> str | None:
+def other_tables_note(path: str | Path, command: str, commands: dict[str, CommandParser]) -> str | None:
     """A note when the file has tables for other commands and none for ``command`` (else None)."""
     data = load_config(path)
     others = [k for k, v in data.items() if isinstance(v, dict) and k != command and k in commands]
@@ -259,21 +298,16 @@ def _table_line(text: str, table: str) -> int | None:
     return None
 
 
-def _command_of(parser: argparse.ArgumentParser, argv: list[str]) -> str | None:
-    """The subcommand named in argv (the first token that is one; the top level has no options but -h)."""
-    subs = _subparsers(parser)
-    for tok in argv:
-        if tok in subs:
-            return tok
-        if not tok.startswith("-"):
-            return None
-    return None
+def _command_of(parser: CommandParser, argv: list[str]) -> str | None:
+    """The subcommand named first in argv (None when another token comes before it: the top level has no options
+    but -h and --version)."""
+    return argv[0] if argv and argv[0] in parser.commands else None
 
 
-def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> argparse.Namespace:
-    """``parser.parse_args(argv)`` with ``--config FILE.toml`` merged in: the file's values become the
-    subcommand's defaults (so flags on the command line override them, and options the command requires
-    may come from the file).  A malformed file exits like a bad flag (status 2), naming file, line and field.
+def parse_args(parser: CommandParser, argv: list[str] | None = None) -> argparse.Namespace:
+    """``parser.parse_args(argv)`` with ``--config FILE.toml`` merged in: the file's values are parsed under the
+    flags (so flags on the command line override them, and options the command requires may come from the file).
+    A malformed file exits like a bad flag (status 2), naming file, line and field.
     """
     import sys
 
@@ -284,26 +318,21 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None = None) -
     command = _command_of(parser, argv)
     if known.config is None or command is None:
         return parser.parse_args(argv)
-    subs = _subparsers(parser)
-    sub = subs[command]
+    sub = parser.commands[command]
     try:
-        values = config_for(known.config, command, sub, subs)
+        values = config_for(known.config, command, sub, parser.commands)
     except ConfigError as exc:
         sub.exit(2, f"{sub.prog}: error: {exc}\n")
-    note = other_tables_note(known.config, command, subs)
+    note = other_tables_note(known.config, command, parser.commands)
     if note:
         print(f"{sub.prog}: note: {note}", file=sys.stderr)
-    saved_defaults = dict(sub._defaults)
-    saved = [(a, a.default, a.required) for a in sub._actions]
+    # the command's parser fills in what the flags leave out of a namespace that holds the file's values; an
+    # option it requires is not required of the flags when the file gives it
+    supplied = [a for a in sub.options if a.required and a.dest in values]
     try:
-        sub.set_defaults(**values)
-        for a in sub._actions:
-            if a.dest in values:
-                a.required = False
-        args = parser.parse_args(argv)
+        for a in supplied:
+            a.required = False
+        return sub.parse_args(argv[1:], namespace=argparse.Namespace(command=command, **values))
     finally:
-        for a, default, required in saved:
-            a.default, a.required = default, required
-        sub._defaults.clear()
-        sub._defaults.update(saved_defaults)
-    return args
+        for a in supplied:
+            a.required = True

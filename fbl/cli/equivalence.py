@@ -1,4 +1,10 @@
-"""``fbl equivalence``: the open-loop model-equivalence study of paper Sec. 4.1 (Tables 1-2).
+"""``fbl equivalence``: open-loop RMSE of E-L and c-E-L against N-E (paper Tables 1-2).
+
+Open-loop model-equivalence study (Martini et al. 2024, Sec. 4.1, Tables 1-2): the same rotor-speed input, from
+rest at the origin, applied to the literature E-L, corrected c-E-L and N-E models; RMSE of p, eta, p_dot,
+eta_dot against the reference for each integration step.
+
+The open-loop model-equivalence study of paper Sec. 4.1 (Tables 1-2).
 
 Integrates the literature E-L (eq. 4) and corrected c-E-L (eq. 32) models and
 the N-E reference (eqs. 2-3) under the same rotor-speed input and prints the
@@ -15,6 +21,7 @@ import argparse
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from fbl.analysis.equivalence import (
     QUANTITIES,
@@ -25,7 +32,7 @@ from fbl.analysis.equivalence import (
     plot_trajectories,
     run_equivalence,
 )
-from fbl.cli.common import DEFAULT_VEHICLE, OutputSpec, add_vehicle_option, as_command, output_dir
+from fbl.cli.common import DEFAULT_VEHICLE, OutputSpec, add_command, add_vehicle_option, output_dir
 from fbl.dynamics.integrators import INTEGRATORS, IntegratorName
 from fbl.dynamics.kinematics import DEFAULT_SEQUENCE, SEQUENCES
 from fbl.dynamics.vehicle import PRESETS
@@ -51,14 +58,8 @@ class EquivalenceSpec:
     output: OutputSpec = field(default_factory=lambda: OutputSpec(no_files=True))
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "equivalence", help="open-loop RMSE of E-L and c-E-L against N-E (paper Tables 1-2)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        description="Open-loop model-equivalence study (Martini et al. 2024, Sec. 4.1, Tables 1-2): "
-                    "the same rotor-speed input, from rest at the origin, applied to the literature E-L, "
-                    "corrected c-E-L and N-E models; RMSE of p, eta, p_dot, eta_dot against the reference "
-                    "for each integration step.")
+def register(sub: Any) -> None:
+    p = add_command(sub, __doc__, spec_from_args, run)
     d = EquivalenceSpec
     p.add_argument("--input", choices=sorted(INPUTS), default=d.input,
                    help="rotor-speed input: the paper's (4 rotors; tumbles the assumed vehicles) or a bounded "
@@ -78,7 +79,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="accepted for symmetry with the other commands "
                    "(this command prints no progress)")
-    p.set_defaults(func=as_command(spec_from_args, run))
 
 
 def _readable(summary: dict) -> str:

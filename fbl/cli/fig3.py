@@ -1,4 +1,9 @@
-"""``fbl fig3``: the paper's Fig. 3 grid (and Fig. 2) for E-L versus c-E-L compensation.
+"""``fbl fig3``: paper Fig. 3: attitude error for three K_i, E-L vs c-E-L.
+
+Fly the helix with E-L and c-E-L compensation at three K_i (one batch) and plot the attitude error as in the
+paper's Fig. 3.
+
+The paper's Fig. 3 grid (and Fig. 2) for E-L versus c-E-L compensation.
 
 Parse -> :class:`Fig3Spec` -> :func:`run`.
 """
@@ -7,20 +12,10 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
+from typing import Any
 
-from fbl.cli.common import (
-    Formatter,
-    OutputSpec,
-    add_flight_options,
-    add_gain_options,
-    add_output_options,
-    as_command,
-    emit_json,
-    output_dir,
-    output_from_args,
-    progress_bar,
-    setup_from_args,
-)
+from fbl.cli import common
+from fbl.cli.common import PD_GAINS, OutputSpec, emit_json, output_dir, progress_bar, scalar_gains
 from fbl.control.controller import Gains
 from fbl.sim.setup import FlightSetup
 from sweeps.fig3 import COMPS, PAPER_KI
@@ -28,45 +23,38 @@ from sweeps.fig3 import COMPS, PAPER_KI
 
 @dataclass(frozen=True)
 class Fig3Spec:
-    """The Fig. 3 batch: ``setup``, the K_i values [1/s^3] (the paper's three) and the other gains (defaults
-    :class:`Gains`)."""
+    """The Fig. 3 batch: ``setup``, the K_i values [1/s^3] flown (the paper's three) and the other ``gains`` (their
+    K_i is not used: each of ``ki`` is flown)."""
 
     setup: FlightSetup
     ki: tuple[float, ...] = PAPER_KI
-    kp: float = Gains.kp
-    kd: float = Gains.kd
-    kp_pos: float = Gains.kp_pos
-    kd_pos: float = Gains.kd_pos
+    gains: Gains = field(default_factory=Gains)
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("fig3", help="paper Fig. 3: attitude error for three K_i, E-L vs c-E-L",
-                       formatter_class=Formatter,
-                       description="Fly the helix with E-L and c-E-L compensation at three K_i (one batch) and "
-                                   "plot the attitude error as in the paper's Fig. 3.")
+def register(sub: Any) -> None:
+    p = common.add_command(sub, __doc__, spec_from_args, run)
     p.add_argument("--ki", type=float, nargs="+", default=list(PAPER_KI), help="K_i values [1/s^3]")
-    add_gain_options(p)
-    add_flight_options(p, plant="mujoco", duration=20.0)
-    add_output_options(p)
-    p.set_defaults(func=as_command(spec_from_args, run))
+    common.add_gain_options(p)
+    common.add_flight_options(p, plant="mujoco", duration=20.0)
+    common.add_output_options(p)
 
 
 def spec_from_args(args: argparse.Namespace) -> Fig3Spec:
     """The :class:`Fig3Spec` of the parsed options."""
-    return Fig3Spec(setup=setup_from_args(args), ki=tuple(args.ki), kp=args.kp, kd=args.kd, kp_pos=args.kp_pos,
-                    kd_pos=args.kd_pos, output=output_from_args(args))
+    return Fig3Spec(setup=common.setup_from_args(args), ki=tuple(args.ki), gains=common.gains_from_args(args, PD_GAINS),
+                    output=common.output_from_args(args))
 
 
 def run(spec: Fig3Spec) -> int:
     """Fly the batch, write fig3.png, fig2.png, runs.csv, summary.json and report; returns the exit status."""
     from sweeps.fig3 import run_fig3, write_fig3
 
-    setup, o = spec.setup, spec.output
+    setup, o, g = spec.setup, spec.output, scalar_gains(spec.gains)
     with output_dir(o, "fig3") as out:  # made and checked writable before the flight
         n_ticks = int(round(setup.duration * setup.rate))
         bar = progress_bar(o, n_ticks, "fig3")
-        result = run_fig3(setup, spec.kp, spec.kd, tuple(spec.ki), spec.kp_pos, spec.kd_pos, progress=bar)
+        result = run_fig3(setup, g["kp"], g["kd"], tuple(spec.ki), g["kp_pos"], g["kd_pos"], progress=bar)
         if bar is not None:
             bar.close()
         summary = result.summary()

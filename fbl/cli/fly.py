@@ -1,4 +1,11 @@
-"""``fbl fly``: fly one configuration, write its plots and CSV, optionally render a video.
+"""``fbl fly``: fly one configuration: plots, CSV, optional MuJoCo video.
+
+Fly one closed-loop configuration (plant, compensation, trajectory, gains) and write the attitude error, the 3-D
+path and the rotor speeds as PNG/PDF, the flight as CSV and a JSON summary. --video renders the flight offscreen
+with MuJoCo (reference path in red) and encodes an MP4 (needs ffmpeg: pip install imageio-ffmpeg; without it an
+animated GIF is written).
+
+Fly one configuration, write its plots and CSV, optionally render a video.
 
 Parse -> :class:`FlySpec` -> :func:`run`: ``run(FlySpec(setup, ...))`` flies, writes and reports from Python
 as the command line does.
@@ -10,21 +17,10 @@ import argparse
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from fbl.cli.common import (
-    Formatter,
-    OutputSpec,
-    add_flight_options,
-    add_gain_options,
-    add_output_options,
-    as_command,
-    emit_json,
-    output_dir,
-    output_from_args,
-    progress_bar,
-    setup_from_args,
-    trajectory_spec_from_args,
-)
+from fbl.cli import common
+from fbl.cli.common import GAIN_OPTIONS, OutputSpec, emit_json, output_dir, progress_bar
 from fbl.control.compensation import COMPENSATIONS, CompensationName
 from fbl.control.controller import Gains
 from fbl.errors import ParameterError
@@ -49,38 +45,28 @@ class VideoSpec:
 
 @dataclass(frozen=True)
 class FlySpec:
-    """One flight of ``fbl fly``: the setup (its trajectory built from ``trajectory_name``), compensation,
-    scalar gains (defaults :class:`Gains`), every ``csv_every``-th tick in flight.csv, an optional video."""
+    """One flight of ``fbl fly``: the setup (its trajectory built from ``trajectory_name``), compensation, one set
+    of ``gains``, every ``csv_every``-th tick in flight.csv, an optional video."""
 
     setup: FlightSetup
     comp: str = CompensationName.CEL.value
-    kp: float = Gains.kp
-    ki: float = Gains.ki
-    kd: float = Gains.kd
-    kp_pos: float = Gains.kp_pos
-    kd_pos: float = Gains.kd_pos
+    gains: Gains = field(default_factory=Gains)
     trajectory_name: str = TrajectoryName.HELIX.value
     csv_every: int = 10
     video: VideoSpec | None = None
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("fly", help="fly one configuration: plots, CSV, optional MuJoCo video",
-                       formatter_class=Formatter,
-                       description="Fly one closed-loop configuration (plant, compensation, trajectory, gains) and "
-                                   "write the attitude error, the 3-D path and the rotor speeds as PNG/PDF, the "
-                                   "flight as CSV and a JSON summary. --video renders the flight offscreen with "
-                                   "MuJoCo (reference path in red) and encodes an MP4 (needs ffmpeg: "
-                                   "pip install imageio-ffmpeg; without it an animated GIF is written).")
+def register(sub: Any) -> None:
+    p = common.add_command(sub, __doc__, spec_from_args, run)
     p.add_argument("--comp", choices=tuple(COMPENSATIONS), default=FlySpec.comp, help="compensation")
-    add_gain_options(p, ki=True)
-    add_flight_options(p, plant="mujoco", duration=10.0, trajectories=TRAJECTORIES,
+    common.add_gain_options(p, GAIN_OPTIONS)
+    common.add_flight_options(p, plant="mujoco", duration=10.0, trajectories=TRAJECTORIES,
                        trajectory_help="reference: helix (--radius, --helix-rate, --climb), hover, circle (helix "
                                        "without climb), lissajous (figure-eight of half-widths radius/2.5 x "
                                        "radius/5 m)")
-    add_output_options(p)
-    v = p.add_argument_group("video (MuJoCo offscreen rendering; MUJOCO_GL=egl is set if no display)")
+    common.add_output_options(p)
+    v = p.group("video (MuJoCo offscreen rendering; MUJOCO_GL=egl is set if no display)")
     v.add_argument("--video", type=Path, default=None, metavar="FILE.mp4",
                    help="render the flight to this MP4 (relative paths go into the output directory)")
     v.add_argument("--fps", type=float, default=VideoSpec.fps, help="video frame rate [1/s]")
@@ -92,7 +78,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--frame-time", type=float, default=None, help="time of the still frame [s] (default: mid-flight)")
     p.add_argument("--csv-every", type=int, default=FlySpec.csv_every,
                    help="write every N-th control tick to flight.csv")
-    p.set_defaults(func=as_command(spec_from_args, run))
 
 
 def _offscreen_gl() -> None:
@@ -109,8 +94,8 @@ def spec_from_args(args: argparse.Namespace) -> FlySpec:
         raise ParameterError("--frame", str(args.frame), "given together with --video")
     if args.csv_every < 1:
         raise ParameterError("--csv-every", args.csv_every, "an integer >= 1")
-    trajectory = trajectory_spec_from_args(args)
-    setup = setup_from_args(args)
+    trajectory = common.trajectory_spec_from_args(args)
+    setup = common.setup_from_args(args, trajectory)
     n = setup.vehicle.n_rotors  # recorded per tick: t, e_eta, q, p_ref, commanded and actual speeds (twice)
     ticks = setup.duration * setup.rate
     check_budget("--duration", args.duration, flight_bytes(1, ticks, windows=setup.duration / setup.detector.window,
@@ -118,9 +103,8 @@ def spec_from_args(args: argparse.Namespace) -> FlySpec:
                  "fly a shorter --duration (every tick is recorded)", member_steps=ticks)
     video = None if args.video is None else VideoSpec(args.video, args.fps, tuple(args.size), args.camera,
                                                        args.frame, args.frame_time)
-    return FlySpec(setup=setup, comp=args.comp, kp=args.kp, ki=args.ki, kd=args.kd,
-                   kp_pos=args.kp_pos, kd_pos=args.kd_pos, trajectory_name=trajectory.name,
-                   csv_every=args.csv_every, video=video, output=output_from_args(args))
+    return FlySpec(setup=setup, comp=args.comp, gains=common.gains_from_args(args), trajectory_name=trajectory.name,
+                   csv_every=args.csv_every, video=video, output=common.output_from_args(args))
 
 
 def run(spec: FlySpec) -> int:
@@ -147,13 +131,12 @@ def run(spec: FlySpec) -> int:
                                      f"{vpath.parent} does not exist")
             writable_file(vpath, "--video")
         bar = progress_bar(o, int(round(setup.duration * setup.rate)), "fly")
-        flight = fly_one(setup, spec.comp, spec.kp, spec.ki, spec.kd, spec.kp_pos, spec.kd_pos, spec.trajectory_name,
-                         progress=bar)
+        flight = fly_one(setup, spec.comp, spec.gains, spec.trajectory_name, progress=bar)
         if bar is not None:
             bar.close()
         summary = flight.summary()
         video = None
-        if video_spec is not None:
+        if video_spec is not None and vpath is not None:
             still = video_spec.frame if video_spec.frame is not None else (out / "frame.png" if out is not None
                                                                              else None)
             video = render_video(flight, vpath, video_spec.fps, video_spec.size[0], video_spec.size[1],
@@ -166,7 +149,7 @@ def run(spec: FlySpec) -> int:
     if o.json:
         emit_json(summary | {"out": str(out) if out else None, "files": files, "video": video})
     else:
-        print(f"{spec.comp} on the {setup.plant} plant, {spec.trajectory_name}, K_i = {spec.ki:g}: "
+        print(f"{spec.comp} on the {setup.plant} plant, {spec.trajectory_name}, K_i = {summary['ki']:g}: "
               f"{flight.result.summary(0)}")
         for w in summary["warnings"]:
             print(f"  WARNING: {w}")

@@ -1,4 +1,10 @@
-"""``fbl margins``: gain, phase, delay and disk margins of the loop broken at the body-torque input.
+"""``fbl margins``: gain/phase/delay/disk margins at the torque input (theory, simulation).
+
+Linearise the sampled closed loop (controller + N-E plant) at hover or the yaw-tangent helix, break it at the
+body-torque input and compute loop-at-a-time margins of roll, pitch, yaw torque and the MIMO symmetric disk
+margin (python-control). --verify bisects the simulated gain and delay at which the loop goes unstable.
+
+Gain, phase, delay and disk margins of the loop broken at the body-torque input.
 
 With ``--json`` it prints the margins of one compensation at one operating point (add ``--verify``
 for the simulated ones beside them); otherwise it also charts the margins against K_i for both
@@ -10,24 +16,12 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from fbl.cli.common import (
-    DEFAULT_VEHICLE,
-    Formatter,
-    OutputSpec,
-    add_gain_options,
-    add_output_options,
-    add_rate_option,
-    add_trajectory_options,
-    add_vehicle_option,
-    as_command,
-    emit_json,
-    output_dir,
-    output_from_args,
-    trajectory_spec_from_args,
-)
+from fbl.cli import common
+from fbl.cli.common import GAIN_OPTIONS, OutputSpec, emit_json, output_dir, scalar_gains
 from fbl.control.compensation import CompensationName
 from fbl.control.controller import Gains
 from fbl.errors import ParameterError
@@ -41,55 +35,43 @@ CHANNELS = ("roll", "pitch", "yaw")
 
 @dataclass(frozen=True)
 class MarginsSpec:
-    """One margins study: the operating point (vehicle, ``trajectory``: hover or a yaw-tangent helix, controller
-    rate [Hz], gains with defaults :class:`Gains`), the compensation of the single point, ``verify``: the
-    simulated margins too (flights of ``duration`` [s] on ``channels``), and the chart's K_i values [1/s^3] and
-    helix tilts [deg]."""
+    """One margins study: the operating point (``setup``: vehicle, reference, controller rate ``setup.rate`` [Hz],
+    and the duration [s] of the verification flights; ``trajectory``: the named reference it was built from, hover
+    or a yaw-tangent helix, whose radius and climb the tilt chart's helices share; ``gains``), the compensation of
+    the single point, ``verify``: the simulated margins too (on ``channels``), and the chart's K_i values [1/s^3]
+    and helix tilts [deg]."""
 
-    comp: str = CompensationName.CEL.value
-    vehicle: str = DEFAULT_VEHICLE
+    setup: FlightSetup
     trajectory: TrajectorySpec = TrajectorySpec(name=TrajectoryName.HOVER.value)
-    rate: float = FlightSetup.rate
-    kp: float = Gains.kp
-    ki: float = Gains.ki
-    kd: float = Gains.kd
-    kp_pos: float = Gains.kp_pos
-    kd_pos: float = Gains.kd_pos
+    comp: str = CompensationName.CEL.value
+    gains: Gains = field(default_factory=Gains)
     verify: bool = False
-    duration: float = 10.0
     channels: tuple[str, ...] = CHANNELS
     kis: tuple[float, ...] = (4e3, 6e3, 8e3, 10e3, 12e3, 14e3, 15.5e3)
     tilts: tuple[float, ...] = (0.0, 10.0, 20.0, 27.0, 35.0)
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("margins", help="gain/phase/delay/disk margins at the torque input (theory, simulation)",
-                       formatter_class=Formatter,
-                       description="Linearise the sampled closed loop (controller + N-E plant) at hover or the "
-                                   "yaw-tangent helix, break it at the body-torque input and compute loop-at-a-time "
-                                   "margins of roll, pitch, yaw torque and the MIMO symmetric disk margin "
-                                   "(python-control). --verify bisects the simulated gain and delay at which the "
-                                   "loop goes unstable.")
+def register(sub: Any) -> None:
+    p = common.add_command(sub, __doc__, spec_from_args, run)
     p.add_argument("--comp", choices=COMPS, default=MarginsSpec.comp, help="compensation of the single point")
-    add_vehicle_option(p)
-    add_trajectory_options(p, default=MarginsSpec.trajectory.name, help="operating point", yaw=False)
-    add_rate_option(p, help="controller rate [Hz]")
-    add_gain_options(p, ki=True)
-    v = p.add_argument_group("simulation (--verify)")
+    common.add_vehicle_option(p)
+    common.add_trajectory_options(p, default=MarginsSpec.trajectory.name, help="operating point", yaw=False)
+    common.add_rate_option(p)
+    common.add_gain_options(p, GAIN_OPTIONS)
+    v = p.group("simulation (--verify)")
     v.add_argument("--verify", action="store_true",
                    help="bisect the simulated lower gain margin and delay margin of each channel")
-    v.add_argument("--duration", type=float, default=MarginsSpec.duration,
+    v.add_argument("--duration", type=float, default=FlightSetup.duration,
                    help="flight time of each verification run [s] (near the K_i boundary slow modes need 30 s)")
     v.add_argument("--channels", nargs="+", choices=CHANNELS, default=list(MarginsSpec.channels),
                    help="channels to verify")
-    c = p.add_argument_group("chart (without --json)")
+    c = p.group("chart (without --json)")
     c.add_argument("--kis", type=float, nargs="+", default=list(MarginsSpec.kis),
                    help="K_i values of the chart [1/s^3]")
     c.add_argument("--tilts", type=float, nargs="+", default=list(MarginsSpec.tilts),
                    help="helix tilts of the chart [deg] (at --ki)")
-    add_output_options(p)
-    p.set_defaults(func=as_command(spec_from_args, run))
+    common.add_output_options(p)
 
 
 #: K_i [1/s^3] up to this multiple of K_p K_d (the continuous boundary) is analysed; far beyond it the loop's
@@ -103,13 +85,14 @@ MAX_TILT_DEG = 60.0
 def check_spec(spec: MarginsSpec) -> None:
     """Check the gains, the chart's K_i and tilts and the verification flights before any work (under the
     options' names)."""
-    for name, value in (("--kp", spec.kp), ("--kd", spec.kd), ("--rate", spec.rate)):
+    g = scalar_gains(spec.gains)
+    for name, value in (("--kp", g["kp"]), ("--kd", g["kd"]), ("--rate", spec.setup.rate)):
         if not (np.isfinite(value) and value > 0):
             raise ParameterError(name, value, "a finite value > 0")
-    top = MAX_KI_FACTOR * spec.kp * spec.kd
+    top = MAX_KI_FACTOR * g["kp"] * g["kd"]
     valid = f"K_i in [0, {top:g}] ({MAX_KI_FACTOR:g} K_p K_d: far beyond the loop's boundary K_p K_d)"
-    if not (np.isfinite(spec.ki) and 0 <= spec.ki <= top):
-        raise ParameterError("--ki", spec.ki, valid)
+    if not (np.isfinite(g["ki"]) and 0 <= g["ki"] <= top):
+        raise ParameterError("--ki", g["ki"], valid)
     kis = np.asarray(spec.kis, dtype=float)
     if not np.all(np.isfinite(kis) & (kis >= 0) & (kis <= top)):
         raise ParameterError("--kis", list(spec.kis), "values " + valid)
@@ -117,9 +100,7 @@ def check_spec(spec: MarginsSpec) -> None:
     if not np.all(np.isfinite(tilts) & (tilts >= 0) & (tilts <= MAX_TILT_DEG)):
         raise ParameterError("--tilts", list(spec.tilts), f"helix tilts in [0, {MAX_TILT_DEG:g}] deg")
     if spec.verify:
-        from fbl.sim.stability import DetectorSettings
-
-        DetectorSettings().check_duration(spec.duration, "--duration")
+        spec.setup.detector.check_duration(spec.setup.duration, "--duration")
 
 
 def spec_from_args(args: argparse.Namespace) -> MarginsSpec:
@@ -127,39 +108,34 @@ def spec_from_args(args: argparse.Namespace) -> MarginsSpec:
     if args.json and args.out is not None:
         raise ParameterError("--out", str(args.out), "left out with --json (--json prints the single point's "
                              "margins and writes no files; without --json the chart and its files go to --out)")
-    spec = MarginsSpec(comp=args.comp, vehicle=args.vehicle, trajectory=trajectory_spec_from_args(args),
-                       rate=args.rate, kp=args.kp, ki=args.ki, kd=args.kd, kp_pos=args.kp_pos, kd_pos=args.kd_pos,
-                       verify=args.verify, duration=args.duration, channels=tuple(args.channels),
-                       kis=tuple(args.kis), tilts=tuple(args.tilts), output=output_from_args(args))
+    trajectory = common.trajectory_spec_from_args(args)
+    spec = MarginsSpec(setup=common.setup_from_args(args, trajectory), trajectory=trajectory, comp=args.comp,
+                       gains=common.gains_from_args(args), verify=args.verify, channels=tuple(args.channels),
+                       kis=tuple(args.kis), tilts=tuple(args.tilts), output=common.output_from_args(args))
     check_spec(spec)
     return spec
 
 
-def point_margins(spec: MarginsSpec) -> dict:
+def point_margins(spec: MarginsSpec) -> dict[str, Any]:
     """The JSON object of one operating point (and its simulated margins with ``verify``)."""
     from fbl.analysis.frequency_margins import margins
     from fbl.analysis.simulated_margins import simulated_margins
-    from fbl.dynamics.vehicle import load_vehicle
 
-    vehicle = load_vehicle(spec.vehicle)
-    ts = spec.trajectory
-    traj = ts.build()
-    gains = Gains(kp=spec.kp, ki=spec.ki, kd=spec.kd, kp_pos=spec.kp_pos, kd_pos=spec.kd_pos)
-    m = margins(vehicle, spec.comp, gains, traj, spec.rate)
+    setup, ts = spec.setup, spec.trajectory
+    vehicle, traj = setup.vehicle, setup.trajectory
+    m = margins(vehicle, spec.comp, spec.gains, traj, setup.rate)
     obj = m.as_dict() | {"trajectory": ts.name, "vehicle": vehicle.name}
     if ts.name == TrajectoryName.HELIX:
-        obj["helix"] = {"radius_m": ts.radius, "rate_rad_s": ts.rate, "climb_m_s": ts.climb,
-                        "tilt_deg": float(np.degrees(np.arctan(ts.radius * ts.rate ** 2 / vehicle.gravity)))}
+        obj["helix"] = {"radius_m": ts.radius, "rate_rad_s": ts.helix_rate, "climb_m_s": ts.climb,
+                        "tilt_deg": float(np.degrees(np.arctan(ts.radius * ts.helix_rate ** 2 / vehicle.gravity)))}
     if spec.verify:
-        if not (np.isfinite(spec.duration) and spec.duration > 0):
-            raise ParameterError("--duration", spec.duration, "a flight time > 0 s")
-        sim = simulated_margins(vehicle, [spec.comp], gains, traj, channels=list(spec.channels),
-                                duration=spec.duration, rate=spec.rate, about={spec.comp: m.loop.M_eq})
+        sim = simulated_margins(vehicle, [spec.comp], spec.gains, traj, channels=list(spec.channels),
+                                duration=setup.duration, rate=setup.rate, about={spec.comp: m.loop.M_eq})
         obj["simulated"] = sim[spec.comp] | {"flights": sim["flights"], "duration_s": sim["duration_s"]}
     return obj
 
 
-def _fmt(x, spec: str) -> str:
+def _fmt(x: float | None, spec: str) -> str:
     return "-" if x is None else format(x, spec)
 
 
@@ -171,7 +147,8 @@ def run(spec: MarginsSpec) -> int:
     if o.json:
         emit_json(obj)
         return 0
-    print(f"{obj['comp']} at {ts.name}, K_i = {spec.ki:g} (K_p = {spec.kp:g}, K_d = {spec.kd:g}): "
+    g = scalar_gains(spec.gains)
+    print(f"{obj['comp']} at {ts.name}, K_i = {g['ki']:g} (K_p = {g['kp']:g}, K_d = {g['kd']:g}): "
           f"closed-loop spectral radius {obj['closed_loop_spectral_radius']:.6f}")
     print("  channel  GM lower  GM upper  PM [deg]  w_c [rad/s]  delay [ms]" +
           ("   sim GM lower  sim delay [ms]" if spec.verify else ""))
@@ -189,15 +166,13 @@ def run(spec: MarginsSpec) -> int:
           f"{_fmt(dm['gain'][1], '.4f')}, phase +-{dm['phase_deg']:.2f} deg")
     with output_dir(o, "margins") as out:
         if out is not None:
-            from fbl.dynamics.vehicle import load_vehicle
             from sweeps.margins import margins_against_ki, margins_against_tilt, write_margins
 
-            vehicle = load_vehicle(spec.vehicle)
-            by_ki = margins_against_ki(vehicle, np.array(spec.kis), ts.build(), ts.name, kp=spec.kp, kd=spec.kd,
-                                       kp_pos=spec.kp_pos, kd_pos=spec.kd_pos, rate=spec.rate)
-            by_tilt = margins_against_tilt(vehicle, np.array(spec.tilts), spec.ki, ts.radius, ts.climb,
-                                           kp=spec.kp, kd=spec.kd, kp_pos=spec.kp_pos, kd_pos=spec.kd_pos,
-                                           rate=spec.rate)
+            vehicle, rate = spec.setup.vehicle, spec.setup.rate
+            by_ki = margins_against_ki(vehicle, np.array(spec.kis), spec.setup.trajectory, ts.name, kp=g["kp"],
+                                       kd=g["kd"], kp_pos=g["kp_pos"], kd_pos=g["kd_pos"], rate=rate)
+            by_tilt = margins_against_tilt(vehicle, np.array(spec.tilts), g["ki"], ts.radius, ts.climb, kp=g["kp"],
+                                           kd=g["kd"], kp_pos=g["kp_pos"], kd_pos=g["kd_pos"], rate=rate)
             from fbl.io.results import staged_files
 
             with staged_files(out) as stage:  # all the files or none (Ctrl-C while writing leaves out as it was)

@@ -1,4 +1,10 @@
-"""``fbl robustness``: the simulated K_i boundary of both compensations against delay, model error, motor lag.
+"""``fbl robustness``: K_i boundary against output delay, model error and motor lag.
+
+For each factor, one batched bisection finds the simulated K_i boundary of both compensations at every value: an
+output delay of the rotor-speed commands, the controller's mass and inertia scaled (plant unchanged), the motor
+time constant (analytic-rotors plant, where the package has it).
+
+The simulated K_i boundary of both compensations against delay, model error, motor lag.
 
 Parse -> :class:`RobustnessSpec` -> :func:`run`.
 """
@@ -8,24 +14,12 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from fbl.cli.common import (
-    DEFAULT_VEHICLE,
-    Formatter,
-    OutputSpec,
-    add_gain_options,
-    add_output_options,
-    add_rate_option,
-    add_trajectory_options,
-    add_vehicle_option,
-    as_command,
-    emit_json,
-    output_dir,
-    output_from_args,
-    trajectory_spec_from_args,
-)
+from fbl.cli import common
+from fbl.cli.common import OutputSpec, emit_json, output_dir, scalar_gains
 from fbl.control.compensation import CompensationName
 from fbl.control.controller import Gains
 from fbl.errors import ParameterError
@@ -38,40 +32,33 @@ FACTOR_NAMES = ("delay", "model_error", "inertia_error", "motor_lag")
 OPTION_OF = {"delay": "--delays-ms", "model_error": "--scales", "inertia_error": "--scales", "motor_lag": "--lags-ms"}
 #: the attitude kick [rad] of every run (sweeps.robustness.robustness_curve's default)
 KICK = 1e-3
+#: the flight time [s] of each run by default
+DURATION = 8.0
 
 
 @dataclass(frozen=True)
 class RobustnessSpec:
-    """The robustness curves (:func:`sweeps.robustness.robustness_curve`): the factors and their values (output
-    delays [ms], controller/true mass and inertia ``scales``, motor time constants [ms]), the compensations, the
-    vehicle and reference, the controller rate [Hz], the flight time [s] of each run, the bisection's relative
-    tolerance and K_i candidates per point and round, and the gains other than K_i (defaults :class:`Gains`)."""
+    """The robustness curves (:func:`sweeps.robustness.robustness_curve`): the ``setup`` (vehicle, reference,
+    controller rate [Hz], flight time [s] of each run; ``trajectory``: the named reference it was built from), the
+    factors and their values (output delays [ms], controller/true mass and inertia ``scales``, motor time constants
+    [ms]), the compensations, the bisection's relative tolerance and K_i candidates per point and round, and the
+    ``gains`` (their K_i is not used: it is what is found)."""
 
+    setup: FlightSetup
+    trajectory: TrajectorySpec = TrajectorySpec()
     factors: tuple[str, ...] = ("delay", "model_error", "motor_lag")
     delays_ms: tuple[float, ...] = (0.0, 2.0, 4.0, 6.0, 8.0, 10.0)
     scales: tuple[float, ...] = (0.7, 0.85, 1.0, 1.15, 1.3)
     lags_ms: tuple[float, ...] = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0)
     comps: tuple[str, ...] = COMPS
-    vehicle: str = DEFAULT_VEHICLE
-    trajectory: TrajectorySpec = TrajectorySpec()
-    rate: float = FlightSetup.rate
-    duration: float = 8.0
     tolerance: float = 1e-2
     candidates: int = 3
-    kp: float = Gains.kp
-    kd: float = Gains.kd
-    kp_pos: float = Gains.kp_pos
-    kd_pos: float = Gains.kd_pos
+    gains: Gains = field(default_factory=Gains)
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("robustness", help="K_i boundary against output delay, model error and motor lag",
-                       formatter_class=Formatter,
-                       description="For each factor, one batched bisection finds the simulated K_i boundary of "
-                                   "both compensations at every value: an output delay of the rotor-speed "
-                                   "commands, the controller's mass and inertia scaled (plant unchanged), the "
-                                   "motor time constant (analytic-rotors plant, where the package has it).")
+def register(sub: Any) -> None:
+    p = common.add_command(sub, __doc__, spec_from_args, run)
     d = RobustnessSpec
     p.add_argument("--factors", nargs="+", choices=FACTOR_NAMES, default=list(d.factors), help="curves to compute")
     p.add_argument("--delays-ms", type=float, nargs="+", default=list(d.delays_ms),
@@ -80,39 +67,34 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="controller mass and inertia / true ones (model_error; inertia_error: inertia only)")
     p.add_argument("--lags-ms", type=float, nargs="+", default=list(d.lags_ms), help="motor time constants [ms]")
     p.add_argument("--comps", nargs="+", choices=COMPS, default=list(d.comps), help="compensations")
-    add_vehicle_option(p)
-    add_trajectory_options(p, default=d.trajectory.name, help="reference", yaw=False)
-    add_rate_option(p, help="controller rate [Hz]")
-    p.add_argument("--duration", type=float, default=d.duration, help="flight time of each run [s]")
+    common.add_vehicle_option(p)
+    common.add_trajectory_options(p, default=d.trajectory.name, help="reference", yaw=False)
+    common.add_rate_option(p)
+    common.add_field_options(p, FlightSetup, ("duration",), defaults={"duration": DURATION},
+                             helps={"duration": "flight time of each run [s]"})
     p.add_argument("--tolerance", type=float, default=d.tolerance, help="relative tolerance of the bisection")
     p.add_argument("--candidates", type=int, default=d.candidates, help="K_i values per point and round")
-    add_gain_options(p)
-    add_output_options(p)
-    p.set_defaults(func=as_command(spec_from_args, run))
+    common.add_gain_options(p)
+    common.add_output_options(p)
 
 
 def spec_from_args(args: argparse.Namespace) -> RobustnessSpec:
     """The :class:`RobustnessSpec` of the parsed options."""
-    if not (np.isfinite(args.duration) and args.duration > 0):
-        raise ParameterError("--duration", args.duration, "a flight time > 0 s")
-    return RobustnessSpec(factors=tuple(args.factors), delays_ms=tuple(args.delays_ms), scales=tuple(args.scales),
-                          lags_ms=tuple(args.lags_ms), comps=tuple(args.comps), vehicle=args.vehicle,
-                          trajectory=trajectory_spec_from_args(args), rate=args.rate, duration=args.duration,
-                          tolerance=args.tolerance, candidates=args.candidates, kp=args.kp, kd=args.kd,
-                          kp_pos=args.kp_pos, kd_pos=args.kd_pos, output=output_from_args(args))
+    trajectory = common.trajectory_spec_from_args(args)
+    return RobustnessSpec(setup=common.setup_from_args(args, trajectory), trajectory=trajectory,
+                          factors=tuple(args.factors), delays_ms=tuple(args.delays_ms), scales=tuple(args.scales),
+                          lags_ms=tuple(args.lags_ms), comps=tuple(args.comps), tolerance=args.tolerance,
+                          candidates=args.candidates, gains=common.gains_from_args(args),
+                          output=common.output_from_args(args))
 
 
 def run(spec: RobustnessSpec) -> int:
     """Compute the curves, write robustness.png and the datasets, report; returns the exit status."""
-    from fbl.dynamics.vehicle import load_vehicle
     from fbl.sim.stability import DetectorSettings
     from sweeps.robustness import FACTORS, check_curve, robustness_curve, variant, write_robustness
 
-    if not (np.isfinite(spec.duration) and spec.duration > 0):
-        raise ParameterError("duration", spec.duration, "a flight time > 0 s")
-    vehicle = load_vehicle(spec.vehicle)
-    ts = spec.trajectory
-    traj = ts.build()
+    setup, ts, g = spec.setup, spec.trajectory, scalar_gains(spec.gains)
+    vehicle, traj, rate, duration = setup.vehicle, setup.trajectory, setup.rate, setup.duration
     values = {"delay": np.array(spec.delays_ms) * 1e-3, "model_error": np.array(spec.scales),
               "inertia_error": np.array(spec.scales),
               "motor_lag": np.array(spec.lags_ms) * 1e-3}
@@ -120,7 +102,7 @@ def run(spec: RobustnessSpec) -> int:
     pending: dict[str, str] = {}
     for f in spec.factors:  # every curve's request checked before the first flight
         try:
-            variant(f, vehicle, float(values[f][0]), spec.rate)
+            variant(f, vehicle, float(values[f][0]), rate)
         except ParameterError as exc:
             if f == "motor_lag" and exc.name == "factor":
                 pending[f] = str(exc)
@@ -128,15 +110,15 @@ def run(spec: RobustnessSpec) -> int:
                 continue
             if exc.name != f:
                 raise
-        check_curve(f, values[f], vehicle, spec.comps, spec.rate, spec.duration, spec.tolerance, spec.candidates,
+        check_curve(f, values[f].tolist(), vehicle, spec.comps, rate, duration, spec.tolerance, spec.candidates,
                     detector, {"values": OPTION_OF[f], "duration": "--duration", "rtol": "--tolerance",
                                "candidates": "--candidates", "rate": "--rate"}, FACTORS[f][2])
     curves = []
     for f in spec.factors:
         if f in pending:
             continue
-        curves.append(robustness_curve(f, values[f], vehicle, traj, ts.name, tuple(spec.comps), spec.kp,
-                                       spec.kd, spec.kp_pos, spec.kd_pos, spec.rate, spec.duration,
+        curves.append(robustness_curve(f, values[f].tolist(), vehicle, traj, ts.name, tuple(spec.comps), g["kp"],
+                                       g["kd"], g["kp_pos"], g["kd_pos"], rate, duration,
                                        rtol=spec.tolerance, candidates=spec.candidates, detector=detector))
     o = spec.output
     with output_dir(o, "robustness") as out:
@@ -168,7 +150,7 @@ def run(spec: RobustnessSpec) -> int:
     return 0
 
 
-def _boundary_text(ds, i: int, j: int) -> str:
+def _boundary_text(ds: Any, i: int, j: int) -> str:
     """The boundary of point (comp i, value j) as printed: a number, or what the bisection found instead (its
     status: unstable at every K_i of the bracket, stable at its top), never NaN shown as a number."""
     value, status = float(ds["ki_boundary"][i, j]), str(ds["status"][i, j])

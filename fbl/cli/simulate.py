@@ -1,4 +1,6 @@
-"""``fbl simulate``: integrate one model open loop under a logged rotor-speed table.
+"""``fbl simulate``: integrate one model open loop under a rotor-speed CSV table.
+
+Integrate one model open loop under a logged rotor-speed table.
 
 The table (CSV: header ``t`` then one column per rotor, speeds in rad/s) is
 held constant between rows (zero-order hold, :class:`fbl.sim.inputs.TableInput`).
@@ -28,10 +30,11 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from fbl.cli.common import DEFAULT_VEHICLE, add_vehicle_option, as_command
+from fbl.cli.common import DEFAULT_VEHICLE, add_command, add_vehicle_option
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.integrators import INTEGRATORS, IntegratorName
 from fbl.dynamics.kinematics import SEQUENCES
@@ -80,10 +83,8 @@ class SimulateSpec:
     config: dict = field(default_factory=dict)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("simulate", help="integrate one model open loop under a rotor-speed CSV table",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                       description=__doc__.split("\n\n")[0] if __doc__ else None)
+def register(sub: Any) -> None:
+    p = add_command(sub, __doc__, spec_from_args, run)
     add_vehicle_option(p, help="preset (" + ", ".join(PRESETS) + ") or a .toml file")
     p.add_argument("--model", required=True, choices=MODELS, help="ne (Newton-Euler), el (literature E-L), "
                    "cel (corrected E-L)")
@@ -98,7 +99,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="Euler sequence of eta")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no notes on stderr")
-    p.set_defaults(func=as_command(spec_from_args, run))
 
 
 def parse_initial(text: str | None) -> np.ndarray:

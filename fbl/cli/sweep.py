@@ -1,4 +1,8 @@
-"""``fbl sweep``: stability over a K_i grid, or a K_p x K_i map, both compensations, theory on top.
+"""``fbl sweep``: stability over a K_i grid or a K_p x K_i map (one batched flight).
+
+Every grid point and both compensations fly as one batch; each flight is classified by the growth-rate detector.
+
+Stability over a K_i grid, or a K_p x K_i map, both compensations, theory on top.
 
 The grid is cut into chunks of ``--chunk-size`` runs, each one batched flight
 (default :data:`DEFAULT_CHUNK_SIZE` on the analytic plant, :data:`MUJOCO_CHUNK_SIZE`
@@ -28,19 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from fbl.cli.common import (
-    Formatter,
-    OutputSpec,
-    add_flight_options,
-    add_gain_options,
-    add_output_options,
-    as_command,
-    emit_json,
-    output_dir,
-    output_from_args,
-    progress_bar,
-    setup_from_args,
-)
+from fbl.cli import common
+from fbl.cli.common import OutputSpec, emit_json, output_dir, progress_bar
 from fbl.control.compensation import COMPENSATIONS
 from fbl.errors import ParameterError
 from fbl.io.results import write_json
@@ -75,30 +68,27 @@ class SweepCommandSpec:
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sweep", help="stability over a K_i grid or a K_p x K_i map (one batched flight)",
-                       formatter_class=Formatter,
-                       description="Every grid point and both compensations fly as one batch; each flight is "
-                                   "classified by the growth-rate detector.")
+def register(sub: Any) -> None:
+    p = common.add_command(sub, __doc__, spec_from_args, run)
     p.add_argument("--ki-range", type=float, nargs=3, default=(8e3, 20e3, 64), metavar=("MIN", "MAX", "N"),
                    help="K_i grid [1/s^3]")
     p.add_argument("--kp-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
                    help="K_p grid: makes a K_p x K_i map")
-    add_gain_options(p, kp_help="attitude K_p (when no --kp-range)")
+    common.add_gain_options(p, kp_help="attitude K_p [1/s^2] (when no --kp-range)")
     p.add_argument("--comps", nargs="+", default=list(SweepSpec.comps), choices=tuple(COMPENSATIONS),
                    help="compensations")
     p.add_argument("--plants", nargs="+", default=None, choices=PLANTS,
                    help="sweep several plants (a dimension of the result) instead of --plant")
-    add_flight_options(p, plant="analytic", duration=8.0)
-    e = p.add_argument_group("work per run")
+    common.add_flight_options(p, plant="analytic", duration=8.0)
+    e = p.group("work per run")
     e.add_argument("--full-horizon", action="store_true",
                    help="fly every run the whole duration (default: a run stops once its verdict is certain, "
                         "fbl.sim.stability.early_decision; the verdicts are the same)")
     e.add_argument("--per-rotor", action="store_true",
                    help="MuJoCo: one spinning body per rotor (default: the lumped-rotor model, the same dynamics "
                         "for identical rotors, about 20 %% cheaper)")
-    add_output_options(p)
-    d = p.add_argument_group("chunks, Dask and resuming")
+    common.add_output_options(p)
+    d = p.group("chunks, Dask and resuming")
     d.add_argument("--chunk-size", type=int, default=None,
                    help="runs per chunk: one batched flight, one Dask task, one checkpoint file (default "
                         f"{DEFAULT_CHUNK_SIZE}, or {MUJOCO_CHUNK_SIZE} when a MuJoCo plant is swept)")
@@ -111,7 +101,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--resume", type=Path, default=None, metavar="DIR",
                    help="continue the interrupted sweep in DIR (its --out) with the options stored there; "
                         "recompute only the missing chunks")
-    p.set_defaults(func=as_command(spec_from_args, run))
     _DEFAULTS.update({k: v for k, v in vars(p.parse_args([])).items() if k not in _NOT_RESTORED and k != "func"})
 
 
@@ -206,7 +195,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepCommandSpec:
     if args.plants and args.plant != _DEFAULTS.get("plant", args.plant) and args.plant not in args.plants:
         raise ParameterError("--plant", args.plant, f"left out when --plants is given (--plants "
                              f"{' '.join(args.plants)} is what is flown), or one of them")
-    setup = setup_from_args(args)
+    setup = common.setup_from_args(args)
     setup.detector.check_duration(setup.duration, "--duration")
     ki = _grid("--ki-range", args.ki_range)
     kp = _grid("--kp-range", args.kp_range) if args.kp_range is not None else np.array([args.kp])
@@ -220,7 +209,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepCommandSpec:
     check_sweep_budget(grid)
     return SweepCommandSpec(grid=grid, full_horizon=args.full_horizon, scheduler=args.scheduler,
                             scheduler_file=args.scheduler_file, resume=args.resume is not None,
-                            output=output_from_args(args))
+                            output=common.output_from_args(args))
 
 
 def _write_results(ds, out: Path, setup) -> list[Path] | None:

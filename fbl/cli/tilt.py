@@ -1,4 +1,9 @@
-"""``fbl tilt``: the K_i boundary against helix tilt, linearised (and optionally simulated), both compensations.
+"""``fbl tilt``: K_i boundary against helix tilt (linear theory, optional simulation).
+
+For yaw-tangent helices of growing tilt atan(r W^2/g), linearise the sampled closed loop at its relative
+equilibrium and find the K_i boundary.
+
+The K_i boundary against helix tilt, linearised (and optionally simulated), both compensations.
 
 Parse -> :class:`TiltSpec` -> :func:`run`.
 """
@@ -7,66 +12,46 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from fbl.cli.common import (
-    DEFAULT_VEHICLE,
-    Formatter,
-    OutputSpec,
-    add_gain_options,
-    add_output_options,
-    add_rate_option,
-    add_vehicle_option,
-    as_command,
-    emit_json,
-    output_dir,
-    output_from_args,
-)
+from fbl.cli import common
+from fbl.cli.common import OutputSpec, emit_json, output_dir, scalar_gains
 from fbl.control.controller import Gains
-from fbl.dynamics.vehicle import load_vehicle
 from fbl.sim.setup import FlightSetup
 from trajectories.registry import TrajectorySpec
 
 
 @dataclass(frozen=True)
 class TiltSpec:
-    """The tilt study (:func:`sweeps.tilt.tilt_study`): vehicle (preset name or .toml file), helix tilts [deg],
-    radius [m] and climb [m/s], gains (defaults :class:`Gains`), controller rate [Hz], the tilts [deg] checked by
-    simulated bisection, and whether E-L's loss is decomposed."""
+    """The tilt study (:func:`sweeps.tilt.tilt_study`): the ``setup`` (vehicle, controller rate [Hz]; its reference
+    the ``helix`` whose radius [m] and climb [m/s] every tilt's helix has), helix tilts [deg], ``gains`` (their K_i
+    is not used: it is what is found), the tilts [deg] checked by simulated bisection, and whether E-L's loss is
+    decomposed."""
 
-    vehicle: str = DEFAULT_VEHICLE
+    setup: FlightSetup
+    helix: TrajectorySpec = TrajectorySpec()
     tilts: tuple[float, ...] = tuple(float(t) for t in np.arange(0.0, 46.0, 5.0))
-    radius: float = TrajectorySpec.radius
-    climb: float = TrajectorySpec.climb
-    kp: float = Gains.kp
-    kd: float = Gains.kd
-    kp_pos: float = Gains.kp_pos
-    kd_pos: float = Gains.kd_pos
-    rate: float = FlightSetup.rate
+    gains: Gains = field(default_factory=Gains)
     simulate: tuple[float, ...] = ()
     decompose: bool = False
     output: OutputSpec = field(default_factory=OutputSpec)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("tilt", help="K_i boundary against helix tilt (linear theory, optional simulation)",
-                       formatter_class=Formatter,
-                       description="For yaw-tangent helices of growing tilt atan(r W^2/g), linearise the sampled "
-                                   "closed loop at its relative equilibrium and find the K_i boundary.")
-    add_vehicle_option(p)
+def register(sub: Any) -> None:
+    p = common.add_command(sub, __doc__, spec_from_args, run)
+    common.add_vehicle_option(p)
     p.add_argument("--tilts", type=float, nargs="+", default=list(TiltSpec.tilts), help="helix tilts [deg]")
-    p.add_argument("--radius", type=float, default=TiltSpec.radius, help="helix radius [m]")
-    p.add_argument("--climb", type=float, default=TiltSpec.climb, help="helix climb rate [m/s]")
-    add_gain_options(p)
-    add_rate_option(p, help="controller rate [Hz]")
+    common.add_trajectory_options(p, choices=(), helix=("radius", "climb"), yaw=False)
+    common.add_gain_options(p)
+    common.add_rate_option(p)
     p.add_argument("--simulate", type=float, nargs="*", default=[],
                    help="tilts [deg] at which to check the linear boundary by simulated bisection")
     p.add_argument("--decompose", action="store_true",
                    help="also split E-L's loss into the inertia (rotation of the commanded eta_ddot) and Coriolis "
                         "errors, and the rotation's modal prediction for the axis loop alone")
-    add_output_options(p)
-    p.set_defaults(func=as_command(spec_from_args, run))
+    common.add_output_options(p)
 
 
 def spec_from_args(args: argparse.Namespace) -> TiltSpec:
@@ -75,19 +60,20 @@ def spec_from_args(args: argparse.Namespace) -> TiltSpec:
 
     check_tilts("--tilts", args.tilts)  # named as the user spelled them, before any work
     check_tilts("--simulate", args.simulate)
-    return TiltSpec(vehicle=args.vehicle, tilts=tuple(args.tilts), radius=args.radius, climb=args.climb, kp=args.kp,
-                    kd=args.kd, kp_pos=args.kp_pos, kd_pos=args.kd_pos, rate=args.rate,
-                    simulate=tuple(args.simulate), decompose=args.decompose, output=output_from_args(args))
+    helix = common.trajectory_spec_from_args(args)
+    return TiltSpec(setup=common.setup_from_args(args, helix), helix=helix, tilts=tuple(args.tilts),
+                    gains=common.gains_from_args(args), simulate=tuple(args.simulate), decompose=args.decompose,
+                    output=common.output_from_args(args))
 
 
 def run(spec: TiltSpec) -> int:
     """Run the study, write tilt.png and tilt.json, report; returns the exit status."""
     from sweeps.tilt import tilt_study, write_tilt
 
-    o = spec.output
+    o, g = spec.output, scalar_gains(spec.gains)
     with output_dir(o, "tilt") as out:  # made and checked writable before the study
-        s = tilt_study(load_vehicle(spec.vehicle), np.array(spec.tilts), spec.radius, spec.climb, spec.kp, spec.kd,
-                       spec.kp_pos, spec.kd_pos, spec.rate, simulate_at=tuple(spec.simulate),
+        s = tilt_study(spec.setup.vehicle, np.array(spec.tilts), spec.helix.radius, spec.helix.climb, g["kp"],
+                       g["kd"], g["kp_pos"], g["kd_pos"], spec.setup.rate, simulate_at=tuple(spec.simulate),
                        decompose=spec.decompose)
         if out is not None:
             write_tilt(s, out, o.config)

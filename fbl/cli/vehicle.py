@@ -9,8 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import dataclass
+from typing import Any
 
-from fbl.cli.common import DEFAULT_VEHICLE, as_command
+from fbl.cli.common import DEFAULT_VEHICLE, add_command
 from fbl.dynamics.vehicle import PRESETS, load_vehicle, preset_table
 
 
@@ -24,10 +25,10 @@ class VehicleSpec:
     table: bool = False
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("vehicle", help="print a vehicle preset as TOML",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                       description="Print a vehicle in TOML. Presets: " + ", ".join(PRESETS) + ".")
+def register(sub: Any) -> None:
+    p = add_command(sub, __doc__, spec_from_args, run,
+        help="print a vehicle preset as TOML",
+        description="Print a vehicle in TOML. Presets: " + ", ".join(PRESETS) + ".")
     p.add_argument("name", nargs="?", default=VehicleSpec.name, help="preset name or .toml file")
     p.add_argument("--json", action="store_true", help="print the vehicle as exactly one JSON object on stdout "
                    "(its parameters and derived hover speeds)")
@@ -35,7 +36,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "as Markdown tables (the table of docs/vehicles.md) instead of one vehicle")
     p.add_argument("--quiet", action="store_true", help="accepted for symmetry with the other commands "
                    "(this command prints no progress)")
-    p.set_defaults(func=as_command(spec_from_args, run))
 
 
 def spec_from_args(args: argparse.Namespace) -> VehicleSpec:

@@ -31,7 +31,7 @@ def test_flight_option_defaults_are_the_dataclasses(command):
     detector = {k: getattr(DetectorSettings, k) for k in ("window", "sigma_tol", "error_bound", "amplitude",
                                                           "decay_tol")}
     gains = {k: getattr(Gains, k) for k in ("kp", "kd", "kp_pos", "kd_pos")}
-    helix = {"radius": TrajectorySpec.radius, "helix_rate": TrajectorySpec.rate, "climb": TrajectorySpec.climb,
+    helix = {"radius": TrajectorySpec.radius, "helix_rate": TrajectorySpec.helix_rate, "climb": TrajectorySpec.climb,
              "yaw": TrajectorySpec.yaw}
     for key, value in (setup_defaults | detector | gains | helix).items():
         assert getattr(ns, key) == value, key

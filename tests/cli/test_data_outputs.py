@@ -179,7 +179,7 @@ def test_plot_functions_compose_in_one_figure():
     from sweeps.flight_plots import plot_attitude_error, plot_path, plot_rotor_speeds
 
     setup = FlightSetup(preset("paper-x"), Helix(5.0, 1.0, 0.5), duration=0.2)
-    flight = fly_one(setup, "cel", 400.0, 8e3, 40.0, 4.0, 4.0, "helix")
+    flight = fly_one(setup, "cel", Gains(kp=400.0, ki=8e3, kd=40.0, kp_pos=4.0, kd_pos=4.0), "helix")
     fig = plt.figure(figsize=(12, 8))
     a1, a2, a4 = fig.add_subplot(2, 2, 1), fig.add_subplot(2, 2, 2), fig.add_subplot(2, 2, 4)
     a3 = fig.add_subplot(2, 2, 3, projection="3d")

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from fbl.analysis.bisection import check_rtol
 from fbl.analysis.boundary import check_candidates, check_kick, check_max_duration
@@ -25,6 +25,9 @@ from fbl.control.compensation import COMPENSATIONS, CompensationName
 from fbl.control.controller import Gains
 from fbl.sim.budget import check_budget, flight_bytes
 from fbl.sim.setup import FlightSetup
+
+if TYPE_CHECKING:
+    from fbl.analysis.linear_engine import TabulatedTrajectory
 
 
 @dataclass(frozen=True)
@@ -125,7 +128,8 @@ def _run(spec: BoundarySpec, out: Path | None) -> int:
     th: dict[str, Any] = {"routh_hurwitz": theory.routh_hurwitz_boundary(kp, kd),
                           "sampled_axis": theory.sampled_boundary(kp, kd, setup.rate)}
     try:
-        th["linearized"] = theory.linear_boundary(setup.vehicle, comp, setup.trajectory, kp, kd, kp_pos, kd_pos,
+        reference = cast("TabulatedTrajectory", setup.trajectory)  # the registry's shapes tabulate their rows
+        th["linearized"] = theory.linear_boundary(setup.vehicle, comp, reference, kp, kd, kp_pos, kd_pos,
                                                   setup.rate, setup.plant_step, setup.integrator, setup.sequence)
     except Exception as exc:  # noqa: BLE001 - reported, not hidden
         th["linearized"] = None

@@ -83,7 +83,8 @@ def make_trajectory(name: str, radius: float = _HELIX["radius"].default, rate: f
     Parameters
     ----------
     name, radius, rate, climb, yaw
-        As the fields of :class:`TrajectorySpec`: the name, radius [m], angular rate [rad/s], climb rate [m/s],
+        As the fields of :class:`TrajectorySpec` (``rate`` is its ``helix_rate``): the name, radius [m], angular
+        rate [rad/s], climb rate [m/s],
         ``"tangent"`` or a heading [rad].
 
     Returns

@@ -4,7 +4,9 @@ A trajectory is any object with ``__call__(t: float) -> Reference`` and a
 ``batch_size`` attribute.  It may also offer ``tabulate(times) -> (K, B, 18)``,
 the :meth:`Reference.packed` rows at K times in one vectorised call; the
 closed loops then read their references block by block from it instead of
-calling the trajectory once per tick (:func:`fbl.sim.fused.reference_table`).  The reference carries
+calling the trajectory once per tick (:func:`fbl.sim.fused.reference_table`), and a ``name`` (the shapes of
+:mod:`trajectories.shapes` have theirs: ``"helix"``, ``"circle"``, ...; :func:`trajectory_name` reads it, or
+makes one from the class of a trajectory without).  The reference carries
 the flat outputs of a
 multirotor (position and yaw) with their analytic derivatives up to snap, so
 the controller can feed forward desired attitude rates and accelerations
@@ -38,7 +40,7 @@ from fbl.kernels.layout import (
     REF_V,
 )
 
-__all__ = ["Reference", "Trajectory"]
+__all__ = ["Reference", "Trajectory", "trajectory_name"]
 
 
 @dataclass(frozen=True)
@@ -160,3 +162,20 @@ class Trajectory(Protocol):
 
     def __call__(self, t: float) -> Reference:
         """The reference at time ``t`` [s]."""
+
+
+def trajectory_name(trajectory: Trajectory) -> str:
+    """The name of ``trajectory``: its ``name`` (every shape of :mod:`trajectories.shapes` has one), else its class
+    name in lower case (a user trajectory without one).
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        Any trajectory.
+
+    Returns
+    -------
+    str
+    """
+    name = getattr(trajectory, "name", None)
+    return name if isinstance(name, str) and name else type(trajectory).__name__.lower()

@@ -38,16 +38,23 @@ def _batch(names: tuple[str, ...], *arrays: np.ndarray) -> int:
 
 
 class _Tabulated:
-    """A shape whose ``tabulate(times)`` holds its equations; ``__call__`` is the one-row table."""
+    """A shape whose ``tabulate(times)`` holds its equations; ``__call__`` is the one-row table; :attr:`name` is the
+    shape's name (:data:`trajectories.registry.TRAJECTORIES` for the named shapes)."""
 
     batch_size: int
+    _name: str = "trajectory"
+
+    @property
+    def name(self) -> str:
+        """The shape's name (``"helix"``, ``"circle"``, ...: the spelling of ``--trajectory``)."""
+        return self._name
 
     def tabulate(self, times: np.ndarray) -> np.ndarray:  # pragma: no cover - every shape defines it
         raise NotImplementedError
 
     def __call__(self, t: float) -> Reference:
         """The reference at time ``t`` [s]."""
-        return Reference.from_packed(self.tabulate(t)[0])
+        return Reference.from_packed(self.tabulate(np.atleast_1d(t))[0])
 
 
 class Hover(_Tabulated):
@@ -60,6 +67,8 @@ class Hover(_Tabulated):
     psi : float or ndarray, shape (B,), default 0
         Heading [rad].
     """
+
+    _name = "hover"
 
     def __init__(self, centre: np.ndarray | tuple = (0.0, 0.0, 0.0), psi: np.ndarray | float = 0.0) -> None:
         self.centre = np.atleast_2d(check_finite("centre", centre))
@@ -112,6 +121,8 @@ class Helix(_Tabulated):
     yaw : "tangent" or float or ndarray, shape (B,)
         ``"tangent"`` (default) or a constant heading [rad].
     """
+
+    _name = "helix"
 
     def __init__(self, radius: np.ndarray | float = 5.0, rate: np.ndarray | float = 1.0,
                  climb: np.ndarray | float = 0.5, centre: np.ndarray | tuple = (0.0, 0.0, 0.0),
@@ -192,7 +203,9 @@ def Circle(radius: np.ndarray | float = 2.0, rate: np.ndarray | float = 1.0,
     -------
     Helix
     """
-    return Helix(radius=radius, rate=rate, climb=0.0, centre=centre, phase=phase, yaw=yaw)
+    shape = Helix(radius=radius, rate=rate, climb=0.0, centre=centre, phase=phase, yaw=yaw)
+    shape._name = "circle"
+    return shape
 
 
 class Lissajous(_Tabulated):
@@ -213,6 +226,8 @@ class Lissajous(_Tabulated):
     psi : float, default 0
         The constant heading [rad].
     """
+
+    _name = "lissajous"
 
     def __init__(self, amplitude: np.ndarray | tuple = (2.0, 1.0, 0.0), rate: np.ndarray | tuple = (0.5, 1.0, 0.5),
                  phase_y: float = 0.0, centre: np.ndarray | tuple = (0.0, 0.0, 0.0), psi: float = 0.0) -> None:

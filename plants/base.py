@@ -1,4 +1,4 @@
-"""The plant contract shared by the analytic and MuJoCo plants.
+"""The plant contract shared by the analytic and MuJoCo plants: what a plant must have, what it may offer.
 
 A plant is a batch of B vehicles.  It is stepped by the closed loop with
 rotor speeds held constant over each control period (zero-order hold) and is
@@ -6,25 +6,41 @@ observed in the generalized state ``q = [p, p_dot, eta, eta_dot]`` (B, 12):
 inertial position [m] and velocity [m/s], Euler angles of the plant's
 sequence [rad] and their rates [rad/s] (:data:`fbl.kernels.layout.Q_ETA` ...).
 
-A plant may also offer to run inside the fused closed loop (:mod:`fbl.sim.fused`): a method
-``fused_loop(period) -> FusedLoop | None`` that hands the loop its kernel and constants
-(:class:`FusedLoop`), and ``set_model_state(x, time)`` that takes back the state the kernel advanced.
-:func:`fbl.sim.closed_loop.fly` takes the fused path where a plant offers it (a plant without the
-method, or returning None, is flown step by step); :class:`plants.analytic.AnalyticPlant` does.
-A plant integrated with a fixed step says it as the attribute ``plant_step`` [s] (every plant of this
-package does); the closed loop then checks that the control period is a whole number of them.
+**Must have** (:class:`Plant`): ``batch_size``, ``time``, ``reset(q0)``, ``step(rotor_speeds, dt)``,
+``observe()`` and ``keep(index)``; the methods' parameters are documented there, once.
+
+**May offer** (each a :class:`typing.Protocol`; :func:`capability` is how a caller asks for one):
+
+* :class:`FixedStep`: the attribute ``plant_step`` [s] of a plant integrated with a fixed step (every plant
+  of this package); the closed loop then checks that the control period is a whole number of them.
+* :class:`OffersFusedLoop`: ``fused_loop(period) -> FusedLoop | None``, which hands the fused closed loop
+  (:mod:`fbl.sim.fused`) its kernel and constants (:class:`FusedLoop`), with ``model_state()`` and
+  ``set_model_state(x, time)`` that give it the state and take back what the kernel advanced
+  (:class:`plants.analytic.AnalyticPlant`, :class:`plants.rotors.RotorPlant`).  A plant without it, or
+  returning None, is flown step by step.
+* :class:`OffersCompiledLoop`: ``compiled_loop(period)``, the compiled MuJoCo loop
+  (:class:`plants.mujoco_plant.MujocoPlant`).
+* :class:`ReportsSaturation`: ``last_step_saturated`` (B,) bool, members whose rotor servo hit its torque limit in
+  the last step (counted as clipped ticks).
+* :class:`ReportsRotorSpeeds`: ``rotor_speeds_actual() -> (B, n)`` [rad/s], the simulated rotor speeds (recorded
+  by :func:`fbl.sim.recorded.fly_one`).
+* :class:`HasRotorTimeConstant`: ``rotor_time_constant`` [s], the rotors' speed servo; > 0 says the plant has
+  rotor dynamics (:meth:`fbl.control.controller.Controller.match_plant` inverts it).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import Any, NamedTuple, Protocol, TypeVar, cast, runtime_checkable
 
 import numpy as np
 
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_finite
 
-__all__ = ["Plant", "FusedLoop", "PLANT_STEP_MAX", "reset_arguments"]
+__all__ = ["Plant", "FusedLoop", "PLANT_STEP_MAX", "reset_arguments", "FixedStep", "OffersFusedLoop",
+           "OffersCompiledLoop", "ReportsSaturation", "ReportsRotorSpeeds", "HasRotorTimeConstant", "capability",
+           "missing_members"]
 
 #: Largest accepted plant step [s] (every plant's; MuJoCo's ``opt.timestep``): multirotor attitude dynamics have
 #: time scales of tens of ms; a step above 50 ms cannot resolve them.
@@ -92,24 +108,16 @@ class FusedLoop(NamedTuple):
 
 @runtime_checkable
 class Plant(Protocol):
-    """What the closed loop needs from a plant.
+    """What the closed loop needs from a plant (every plant has it; see the module docstring for what a plant may
+    offer besides): :attr:`batch_size`, :attr:`time` (attributes or read-only properties) and four methods."""
 
-    Attributes
-    ----------
-    vehicle : Vehicle
-        The parameters the plant was built from (the single source of truth).
-    sequence : str
-        Euler sequence of the observed eta.
-    batch_size : int
-        Number of vehicles B.
-    time : float
-        Simulated time [s] since :meth:`reset`.
-    """
+    @property
+    def batch_size(self) -> int:
+        """Number of vehicles B."""
 
-    vehicle: Vehicle
-    sequence: str
-    batch_size: int
-    time: float
+    @property
+    def time(self) -> float:
+        """Simulated time [s] since :meth:`reset`."""
 
     def reset(self, q0: np.ndarray) -> None:
         """Set every vehicle's generalized state (B, 12) and the time to 0.
@@ -146,3 +154,156 @@ class Plant(Protocol):
         index : ndarray of int
             Positions in the current batch to keep.
         """
+
+
+@runtime_checkable
+class FixedStep(Protocol):
+    """A plant integrated with a fixed step.
+
+    Attributes
+    ----------
+    plant_step : float
+        The integration step [s]; every ``step(dt)`` is a whole number of them.
+    """
+
+    plant_step: float
+
+
+@runtime_checkable
+class OffersFusedLoop(Protocol):
+    """A plant that runs inside the fused closed loop (:func:`fbl.sim.fused.run_fused`).
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+        The vehicle the kernel integrates (the fused loop runs only when it is the controller's).
+    """
+
+    vehicle: Vehicle
+
+    def fused_loop(self, period: float) -> FusedLoop | None:
+        """The kernel and constants of this plant at control period ``period`` [s], or None (fly step by step).
+
+        Parameters
+        ----------
+        period : float
+            The control period h [s]; a whole multiple of the plant step.
+        """
+
+    def model_state(self) -> np.ndarray:
+        """The plant's state (B, m) in its model's coordinates (a copy)."""
+
+    def set_model_state(self, x: np.ndarray, time: float) -> None:
+        """Take back the state the kernel advanced and the time.
+
+        Parameters
+        ----------
+        x : ndarray, shape (B, m)
+            The state, as :meth:`model_state` gives it.
+        time : float
+            The plant's time [s].
+        """
+
+
+@runtime_checkable
+class OffersCompiledLoop(Protocol):
+    """A plant that runs in the compiled MuJoCo loop (:func:`fbl.sim.fused.run_fused_mujoco`).
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+        The vehicle simulated (the compiled loop runs only when it is the controller's).
+    """
+
+    vehicle: Vehicle
+
+    def compiled_loop(self, period: float) -> Any:
+        """What the compiled loop needs at control period ``period`` [s], or None (fly step by step).
+
+        Parameters
+        ----------
+        period : float
+            The control period h [s].
+        """
+
+
+@runtime_checkable
+class ReportsSaturation(Protocol):
+    """A plant whose rotor servos have a torque limit.
+
+    Attributes
+    ----------
+    last_step_saturated : ndarray, shape (B,)
+        Members whose servo torque hit the limit in the last ``step`` (bool).
+    """
+
+    last_step_saturated: np.ndarray
+
+
+@runtime_checkable
+class ReportsRotorSpeeds(Protocol):
+    """A plant that simulates its rotors' speeds."""
+
+    def rotor_speeds_actual(self) -> np.ndarray:
+        """The simulated rotor speeds (B, n) [rad/s], signed as the commands (a plant that lumps its rotors may
+        raise :class:`fbl.errors.FblError`)."""
+
+
+@runtime_checkable
+class HasRotorTimeConstant(Protocol):
+    """A plant whose rotors follow their commands through a speed servo.
+
+    Attributes
+    ----------
+    rotor_time_constant : float
+        The servo's time constant tau_r [s]; > 0: the rotors carry dynamics the reaction allocation inverts.
+    """
+
+    rotor_time_constant: float
+
+
+_P = TypeVar("_P")
+
+
+def _members(protocol: Callable[..., Any]) -> list[str]:
+    """The names a protocol class declares: its annotated attributes and its methods."""
+    names = list(getattr(protocol, "__annotations__", {}))
+    return names + [n for n, v in vars(protocol).items()
+                    if not n.startswith("_") and (callable(v) or isinstance(v, property))]
+
+
+def missing_members(plant: object, protocol: Callable[..., Any]) -> list[str]:
+    """The members of ``protocol`` that ``plant`` lacks (or holds as None).
+
+    Parameters
+    ----------
+    plant : object
+        Any object.
+    protocol : type
+        One of the protocols of this module (:class:`Plant`, :class:`OffersFusedLoop`, ...).
+
+    Returns
+    -------
+    list of str
+        Empty when ``plant`` has every member.
+    """
+    return [n for n in _members(protocol) if getattr(plant, n, None) is None]
+
+
+def capability(plant: object, protocol: Callable[..., _P]) -> _P | None:
+    """``plant`` if it offers ``protocol`` (has every member, none of them None), else None.
+
+    How the closed loop and the studies ask a plant what it may offer (instead of a bare ``getattr``): a wrapper
+    that must see every step hides a capability by setting it to None (``fused_loop = None``).
+
+    Parameters
+    ----------
+    plant, protocol
+        As :func:`missing_members`: the plant asked, and what it is asked for.
+
+    Returns
+    -------
+    object or None
+        ``plant`` (typed as the protocol: the members can be used without a check), or None.
+    """
+    return None if missing_members(plant, protocol) else cast(_P, plant)

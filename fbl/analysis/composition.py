@@ -20,6 +20,7 @@ from fbl.control.controller import Controller, ControlOutput, Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import FblError, ParameterError, check_finite
+from plants.base import FixedStep, HasRotorTimeConstant, capability
 from trajectories.reference import Reference
 
 __all__ = [
@@ -449,10 +450,10 @@ class StackedPlant(_Blocks):
         self.plants = list(plants)
         self.vehicle = self.plants[0].vehicle
         self.sequence = self.plants[0].sequence
-        steps = {getattr(p, "plant_step", None) for p in self.plants}
+        steps = {p.plant_step if capability(p, FixedStep) else None for p in self.plants}
         if len(steps) == 1 and None not in steps:
             self.plant_step = steps.pop()
-        taus = {float(getattr(p, "rotor_time_constant", 0.0) or 0.0) for p in self.plants}
+        taus = {float(p.rotor_time_constant) if capability(p, HasRotorTimeConstant) else 0.0 for p in self.plants}
         self.rotor_time_constant = max(taus)
         self._stack(self.plants)
 
@@ -479,9 +480,9 @@ class StackedPlant(_Blocks):
         Parameters
         ----------
         rotor_speeds : ndarray, shape (B, n)
-            Rotor-speed commands [rad/s], held over the step.
+            Commands [rad/s] of the whole batch; each block's rows go to its plant.
         dt : float
-            The interval to advance [s] (a control period: a whole number of plant steps).
+            [s], the same for every block.
         """
         for p, idx in self._groups():
             p.step(rotor_speeds[idx], dt)
@@ -556,9 +557,9 @@ class DelayedPlant:
         Parameters
         ----------
         rotor_speeds : ndarray, shape (B, n)
-            Rotor-speed commands [rad/s], held over the step.
+            The commands [rad/s] given now; member j's plant flies those given ``ticks[j]`` steps ago.
         dt : float
-            The interval to advance [s] (a control period: a whole number of plant steps).
+            [s], passed to the wrapped plant.
         """
         self.plant.step(self._line.push(rotor_speeds), dt)
 
@@ -572,7 +573,7 @@ class DelayedPlant:
         Parameters
         ----------
         index : ndarray of int
-            Positions in the current batch to keep.
+            Positions in the current batch, kept in the wrapped plant, the delays and the command history.
         """
         index = np.asarray(index, dtype=np.int64)
         self.plant.keep(index)

@@ -22,7 +22,7 @@ from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, Q_P, Q_P_DOT, REF_SIZE
 from fbl.sim.fused import reference_table
 from fbl.sim.stability import DetectorSettings, Envelope, early_decision, judge
 from plants.analytic import substeps
-from plants.base import Plant
+from plants.base import FixedStep, OffersCompiledLoop, OffersFusedLoop, Plant, ReportsSaturation, capability
 from trajectories.reference import Reference, Trajectory
 
 __all__ = ["FlightResult", "fly", "initial_state"]
@@ -248,11 +248,11 @@ def _check_ticks(duration: float, h: float, B: int, detector: DetectorSettings, 
 def can_fuse(plant: Plant, controller: Controller, record: bool) -> bool:
     """Whether :func:`fly` runs the fused kernel: the plant offers one (``plant.fused_loop``,
     :class:`plants.base.FusedLoop`), every compensation is built in, and plant and controller agree."""
-    offer = getattr(plant, "fused_loop", None)
-    if offer is None or offer(controller.period) is None:
+    fusable = capability(plant, OffersFusedLoop)
+    if fusable is None or fusable.fused_loop(controller.period) is None:
         return False
     # the kernel integrates the plant with the controller's vehicle: only when the two are the same vehicle
-    same = plant.vehicle is controller.vehicle or plant.vehicle.as_dict() == controller.vehicle.as_dict()
+    same = fusable.vehicle is controller.vehicle or fusable.vehicle.as_dict() == controller.vehicle.as_dict()
     return (bool(np.all(controller.compensation_ids >= 0)) and plant.batch_size == controller.batch_size
             and same)
 
@@ -262,11 +262,12 @@ def can_compile(plant: Plant, controller: Controller, period: float) -> bool:
     it (``plant.compiled_loop``, :class:`plants.mujoco_plant.MujocoPlant`), every compensation is built in, and
     plant and controller agree (as :func:`can_fuse`).  Otherwise (a user callable compensation, a plant whose
     C library is not found) the step-by-step loop flies."""
-    offer = getattr(plant, "compiled_loop", None)
-    if offer is None or not bool(np.all(controller.compensation_ids >= 0)) or plant.batch_size != controller.batch_size:
+    compiled = capability(plant, OffersCompiledLoop)
+    if (compiled is None or not bool(np.all(controller.compensation_ids >= 0))
+            or plant.batch_size != controller.batch_size):
         return False
-    same = plant.vehicle is controller.vehicle or plant.vehicle.as_dict() == controller.vehicle.as_dict()
-    return same and offer(period) is not None
+    same = compiled.vehicle is controller.vehicle or compiled.vehicle.as_dict() == controller.vehicle.as_dict()
+    return same and compiled.compiled_loop(period) is not None
 
 
 def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: float,
@@ -327,8 +328,9 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     if trajectory.batch_size not in (1, B):
         raise ParameterError("trajectory.batch_size", trajectory.batch_size, f"1 or {B}")
     h = controller.period
-    if hasattr(plant, "plant_step"):
-        substeps(h, plant.plant_step)  # validates that the control period is a multiple of the plant step
+    fixed = capability(plant, FixedStep)
+    if fixed is not None:
+        substeps(h, fixed.plant_step)  # validates that the control period is a multiple of the plant step
     if isinstance(record_every, bool) or not isinstance(record_every, int | np.integer) or record_every < 1:
         raise ParameterError("record_every", record_every, "an integer >= 1 (keep every k-th tick)")
     n_ticks = _check_ticks(duration, h, B, detector, record, int(record_every))
@@ -362,6 +364,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     rec_p = np.full((n_rec, B, 3), np.nan) if record else None
     rec_w = np.full((n_rec, B, veh.n_rotors), np.nan) if record else None
     tabulated = getattr(trajectory, "tabulate", None) is not None
+    saturating = capability(plant, ReportsSaturation)
     with np.errstate(all="ignore"):
         for k in range(n_ticks + 1):
             t = k * h
@@ -429,7 +432,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
                 controller.keep(keep)
                 w = w[keep]
             plant.step(w, h)
-            sat = getattr(plant, "last_step_saturated", None)  # a rotor servo at its torque limit
+            sat = saturating.last_step_saturated if saturating is not None else None  # a servo at its torque limit
             if sat is not None:
                 clipped[active] += np.asarray(sat, bool)
             if progress is not None:

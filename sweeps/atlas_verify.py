@@ -204,7 +204,7 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
         # the horizon check flies K_i = b (1 -+ rtol / 2) for 2 T: their growth rates +-slope rtol / 2 must exceed the
         # detector's resolution there, 2 DETECTOR_GROWTH / (2 T), twice over; the bias is then under rtol / 4
         dur = float(min(max(duration, 4 * DETECTOR_GROWTH / (slope * rtol)), MAX_VERIFY_DURATION))
-        setup = FlightSetup(a.vehicle, traj, duration=dur, plant=s.plant, rate=s.rate, plant_step=s.plant_step,
+        setup = FlightSetup(a.vehicle, traj, duration=dur, plant_name=s.plant, rate=s.rate, plant_step=s.plant_step,
                             integrator=s.integrator, sequence=s.sequence, allocation=s.allocation,
                             kick=(kick,) * 3)
         # the bracket starts around the atlas's value (it widens either way if the flights say otherwise): the

@@ -295,7 +295,7 @@ def _sweep(kind: str, settings: BenchSettings, vehicle, trajectory, early: bool 
     from sweeps.stability_map import stability_map
 
     plant, integrator = SWEEP_PLANTS[kind]
-    setup = FlightSetup(vehicle=vehicle, trajectory=trajectory, duration=settings.sweep_duration, plant=plant,
+    setup = FlightSetup(vehicle=vehicle, trajectory=trajectory, duration=settings.sweep_duration, plant_name=plant,
                         rate=settings.rate, integrator=integrator)
     ki = np.linspace(*settings.sweep_range, settings.sweep_ki)
     with _Timer() as t:

@@ -30,13 +30,14 @@ import numpy as np
 
 from fbl.analysis.bisection import bisect_batched
 from fbl.analysis.composition import DelayedPlant, StackedController, StackedPlant
-from fbl.control.controller import Controller, Gains
+from fbl.control.controller import Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_choice
 from fbl.io.dataset import Dataset
 from fbl.io.results import provenance, save_figure, write_json
-from fbl.sim.closed_loop import fly, initial_state
+from fbl.sim.closed_loop import fly
+from fbl.sim.setup import FlightSetup
 from fbl.sim.stability import DetectorSettings
 from trajectories.reference import Trajectory
 
@@ -102,27 +103,26 @@ def variant(factor: str, vehicle: Vehicle, value: float, rate: float = 1000.0) -
 def _fly_variants(variants: list[Variant], comps: list[str], gains: Gains, trajectory: Trajectory,
                   duration: float, rate: float, plant_step: float, integrator: str, sequence: str,
                   kick: tuple, detector: DetectorSettings) -> np.ndarray:
-    """Stable (B,) of one batch: member j flies ``variants[j]`` with ``comps[j]`` and the j-th gains."""
-    from plants import make_plant
-
+    """Stable (B,) of one batch: member j flies ``variants[j]`` with ``comps[j]`` and the j-th gains (each variant's
+    members are one :meth:`FlightSetup.build <fbl.sim.setup.FlightSetup.build>`, stacked and delayed)."""
     B = len(variants)
     groups: dict[tuple, list[int]] = {}  # members grouped by variant, in order of first appearance
     for j, v in enumerate(variants):
         groups.setdefault((id(v.controller_vehicle), id(v.plant_vehicle), v.plant), []).append(j)
     order = [j for js in groups.values() for j in js]
     full = gains.full(B)
-    ctrls, plants = [], []
+    built = []
     for js in groups.values():
         members = np.array(js)
         v = variants[members[0]]
-        ctrls.append(Controller(v.controller_vehicle, Gains(*(g[members] for g in full)),
-                                [comps[j] for j in members], sequence, rate))
-        plants.append(make_plant(v.plant, v.plant_vehicle, members.size, sequence, plant_step, integrator))
-    ctrl = StackedController(ctrls)
-    plant = DelayedPlant(StackedPlant(plants), np.array([variants[j].delay_ticks for j in order]))
-    truth = variants[0].plant_vehicle
-    q0 = initial_state(trajectory, truth.mass, truth.gravity, sequence, "reference", kick)
-    res = fly(plant, ctrl, trajectory, duration, np.broadcast_to(q0, (B, 12)), detector=detector, fused=False)
+        setup = FlightSetup(v.plant_vehicle, trajectory, duration, v.plant, rate, plant_step, integrator, sequence,
+                            "reference", kick, detector)
+        built.append(setup.build(Gains(*(g[members] for g in full)), [comps[j] for j in members],
+                                 controller_vehicle=v.controller_vehicle))
+    ctrl = StackedController([b.controller for b in built])
+    plant = DelayedPlant(StackedPlant([b.plant for b in built]), np.array([variants[j].delay_ticks for j in order]))
+    # the first group holds member 0: its setup's initial state is the truth's (variants[0].plant_vehicle)
+    res = fly(plant, ctrl, trajectory, duration, built[0].q0, detector=detector, fused=False)
     stable = np.empty(B, bool)
     stable[np.array(order)] = res.stable & ~res.saturated
     return stable

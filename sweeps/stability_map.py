@@ -106,7 +106,7 @@ class StabilityMap:
             map_setup = SimpleNamespace(plant=plant, rate=float(info.get("rate_hz", 1000.0)),
                                         as_dict=lambda: dict(info, plant=plant))
         else:
-            map_setup = dataclasses.replace(setup, plant=plant)
+            map_setup = dataclasses.replace(setup, plant_name=plant)
         def opt(name: str) -> np.ndarray | None:  # (datasets written before it: none)
             return ds[name][p] if name in ds.data_vars else None
 
@@ -219,7 +219,7 @@ def fly_chunk(spec: SweepSpec, i: int, progress: object | None = None) -> dict[s
     flat = np.arange(start, stop)
     P, K = spec.kp.size, spec.ki.size
     c, p, k = flat // (P * K), (flat // K) % P, flat % K
-    setup = dataclasses.replace(spec.setup, plant=spec.plant_model(spec.plants[plant]))
+    setup = dataclasses.replace(spec.setup, plant_name=spec.plant_model(spec.plants[plant]))
     gains = Gains(kp=spec.kp[p], ki=spec.ki[k], kd=spec.kd, kp_pos=spec.kp_pos, kd_pos=spec.kd_pos)
     res = fly_gains(setup, gains, [spec.comps[j] for j in c], progress=progress)
     return {"stable": np.asarray(res.stable, bool), "growth_rate": np.asarray(res.growth_rate, float),

@@ -19,24 +19,21 @@ from fbl.control.controller import Gains
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError
-from fbl.sim.closed_loop import FlightResult, fly, initial_state
+from fbl.sim.closed_loop import FlightResult
+from fbl.sim.setup import FlightSetup
 from fbl.sim.stability import DetectorSettings
 from trajectories.reference import Trajectory
 
 __all__ = ["simulated_margins"]
 
 
-def _fly_perturbed(vehicle: Vehicle, trajectory: Trajectory, comps: list, gains: Gains, gain: np.ndarray,
-                   delay: np.ndarray, about: np.ndarray, duration: float, rate: float, plant_step: float,
-                   integrator: str, sequence: str, kick: tuple, detector: DetectorSettings) -> FlightResult:
-    from plants.analytic import AnalyticPlant
-
-    B = len(comps)
-    mod = TorqueModifier(comps, B, gain=gain, delay=delay, about=about)
-    ctrl = PerturbedController(vehicle, gains, mod, sequence, rate)
-    plant = AnalyticPlant(vehicle, B, "ne", sequence, plant_step, integrator)
-    q0 = initial_state(trajectory, vehicle.mass, vehicle.gravity, sequence, "reference", kick)
-    return fly(plant, ctrl, trajectory, duration, np.broadcast_to(q0, (B, 12)), detector=detector, fused=False)
+def _fly_perturbed(setup: FlightSetup, comps: list, gains: Gains, gain: np.ndarray, delay: np.ndarray,
+                   about: np.ndarray) -> FlightResult:
+    """One batch on ``setup`` (the analytic N-E plant) with member j's torque perturbed by ``gain[j]``,
+    ``delay[j]`` about ``about[j]`` (:class:`~fbl.analysis.composition.TorqueModifier`)."""
+    mod = TorqueModifier(comps, len(comps), gain=gain, delay=delay, about=about)
+    ctrl = PerturbedController(setup.vehicle, gains, mod, setup.sequence, setup.rate)
+    return setup.build(controller=ctrl).fly(fused=False)
 
 
 def simulated_margins(vehicle: Vehicle, compensations: Sequence[str], gains: Gains, trajectory: Trajectory,
@@ -110,6 +107,8 @@ def simulated_margins(vehicle: Vehicle, compensations: Sequence[str], gains: Gai
         if q not in ("lower", "upper", "delay"):
             raise ParameterError("quantities", q, "lower, upper, delay")
     chans = [channel_index(c) for c in channels]
+    setup = FlightSetup(vehicle, trajectory, duration, "analytic", rate, plant_step, integrator, sequence,
+                        "reference", kick, detector)
     h = 1.0 / rate
     gains1 = gains.full(1)
     spec = [(c, ch, q) for c in compensations for ch in chans for q in quantities]
@@ -132,8 +131,7 @@ def simulated_margins(vehicle: Vehicle, compensations: Sequence[str], gains: Gai
         delay[rows[dl], ch[dl]] = np.rint(values[dl])  # whole ticks (round half to even, as round())
         ab = spec_about[points]
         g = Gains(*(np.repeat(x, B, axis=0) for x in gains1))
-        res = _fly_perturbed(vehicle, trajectory, comps, g, gain, delay, ab, duration, rate, plant_step,
-                             integrator, sequence, kick, detector)
+        res = _fly_perturbed(setup, comps, g, gain, delay, ab)
         return res.stable & ~res.saturated  # a run that left the actuators' linear range counts as unstable
 
     res = bisect_batched(fly_round, np.array([ends[q][0] for _, _, q in spec]),

@@ -155,7 +155,7 @@ def setup_from_args(args: argparse.Namespace) -> FlightSetup:
     try:  # the library checks every field; its errors are reported under the option's name
         return FlightSetup(
             vehicle=vehicle, trajectory=trajectory,
-            duration=args.duration, plant=args.plant, rate=args.rate, plant_step=args.plant_step,
+            duration=args.duration, plant_name=args.plant, rate=args.rate, plant_step=args.plant_step,
             integrator=args.integrator, sequence=kin.check_sequence(args.sequence), start=args.start,
             kick=tuple(args.kick),
             detector=DetectorSettings(window=args.window, sigma_tol=args.sigma_tol, error_bound=args.error_bound,

@@ -90,7 +90,7 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     plant : AnalyticPlant
         A plant that offers ``fused_loop`` (the analytic plant).
     controller : Controller
-        With built-in compensations only.
+        With built-in compensations only, reset (as :func:`~fbl.sim.closed_loop.fly` leaves it).
     trajectory : Trajectory
         The reference, batch 1 or B.
     n_ticks : int
@@ -126,8 +126,7 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
         x = _plain(plant.model_state())
         Ja, tau_r, u_max, ideal = loop.rotors
         rot = (True, _plain(Ja), float(tau_r), float(u_max), bool(ideal))
-    controller.reset()
-    cs = controller.kernel_state()
+    cs = controller.kernel_state()  # as fly() reset it
     xi, last_w = cs.xi, cs.last_w
     tpw = max(1, int(round(detector.window / h)))
     n_windows = max(1, n_ticks // tpw)  # whole windows only, as fbl.sim.stability.Envelope

@@ -1,17 +1,24 @@
 """What a closed-loop experiment is, apart from its gains: :class:`FlightSetup`, and :func:`fly_gains` to fly it.
 
 Every command, sweep and study describes its flights with one :class:`FlightSetup` (vehicle, reference
-trajectory, plant, timing, start, kick, detector, allocation) and flies a batch of gains with :func:`fly_gains`.
+trajectory, plant, timing, start, kick, detector, allocation).  :meth:`FlightSetup.build` is the one place that
+makes a flight of it: the controller of a batch of gains, the plant and the initial state, as a
+:class:`BuiltFlight` whose :meth:`~BuiltFlight.fly` flies them; :func:`fly_gains` is the two in one call.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
+import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 
+from fbl.control.compensation import Compensation
 from fbl.control.controller import ALLOCATIONS, Controller, Gains, resolve_allocation
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.integrators import INTEGRATORS
@@ -19,9 +26,10 @@ from fbl.dynamics.vehicle import Vehicle, load_vehicle
 from fbl.errors import ParameterError, check_choice, check_finite
 from fbl.sim.closed_loop import FlightResult, fly, initial_state
 from fbl.sim.stability import DetectorSettings
+from plants.base import Plant
 from trajectories.reference import Trajectory
 
-__all__ = ["FlightSetup", "fly_gains", "check_rate", "STARTS"]
+__all__ = ["FlightSetup", "BuiltFlight", "fly_gains", "check_rate", "STARTS"]
 
 #: How the initial state is chosen (:func:`fbl.sim.closed_loop.initial_state`).
 STARTS = ("reference", "rest")
@@ -49,6 +57,71 @@ def check_rate(rate: float, plant_step: float, name: str = "rate") -> None:
                              f"{plant_step:g} s (at most {1.0 / plant_step:g} Hz)") from None
 
 
+_T = TypeVar("_T")
+
+
+def _plant_keyword(cls: type[_T]) -> type[_T]:
+    """Accept the deprecated keyword ``plant=`` (a plant's name) of ``cls``'s ``__init__`` as ``plant_name=``; it wins
+    over ``plant_name`` (so that ``dataclasses.replace(setup, plant=...)`` still changes the plant)."""
+    init = cls.__init__
+
+    @functools.wraps(init)
+    def __init__(self: Any, *args: Any, plant: str | None = None, **kwargs: Any) -> None:
+        if plant is not None:
+            warnings.warn("FlightSetup(plant=...) is deprecated: the plant's name is plant_name=...",
+                          DeprecationWarning, stacklevel=2)
+            kwargs["plant_name"] = plant
+        init(self, *args, **kwargs)
+
+    cls.__init__ = __init__  # type: ignore[method-assign]
+    return cls
+
+
+class BuiltFlight(NamedTuple):
+    """One batch of a :class:`FlightSetup` ready to fly (what :meth:`FlightSetup.build` makes).
+
+    Parameters
+    ----------
+    setup : FlightSetup
+        The experiment (trajectory, duration and detector of the flight).
+    plant : Plant
+        Batch ``controller.batch_size`` (:func:`plants.make_plant`), not yet reset.
+    controller : Controller
+        The controller of the batch's gains and compensations.
+    q0 : ndarray, shape (Bt, 12)
+        The initial state of the trajectory's members (:func:`fbl.sim.closed_loop.initial_state`).
+    """
+
+    setup: FlightSetup
+    plant: Plant
+    controller: Controller
+    q0: np.ndarray
+
+    def fly(self, record: bool = False, record_every: int = 1, progress: object | None = None,
+            fused: bool = True) -> FlightResult:
+        """Fly the batch (:func:`fbl.sim.closed_loop.fly`) on the setup's trajectory, duration and detector.
+
+        Parameters
+        ----------
+        record : bool, default False
+            Keep the time series.
+        record_every : int, default 1
+            Record every this many ticks.
+        progress : object, optional
+            Anything with ``update(n)``, told the ticks flown.
+        fused : bool, default True
+            Use the fused kernel or the compiled MuJoCo loop where they apply (False: the step-by-step loop).
+
+        Returns
+        -------
+        FlightResult
+        """
+        s = self.setup
+        return fly(self.plant, self.controller, s.trajectory, s.duration, self.q0, record=record,
+                   record_every=record_every, detector=s.detector, progress=progress, fused=fused)
+
+
+@_plant_keyword
 @dataclass(frozen=True)
 class FlightSetup:
     """Everything but the gains that defines a closed-loop experiment.
@@ -62,9 +135,11 @@ class FlightSetup:
         The reference (:mod:`trajectories`).
     duration : float, default 10
         Flight time [s].
-    plant : str, default "analytic"
-        ``"analytic"`` (the paper's N-E truth), ``"analytic-rotors"`` (N-E with rotor
-        dynamics), ``"mujoco"`` or ``"mujoco-lumped"`` (:data:`plants.PLANTS`).
+    plant_name : str, default "analytic"
+        The plant's name: ``"analytic"`` (the paper's N-E truth), ``"analytic-rotors"`` (N-E with rotor
+        dynamics), ``"mujoco"`` or ``"mujoco-lumped"`` (:data:`plants.PLANTS`); :meth:`build` makes the plant.
+        The keyword ``plant=`` and the attribute :attr:`plant` are its deprecated old spelling (the key in
+        :meth:`as_dict`, the JSON and TOML files stays ``plant``).
     rate : float, default 1000
         Control rate [Hz].
     plant_step : float, default 1e-3
@@ -90,7 +165,7 @@ class FlightSetup:
     vehicle: Vehicle
     trajectory: Trajectory
     duration: float = 10.0
-    plant: str = "analytic"
+    plant_name: str = "analytic"
     rate: float = 1000.0
     plant_step: float = 1e-3
     integrator: str = "rk4"
@@ -116,10 +191,10 @@ class FlightSetup:
                             ("plant_step", "a finite integration step > 0 s")):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value)
-                                                                                      and value > 0):
+                                                                                      and float(value) > 0):
                 raise ParameterError(name, value, valid)
         check_rate(self.rate, self.plant_step)
-        check_choice("plant", self.plant, PLANTS)
+        check_choice("plant", self.plant_name, PLANTS)
         check_choice("integrator", self.integrator, tuple(INTEGRATORS))
         kin.check_sequence(self.sequence)
         check_choice("start", self.start, STARTS)
@@ -129,18 +204,94 @@ class FlightSetup:
         if not isinstance(self.detector, DetectorSettings):
             raise ParameterError("detector", self.detector, "a fbl.sim.stability.DetectorSettings")
         check_choice("allocation", self.allocation, ("auto",) + ALLOCATIONS)
-        if self.allocation == "reaction" and self.plant not in ROTOR_DYNAMICS:
-            raise ParameterError("allocation", self.allocation, f"'static' or 'auto' on the {self.plant} plant, or a "
-                                 f"plant with rotor dynamics ({', '.join(ROTOR_DYNAMICS)})",
+        if self.allocation == "reaction" and self.plant_name not in ROTOR_DYNAMICS:
+            raise ParameterError("allocation", self.allocation, f"'static' or 'auto' on the {self.plant_name} plant, "
+                                 f"or a plant with rotor dynamics ({', '.join(ROTOR_DYNAMICS)})",
                                  "the reaction allocation inverts the rotors' reaction torque and motor lag; this "
                                  "plant has no rotor states, so it would invert what is not there")
+
+    @property
+    def plant(self) -> str:
+        """Deprecated: the plant's name, :attr:`plant_name` (every other ``plant`` of fbl is a plant object)."""
+        return self.plant_name
 
     @property
     def allocation_mode(self) -> str:
         """The controller's allocation with ``"auto"`` resolved (see the class docstring)."""
         from plants import ROTOR_DYNAMICS
 
-        return resolve_allocation(self.allocation, self.plant in ROTOR_DYNAMICS, self.vehicle.rotor_inertia)
+        return resolve_allocation(self.allocation, self.plant_name in ROTOR_DYNAMICS, self.vehicle.rotor_inertia)
+
+    def make_controller(self, gains: Gains, compensation: str | Compensation | Sequence[str | Compensation],
+                        vehicle: Vehicle | None = None) -> Controller:
+        """The controller of ``gains`` x ``compensation`` at the setup's sequence, rate and allocation.
+
+        Parameters
+        ----------
+        gains : Gains
+            Batch B (or 1).
+        compensation : str, callable or list of them
+            ``"el"``, ``"cel"``, ``"none"`` (or a callable) or one per member.
+        vehicle : Vehicle, optional
+            The controller's model of the vehicle when it is not the plant's (a model error); default the setup's.
+
+        Returns
+        -------
+        Controller
+        """
+        return Controller(self.vehicle if vehicle is None else vehicle, gains, compensation, self.sequence,
+                          self.rate, allocation=self.allocation)
+
+    def make_plant(self, batch_size: int) -> Plant:
+        """The plant :attr:`plant_name` of ``batch_size`` copies of the vehicle (:func:`plants.make_plant`).
+
+        Parameters
+        ----------
+        batch_size : int
+            B, the number of vehicles.
+
+        Returns
+        -------
+        Plant
+        """
+        from plants import make_plant
+
+        return make_plant(self.plant_name, self.vehicle, batch_size, self.sequence, self.plant_step, self.integrator)
+
+    def initial_state(self) -> np.ndarray:
+        """The initial state (Bt, 12) of the setup's start and kick (:func:`fbl.sim.closed_loop.initial_state`)."""
+        v = self.vehicle
+        return initial_state(self.trajectory, v.mass, v.gravity, self.sequence, self.start, self.kick)
+
+    def build(self, gains: Gains | None = None,
+              compensation: str | Compensation | Sequence[str | Compensation] = "cel", *,
+              controller: Controller | None = None, controller_vehicle: Vehicle | None = None) -> BuiltFlight:
+        """Plant, controller and initial state of one batch: the one place a flight is made of a setup.
+
+        Parameters
+        ----------
+        gains : Gains, optional
+            Batch B (or 1); default :class:`Gains`'s defaults.
+        compensation : str, callable or list of them, default "cel"
+            ``"el"``, ``"cel"``, ``"none"`` (or a callable) or one per member.
+        controller : Controller, optional
+            A controller built elsewhere (a :class:`~fbl.analysis.composition.PerturbedController`, say) instead
+            of one of ``gains`` and ``compensation`` (which must then be left out); the plant takes its batch.
+        controller_vehicle : Vehicle, optional
+            The controller's model of the vehicle when it is not the plant's (:meth:`make_controller`).
+
+        Returns
+        -------
+        BuiltFlight
+            ``fly()`` flies it.
+        """
+        if controller is None:
+            controller = self.make_controller(gains if gains is not None else Gains(), compensation,
+                                              controller_vehicle)
+        elif gains is not None or controller_vehicle is not None:
+            raise ParameterError("controller", type(controller).__name__, "a controller, or gains and a "
+                                 "compensation (and controller_vehicle) to build one, not both")
+        return BuiltFlight(self, self.make_plant(controller.batch_size), controller, self.initial_state())
 
     def __repr__(self) -> str:
         """What would be flown: vehicle, plant, trajectory, timing and detector, in one readable block."""
@@ -152,7 +303,7 @@ class FlightSetup:
                           if isinstance(v, (int, float, str)) and not isinstance(v, bool))
         d = self.detector
         return (f"FlightSetup(vehicle {self.vehicle.name!r} ({self.vehicle.n_rotors} rotors, "
-                f"{self.vehicle.mass:g} kg) on the {self.plant} plant,\n"
+                f"{self.vehicle.mass:g} kg) on the {self.plant_name} plant,\n"
                 f"  trajectory {type(traj).__name__}({shown}), start {self.start}, kick {tuple(self.kick)} rad,\n"
                 f"  {self.duration:g} s at {self.rate:g} Hz control, plant step {self.plant_step:g} s "
                 f"({self.integrator}), sequence {self.sequence},\n"
@@ -162,7 +313,7 @@ class FlightSetup:
         """The setup as plain data (for a result file's configuration): the vehicle by name and with all its
         parameters, source and notes (:meth:`fbl.dynamics.vehicle.Vehicle.as_dict`)."""
         return {"vehicle": self.vehicle.name, "vehicle_parameters": self.vehicle.as_dict(),
-                "duration_s": self.duration, "plant": self.plant, "rate_hz": self.rate,
+                "duration_s": self.duration, "plant": self.plant_name, "rate_hz": self.rate,
                 "plant_step_s": self.plant_step, "integrator": self.integrator, "sequence": self.sequence,
                 "start": self.start, "kick_rad": list(self.kick), "detector": self.detector.__dict__,
                 "allocation": self.allocation_mode}
@@ -180,23 +331,11 @@ def fly_gains(setup: FlightSetup, gains: Gains, compensation: str | list, record
         Batch B (or 1).
     compensation : str or list of str
         ``"el"``, ``"cel"``, ``"none"`` or one per member.
-    record : bool, default False
-        Keep the time series.
-    record_every : int, default 1
-        Record every this many ticks.
-    progress : object, optional
-        Anything with ``update(n)``, told the ticks flown.
+    record, record_every, progress
+        As :meth:`BuiltFlight.fly` (keep the time series, every this many ticks; told the ticks flown).
 
     Returns
     -------
     FlightResult
     """
-    from plants import make_plant
-
-    ctrl = Controller(setup.vehicle, gains, compensation, setup.sequence, setup.rate, allocation=setup.allocation)
-    plant = make_plant(setup.plant, setup.vehicle, ctrl.batch_size, setup.sequence, setup.plant_step,
-                       setup.integrator)
-    q0 = initial_state(setup.trajectory, setup.vehicle.mass, setup.vehicle.gravity, setup.sequence,
-                       setup.start, setup.kick)
-    return fly(plant, ctrl, setup.trajectory, setup.duration, q0, record=record, record_every=record_every,
-               detector=setup.detector, progress=progress)
+    return setup.build(gains, compensation).fly(record=record, record_every=record_every, progress=progress)

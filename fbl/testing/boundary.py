@@ -12,7 +12,7 @@ from fbl.analysis import theory as _theory
 from fbl.analysis.bisection import check_rtol
 from fbl.analysis.boundary import BoundaryResult, simulated_boundary
 from fbl.analysis.linear_engine import TabulatedTrajectory
-from fbl.control.controller import Controller, Gains
+from fbl.control.controller import Gains
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError
 from fbl.sim.setup import FlightSetup
@@ -115,8 +115,7 @@ def ki_boundary(compensation: str = "cel", *, kp: float = float(Gains.kp), kd: f
     rtol = check_rtol(rtol)
     res = simulated_boundary(fs, compensation, kp, kd, kp_pos, kd_pos, bracket=bracket, rtol=rtol,
                              candidates=candidates)
-    ctrl = Controller(fs.vehicle, Gains(kp=kp, ki=0.0, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos), compensation,
-                      fs.sequence, fs.rate)
+    ctrl = fs.make_controller(Gains(kp=kp, ki=0.0, kd=kd, kp_pos=kp_pos, kd_pos=kd_pos), compensation)
     lines = describe_flight(fs, ctrl, plant) + [f"gains      : K_p = {number_text(kp)}, K_d = {number_text(kd)}; "
                                                 f"position K_p = {number_text(kp_pos)}, K_d = {number_text(kd_pos)}"]
     return replace(res, theory=th, theory_name=th_name, lines=lines, within_percent=within)

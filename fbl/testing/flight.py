@@ -94,14 +94,14 @@ def resolve_setup(setup: FlightSetup | None, vehicle, trajectory, plant, options
         if trajectory is not None:
             changes["trajectory"] = trajectory
         if isinstance(plant, str):
-            changes["plant"] = plant
+            changes["plant_name"] = plant
         return replace(setup, **changes) if changes else setup
     if trajectory is None:
         from trajectories.shapes import Helix
 
         trajectory = Helix(5.0, 1.0, 0.5)
     options = {"duration": 4.0, **options}
-    return FlightSetup(vehicle=load_vehicle(vehicle), trajectory=trajectory, plant=plant_name, **options)
+    return FlightSetup(vehicle=load_vehicle(vehicle), trajectory=trajectory, plant_name=plant_name, **options)
 
 
 def describe_flight(setup: FlightSetup, controller: Controller, plant: object) -> list[str]:

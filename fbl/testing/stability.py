@@ -12,10 +12,11 @@ from fbl.control.compensation import Compensation
 from fbl.control.controller import Controller, Gains
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError
-from fbl.sim.closed_loop import FlightResult, fly, initial_state
-from fbl.sim.setup import FlightSetup
+from fbl.sim.closed_loop import FlightResult
+from fbl.sim.setup import BuiltFlight, FlightSetup
 from fbl.sim.stability import growth_rate
 from fbl.testing.flight import describe_flight, member_gains_text, resolve_gains, resolve_setup
+from plants.base import Plant, missing_members
 
 __all__ = ["StabilityReport", "check_stability", "assert_stable", "assert_unstable"]
 
@@ -174,27 +175,24 @@ def check_stability(compensation: object = "cel", *, gains: Gains | None = None,
             # one gain set for a batch of compensations: give every member its own copy (Controller.keep cannot
             # drop a diverged member of a batch whose gains are shared; see tests/test_properties.py)
             g = Gains(*g.full(n_comp))
-        controller = Controller(fs.vehicle, g, comp, fs.sequence, fs.rate)
+        controller = fs.make_controller(g, comp)
     elif not isinstance(controller, Controller):
         raise ParameterError("controller", controller, "an fbl.control.controller.Controller")
     else:
         fs = replace(fs, vehicle=controller.vehicle, sequence=controller.sequence, rate=controller.rate)
     if isinstance(plant, str):
-        from plants import make_plant
-
-        plant_obj = make_plant(plant, fs.vehicle, controller.batch_size, fs.sequence, fs.plant_step, fs.integrator)
+        built = fs.build(controller=controller)
     else:
-        plant_obj = plant
-        for attr in ("reset", "step", "observe", "batch_size"):
-            if not hasattr(plant_obj, attr):
-                raise ParameterError("plant", plant, "'analytic', 'mujoco' or an object with the plants.base.Plant "
-                                     f"contract (it has no {attr})")
-    q0 = initial_state(fs.trajectory, fs.vehicle.mass, fs.vehicle.gravity, fs.sequence, fs.start, fs.kick)
+        missing = missing_members(plant, Plant)
+        if missing:
+            raise ParameterError("plant", plant, "'analytic', 'mujoco' or an object with the plants.base.Plant "
+                                 f"contract (it has no {missing[0]})")
+        built = BuiltFlight(fs, plant, controller, fs.initial_state())
     # described before the flight: fly() drops diverged members from the controller (Controller.keep)
     members = [member_gains_text(controller.gains, i) + f"; {controller.compensation_names[i]}"
                for i in range(controller.batch_size)]
     lines = describe_flight(fs, controller, plant)
-    res = fly(plant_obj, controller, fs.trajectory, fs.duration, q0, detector=fs.detector)
+    res = built.fly()
     axes = growth_rate(res.envelope, res.window, fs.detector.fit_from)
     return StabilityReport(np.asarray(res.stable, bool), np.asarray(res.growth_rate, float), axes, res,
                            lines, members, fs.detector.sigma_tol)

@@ -1,4 +1,4 @@
-"""The figures of one recorded flight (:class:`sweeps.flight.Flight`): attitude error, 3-D path, rotor speeds.
+"""The figures of one recorded flight (:class:`fbl.sim.recorded.Flight`): attitude error, 3-D path, rotor speeds.
 
 Each function returns a matplotlib Figure, or draws into the Axes ``ax`` it is given (a notebook
 composing panels).  :func:`save_flight_plots` writes them as files (without pyplot), for
@@ -29,7 +29,7 @@ from fbl.io.results import save_figure
 from fbl.kernels.layout import Q_P
 
 if TYPE_CHECKING:
-    from sweeps.flight import Flight
+    from fbl.sim.recorded import Flight
 
 __all__ = ["MAX_POINTS", "envelope", "plot_attitude_error", "plot_path", "plot_rotor_speeds", "save_flight_plots",
            "save_in_parallel"]
@@ -72,7 +72,7 @@ def _mpl():
 
 def _title(f: Flight) -> str:
     g = f.gains
-    return (f"{f.comp} compensation, {f.trajectory_name}, {f.setup.plant} plant, {f.setup.vehicle.name}: "
+    return (f"{f.comp} compensation, {f.trajectory_name}, {f.setup.plant_name} plant, {f.setup.vehicle.name}: "
             f"Kp = {g['kp']:g}, Ki = {g['ki']:g}, Kd = {g['kd']:g}")
 
 

@@ -23,13 +23,13 @@ from fbl.cli.common import (
     output_from_args,
     progress_bar,
     setup_from_args,
-    trajectory_spec_from_args,
 )
 from fbl.control.compensation import COMPENSATIONS, CompensationName
 from fbl.control.controller import Gains
 from fbl.errors import ParameterError
 from fbl.sim.budget import check_budget, flight_bytes
 from fbl.sim.setup import FlightSetup
+from trajectories.reference import trajectory_name
 from trajectories.registry import TRAJECTORIES, TrajectoryName
 
 
@@ -109,7 +109,6 @@ def spec_from_args(args: argparse.Namespace) -> FlySpec:
         raise ParameterError("--frame", str(args.frame), "given together with --video")
     if args.csv_every < 1:
         raise ParameterError("--csv-every", args.csv_every, "an integer >= 1")
-    trajectory = trajectory_spec_from_args(args)
     setup = setup_from_args(args)
     n = setup.vehicle.n_rotors  # recorded per tick: t, e_eta, q, p_ref, commanded and actual speeds (twice)
     ticks = setup.duration * setup.rate
@@ -119,7 +118,7 @@ def spec_from_args(args: argparse.Namespace) -> FlySpec:
     video = None if args.video is None else VideoSpec(args.video, args.fps, tuple(args.size), args.camera,
                                                        args.frame, args.frame_time)
     return FlySpec(setup=setup, comp=args.comp, kp=args.kp, ki=args.ki, kd=args.kd,
-                   kp_pos=args.kp_pos, kd_pos=args.kd_pos, trajectory_name=trajectory.name,
+                   kp_pos=args.kp_pos, kd_pos=args.kd_pos, trajectory_name=trajectory_name(setup.trajectory),
                    csv_every=args.csv_every, video=video, output=output_from_args(args))
 
 
@@ -166,7 +165,7 @@ def run(spec: FlySpec) -> int:
     if o.json:
         emit_json(summary | {"out": str(out) if out else None, "files": files, "video": video})
     else:
-        print(f"{spec.comp} on the {setup.plant} plant, {spec.trajectory_name}, K_i = {spec.ki:g}: "
+        print(f"{spec.comp} on the {setup.plant_name} plant, {spec.trajectory_name}, K_i = {spec.ki:g}: "
               f"{flight.result.summary(0)}")
         for w in summary["warnings"]:
             print(f"  WARNING: {w}")

@@ -93,15 +93,11 @@ class AnalyticPlant:
     model : {"ne", "el", "cel"}
         ``ne`` (default) is the truth plant.
     sequence : str
-        Euler sequence of the observation.
-    plant_step : float
-        The plant's integration step [s] (default 1 ms).
+        Euler sequence of the observed eta (the model's own coordinates use it too).
+    plant_step : float, default 1e-3
+        The model's integration step [s] (kept as the attribute ``plant_step``,
+        :class:`plants.base.FixedStep`): every ``step(dt)`` is a whole number of them.
     integrator : {"euler", "ode3", "rk4"}
-
-    Attributes
-    ----------
-    plant_step : float
-        The plant's integration step [s]; every ``step(dt)`` is a whole number of them.
     """
 
     def __init__(self, vehicle: Vehicle, batch_size: int = 1, model: str = "ne",
@@ -119,7 +115,8 @@ class AnalyticPlant:
         Parameters
         ----------
         q0 : ndarray, shape (B, 12) or (12,)
-            Generalized state [p, p_dot, eta, eta_dot] (m, m/s, rad, rad/s); (12,) is broadcast to every member.
+            [p, p_dot, eta, eta_dot] (m, m/s, rad, rad/s), as :meth:`plants.base.Plant.reset`; converted to the
+            model's coordinates, one (12,) state for every member.
         """
         q0 = np.broadcast_to(check_finite("q0", q0), (self.batch_size, 12))
         self.x = self.model.from_generalized(np.array(q0))
@@ -131,9 +128,9 @@ class AnalyticPlant:
         Parameters
         ----------
         rotor_speeds : ndarray, shape (B, n)
-            Rotor-speed commands [rad/s], held over the step.
+            Commands [rad/s]; their wrench A w^2 (eq. 3) acts through all ``dt / plant_step`` steps.
         dt : float
-            The interval to advance [s] (a control period: a whole number of plant steps).
+            [s], a control period (:func:`substeps` refuses one that is not a whole number of plant steps).
         """
         n = substeps(dt, self.plant_step)
         w = np.ascontiguousarray(rotor_speeds, dtype=float)
@@ -151,7 +148,7 @@ class AnalyticPlant:
         Parameters
         ----------
         index : ndarray of int
-            Positions in the current batch to keep.
+            The rows of the state x to keep (positions in the current batch).
         """
         self.x = self.x[index]
         self.batch_size = int(self.x.shape[0])
@@ -164,11 +161,12 @@ class AnalyticPlant:
         Parameters
         ----------
         period : float
-            The control period h [s]; a whole multiple of the plant step.
+            The control period h [s], ``substeps`` model steps.
 
         Returns
         -------
         FusedLoop
+            Without rotor constants (the state is the model's 12 entries).
         """
         return FusedLoop(_run_block, integrators.METHOD_ID[self.integrator], self.model.model_id,
                          substeps(period, self.plant_step))

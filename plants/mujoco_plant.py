@@ -77,7 +77,7 @@ import ctypes
 import glob
 import math
 import os
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -333,9 +333,9 @@ class MujocoPlant:
         self.sequence = kin.check_sequence(sequence)
         self.batch_size = int(batch_size)
         self.plant_step = check_plant_step(plant_step)
-        self._model_options = {"plant_step": self.plant_step, "integrator": integrator, "ground": ground,
-                               "rotor_radius": rotor_radius, "rotor_time_constant": rotor_time_constant,
-                               "rotors": rotors}
+        self._model_options: dict[str, Any] = {
+            "plant_step": self.plant_step, "integrator": integrator, "ground": ground, "rotor_radius": rotor_radius,
+            "rotor_time_constant": rotor_time_constant, "rotors": rotors}
         self.spec = model_spec(vehicle, **self._model_options)
         self.rotors = rotors
         self.model = self.spec.compile()
@@ -358,10 +358,11 @@ class MujocoPlant:
         self._qvel = self._batch.bind("qvel")
         self._ctrl = self._batch.bind("ctrl")
         self._act = self._batch.bind("act") if vehicle.motor_time_constant > 0 else None
-        limited = spin and vehicle.motor_torque_max is not None
+        tau_max = vehicle.motor_torque_max
+        limited = spin and tau_max is not None
         self._force = self._batch.bind("actuator_force") if limited else None
-        self._force_limit = (vehicle.motor_torque_max * (vehicle.n_rotors if rotors == "lumped" else 1)
-                             if limited else np.inf)
+        self._force_limit = (tau_max * (vehicle.n_rotors if rotors == "lumped" else 1)
+                             if limited and tau_max is not None else np.inf)
         self.last_step_saturated = np.zeros(batch_size, bool)
         n = vehicle.n_rotors
         self._n = n
@@ -395,9 +396,9 @@ class MujocoPlant:
         Parameters
         ----------
         q0 : ndarray, shape (B, 12) or (12,)
-            Generalized state [p, p_dot, eta, eta_dot] (m, m/s, rad, rad/s); (12,) is broadcast to every member.
+            As :meth:`plants.base.Plant.reset`: the free joint's qpos and qvel above.
         rotor_speeds : ndarray, shape (B, n) or (n,), optional
-            Initial rotor speeds [rad/s]; default the hover speeds.
+            The rotor joints' spin and the commands at t = 0 [rad/s] (default the hover speeds).
         """
         B, n = self.batch_size, self._n
         q0, w0 = reset_arguments(self.vehicle, B, q0, rotor_speeds)
@@ -435,9 +436,9 @@ class MujocoPlant:
         Parameters
         ----------
         rotor_speeds : ndarray, shape (B, n)
-            Rotor-speed commands [rad/s], held over the step.
+            Commands [rad/s] written to the actuators' ``ctrl`` for the whole interval.
         dt : float
-            The interval to advance [s] (a control period: a whole number of plant steps).
+            [s], a whole number of MuJoCo steps (``opt.timestep``).
         """
         B, n = self.batch_size, self._n
         try:
@@ -503,8 +504,8 @@ class MujocoPlant:
 
         Parameters
         ----------
-        index : ndarray of int
-            Positions in the current batch to keep.
+        index : ndarray of int or bool
+            Positions in the current batch, or a mask over it.
         """
         idx = np.asarray(index)
         if idx.dtype == bool:
@@ -542,7 +543,7 @@ class MujocoPlant:
         rows = self._rows
         if api is None or (rows.size > 1 and not np.all(np.diff(rows) > 0)):
             return None
-        nthread = int(numba.config.NUMBA_NUM_THREADS)
+        nthread = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # set at import, not in stubs
         pool = getattr(self, "_thread_data", None)
         if pool is None or len(pool) < nthread:  # one mjData per numba thread, made once per plant
             pool = self._thread_data = [mujoco.MjData(self.model) for _ in range(nthread)]

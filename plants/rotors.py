@@ -72,15 +72,14 @@ class RotorPlant:
         Its ``rotor_inertia``, ``motor_time_constant`` and ``motor_torque_max`` set the rotor physics.
     batch_size : int
     sequence : str
-        Euler sequence of the observation.
-    plant_step : float
-        The plant's integration step [s] (default 1 ms).
+        Euler sequence of the observed eta.
+    plant_step : float, default 1e-3
+        The integration step [s]; for an ideal motor it also sets the servo's tau_r
+        (:meth:`~fbl.dynamics.vehicle.Vehicle.servo_time_constant`).
     integrator : {"euler", "ode3", "rk4"}
 
     Attributes
     ----------
-    plant_step : float
-        The plant's integration step [s]; every ``step(dt)`` is a whole number of them.
     rotor_time_constant : float
         tau_r [s], the servo's time constant (what a controller's reaction allocation must know).
     last_step_saturated : (B,) bool
@@ -122,9 +121,9 @@ class RotorPlant:
         Parameters
         ----------
         q0 : ndarray, shape (B, 12) or (12,)
-            Generalized state [p, p_dot, eta, eta_dot] (m, m/s, rad, rad/s); (12,) is broadcast to every member.
+            As :meth:`plants.base.Plant.reset`; the airframe's N-E state is made of it (eqs. 9-10).
         rotor_speeds : ndarray, shape (B, n) or (n,), optional
-            Initial rotor speeds [rad/s]; default the hover speeds.
+            Where the rotors spin at t = 0 [rad/s], signed as the commands (:func:`plants.base.reset_arguments`).
         """
         B, n = self.batch_size, self.vehicle.n_rotors
         q0, w0 = reset_arguments(self.vehicle, B, q0, rotor_speeds)
@@ -141,9 +140,9 @@ class RotorPlant:
         Parameters
         ----------
         rotor_speeds : ndarray, shape (B, n)
-            Rotor-speed commands [rad/s], held over the step.
+            The servos' set points [rad/s] (an ideal motor's thrust and drag follow them at once).
         dt : float
-            The interval to advance [s] (a control period: a whole number of plant steps).
+            [s], a whole number of ``plant_step`` (:func:`plants.analytic.substeps`).
         """
         nsub = substeps(dt, self.plant_step)
         w = np.ascontiguousarray(np.broadcast_to(rotor_speeds, (self.batch_size, self.vehicle.n_rotors)),
@@ -165,11 +164,12 @@ class RotorPlant:
         Parameters
         ----------
         period : float
-            The control period h [s]; a whole multiple of the plant step.
+            The control period h [s] (``substeps`` = h / ``plant_step``).
 
         Returns
         -------
         FusedLoop
+            With the rotor constants ``(J_a, tau_r, u_max, ideal)``.
         """
         return FusedLoop(_run_block, self._method, 0, substeps(period, self.plant_step),
                          (self._Ja, float(self.rotor_time_constant), self._u_max, self._ideal))
@@ -210,7 +210,7 @@ class RotorPlant:
         Parameters
         ----------
         index : ndarray of int
-            Positions in the current batch to keep.
+            The rows of the state (airframe and rotors) and of ``last_step_saturated`` to keep.
         """
         self.x = np.ascontiguousarray(self.x[np.asarray(index)])
         self.last_step_saturated = self.last_step_saturated[np.asarray(index)]

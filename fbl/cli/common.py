@@ -68,7 +68,7 @@ def add_trajectory_options(g: Any, *, choices: tuple[str, ...] = BASIC_TRAJECTOR
                        help="'tangent' (heading along the path) or a constant heading [rad]")
 
 
-def add_flight_options(p: argparse.ArgumentParser, *, plant: str = FlightSetup.plant, duration: float = 20.0,
+def add_flight_options(p: argparse.ArgumentParser, *, plant: str = FlightSetup.plant_name, duration: float = 20.0,
                        trajectories: tuple[str, ...] = BASIC_TRAJECTORIES,
                        trajectory_help: str = "reference trajectory") -> None:
     """Vehicle, plant, trajectory, timing and detector options (defaults: :class:`FlightSetup`,

@@ -16,7 +16,7 @@ from fbl.sim.closed_loop import FlightResult
 from fbl.sim.setup import BuiltFlight, FlightSetup
 from fbl.sim.stability import growth_rate
 from fbl.testing.flight import describe_flight, member_gains_text, resolve_gains, resolve_setup
-from plants.base import Plant, missing_members
+from plants.base import Plant, capability, missing_members
 
 __all__ = ["StabilityReport", "check_stability", "assert_stable", "assert_unstable"]
 
@@ -183,11 +183,11 @@ def check_stability(compensation: object = "cel", *, gains: Gains | None = None,
     if isinstance(plant, str):
         built = fs.build(controller=controller)
     else:
-        missing = missing_members(plant, Plant)
-        if missing:
+        user_plant = capability(plant, Plant)
+        if user_plant is None:
             raise ParameterError("plant", plant, "'analytic', 'mujoco' or an object with the plants.base.Plant "
-                                 f"contract (it has no {missing[0]})")
-        built = BuiltFlight(fs, plant, controller, fs.initial_state())
+                                 f"contract (it has no {missing_members(plant, Plant)[0]})")
+        built = BuiltFlight(fs, user_plant, controller, fs.initial_state())
     # described before the flight: fly() drops diverged members from the controller (Controller.keep)
     members = [member_gains_text(controller.gains, i) + f"; {controller.compensation_names[i]}"
                for i in range(controller.batch_size)]

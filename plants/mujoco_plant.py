@@ -108,18 +108,10 @@ try:  # mujoco >= 4.0
 except ImportError:  # pragma: no cover - depends on the installed mujoco
     _mjbatch = None
 
-__all__ = [
-    "INTEGRATORS",
-    "ROTOR_MODELS",
-    "ROTOR_MASS_FRACTION",
-    "ROTOR_RADIUS_FRACTION",
-    "PLANT_STEP_MAX",
-    "MujocoPlant",
-    "MujocoLoop",
-    "mjcf",
-    "model_spec",
-    "resolve_rotor_radius",
-]
+__all__ = ["MujocoPlant", "MujocoLoop",
+           # re-exported from plants.mjcf, where they live (imports from plants.mujoco_plant keep working)
+           "INTEGRATORS", "ROTOR_MODELS", "ROTOR_MASS_FRACTION", "ROTOR_RADIUS_FRACTION", "PLANT_STEP_MAX", "mjcf",
+           "model_spec", "resolve_rotor_radius"]
 
 #: |det W| below this counts as exactly singular in observe(): eta_dot is NaN there.
 _DET_EPS = 1e-12

@@ -181,7 +181,7 @@ def test_mujoco_verdicts_at_the_papers_ki_do_not_depend_on_the_horizon():
     kis, comps = np.array([15.5e3, 16e3]), ["el", "cel"]
     verdicts = []
     for duration in (4.0, 6.0, 8.0, 10.0, 20.0):
-        res = fly_gains(FlightSetup(VEHICLE, HELIX, duration=duration, plant="mujoco"),
+        res = fly_gains(FlightSetup(VEHICLE, HELIX, duration=duration, plant_name="mujoco"),
                         Gains(kp=kp, ki=kis, kd=kd), comps)
         verdicts.append(res.verdict)
     assert all(v == verdicts[0] for v in verdicts), verdicts

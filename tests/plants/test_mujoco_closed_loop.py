@@ -39,7 +39,7 @@ COMPS = ["el"] * 3 + ["cel"] * 3
 
 def _fig3_batch(vehicle, duration: float = 3.0, allocation: str = "auto"):
     setup = FlightSetup(vehicle, Helix(radius=5.0, rate=1.0, climb=0.5, yaw="tangent"), duration=duration,
-                        plant="mujoco", allocation=allocation)
+                        plant_name="mujoco", allocation=allocation)
     return fly_gains(setup, Gains(kp=400.0, ki=KI, kd=40.0, kp_pos=4.0, kd_pos=4.0), COMPS)
 
 
@@ -77,7 +77,7 @@ def test_hover_boundary_agrees_with_the_analytic_plant_and_the_sampled_theory(pa
 
     found = {}
     for plant in ("analytic", "mujoco"):
-        setup = FlightSetup(paper_x, Hover(), duration=2.0, plant=plant)
+        setup = FlightSetup(paper_x, Hover(), duration=2.0, plant_name=plant)
         found[plant] = simulated_boundary(setup, "cel", rtol=2e-3, bracket=(15.5e3, 17e3)).ki_boundary
     # 0.5 %: two bisections of width 0.2 % (each midpoint within 0.1 % of its plant's boundary) plus the yaw
     # loop's share of the rotor reaction torque that only MuJoCo has (at hover it moves the yaw boundary up a little)
@@ -124,7 +124,7 @@ def test_fly_one_on_the_lumped_plant_records_commanded_speeds_only(paper_x) -> N
     speeds of every tick (0.05 s at 1 kHz: 50) and no actual ones."""
     from sweeps.flight import fly_one
 
-    setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=0.05, plant="mujoco-lumped")
+    setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=0.05, plant_name="mujoco-lumped")
     f = fly_one(setup, "cel")
     assert f.result.status == ["completed"] and f.w_act is None
     assert f.w_cmd.shape == (50, 4) and np.all(f.w_cmd > 0)

@@ -201,11 +201,11 @@ def test_fig3_pattern_on_the_rotor_plant_with_and_without_the_reaction_allocatio
 
     ki = np.array([8e3, 15.5e3, 16e3] * 2)
     comps = ["el"] * 3 + ["cel"] * 3
-    setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=3.0, plant="analytic-rotors")
+    setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=3.0, plant_name="analytic-rotors")
     assert setup.allocation_mode == "reaction"
     res = fly_gains(setup, Gains(ki=ki), comps)
     assert res.stable.tolist() == [True, False, False, True, True, True], [res.summary(i) for i in range(6)]
-    static = fly_gains(FlightSetup(setup.vehicle, setup.trajectory, duration=1.0, plant="analytic-rotors",
+    static = fly_gains(FlightSetup(setup.vehicle, setup.trajectory, duration=1.0, plant_name="analytic-rotors",
                                    allocation="static"), Gains(ki=ki), comps)
     assert not np.any(static.stable)
 
@@ -219,7 +219,7 @@ def test_hover_boundary_on_the_rotor_plant_is_the_sampled_theory(paper_x) -> Non
     from fbl.analysis.theory import sampled_boundary
     from fbl.sim.setup import FlightSetup
 
-    setup = FlightSetup(paper_x, Hover(), duration=2.0, plant="analytic-rotors", kick=(0.002,) * 3)
+    setup = FlightSetup(paper_x, Hover(), duration=2.0, plant_name="analytic-rotors", kick=(0.002,) * 3)
     found = simulated_boundary(setup, "cel", rtol=2e-3, bracket=(15.5e3, 17e3)).ki_boundary
     theory = sampled_boundary(400.0, 40.0, 1000.0)
     assert abs(found / theory - 1.0) < 5e-3, (found, theory)
@@ -235,7 +235,7 @@ def test_helix_boundaries_agree_between_mujoco_and_the_rotor_plant(paper_x) -> N
 
     found = {}
     for kind in ("analytic-rotors", "mujoco"):
-        setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=3.0, plant=kind)
+        setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=3.0, plant_name=kind)
         found[kind] = simulated_boundary(setup, "el", rtol=5e-3, bracket=(13e3, 16e3)).ki_boundary
     assert abs(found["mujoco"] / found["analytic-rotors"] - 1.0) < 5e-3, found
 
@@ -273,7 +273,7 @@ def test_recorded_allocation_is_the_one_flown_on_every_plant(paper_x, rotor_iner
     veh = paper_x
     veh = replace(veh, rotor_inertia=veh.rotor_inertia * rotor_inertia_scale)
     for name in PLANTS:
-        setup = FlightSetup(veh, Hover(), plant=name)
+        setup = FlightSetup(veh, Hover(), plant_name=name)
         ctrl = Controller(veh, Gains(), "cel", setup.sequence, setup.rate)
         ctrl.match_plant(make_plant(name, veh, 1, setup.sequence, setup.plant_step, setup.integrator))
         assert ctrl.allocation_mode == setup.allocation_mode, name

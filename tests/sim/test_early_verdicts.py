@@ -77,7 +77,7 @@ def test_verdicts_with_early_stopping_equal_full_length_flights(paper_x, plant: 
     ki = np.linspace(8e3, 20e3, n)
     comps = ["el"] * n + ["cel"] * n
     setup = FlightSetup(paper_x, Helix(5.0, 1.0, 0.5), duration=duration,
-                        plant="mujoco-lumped" if plant == "mujoco" else plant)
+                        plant_name="mujoco-lumped" if plant == "mujoco" else plant)
     full = fly_gains(setup, Gains(ki=np.tile(ki, 2)), comps)
     early = fly_gains(dataclasses.replace(setup, detector=EARLY), Gains(ki=np.tile(ki, 2)), comps)
     assert early.verdict == full.verdict

@@ -44,7 +44,7 @@ def test_two_fly_gains_calls_are_bit_identical_fused_and_recorded():
 
 @pytest.mark.mujoco
 def test_two_mujoco_flights_are_bit_identical():
-    setup = FlightSetup(VEHICLE, Helix(5.0, 1.0, 0.5), duration=0.5, plant="mujoco")
+    setup = FlightSetup(VEHICLE, Helix(5.0, 1.0, 0.5), duration=0.5, plant_name="mujoco")
     g = Gains(kp=400.0, ki=[8e3, 16e3], kd=40.0)
     _same(fly_gains(setup, g, ["el", "cel"], record=True), fly_gains(setup, g, ["el", "cel"], record=True))
 

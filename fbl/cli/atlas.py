@@ -158,7 +158,7 @@ def run(spec: AtlasSpec) -> int:
     setup, g = spec.setup, scalar_gains(spec.gains)
     vehicle = setup.vehicle
     with output_dir(o, "atlas") as out:
-        a = atlas(vehicle, spec.tilts, _grid(spec.kp_range), _grid(spec.kd_range), setup.plant, spec.helix.radius,
+        a = atlas(vehicle, spec.tilts, _grid(spec.kp_range), _grid(spec.kd_range), setup.plant_name, spec.helix.radius,
                   spec.helix.climb, g["kp_pos"], g["kd_pos"], setup.rate, setup.plant_step, setup.integrator,
                   setup.sequence)
         ref = reference_tuning(a)

@@ -142,7 +142,7 @@ def _run(spec: BoundarySpec, out: Path | None) -> int:
         gap = 0.0 if res.ki_boundary == 0.0 else None
     obj = {"comp": comp, "kp": kp, "kd": kd, "ki_boundary": res.ki_boundary, "status": res.status,
            "tolerance": spec.tolerance, "theory": ref, "theories": th, "bracket": [res.ki_stable, res.ki_unstable],
-           "relative_gap_to_theory": gap, "plant": setup.plant, "flights": res.flights,
+           "relative_gap_to_theory": gap, "plant": setup.plant_name, "flights": res.flights,
            "kick_rad": list(res.kick), "saturated": res.saturated, "horizon_s": res.horizon,
            "horizon_checked_s": res.horizon_checked,
            "verdict": {"ki_stable": _verdict_at(res, res.ki_stable), "ki_unstable": _verdict_at(res, res.ki_unstable)}}
@@ -160,10 +160,10 @@ def _run(spec: BoundarySpec, out: Path | None) -> int:
     else:
         if res.status == "no stable K_i":
             print(f"{comp}: no stable K_i: unstable at every K_i flown, down to {res.ki_unstable:.6g} "
-                  f"({res.flights} flights on the {setup.plant} plant); K_i boundary 0")
+                  f"({res.flights} flights on the {setup.plant_name} plant); K_i boundary 0")
         else:
             print(f"{comp}: K_i boundary {res.ki_boundary:.6g} (bracket {res.ki_stable:.6g} .. "
-                  f"{res.ki_unstable:.6g}, {res.flights} flights on the {setup.plant} plant)")
+                  f"{res.ki_unstable:.6g}, {res.flights} flights on the {setup.plant_name} plant)")
         print(f"  kick {res.kick[0]:g}, {res.kick[1]:g}, {res.kick[2]:g} rad; horizon {res.horizon:g} s"
               + (f", verdicts confirmed with {res.horizon_checked:g} s flights" if res.horizon_checked else ""))
         if res.status == "saturated":

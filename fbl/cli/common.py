@@ -133,7 +133,7 @@ def add_trajectory_options(g: Any, *, choices: tuple[str, ...] = BASIC_TRAJECTOR
                       extra={"name": {"flag": "--trajectory", "choices": choices}})
 
 
-def add_flight_options(p: CommandParser, *, plant: str = FlightSetup.plant, duration: float = 20.0,
+def add_flight_options(p: CommandParser, *, plant: str = FlightSetup.plant_name, duration: float = 20.0,
                        trajectories: tuple[str, ...] = BASIC_TRAJECTORIES,
                        trajectory_help: str | None = None) -> None:
     """Vehicle, plant, trajectory, timing and detector options: the fields of :class:`FlightSetup`,
@@ -141,9 +141,10 @@ def add_flight_options(p: CommandParser, *, plant: str = FlightSetup.plant, dura
     g = p.group("vehicle and plant")
     add_vehicle_option(g)
     integrator = field_help(_field(FlightSetup, "integrator")) + ": " + ", ".join(INTEGRATORS)
-    add_field_options(g, FlightSetup, ("plant", "allocation", "sequence", "rate", "plant_step", "integrator"),
-                      defaults={"plant": plant}, helps={"integrator": integrator},
-                      extra={"plant": {"choices": PLANTS}, "allocation": {"choices": ("auto", *ALLOCATIONS)}})
+    add_field_options(g, FlightSetup, ("plant_name", "allocation", "sequence", "rate", "plant_step", "integrator"),
+                      defaults={"plant_name": plant}, helps={"integrator": integrator},
+                      extra={"plant_name": {"flag": "--plant", "choices": PLANTS},
+                             "allocation": {"choices": ("auto", *ALLOCATIONS)}})
     t = p.group("trajectory")
     add_trajectory_options(t, choices=trajectories, help=trajectory_help)
     add_field_options(t, FlightSetup, ("start", "kick", "duration"), defaults={"duration": duration},
@@ -207,7 +208,7 @@ def setup_from_args(args: argparse.Namespace, trajectory: TrajectorySpec | None 
         raise ParameterError("--duration", duration, "a finite flight time > 0 s")
     if not (math.isfinite(args.rate) and args.rate > 0):  # before anything counts ticks (progress bars)
         raise ParameterError("--rate", args.rate, "a finite control rate > 0 Hz")
-    values = values_of(args, FlightSetup) | {"vehicle": load_vehicle(args.vehicle)}
+    values = values_of(args, FlightSetup, dests={"plant_name": "plant"}) | {"vehicle": load_vehicle(args.vehicle)}
     if "sequence" in values:
         values["sequence"] = kin.check_sequence(values["sequence"])
     detector = built(DetectorSettings, **values_of(args, DetectorSettings, DETECTOR_OPTIONS))

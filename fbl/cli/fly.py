@@ -26,6 +26,7 @@ from fbl.control.controller import Gains
 from fbl.errors import ParameterError
 from fbl.sim.budget import check_budget, flight_bytes
 from fbl.sim.setup import FlightSetup
+from trajectories.reference import trajectory_name
 from trajectories.registry import TRAJECTORIES, TrajectoryName
 
 
@@ -149,7 +150,7 @@ def run(spec: FlySpec) -> int:
     if o.json:
         emit_json(summary | {"out": str(out) if out else None, "files": files, "video": video})
     else:
-        print(f"{spec.comp} on the {setup.plant} plant, {spec.trajectory_name}, K_i = {summary['ki']:g}: "
+        print(f"{spec.comp} on the {setup.plant_name} plant, {spec.trajectory_name}, K_i = {summary['ki']:g}: "
               f"{flight.result.summary(0)}")
         for w in summary["warnings"]:
             print(f"  WARNING: {w}")

@@ -66,10 +66,10 @@ def register(sub: Any) -> None:
                    help="log-spaced K_p grid [1/s^2] (default: from the vehicle, said in the output)")
     p.add_argument("--kd-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
                    help="log-spaced K_d grid [1/s] (default: from the vehicle)")
-    common.add_field_options(p, FlightSetup, ("plant",), defaults={"plant": DEFAULT_PLANT},
-                             helps={"plant": "analytic-rotors: the vehicle's rotor states, motor lag and the reaction "
-                                             "allocation; analytic: the paper's N-E plant"},
-                             extra={"plant": {"choices": ATLAS_PLANTS}})
+    common.add_field_options(p, FlightSetup, ("plant_name",), defaults={"plant_name": DEFAULT_PLANT},
+                             helps={"plant_name": "analytic-rotors: the vehicle's rotor states, motor lag and the "
+                                                  "reaction allocation; analytic: the paper's N-E plant"},
+                             extra={"plant_name": {"flag": "--plant", "choices": ATLAS_PLANTS}})
     common.add_trajectory_options(p, choices=(), helix=("radius", "climb"), yaw=False)
     common.add_gain_options(p, ("kp_pos", "kd_pos"))
     common.add_rate_option(p)

@@ -26,7 +26,6 @@ from fbl.control.controller import Gains
 from fbl.errors import ParameterError
 from fbl.sim.budget import check_budget, flight_bytes
 from fbl.sim.setup import FlightSetup
-from trajectories.reference import trajectory_name
 from trajectories.registry import TRAJECTORIES, TrajectoryName
 
 

@@ -10,18 +10,21 @@ actual (servo-lagged) speeds.  Its files (plots, ``flight.csv``, ``summary.json`
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
 from fbl.control.controller import Gains
-from fbl.errors import FblError
+from fbl.errors import FblError, ParameterError
 from fbl.io.results import to_jsonable
 from fbl.sim.closed_loop import FlightResult
 from fbl.sim.setup import FlightSetup
 from plants.base import Plant, ReportsRotorSpeeds, capability
 from trajectories.reference import trajectory_name as name_of
+
+#: The gains a flight records, by :class:`Gains` field (in order).
+GAIN_NAMES = tuple(f.name for f in fields(Gains))
 
 __all__ = ["Flight", "fly_one", "PHYSICAL_FACTOR"]
 
@@ -159,10 +162,8 @@ class Flight:
                 "warnings": self.warnings()}
 
 
-def fly_one(setup: FlightSetup, comp: str, kp: float = float(Gains.kp), ki: float = float(Gains.ki),
-            kd: float = float(Gains.kd), kp_pos: float = float(Gains.kp_pos), kd_pos: float = float(Gains.kd_pos),
-            trajectory_name: str | None = None,
-            progress: object | None = None) -> Flight:
+def fly_one(setup: FlightSetup, comp: str, gains: Gains | None = None, trajectory_name: str | None = None,
+            progress: object | None = None, **gain_values: float) -> Flight:
     """Fly one configuration on ``setup`` and record every tick (see :class:`Flight`).
 
     Parameters
@@ -172,22 +173,32 @@ def fly_one(setup: FlightSetup, comp: str, kp: float = float(Gains.kp), ki: floa
         <fbl.sim.setup.FlightSetup.build>` makes the flight).
     comp : str
         Compensation (``el``, ``cel``, ``none``).
-    kp, ki, kd : float
-        Attitude gains K_p [1/s^2], K_i [1/s^3], K_d [1/s] (defaults :class:`~fbl.control.controller.Gains`).
-    kp_pos, kd_pos : float
-        Position gains [1/s^2], [1/s].
+    gains : Gains, optional
+        One set of gains (batch size 1); default :class:`~fbl.control.controller.Gains`.
     trajectory_name : str, optional
         The name the summary gives the trajectory; default the trajectory's own
         (:func:`trajectories.reference.trajectory_name`).
     progress : object, optional
         Anything with ``update(n)``, told the ticks flown.
+    **gain_values : float
+        Instead of ``gains``: the gains by name (``kp=400.0, ki=8e3, kd=40.0``; the others at their defaults), the
+        spelling of the earlier five-float signature.
 
     Returns
     -------
     Flight
     """
-    gains = {"kp": float(kp), "ki": float(ki), "kd": float(kd), "kp_pos": float(kp_pos), "kd_pos": float(kd_pos)}
-    built = setup.build(Gains(**gains), comp)
+    if gain_values:
+        if gains is not None:
+            raise ParameterError("gains", sorted(gain_values), "either gains= or the gains by name, not both")
+        unknown = sorted(set(gain_values) - set(GAIN_NAMES))
+        if unknown:
+            raise ParameterError("gains", unknown, "gain names among " + ", ".join(GAIN_NAMES))
+        gains = Gains(**{k: float(v) for k, v in gain_values.items()})
+    gains = Gains() if gains is None else gains
+    if gains.batch_size != 1:
+        raise ParameterError("gains", gains.batch_size, "one set of gains (batch size 1)")
+    built = setup.build(gains, comp)
     # a plant that reports its rotors' speeds is wrapped to record them too; the others (the analytic N-E plant,
     # so that the recorded flight runs in the fused kernel; a lumped MuJoCo plant) are not: fly() records the
     # commanded speeds itself
@@ -203,4 +214,6 @@ def fly_one(setup: FlightSetup, comp: str, kp: float = float(Gains.kp), ki: floa
         flown = np.isfinite(w).all(axis=1)
         w_cmd, w_act = w[: int(np.argmin(flown)) if not flown.all() else len(w)], None
     name = trajectory_name if trajectory_name is not None else name_of(setup.trajectory)
-    return Flight(setup, comp, gains, name, res, w_cmd, w_act)
+    recorded = {name: float(a.flat[0]) if np.all(a == a.flat[0]) else a[0].tolist()  # a number where it is one
+                for name, a in ((name, np.asarray(getattr(gains, name))) for name in GAIN_NAMES)}
+    return Flight(setup, comp, recorded, name, res, w_cmd, w_act)

@@ -19,13 +19,14 @@ import numpy as np
 
 from fbl.control.controller import Gains
 from fbl.dynamics.kinematics import wrap_angle
+from fbl.errors import ParameterError
 from fbl.io.results import atomic_write, provenance, to_jsonable, write_json
 from fbl.kernels.layout import Q_ETA, Q_P
 from fbl.sim.closed_loop import FlightResult
 from fbl.sim.setup import FlightSetup, fly_gains
-from sweeps.flight_plots import envelope, save_in_parallel
+from sweeps.flight_plots import FigureTask, FigureWorker, envelope, save_in_parallel
 
-__all__ = ["PAPER_KI", "Fig3Result", "run_fig3", "plot_fig3", "plot_fig2", "write_fig3"]
+__all__ = ["PAPER_KI", "Fig3Result", "run_fig3", "plot_fig3", "plot_fig2", "write_fig3", "write_figures"]
 
 PAPER_KI = (8e3, 15.5e3, 16e3)
 COMPS = ("el", "cel")
@@ -158,21 +159,73 @@ def plot_fig2(result: Fig3Result, comp: str = "cel", k: int = 0, fig: Any = None
     return fig
 
 
-def write_fig3(result: Fig3Result, out: str | Path, config: dict) -> list[Path]:
-    """Write fig3.png/pdf, fig2.png/pdf, runs.csv and summary.json (with configuration and provenance).
+def write_fig3(result: Fig3Result, out: str | Path, config: dict, formats: tuple[str, ...] = ("png",),
+               worker: FigureWorker | None = None) -> list[Path]:
+    """Write fig3 and fig2 in ``formats`` (PNG; ``("png", "pdf")`` for PDFs too), runs.csv and summary.json (with
+    configuration and provenance); returns the paths written.
 
-    The four figure files are drawn and written on the machine's cores (:func:`sweeps.flight_plots.save_in_parallel`,
-    bare Figures, no pyplot) while this process writes the data files.
+    The figures are drawn on bare Figures (no pyplot), one task per file, on the machine's cores
+    (:func:`sweeps.flight_plots.save_in_parallel`) while this process writes the data files.  ``worker``: a
+    :class:`~sweeps.flight_plots.FigureWorker` started before the flight (matplotlib made ready meanwhile), which
+    then draws them.
+
+    Parameters
+    ----------
+    result : Fig3Result
+        The six flights.
+    out : str or Path
+        The directory to write into (exists).
+    config : dict
+        The configuration summary.json records.
+    formats : tuple of str, default ("png",)
+        The figures' formats, among "png" and "pdf".
+    worker : FigureWorker, optional
+        A started figure worker to draw the figures in.
+
+    Returns
+    -------
+    list of Path
+        The figure files, then runs.csv and summary.json.
     """
     out = Path(out)
+    bad = [f for f in formats if f not in ("png", "pdf")]
+    if bad or not formats:
+        raise ParameterError("formats", formats, "one or more of 'png', 'pdf'")
+    if worker is not None and worker.started:
+        worker.submit(write_figures, result, out, tuple(formats))
+        data = _write_data(result, out, config)
+        return worker.wait() + data
+    return save_in_parallel(_figure_tasks(result, out, formats), then=lambda: _write_data(result, out, config))
+
+
+def write_figures(result: Fig3Result, out: Path, formats: tuple[str, ...] = ("png",)) -> list[Path]:
+    """Draw and write fig3 and fig2 in ``formats`` into ``out`` (on the machine's cores); returns the paths.
+
+    Parameters
+    ----------
+    result : Fig3Result
+        The six flights.
+    out : Path
+        The directory to write into.
+    formats : tuple of str, default ("png",)
+        Among "png" and "pdf".
+
+    Returns
+    -------
+    list of Path
+    """
+    return save_in_parallel(_figure_tasks(result, Path(out), formats))
+
+
+def _figure_tasks(result: Fig3Result, out: Path, formats: tuple[str, ...]) -> list[FigureTask]:
+    """One task per figure file: savefig draws the figure again for each format anyway, and the PDFs (whose
+    backend imports fontTools) can go to another process than the PNGs."""
     n = len(result.ki)
-    # one task per file: savefig draws the figure again for each format anyway, and the PDFs (whose backend
-    # imports fontTools) go to one worker while this process writes the PNGs and the data
-    tasks = [(out / "fig3", lambda fig: plot_fig3(result, fig=fig), (10, 2.6 * n + 0.4), (fmt,), n / 3, False)
-             for fmt in ("png", "pdf")]
+    tasks: list[FigureTask] = [(out / "fig3", lambda fig: plot_fig3(result, fig=fig), (10, 2.6 * n + 0.4), (fmt,),
+                                n / 3, False) for fmt in formats]
     tasks += [(out / "fig2", lambda fig: plot_fig2(result, fig=fig), (11, 4.5), (fmt,), 0.5, True)
-              for fmt in ("png", "pdf")]
-    return save_in_parallel(tasks, then=lambda: _write_data(result, out, config))
+              for fmt in formats]
+    return tasks
 
 
 def _write_data(result: Fig3Result, out: Path, config: dict) -> list[Path]:

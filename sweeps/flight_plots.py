@@ -31,8 +31,8 @@ from fbl.kernels.layout import Q_P
 if TYPE_CHECKING:
     from fbl.sim.recorded import Flight
 
-__all__ = ["MAX_POINTS", "envelope", "plot_attitude_error", "plot_path", "plot_rotor_speeds", "save_flight_plots",
-           "save_in_parallel"]
+__all__ = ["MAX_POINTS", "FigureWorker", "envelope", "plot_attitude_error", "plot_path", "plot_rotor_speeds",
+           "save_flight_plots", "save_in_parallel"]
 
 #: Most points drawn per line (a 150 dpi, 8 in wide figure has 1200 pixel columns).
 MAX_POINTS = 2000
@@ -245,3 +245,133 @@ def save_flight_plots(f: Flight, out: str | Path, formats: tuple[str, ...] = ("p
 
         tasks += [(out / name, draw, figsize, (fmt,), 1.0, True) for fmt in formats]  # a file per task
     return save_in_parallel(tasks)
+
+
+#: what a figure worker imports (and draws once) before it is handed its figures: the modules a PNG of a 2-D and a
+#: 3-D figure needs beyond ``matplotlib.figure`` (the Agg canvas, PIL's PNG writer, the 3-D axes)
+_WARM_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "mpl_toolkits.mplot3d", "PIL.PngImagePlugin")
+
+
+def _warm_up() -> None:
+    """Import :data:`_WARM_MODULES` and draw a throw-away figure with text (loads the font list and the font)."""
+    import importlib
+    import io
+
+    for name in _WARM_MODULES:
+        importlib.import_module(name)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(1, 1))
+    fig.add_subplot(1, 1, 1).set_title("φ error [rad]")
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
+
+
+def _serve(conn: Any) -> None:
+    """The figure worker: warm up, then run the one job it is sent, ``(function, args)``, and send the result back.
+
+    Ctrl-C is left to the parent (which ends this process); a failure is sent back as text."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # ended by the parent: leave through SystemExit, so that save_in_parallel's own workers are ended too
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
+    try:
+        _warm_up()
+    except Exception:  # noqa: BLE001 - the job itself reports what is missing
+        pass
+    try:
+        job = conn.recv()
+    except (EOFError, OSError):  # the parent went on without figures
+        return
+    if job is None:
+        return
+    fn, args = job
+    try:
+        conn.send(("ok", fn(*args)))
+    except BaseException as exc:  # noqa: BLE001 - reported by the parent as an FblError
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+class FigureWorker:
+    """A forked process that makes matplotlib ready (imports, fonts) while this one flies, then writes figures.
+
+    Start it before the work whose results it will draw (before any compiled kernel's threads start: a ``fork``
+    is only made from a process without them where it can be), :meth:`submit` the drawing (a module-level function
+    and its picklable arguments, e.g. the flight's result), do the rest meanwhile (the data files), then
+    :meth:`wait`.  As a context manager it ends the process on the way out, whatever happened.  Where ``fork``
+    does not exist the worker is not started (:attr:`started` is False) and the caller draws in its own process.
+    The files do not depend on which process drew them.
+    """
+
+    def __init__(self) -> None:
+        import multiprocessing as mp
+
+        self._proc: Any = None
+        self._conn: Any = None
+        if "fork" not in mp.get_all_start_methods():  # pragma: no cover - not POSIX
+            return
+        ctx = mp.get_context("fork")
+        parent, child = ctx.Pipe()
+        sys.stdout.flush()
+        sys.stderr.flush()  # (the worker must not write this process's buffered output again)
+        self._proc = ctx.Process(target=_serve, args=(child,), name="fbl-figures")
+        self._proc.start()
+        child.close()
+        self._conn = parent
+
+    @property
+    def started(self) -> bool:
+        """Whether the worker process runs (and :meth:`submit` may be called once)."""
+        return self._proc is not None and self._conn is not None
+
+    def submit(self, fn: Callable[..., list[Path]], *args: Any) -> None:
+        """Hand the worker its job: ``fn(*args)``, which writes files and returns their paths.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (sent by name), returning the paths it wrote.
+        *args
+            Its arguments (sent pickled).
+        """
+        if not self.started:
+            raise FblError("the figure worker is not running")
+        self._conn.send((fn, args))
+
+    def wait(self) -> list[Path]:
+        """The paths the job wrote, once it is done; a failed job raises :class:`FblError`.
+
+        Returns
+        -------
+        list of Path
+        """
+        try:
+            status, value = self._conn.recv()
+        except (EOFError, OSError):
+            status, value = "error", f"the worker ended with exit status {self._finish()}"
+        self._finish()
+        if status != "ok":
+            raise FblError(f"writing the figures failed ({value}); the files written are whole, the others "
+                           "absent: run the command again")
+        return list(value)
+
+    def _finish(self, timeout: float = 5.0) -> int | None:
+        """Close the pipe and end the process (terminated if it is still running after ``timeout`` [s])."""
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if self._proc is None:
+            return None
+        self._proc.join(timeout)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join()
+        code = self._proc.exitcode
+        self._proc = None
+        return code
+
+    def __enter__(self) -> FigureWorker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._finish(timeout=0.0 if exc[0] is not None else 5.0)

@@ -24,12 +24,13 @@ from sweeps.fig3 import COMPS, PAPER_KI
 @dataclass(frozen=True)
 class Fig3Spec:
     """The Fig. 3 batch: ``setup``, the K_i values [1/s^3] flown (the paper's three) and the other ``gains`` (their
-    K_i is not used: each of ``ki`` is flown)."""
+    K_i is not used: each of ``ki`` is flown); ``pdf``: the figures as PDF files too (PNG only by default)."""
 
     setup: FlightSetup
     ki: tuple[float, ...] = PAPER_KI
     gains: Gains = field(default_factory=Gains)
     output: OutputSpec = field(default_factory=OutputSpec)
+    pdf: bool = False
 
 
 def register(sub: Any) -> None:
@@ -38,20 +39,28 @@ def register(sub: Any) -> None:
     common.add_gain_options(p)
     common.add_flight_options(p, plant="mujoco", duration=20.0)
     common.add_output_options(p)
+    p.add_argument("--pdf", action="store_true",
+                   help="write fig3.pdf and fig2.pdf too (the figures are PNG files only by default)")
 
 
 def spec_from_args(args: argparse.Namespace) -> Fig3Spec:
     """The :class:`Fig3Spec` of the parsed options."""
     return Fig3Spec(setup=common.setup_from_args(args), ki=tuple(args.ki), gains=common.gains_from_args(args, PD_GAINS),
-                    output=common.output_from_args(args))
+                    output=common.output_from_args(args), pdf=args.pdf)
 
 
 def run(spec: Fig3Spec) -> int:
-    """Fly the batch, write fig3.png, fig2.png, runs.csv, summary.json and report; returns the exit status."""
+    """Fly the batch, write fig3.png, fig2.png (and PDFs with ``pdf``), runs.csv, summary.json and report; returns
+    the exit status."""
+    from contextlib import nullcontext
+
     from sweeps.fig3 import run_fig3, write_fig3
+    from sweeps.flight_plots import FigureWorker
 
     setup, o, g = spec.setup, spec.output, scalar_gains(spec.gains)
-    with output_dir(o, "fig3") as out:  # made and checked writable before the flight
+    formats = ("png", "pdf") if spec.pdf else ("png",)
+    # made and checked writable before the flight; the figure worker gets matplotlib ready while the batch flies
+    with output_dir(o, "fig3") as out, (FigureWorker() if out is not None else nullcontext()) as worker:
         n_ticks = int(round(setup.duration * setup.rate))
         bar = progress_bar(o, n_ticks, "fig3")
         result = run_fig3(setup, g["kp"], g["kd"], tuple(spec.ki), g["kp_pos"], g["kd_pos"], progress=bar)
@@ -59,7 +68,7 @@ def run(spec: Fig3Spec) -> int:
             bar.close()
         summary = result.summary()
         if out is not None:
-            write_fig3(result, out, o.config)
+            write_fig3(result, out, o.config, formats, worker)
     if o.json:
         emit_json({k: summary[k] for k in ("kp", "kd", "ki", "stable", "verdict", "saturated", "max_error_rad",
                                            "plant")}
@@ -69,5 +78,6 @@ def run(spec: Fig3Spec) -> int:
             for ki, line in zip(summary["ki"], summary["summary"][c], strict=True):
                 print(f"{c:>3}  K_i = {ki:>8g}: {line}")
         if out is not None:
-            print(f"wrote {out}/fig3.png, fig2.png, runs.csv, summary.json")
+            figs = ", ".join(f"{name}.{fmt}" for name in ("fig3", "fig2") for fmt in formats)
+            print(f"wrote {out}/{figs}, runs.csv, summary.json")
     return 0

@@ -73,9 +73,9 @@ def _fbl(args: list[str], cwd: Path) -> str:
 
 @pytest.mark.mujoco
 def test_fig3_command_twice_gives_identical_json_and_files(tmp_path):
-    """Two separate processes of ``fbl fig3 --plant analytic --duration 1 --json`` (same --out)."""
+    """Two separate processes of ``fbl fig3 --plant analytic --duration 1 --json --pdf`` (same --out)."""
     out = tmp_path / "fig3"
-    args = ["fig3", "--plant", "analytic", "--duration", "1", "--json", "--out", str(out)]
+    args = ["fig3", "--plant", "analytic", "--duration", "1", "--json", "--pdf", "--out", str(out)]
     first = _fbl(args, tmp_path)
     files = ("runs.csv", "fig3.png", "fig3.pdf", "fig2.png")
     before = {f: (out / f).read_bytes() for f in files}

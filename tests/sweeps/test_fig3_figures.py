@@ -61,3 +61,47 @@ def test_the_flight_path_figure_draws_the_reference_above_the_flown_path():
     ax = plot_path(f, ax=Figure().add_subplot(1, 1, 1, projection="3d")).axes[0]
     lines = {line.get_label(): line for line in ax.get_lines()}
     assert not ax.computed_zorder and lines["reference"].get_zorder() > lines["flown"].get_zorder()
+
+
+def test_fig3_files_are_png_by_default_pdf_on_request_and_the_same_from_the_figure_worker(fig3_result, tmp_path):
+    """``write_fig3`` writes fig3/fig2 as PNG only unless PDFs are asked for, and the files drawn by a
+    :class:`~sweeps.flight_plots.FigureWorker` (forked before the work) are byte for byte the ones drawn here."""
+    from sweeps.fig3 import write_fig3
+    from sweeps.flight_plots import FigureWorker
+
+    here, there = tmp_path / "here", tmp_path / "worker"
+    here.mkdir()
+    there.mkdir()
+    names = {p.name for p in write_fig3(fig3_result, here, {})}
+    assert names == {"fig3.png", "fig2.png", "runs.csv", "summary.json"}
+    with FigureWorker() as worker:
+        assert worker.started
+        names = {p.name for p in write_fig3(fig3_result, there, {}, ("png", "pdf"), worker)}
+    assert names == {"fig3.png", "fig2.png", "fig3.pdf", "fig2.pdf", "runs.csv", "summary.json"}
+    for name in ("fig3.png", "fig2.png", "runs.csv"):
+        assert (here / name).read_bytes() == (there / name).read_bytes(), name
+    assert (there / "fig3.pdf").read_bytes().startswith(b"%PDF")
+
+
+def test_write_fig3_refuses_an_unknown_format(fig3_result, tmp_path):
+    from fbl.errors import ParameterError
+    from sweeps.fig3 import write_fig3
+
+    with pytest.raises(ParameterError, match="formats"):
+        write_fig3(fig3_result, tmp_path, {}, ("svg",))
+
+
+def test_a_figure_worker_whose_job_fails_raises_fbl_error(fig3_result, tmp_path):
+    from fbl.errors import FblError
+    from sweeps.fig3 import write_figures
+    from sweeps.flight_plots import FigureWorker
+
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")  # a regular file where the directory should be: no figure can be written under it
+    with FigureWorker() as worker:
+        worker.submit(write_figures, fig3_result, blocked / "fig3", ("png",))
+        with pytest.raises(FblError, match="writing the figures failed"):
+            worker.wait()
+    assert not worker.started
+    with pytest.raises(FblError, match="not running"):
+        worker.submit(write_figures, fig3_result, tmp_path, ("png",))

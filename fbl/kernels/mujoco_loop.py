@@ -167,7 +167,12 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
     v = np.empty(3)
     q = np.empty(12)
     wb = np.empty(warn.shape[0], np.int32)
-    xib, lwb, qb = xi[b], last_w[b], qprev[b]
+    # the member's per-tick state in this thread's own buffers, stored back after its ticks: written in place,
+    # neighbouring members' rows (flown by the other threads) would share cache lines (false sharing)
+    xib, lwb, qb = xi[b].copy(), last_w[b].copy(), qprev[b].copy()
+    env_cur = np.empty(3)  # the envelope of the current window, win_cur (-1: none yet)
+    win_cur = -1
+    max_err_b, clipped_b, diverged_b, sat_b = max_err[b], clipped[b], diverged[b], sat_last[b]
     kpb, kib, kdb = kp[b], ki[b], kd[b]
     kppb, kdpb = kp_pos[b], kd_pos[b]
     cb = comp[b]
@@ -176,7 +181,7 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
         if fresh and k == 0:  # the plant's observation at reset
             for i in range(12):
                 q[i] = qb[i]
-        elif diverged[b]:
+        elif diverged_b:
             for i in range(12):
                 q[i] = np.nan
         else:
@@ -211,11 +216,18 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
             break
         win = k // tpw
         if win < env.shape[2]:
+            if win != win_cur:
+                if win_cur >= 0:
+                    for i in range(3):
+                        env[b, i, win_cur] = env_cur[i]
+                for i in range(3):
+                    env_cur[i] = env[b, i, win]
+                win_cur = win
             for i in range(3):
                 a = abs(e[i])
-                cur = env[b, i, win]
-                env[b, i, win] = a if np.isnan(cur) else max(cur, a)
-        max_err[b] = max(max_err[b], err)
+                cur = env_cur[i]
+                env_cur[i] = a if np.isnan(cur) else max(cur, a)
+        max_err_b = max(max_err_b, err)
         if rec_every > 0 and k % rec_every == 0:
             r = k // rec_every
             for i in range(3):
@@ -229,15 +241,18 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
             final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
             break
         if early and (k + 1) % tpw == 0 and (k + 1) // tpw <= env.shape[2]:
+            if win_cur >= 0:  # the envelope as far as flown, for the verdict
+                for i in range(3):
+                    env[b, i, win_cur] = env_cur[i]
             if _early_k(env[b], (k + 1) // tpw, h * tpw, ec) != 0:
                 status[b], stop_tick[b] = 4, k
                 final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
                 break
         if clip:
-            clipped[b] += 1
+            clipped_b += 1
         # MujocoPlant.step: a non-finite command marks the member diverged (not stepped)
-        if diverged[b] or not _finite(w):
-            diverged[b] = True
+        if diverged_b or not _finite(w):
+            diverged_b = True
             continue
         for i in range(n):
             ctrl[i] = k_f * (w[i] * w[i])
@@ -259,17 +274,27 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
             _call_md(fns[0], m_addr, d)
         for j in range(warn.shape[0]):
             if _load_i32(row[D_WARN] + 8 * warn[j] + 4) > wb[j]:
-                diverged[b] = True
+                diverged_b = True
         if not (_finite(qpos) and _finite(qvel)):
-            diverged[b] = True
+            diverged_b = True
         sat = False
         if force_limit < np.inf:
             for i in range(n, nu):
                 if abs(force[i]) >= force_limit * (1.0 - 1e-9):
                     sat = True
-        sat_last[b] = sat
+        sat_b = sat
         if sat:
-            clipped[b] += 1
+            clipped_b += 1
+    if win_cur >= 0:
+        for i in range(3):
+            env[b, i, win_cur] = env_cur[i]
+    for i in range(xib.shape[0]):
+        xi[b, i] = xib[i]
+    for i in range(lwb.shape[0]):
+        last_w[b, i] = lwb[i]
+    for i in range(12):
+        qprev[b, i] = qb[i]
+    max_err[b], clipped[b], diverged[b], sat_last[b] = max_err_b, clipped_b, diverged_b, sat_b
     _call_mds(fns[2], m_addr, d, st_addr, spec)  # and back
 
 

@@ -103,3 +103,18 @@ def test_a_single_member_is_flown_alike(paper_x):
     """B = 1 runs in the calling thread (no worker): the same numbers."""
     step, _, compiled, _ = _both(paper_x, ki=np.array([15.5e3]), comps=["el"])
     _same(step, compiled)
+
+
+@pytest.mark.parametrize("early", [False, True])
+def test_an_envelope_window_across_a_block_of_ticks_is_kept_alike(early):
+    """The compiled loop keeps each member's tick state (integral, last command, observation, the current
+    window's envelope, counters) in per-thread buffers and stores them back when a block of 1000 ticks ends:
+    with 0.3 s windows one window spans the block boundary at t = 1 s, and the results stay those of the
+    step-by-step loop (with and without early verdicts, a member diverging in the second block)."""
+    det = DetectorSettings(window=0.3, early=early)
+    step, kept_step, compiled, kept_compiled = _both(VEHICLE, ki=np.array([8e3, 15.5e3, 16e3, 2.2e4]),
+                                                     comps=["cel", "el", "cel", "el"], duration=1.6, detector=det,
+                                                     rotors="lumped")
+    _same(step, compiled)
+    assert kept_step == kept_compiled
+    assert step.status[3] == "diverged" and 1.0 < step.t_end[3] < 1.6  # in the second block

@@ -229,22 +229,26 @@ def _figure_tasks(result: Fig3Result, out: Path, formats: tuple[str, ...]) -> li
 
 
 def _write_data(result: Fig3Result, out: Path, config: dict) -> list[Path]:
-    """runs.csv and summary.json."""
+    """runs.csv (a row per recorded tick of each flight until it stopped: t with 6 significant digits, the
+    values with 9, as the csv module writes them) and summary.json."""
     paths: list[Path] = []
     fl = result.flights
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["comp", "ki", "verdict", "t", "e_phi", "e_theta", "e_psi", "x", "y", "z", "phi", "theta", "psi",
                 "x_ref", "y_ref", "z_ref"])
+    row = "%.6g," + ",".join(["%.9g"] * 12) + w.dialect.lineterminator  # (each value as f"{v:.9g}" formats it)
     for c in COMPS:
         for k, ki in enumerate(result.ki):
             i = result.member(c, k)
-            for r in range(fl.t.size):
-                if not np.isfinite(fl.e_eta[r, i, 0]):
-                    break
-                w.writerow([c, f"{ki:g}", fl.verdict[i], f"{fl.t[r]:.6g}", *(f"{v:.9g}" for v in fl.e_eta[r, i]),
-                            *(f"{v:.9g}" for v in fl.q[r, i, Q_P]), *(f"{v:.9g}" for v in fl.q[r, i, Q_ETA]),
-                            *(f"{v:.9g}" for v in fl.p_ref[r, i])])
+            bad = np.flatnonzero(~np.isfinite(fl.e_eta[:, i, 0]))
+            n = int(bad[0]) if bad.size else fl.t.size  # the rows up to the first unrecorded tick
+            head = io.StringIO()
+            csv.writer(head).writerow([c, f"{ki:g}", fl.verdict[i], ""])  # quoted as the csv module quotes
+            prefix = head.getvalue()[: -len(w.dialect.lineterminator)]
+            values = np.concatenate([fl.t[:n, None], fl.e_eta[:n, i], fl.q[:n, i, Q_P], fl.q[:n, i, Q_ETA],
+                                     fl.p_ref[:n, i]], axis=1)
+            buf.write("".join(prefix + row % tuple(v) for v in values.tolist()))
     paths.append(atomic_write(out / "runs.csv", buf.getvalue()))
     paths.append(write_json(out / "summary.json", {**result.summary(), "config": config,
                                                     "setup": result.setup.as_dict(), "provenance": provenance()}))

@@ -32,6 +32,14 @@ PAPER_KI = (8e3, 15.5e3, 16e3)
 COMPS = ("el", "cel")
 
 
+def _records(fl: FlightResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """(t, e_eta, q, p_ref, verdict) of recorded flights (:func:`run_fig3` records them)."""
+    t, e_eta, q, p_ref, verdict = fl.t, fl.e_eta, fl.q, fl.p_ref, fl.verdict
+    if t is None or e_eta is None or q is None or p_ref is None or verdict is None:
+        raise ValueError("the Fig. 3 flights carry no records (fly them with run_fig3)")
+    return t, e_eta, q, p_ref, verdict
+
+
 @dataclass
 class Fig3Result:
     """The six flights: member ``i * 3 + k`` is compensation ``COMPS[i]`` at ``ki[k]``."""
@@ -50,6 +58,9 @@ class Fig3Result:
         :data:`fbl.sim.stability.VERDICTS`), ``summary`` (the verdict in words), ``saturated``, max attitude error
         and growth rate."""
         fl = self.flights
+        verdict = fl.verdict
+        if verdict is None:
+            raise ValueError("the Fig. 3 flights carry no verdicts")
         out: dict = {"kp": self.kp, "kd": self.kd, "ki": list(self.ki), "stable": {}, "max_error_rad": {},
                      "growth_rate_per_s": {}, "verdict": {}, "summary": {}, "saturated": {},
                      "plant": self.setup.plant}
@@ -58,15 +69,15 @@ class Fig3Result:
             out["stable"][c] = [bool(fl.stable[i]) for i in idx]
             out["max_error_rad"][c] = [float(fl.max_error[i]) for i in idx]
             out["growth_rate_per_s"][c] = [to_jsonable(fl.growth_rate[i]) for i in idx]
-            out["verdict"][c] = [fl.verdict[i] for i in idx]
+            out["verdict"][c] = [verdict[i] for i in idx]
             out["summary"][c] = [fl.summary(i) for i in idx]
             out["saturated"][c] = [bool(fl.saturated[i]) for i in idx]
         return out
 
 
-def run_fig3(setup: FlightSetup, kp: float = Gains.kp, kd: float = Gains.kd, ki: tuple[float, ...] = PAPER_KI,
-             kp_pos: float = Gains.kp_pos, kd_pos: float = Gains.kd_pos, record_every: int = 10,
-             progress: object | None = None) -> Fig3Result:
+def run_fig3(setup: FlightSetup, kp: float = float(Gains.kp), kd: float = float(Gains.kd),
+             ki: tuple[float, ...] = PAPER_KI, kp_pos: float = float(Gains.kp_pos), kd_pos: float = float(Gains.kd_pos),
+             record_every: int = 10, progress: object | None = None) -> Fig3Result:
     """Fly the Fig. 3 batch on ``setup`` (trajectory, plant, horizon, ...)."""
     kis = np.tile(np.asarray(ki, dtype=float), len(COMPS))
     comps = [c for c in COMPS for _ in ki]
@@ -92,6 +103,7 @@ def plot_fig3(result: Fig3Result, fig: Any = None):
     this (empty) matplotlib Figure instead of a new pyplot one.  Labels are plain text, not mathtext.
     """
     fl = result.flights
+    t, e_eta, _, _, verdict = _records(fl)
     n = len(result.ki)
     fig = _figure(fig, (10, 2.6 * n + 0.4))
     axes = fig.subplots(n, 2, sharex=True, squeeze=False)
@@ -102,15 +114,15 @@ def plot_fig3(result: Fig3Result, fig: Any = None):
             ax = axes[k, j]
             i = result.member(c, k)
             for a in range(3):
-                ax.plot(*envelope(fl.t, fl.e_eta[:, i, a]), lw=0.8, label=labels[a])
-            title = f"{titles[c]}, Ki = {result.ki[k]:.4g}: {fl.verdict[i]}"
+                ax.plot(*envelope(t, e_eta[:, i, a]), lw=0.8, label=labels[a])
+            title = f"{titles[c]}, Ki = {result.ki[k]:.4g}: {verdict[i]}"
             if fl.status[i] != "completed":  # where and why the run was stopped: a line, and the words in the title
                 ax.axvline(fl.t_end[i], color="red", ls="--", lw=1.0)
                 title += f"\n({fl.status[i]} at t = {fl.t_end[i]:.2f} s, red line)"
             ax.set_title(title, fontsize=9)
             ax.set_ylabel("attitude error [rad]")
             ax.grid(alpha=0.3)
-            lim = min(1.05 * np.nanmax(np.abs(fl.e_eta[:, i, :])), 1.0) if np.isfinite(fl.e_eta[:, i, :]).any() else 1
+            lim = min(1.05 * np.nanmax(np.abs(e_eta[:, i, :])), 1.0) if np.isfinite(e_eta[:, i, :]).any() else 1
             ax.set_ylim(-lim, lim)
             if k == n - 1:
                 ax.set_xlabel("t [s]")
@@ -136,20 +148,21 @@ def plot_fig2(result: Fig3Result, comp: str = "cel", k: int = 0, fig: Any = None
     """Fig. 2: 3-D path (the reference drawn over the flown path) and the attitude eta(t) of one flight, with psi
     wrapped to [-pi, pi) so that phi and theta keep their scale.  ``fig``: draw into this (empty) Figure."""
     fl = result.flights
+    t, _, q, p_ref, _ = _records(fl)
     i = result.member(comp, k)
     fig = _figure(fig, (11, 4.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax.computed_zorder = False  # draw in zorder: the reference on top, where the flown path would hide it
-    ax.plot(*fl.q[:, i, Q_P].T, lw=1.0, label="flown", zorder=1)
-    ax.plot(*fl.p_ref[:, i, :].T, "k--", lw=0.8, label="reference", zorder=2)
+    ax.plot(*q[:, i, Q_P].T, lw=1.0, label="flown", zorder=1)
+    ax.plot(*p_ref[:, i, :].T, "k--", lw=0.8, label="reference", zorder=2)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2)
     for a, lab in enumerate(("φ", "θ")):
-        ax2.plot(fl.t, fl.q[:, i, 6 + a], label=lab)
-    ax2.plot(*_wrapped(fl.t, fl.q[:, i, 8]), label="ψ (wrapped)")
+        ax2.plot(t, q[:, i, 6 + a], label=lab)
+    ax2.plot(*_wrapped(t, q[:, i, 8]), label="ψ (wrapped)")
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("Euler angle [rad]")
     ax2.grid(alpha=0.3)
@@ -233,6 +246,7 @@ def _write_data(result: Fig3Result, out: Path, config: dict) -> list[Path]:
     values with 9, as the csv module writes them) and summary.json."""
     paths: list[Path] = []
     fl = result.flights
+    t, e_eta, q, p_ref, verdict = _records(fl)
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["comp", "ki", "verdict", "t", "e_phi", "e_theta", "e_psi", "x", "y", "z", "phi", "theta", "psi",
@@ -241,13 +255,13 @@ def _write_data(result: Fig3Result, out: Path, config: dict) -> list[Path]:
     for c in COMPS:
         for k, ki in enumerate(result.ki):
             i = result.member(c, k)
-            bad = np.flatnonzero(~np.isfinite(fl.e_eta[:, i, 0]))
-            n = int(bad[0]) if bad.size else fl.t.size  # the rows up to the first unrecorded tick
+            bad = np.flatnonzero(~np.isfinite(e_eta[:, i, 0]))
+            n = int(bad[0]) if bad.size else t.size  # the rows up to the first unrecorded tick
             head = io.StringIO()
-            csv.writer(head).writerow([c, f"{ki:g}", fl.verdict[i], ""])  # quoted as the csv module quotes
+            csv.writer(head).writerow([c, f"{ki:g}", verdict[i], ""])  # quoted as the csv module quotes
             prefix = head.getvalue()[: -len(w.dialect.lineterminator)]
-            values = np.concatenate([fl.t[:n, None], fl.e_eta[:n, i], fl.q[:n, i, Q_P], fl.q[:n, i, Q_ETA],
-                                     fl.p_ref[:n, i]], axis=1)
+            values = np.concatenate([t[:n, None], e_eta[:n, i], q[:n, i, Q_P], q[:n, i, Q_ETA],
+                                     p_ref[:n, i]], axis=1)
             buf.write("".join(prefix + row % tuple(v) for v in values.tolist()))
     paths.append(atomic_write(out / "runs.csv", buf.getvalue()))
     paths.append(write_json(out / "summary.json", {**result.summary(), "config": config,

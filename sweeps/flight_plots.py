@@ -64,6 +64,13 @@ def _even(k: int, max_points: int = MAX_POINTS) -> np.ndarray:
     return np.unique(np.linspace(0, k - 1, min(k, max_points)).round().astype(int)) if k > 0 else np.arange(0)
 
 
+def _rec(x: np.ndarray | None) -> np.ndarray:
+    """A record of the flight (:class:`~sweeps.flight.Flight` flights are recorded)."""
+    if x is None:
+        raise ValueError("the flight carries no records")
+    return x
+
+
 def _mpl():
     import matplotlib.pyplot as plt
 
@@ -93,7 +100,7 @@ def plot_attitude_error(f: Flight, ax: Any = None):
     r, k = f.result, f.n_valid
     fig, ax, own = _axes(ax, _WIDE)
     for a, lab in enumerate(("φ error", "θ error", "ψ error")):
-        ax.plot(*envelope(r.t[:k], r.e_eta[:k, 0, a]), lw=0.8, label=lab)
+        ax.plot(*envelope(_rec(r.t)[:k], _rec(r.e_eta)[:k, 0, a]), lw=0.8, label=lab)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("attitude error [rad]")
     ax.grid(alpha=0.3)
@@ -111,8 +118,8 @@ def plot_path(f: Flight, ax: Any = None):
     fig, ax, own = _axes(ax, _PATH, "3d")
     idx = _even(k)
     ax.computed_zorder = False  # draw in zorder: the reference on top, where the flown path would hide it
-    ax.plot(*r.q[idx, 0, Q_P].T, lw=1.0, label="flown", zorder=1)
-    ax.plot(*r.p_ref[idx, 0, :].T, "k--", lw=0.8, label="reference", zorder=2)
+    ax.plot(*_rec(r.q)[idx, 0, Q_P].T, lw=1.0, label="flown", zorder=1)
+    ax.plot(*_rec(r.p_ref)[idx, 0, :].T, "k--", lw=0.8, label="reference", zorder=2)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -126,7 +133,7 @@ def plot_path(f: Flight, ax: Any = None):
 def plot_rotor_speeds(f: Flight, ax: Any = None):
     """Commanded rotor speeds [rad/s] (solid) and, on MuJoCo, the actual ones (dotted); returns the Figure
     (``ax``: draw into these matplotlib Axes instead of a new figure)."""
-    t = f.result.t[: len(f.w_cmd)]
+    t = _rec(f.result.t)[: len(f.w_cmd)]
     fig, ax, own = _axes(ax, _WIDE)
     for i in range(f.w_cmd.shape[1]):
         line, = ax.plot(*envelope(t, f.w_cmd[:, i]), lw=0.8, label=f"rotor {i + 1} commanded")

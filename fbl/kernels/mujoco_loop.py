@@ -155,7 +155,7 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
     axt = (ax[0], ax[1], ax[2])
     row = dtab[get_thread_id()]
     d = row[D_DATA]
-    qpos = carray(_f64_ptr(row[D_QPOS]), nq)
+    qpos = carray(_f64_ptr(row[D_QPOS]), nq)  # type: ignore[call-arg]  # an intrinsic: numba adds typingctx
     qvel = carray(_f64_ptr(row[D_QVEL]), nv)
     ctrl = carray(_f64_ptr(row[D_CTRL]), nu)
     act = carray(_f64_ptr(row[D_ACT]), max(na, 1))

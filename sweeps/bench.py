@@ -62,6 +62,7 @@ import resource
 import sys
 import time
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -117,8 +118,8 @@ class BenchSettings:
     @classmethod
     def quick(cls, **overrides) -> BenchSettings:
         """A smoke run of a few seconds (tiny batches, short sweep)."""
-        base = dict(batch_sizes=(1, 4), work=400, min_ticks=20, max_ticks=200, sweep_ki=4, sweep_duration=0.2,
-                    fig3_duration=0.0, repeats=1, atlas_n=2)
+        base: dict[str, Any] = dict(batch_sizes=(1, 4), work=400, min_ticks=20, max_ticks=200, sweep_ki=4,
+                                    sweep_duration=0.2, fig3_duration=0.0, repeats=1, atlas_n=2)
         return cls(**(base | overrides))
 
     def __post_init__(self) -> None:
@@ -299,12 +300,13 @@ def _sweep(kind: str, settings: BenchSettings, vehicle, trajectory, early: bool 
                         rate=settings.rate, integrator=integrator)
     ki = np.linspace(*settings.sweep_range, settings.sweep_ki)
     with _Timer() as t:
-        m = stability_map(setup, Gains.kp, ki, Gains.kd, ("el", "cel"), early=early, lumped=lumped)
+        m = stability_map(setup, float(Gains.kp), ki, float(Gains.kd), ("el", "cel"), early=early, lumped=lumped)
     b = m.boundary()
     runs = int(2 * ki.size)
     return {"wall_s": t.wall, "cpu_per_wall": t.cpu / t.wall, "runs": runs, "early": early, "lumped": lumped,
             "member_steps": int(runs * round(settings.sweep_duration * settings.rate)),
-            "member_steps_flown_fraction": float(np.sum(m.t_end) / (runs * settings.sweep_duration)),
+            "member_steps_flown_fraction": (float(np.sum(m.t_end) / (runs * settings.sweep_duration))
+                                            if m.t_end is not None else None),
             "decided_early": int(np.sum(m.decided_early)) if m.decided_early is not None else 0,
             "stable": {c: int(m.stable[i, 0].sum()) for i, c in enumerate(m.comps)},
             "grid_boundary_ki": {c: float(b[i, 0]) for i, c in enumerate(m.comps)},
@@ -334,14 +336,17 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
     load0, t_start = _loadavg(), time.perf_counter()
     memory: dict[str, float] = {"start": _peak_rss_mib()}
     n = len(s.batch_sizes)
-    sps = {"mujoco_raw": [None] * n, "mujoco_closed_loop": [None] * n, "mujoco_lumped_raw": [None] * n,
-           "mujoco_lumped_closed_loop": [None] * n, "analytic_closed_loop": [None] * n,
-           "analytic_rotors_closed_loop": [None] * n}
-    extra = {"mujoco_raw_one_call": [None] * n, "cpu_per_wall": {k: [None] * n for k in sps}, "ticks": [],
-             "analytic_closed_loop_pretabulated": [None] * n, "reference_us_per_tick": None,
-             "analytic_rotors_to_analytic": [None] * n, "fig3_process_wall_s": None, "fig3_physics_floor_s": None,
-             "import_floor_s": None, "fig3_to_floors": None}
-    pair_ratio = {"mujoco_closed_loop": [None] * n, "mujoco_lumped_closed_loop": [None] * n}
+    sps: dict[str, list[float | None]] = {
+        "mujoco_raw": [None] * n, "mujoco_closed_loop": [None] * n, "mujoco_lumped_raw": [None] * n,
+        "mujoco_lumped_closed_loop": [None] * n, "analytic_closed_loop": [None] * n,
+        "analytic_rotors_closed_loop": [None] * n}
+    extra: dict[str, Any] = {
+        "mujoco_raw_one_call": [None] * n, "cpu_per_wall": {k: [None] * n for k in sps}, "ticks": [],
+        "analytic_closed_loop_pretabulated": [None] * n, "reference_us_per_tick": None,
+        "analytic_rotors_to_analytic": [None] * n, "fig3_process_wall_s": None, "fig3_physics_floor_s": None,
+        "import_floor_s": None, "fig3_to_floors": None}
+    pair_ratio: dict[str, list[float | None]] = {"mujoco_closed_loop": [None] * n,
+                                                 "mujoco_lumped_closed_loop": [None] * n}
 
     # warm-up: numba's compiled kernels (one member flies a kernel of its own, several the parallel one) and
     # MuJoCo's model, outside every timing
@@ -434,7 +439,8 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
 
     # the floor under the MuJoCo sweep: its member-steps at the best raw Batch stepping rate measured (B >= 64),
     # i.e. the physics alone with no controller and no run dropped
-    raw_big = [r for B, r in zip(s.batch_sizes, sps["mujoco_raw"], strict=True) if B >= 64 and r is not None]
+    raw_big: list[float] = [r for B, r in zip(s.batch_sizes, sps["mujoco_raw"], strict=True)
+                            if B >= 64 and r is not None]
     if "mujoco" in sweeps and raw_big:
         extra["mujoco_sweep_raw_floor_s"] = sweeps["mujoco"]["member_steps"] / max(raw_big)
     report = {

@@ -31,10 +31,11 @@ share of the member-steps the early verdicts left to fly.
 ``extra.analytic_rotors_to_analytic`` its ratio to (c).  (a) and (b) are measured for both MuJoCo plant kinds:
 one spinning body per rotor (``mujoco_raw``, ``mujoco_closed_loop``) and one lumped body
 (``mujoco_lumped_raw``, ``mujoco_lumped_closed_loop``), each closed loop against its own raw stepping.
-(e) The main job: ``fbl fig3`` (six 20 s flights, B = 6 on MuJoCo, with its default files) timed as a whole
-process (``extra.fig3_process_wall_s``), beside its physics floor (``extra.fig3_physics_floor_s``: raw per-tick
-``Batch.step`` of its member-steps, 6 x 20 s at 1 kHz on the same model, measured in the same run) and its import
-floor (``extra.import_floor_s``: a process that only imports what the command imports and builds its parser).
+(e) The main job: ``fbl fig3`` (six 20 s flights, B = 6 on MuJoCo, with its default files: fig3.png, fig2.png,
+runs.csv, summary.json) timed as a whole process (``extra.fig3_process_wall_s``), beside its physics floor
+(``extra.fig3_physics_floor_s``: raw per-tick ``Batch.step`` of its member-steps, 6 x 20 s at 1 kHz on the same
+model, measured in the same run) and its import floor (``extra.import_floor_s``: a process that only imports what
+the command imports, its figure worker's matplotlib included, and builds its parser).
 (f) The default atlas of the vehicle (:func:`sweeps.atlas.atlas`: 4 tilts x ``atlas_n`` x ``atlas_n`` gains x 2
 compensations, in the process, its kernels warm) on the N-E plant and on the plant with rotor dynamics:
 ``extra.atlas_wall_s`` = {"analytic": s, "analytic-rotors": s}, ``extra.atlas_cells`` the boundaries.

@@ -106,13 +106,13 @@ def test_a_single_member_is_flown_alike(paper_x):
 
 
 @pytest.mark.parametrize("early", [False, True])
-def test_an_envelope_window_across_a_block_of_ticks_is_kept_alike(early):
+def test_an_envelope_window_across_a_block_of_ticks_is_kept_alike(early, paper_x):
     """The compiled loop keeps each member's tick state (integral, last command, observation, the current
     window's envelope, counters) in per-thread buffers and stores them back when a block of 1000 ticks ends:
     with 0.3 s windows one window spans the block boundary at t = 1 s, and the results stay those of the
     step-by-step loop (with and without early verdicts, a member diverging in the second block)."""
     det = DetectorSettings(window=0.3, early=early)
-    step, kept_step, compiled, kept_compiled = _both(VEHICLE, ki=np.array([8e3, 15.5e3, 16e3, 2.2e4]),
+    step, kept_step, compiled, kept_compiled = _both(paper_x, ki=np.array([8e3, 15.5e3, 16e3, 2.2e4]),
                                                      comps=["cel", "el", "cel", "el"], duration=1.6, detector=det,
                                                      rotors="lumped")
     _same(step, compiled)

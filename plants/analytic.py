@@ -12,6 +12,7 @@ from numba import njit
 
 from fbl.dynamics import integrators
 from fbl.dynamics import kinematics as kin
+from fbl.dynamics.integrators import substeps
 from fbl.dynamics.models import make_model
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_finite
@@ -47,29 +48,6 @@ def check_plant_args(batch_size: object, plant_step: object, integrator: str) ->
         raise ParameterError("plant_step", plant_step, f"a plant step in (0, {PLANT_STEP_MAX}] s")
     integrators.step(integrator)  # validates the name
     return int(batch_size), plant_step, integrator
-
-
-def substeps(dt: float, plant_step: float, *, what: str = "control period") -> int:
-    """Number of plant steps in ``dt``; ``dt`` must be a positive integer multiple of ``plant_step``.
-
-    Parameters
-    ----------
-    dt : float
-        The interval [s] (a control period).
-    plant_step : float
-        The plant's integration step [s].
-    what : str, default "control period"
-        What ``dt`` is, for the error message.
-
-    Returns
-    -------
-    int
-    """
-    n = int(round(dt / plant_step))
-    if n < 1 or abs(n * plant_step - dt) > 1e-9 * max(dt, 1.0):
-        raise ParameterError(what, dt, f"a positive integer multiple of the plant step {plant_step} s "
-                             "(the controller cannot run faster than the plant is integrated)")
-    return n
 
 
 @njit(cache=True, error_model="numpy")

@@ -75,7 +75,6 @@ from __future__ import annotations
 
 import ctypes
 import glob
-import math
 import os
 from typing import NamedTuple
 
@@ -84,8 +83,10 @@ import numpy as np
 from numba import njit
 
 from fbl.dynamics import kinematics as kin
+from fbl.dynamics.integrators import substeps
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import FblError, ParameterError
+from fbl.kernels.handover import MujocoHandover
 from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, Q_P, Q_P_DOT
 from fbl.kernels.mujoco_loop import D_ACT, D_CTRL, D_DATA, D_FORCE, D_QPOS, D_QVEL, D_WARN, _observe_k
 from plants.base import reset_arguments
@@ -177,11 +178,12 @@ class MujocoLoop(NamedTuple):
     substeps: int
     keepalive: object
 
-    def kernel_tuple(self) -> tuple:
+    def kernel_tuple(self) -> MujocoHandover:
         """The ``mj`` argument of :func:`fbl.kernels.mujoco_loop._mj_member_ticks`."""
-        return (self.fns, int(self.model), self.data, self.state, self.rows, int(self.spec), self.warn,
-                *(int(x) for x in self.dims), float(self.k_f), bool(self.spin), bool(self.lumped),
-                bool(self.set_act), float(self.force_limit), float(self.det_eps), bool(self.fresh))
+        nq, nv, nu, na = (int(x) for x in self.dims)
+        return MujocoHandover(self.fns, int(self.model), self.data, self.state, self.rows, int(self.spec), self.warn,
+                              nq, nv, nu, na, float(self.k_f), bool(self.spin), bool(self.lumped),
+                              bool(self.set_act), float(self.force_limit), float(self.det_eps), bool(self.fresh))
 
 
 _C_API: dict = {}
@@ -653,15 +655,7 @@ class MujocoPlant:
 
     # -------------------------------------------------------------- private
     def _substeps(self, dt: float) -> int:
-        try:
-            dtf = float(dt)
-        except (TypeError, ValueError) as exc:
-            raise ParameterError("dt", dt, f"a positive multiple of the plant step {self.plant_step} s") from exc
-        k = round(dtf / self.plant_step) if math.isfinite(dtf) else 0
-        if k < 1 or abs(k * self.plant_step - dtf) > 1e-9:
-            raise ParameterError("dt", dt, f"a positive integer multiple of the plant step {self.plant_step} s "
-                                           "(within 1e-9 s)")
-        return int(k)
+        return substeps(dt, self.plant_step, what="dt")  # the rule of every plant (fbl.dynamics.integrators)
 
     def _spin_command(self, w: np.ndarray) -> np.ndarray:
         """Hinge speeds (B, n) or, lumped, (B, 1) [rad/s] that rotor speeds w (B, n) ask of the servos."""

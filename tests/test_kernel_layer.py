@@ -1,4 +1,5 @@
-"""The kernel layer (fbl/kernels) stays a layer: it imports only numpy, numba and itself.  Read from the source
+"""The kernel layer (fbl/kernels) stays a layer: it imports only numpy, numba, the standard library's typing and
+enum (its named hand-overs, fbl/kernels/handover.py) and itself.  Read from the source
 (no numba compile).  That it is the only place whose ``_``-names other modules may import is
 tests/test_architecture.py's rule."""
 
@@ -24,7 +25,7 @@ def _imports(path: Path):
 def foreign_imports(path: Path) -> list[str]:
     """The imports of the module at ``path`` from outside numpy, numba and the kernel layer, as ``line: module``."""
     return [f"{line}: {module}" for module, _, line in _imports(path)
-            if module.split(".")[0] not in ("__future__", "typing", "numpy", "numba")
+            if module.split(".")[0] not in ("__future__", "typing", "enum", "numpy", "numba")
             and not module.startswith("fbl.kernels")]
 
 
@@ -40,3 +41,35 @@ def test_reader_finds_a_planted_foreign_import(tmp_path):
 def test_kernel_modules_import_only_numpy_numba_and_the_kernel_layer(path):
     found = foreign_imports(path)
     assert not found, f"{path.relative_to(ROOT)} imports " + "; ".join(found)
+
+
+def test_hand_over_ids_are_one_map():
+    """Model and compensation ids agree where their names agree (a compensation's id is the model it inverts),
+    integrator codes are the tableaus' order, and every kernel status has the words the flight results use."""
+    from fbl.control.compensation import COMPENSATION_ID
+    from fbl.dynamics.integrators import INTEGRATORS, METHOD_ID, STAGES, TABLEAUS
+    from fbl.dynamics.models import MODEL_ID, MODELS
+    from fbl.kernels.handover import ModelId, Status
+
+    assert all(COMPENSATION_ID[name] == MODEL_ID[name] for name in set(COMPENSATION_ID) & set(MODEL_ID))
+    assert len(set(COMPENSATION_ID.values()) | set(MODEL_ID.values())) == len(ModelId)
+    assert [MODEL_ID[m] for m in MODELS] == list(range(len(MODELS)))
+    assert [METHOD_ID[m] for m in INTEGRATORS] == list(range(len(INTEGRATORS)))
+    for m in INTEGRATORS:  # the stage count is the tableau's: weights beyond it are zero
+        assert TABLEAUS[m][1][STAGES[m]:].tolist() == [0.0] * (4 - STAGES[m]) and TABLEAUS[m][1][STAGES[m] - 1] != 0
+    assert Status.COMPLETED.label == Status.EARLY.label == "completed"
+    assert {s.label for s in Status} == {"completed", "non-finite state", "singular attitude", "diverged",
+                                         "attitude runaway"}
+
+
+def test_no_kernel_indexes_a_state_by_number():
+    """Kernels index states and reference rows through the layout's names (fbl/kernels/layout.py), not q[6]."""
+    import re
+
+    pattern = re.compile(r"\b(q|x|xb|qb|s|ref|dx)\[(?:[1-9]|1[0-7])\]")
+    for path in sorted((ROOT / "fbl" / "kernels").glob("*.py")):
+        if path.name == "algebra.py":  # the tuple algebra itself
+            continue
+        hits = [f"{i}: {line.strip()}" for i, line in enumerate(path.read_text().splitlines(), 1)
+                if pattern.search(line)]
+        assert not hits, f"{path.name}: " + "; ".join(hits)

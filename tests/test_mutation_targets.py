@@ -33,5 +33,5 @@ def test_the_list_covers_every_physics_module():
     touched = {m.path for m in mutate.MUTATIONS}
     # the compensations, kinematics, models and controller kernels live in the kernel layer (fbl/kernels)
     assert {"fbl/kernels/control.py", "fbl/kernels/euler.py", "fbl/kernels/dynamics.py",
-            "fbl/dynamics/vehicle.py", "fbl/sim/stability.py"} <= touched
+            "fbl/dynamics/vehicle.py", "fbl/sim/detector.py"} <= touched
     assert len({m.name for m in mutate.MUTATIONS}) == len(mutate.MUTATIONS)

@@ -117,13 +117,13 @@ MUTATIONS = (
              "            k_m * dirs,\n",
              "allocation matrix: drag torque +k_m d_i w_i^2 (a rotor turning +z pushes the frame +z)"),
     # ------------------------------------------------------------------ detector
-    Mutation("detector-all-axes", "fbl/sim/stability.py",
+    Mutation("detector-all-axes", "fbl/sim/detector.py",
              "    growing = np.any(live & (sigma > settings.sigma_tol), axis=-1)\n",
              "    growing = np.all(live & (sigma > settings.sigma_tol), axis=-1)\n",
              "detector: unstable only if every axis grows"),
-    Mutation("detector-time-in-windows", "fbl/sim/stability.py",
-             "    t = (idx + 0.5) * window\n",
-             "    t = idx + 0.5\n",
+    Mutation("detector-time-in-windows", "fbl/kernels/detector.py",
+             "    t = (w + 0.5) * window\n",
+             "    t = w + 0.5\n",
              "detector: growth rate per window instead of per second"),
 )
 

@@ -29,6 +29,7 @@ from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError
 from fbl.kernels.algebra import _m3, _store_v3, _v3
 from fbl.kernels.control import _torque_k
+from fbl.kernels.handover import ModelId
 
 __all__ = ["CompensationName", "CompensationInputs", "Compensation", "KernelCompensation", "COMPENSATIONS",
            "COMPENSATION_ID", "COMPENSATION_ALIASES", "canonical_name", "el", "cel", "inertia", "none", "resolve",
@@ -76,8 +77,10 @@ def canonical_name(name: str) -> str:
     return COMPENSATION_ALIASES.get(name, name)
 
 
-COMPENSATION_ID = {CompensationName.EL.value: 0, CompensationName.CEL.value: 1, CompensationName.NONE.value: 2}
-"""Integer codes of the built-in compensations inside the kernels."""
+COMPENSATION_ID = {CompensationName.EL.value: ModelId.EL, CompensationName.CEL.value: ModelId.CEL,
+                   CompensationName.NONE.value: ModelId.INERTIA}
+"""Codes of the built-in compensations inside the kernels: the one id map :class:`fbl.kernels.handover.ModelId`
+(a compensation's id is the model it inverts, ``COMPENSATION_ID["el"] == MODEL_ID["el"]``)."""
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,11 +1,11 @@
 """Fixed-step explicit Runge-Kutta integrators and an adaptive cross-check.
 
-Each method is its Butcher tableau, written once (``TABLEAUS``, in the kernel layer
-:mod:`fbl.kernels.integrate`) and used by both the generic step :func:`rk_step` (any
-``f(t, x)``, batch-first) and the numba kernel :func:`fbl.kernels.integrate._rk_t` that
-integrates one vehicle's model inside the plants and the fused closed loop
-(:func:`fbl.kernels.integrate._advance_into_k`: n steps in place,
-rotor speeds held; allocation-free, the state a 12-tuple).  Inputs that are functions of time are
+Each method is its Butcher tableau, written once (``TABLEAUS``, with its stage count ``STAGES``, in the
+kernel layer :mod:`fbl.kernels.integrate`) and used by both the generic step :func:`rk_step` (any Python
+``f(t, x)``, batch-first) and the one compiled stage loop :func:`fbl.kernels.integrate._rk_t` that
+integrates one vehicle's model inside the plants, the fused closed loop and the open loop's fast path
+(allocation-free, the state a 12-tuple).  The two are the same arithmetic; they are two because a
+compiled kernel cannot call an arbitrary Python ``f``.  Inputs that are functions of time are
 evaluated inside ``f`` at each stage time, as Simulink's fixed-step solvers do.
 
 * ``euler``: explicit Euler, order 1.
@@ -17,17 +17,19 @@ evaluated inside ``f`` at each stage time, as Simulink's fixed-step solvers do.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from enum import StrEnum
 from functools import partial
 
 import numpy as np
 
-from fbl.errors import check_choice, check_positive
+from fbl.errors import ParameterError, check_choice, check_positive
+from fbl.kernels.handover import MethodId
 from fbl.kernels.integrate import INTEGRATORS, STAGES, TABLEAUS
 
-__all__ = ["IntegratorName", "INTEGRATORS", "MUJOCO_NAMES", "ORDER", "TABLEAUS", "METHOD_ID", "rk_step", "step",
-           "euler_step", "ode3_step", "rk4_step", "solve_ivp_reference"]
+__all__ = ["IntegratorName", "INTEGRATORS", "MUJOCO_NAMES", "ORDER", "TABLEAUS", "STAGES", "METHOD_ID", "rk_step",
+           "step", "substeps", "euler_step", "ode3_step", "rk4_step", "solve_ivp_reference"]
 
 Rhs = Callable[[float, np.ndarray], np.ndarray]
 
@@ -43,7 +45,8 @@ class IntegratorName(StrEnum):
 #: MuJoCo's spelling of the same methods (its ``mjtIntegrator`` names): a label for MuJoCo, not an id of fbl's.
 MUJOCO_NAMES = {IntegratorName.EULER.value: "Euler", IntegratorName.RK4.value: "RK4"}
 
-METHOD_ID = {name: i for i, name in enumerate(INTEGRATORS)}
+#: name -> kernel code (:class:`fbl.kernels.handover.MethodId`)
+METHOD_ID = {m.name.lower(): int(m) for m in MethodId}
 ORDER = {"euler": 1, "ode3": 3, "rk4": 4}
 """Global order of accuracy of each fixed-step method."""
 
@@ -86,6 +89,42 @@ def rk_step(f: Rhs, t: float, x: np.ndarray, h: float, method: str = "rk4") -> n
 euler_step = partial(rk_step, method="euler")
 ode3_step = partial(rk_step, method="ode3")
 rk4_step = partial(rk_step, method="rk4")
+
+
+def substeps(dt: float, plant_step: float, *, what: str = "control period") -> int:
+    """Number of fixed steps of ``plant_step`` in ``dt``; ``dt`` must be a positive integer multiple of it.
+
+    The one rule every plant applies to a control period (the controller cannot tick faster than the plant
+    is integrated): n = round(dt / plant_step) >= 1 with ``|n plant_step - dt| <= 1e-9 max(dt, 1)`` [s].
+
+    Parameters
+    ----------
+    dt : float
+        The interval [s] (a control period).
+    plant_step : float
+        The plant's integration step [s], > 0.
+    what : str, default "control period"
+        What ``dt`` is, for the error message (the parameter's name).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ParameterError
+        ``dt`` not a number, not finite, or not such a multiple.
+    """
+    valid = (f"a positive integer multiple of the plant step {plant_step} s (within 1e-9 s; the controller "
+             "cannot run faster than the plant is integrated)")
+    try:
+        dtf = float(dt)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(what, dt, valid) from exc
+    n = round(dtf / plant_step) if math.isfinite(dtf) else 0
+    if n < 1 or abs(n * plant_step - dtf) > 1e-9 * max(dtf, 1.0):
+        raise ParameterError(what, dt, valid)
+    return int(n)
 
 
 def step(method: str) -> Callable[[Rhs, float, np.ndarray, float], np.ndarray]:

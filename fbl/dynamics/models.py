@@ -37,6 +37,7 @@ from fbl.errors import ParameterError, check_choice
 from fbl.kernels.algebra import _m3, _store_v3, _v3
 from fbl.kernels.dynamics import _convert_b, _coriolis_k, _rhs_into_k
 from fbl.kernels.euler import _W_k
+from fbl.kernels.handover import ModelId
 
 __all__ = [
     "MODELS",
@@ -55,8 +56,9 @@ __all__ = [
 ]
 
 MODELS = ("ne", "el", "cel")
-MODEL_ID = {"ne": 0, "el": 1, "cel": 2}
-"""Integer codes of the models inside the kernels."""
+MODEL_ID = {"ne": ModelId.NE, "el": ModelId.EL, "cel": ModelId.CEL}
+"""Codes of the models inside the kernels: the one id map :class:`fbl.kernels.handover.ModelId` (shared with
+:data:`fbl.control.compensation.COMPENSATION_ID`)."""
 
 
 # ----------------------------------------------------------- batch wrappers
@@ -222,8 +224,8 @@ class Model:
 
     @property
     def model_id(self) -> int:
-        """Index of ``name`` in ``MODELS`` (the kernels' model switch)."""
-        return MODEL_ID[self.name]
+        """The model's kernel code (:data:`MODEL_ID`, the kernels' model switch)."""
+        return int(MODEL_ID[self.name])
 
     @property
     def kernel_args(self) -> tuple:

@@ -13,6 +13,7 @@ from numba import njit
 
 from fbl.kernels.algebra import (
     _add3,
+    _at3,
     _col3,
     _cross_k,
     _div3,
@@ -28,6 +29,7 @@ from fbl.kernels.algebra import (
 )
 from fbl.kernels.dynamics import _coriolis_k, _rotor_momentum_k
 from fbl.kernels.euler import _euler_k, _RW_k, _solve_W_k, _solve_WT_k, _unwrap_near_k, _W_dot_k, _W_k, _wrap_k
+from fbl.kernels.handover import ModelId
 from fbl.kernels.layout import (
     DA_ETA,
     DA_ETA_DDOT,
@@ -36,15 +38,25 @@ from fbl.kernels.layout import (
     DA_OMEGA_DOT,
     DA_R0,
     DA_T,
+    Q_ETA0,
+    Q_ETA_DOT0,
+    Q_P0,
+    Q_P_DOT0,
+    REF_A0,
+    REF_J0,
+    REF_P0,
     REF_PSI,
     REF_PSI_DDOT,
     REF_PSI_DOT,
+    REF_S0,
+    REF_V0,
 )
 
 
 @njit(cache=True, error_model="numpy")
 def _torque_k(comp: int, Wm, C_eta_dot, tau_g, J, v, ax):
-    """Body torque M of compensation ``comp`` (0 el, 1 cel, 2 none) for desired eta_ddot v (one vehicle).
+    """Body torque M of compensation ``comp`` (:class:`fbl.kernels.handover.ModelId`: ``EL``, ``CEL`` or
+    ``INERTIA``, the compensation "none") for desired eta_ddot v (one vehicle).
 
     ``Wm`` must be W(eta) of the sequence with axes ``ax`` (cel uses its structure,
     :func:`fbl.kernels.euler._solve_WT_k`).
@@ -52,10 +64,10 @@ def _torque_k(comp: int, Wm, C_eta_dot, tau_g, J, v, ax):
     cel ``M = W^-T (J_R v + C eta_dot) - tau_g`` (eq. 32), none ``M = J W v``.
     """
     JWv = _mv3(J, _mv3(Wm, v))
-    if comp == 2:
+    if comp == ModelId.INERTIA:
         return JWv
     rhs = _add3(_mtv3(Wm, JWv), C_eta_dot)
-    if comp == 1:
+    if comp == ModelId.CEL:
         rhs = _solve_WT_k(Wm, rhs, ax)
     return _sub3(rhs, tau_g)
 
@@ -135,26 +147,28 @@ def _pack_desired_k(d, out: np.ndarray) -> None:
 def _command_rw_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray, mass: float, g: float,
                   ax: np.ndarray, R, Wm):
     """:func:`_command_k` with R(eta) and W(eta) of the measured attitude already evaluated."""
-    p, p_dot = (q[0], q[1], q[2]), (q[3], q[4], q[5])
-    eta, eta_dot = (q[6], q[7], q[8]), (q[9], q[10], q[11])
-    a_cmd = (ref[6] + kp_pos[0] * (ref[0] - p[0]) + kd_pos[0] * (ref[3] - p_dot[0]),
-             ref[7] + kp_pos[1] * (ref[1] - p[1]) + kd_pos[1] * (ref[4] - p_dot[1]),
-             ref[8] + kp_pos[2] * (ref[2] - p[2]) + kd_pos[2] * (ref[5] - p_dot[2]))
+    p, p_dot = _at3(q, Q_P0), _at3(q, Q_P_DOT0)
+    eta, eta_dot = _at3(q, Q_ETA0), _at3(q, Q_ETA_DOT0)
+    r_p, r_v, r_a = _at3(ref, REF_P0), _at3(ref, REF_V0), _at3(ref, REF_A0)
+    r_j, r_s = _at3(ref, REF_J0), _at3(ref, REF_S0)
+    a_cmd = (r_a[0] + kp_pos[0] * (r_p[0] - p[0]) + kd_pos[0] * (r_v[0] - p_dot[0]),
+             r_a[1] + kp_pos[1] * (r_p[1] - p[1]) + kd_pos[1] * (r_v[1] - p_dot[1]),
+             r_a[2] + kp_pos[2] * (r_p[2] - p[2]) + kd_pos[2] * (r_v[2] - p_dot[2]))
     f = (mass * a_cmd[0], mass * a_cmd[1], mass * a_cmd[2] + mass * g)
     T = np.sqrt(_dot3(f, f))
     z_body = _col3(R, 2)
     ta = T / mass
     p_ddot = (ta * z_body[0], ta * z_body[1], ta * z_body[2] - g)
-    a_cmd_d = (ref[9] + kp_pos[0] * (ref[3] - p_dot[0]) + kd_pos[0] * (ref[6] - p_ddot[0]),
-               ref[10] + kp_pos[1] * (ref[4] - p_dot[1]) + kd_pos[1] * (ref[7] - p_ddot[1]),
-               ref[11] + kp_pos[2] * (ref[5] - p_dot[2]) + kd_pos[2] * (ref[8] - p_ddot[2]))
+    a_cmd_d = (r_j[0] + kp_pos[0] * (r_v[0] - p_dot[0]) + kd_pos[0] * (r_a[0] - p_ddot[0]),
+               r_j[1] + kp_pos[1] * (r_v[1] - p_dot[1]) + kd_pos[1] * (r_a[1] - p_ddot[1]),
+               r_j[2] + kp_pos[2] * (r_v[2] - p_dot[2]) + kd_pos[2] * (r_a[2] - p_ddot[2]))
     T_d = mass * _dot3(_div3(f, T), a_cmd_d)
     omega = _mv3(Wm, eta_dot)
     omega_x_e3 = (omega[1], -omega[0], 0.0)
     p_dddot = _div3(_add3(_scale3(T_d, z_body), _scale3(T, _mv3(R, omega_x_e3))), mass)
-    a_cmd_dd = (ref[12] + kp_pos[0] * (ref[6] - p_ddot[0]) + kd_pos[0] * (ref[9] - p_dddot[0]),
-                ref[13] + kp_pos[1] * (ref[7] - p_ddot[1]) + kd_pos[1] * (ref[10] - p_dddot[1]),
-                ref[14] + kp_pos[2] * (ref[8] - p_ddot[2]) + kd_pos[2] * (ref[11] - p_dddot[2]))
+    a_cmd_dd = (r_s[0] + kp_pos[0] * (r_a[0] - p_ddot[0]) + kd_pos[0] * (r_j[0] - p_dddot[0]),
+                r_s[1] + kp_pos[1] * (r_a[1] - p_ddot[1]) + kd_pos[1] * (r_j[1] - p_dddot[1]),
+                r_s[2] + kp_pos[2] * (r_a[2] - p_ddot[2]) + kd_pos[2] * (r_j[2] - p_dddot[2]))
     return _desired_attitude_k(a_cmd, a_cmd_d, a_cmd_dd, ref[REF_PSI], ref[REF_PSI_DOT], ref[REF_PSI_DDOT], mass, g,
                                ax, eta, True)
 
@@ -164,7 +178,7 @@ def _command_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.nd
                ax: np.ndarray):
     """Outer loop of one vehicle: the desired-attitude tuple of :func:`fbl.kernels.control._desired_attitude_k`
     (T, R_d, eta_d, eta_dot_d, eta_ddot_d, omega_d, omega_dot_d) for state q (12,) and packed reference ref (18,)."""
-    R, Wm = _RW_k((q[6], q[7], q[8]), ax)
+    R, Wm = _RW_k(_at3(q, Q_ETA0), ax)
     return _command_rw_k(q, ref, kp_pos, kd_pos, mass, g, ax, R, Wm)
 
 
@@ -232,7 +246,7 @@ def _control_rw_k(q, ref: np.ndarray, kp, ki, kd, kp_pos, kd_pos, xi: np.ndarray
                   dirs: np.ndarray, ax, lo: float, hi: float, limit: bool, act, w: np.ndarray,
                   e: np.ndarray, v: np.ndarray, R, Wm) -> tuple[float, bool]:
     """:func:`_control_k` with R(eta) and W(eta) of the measured attitude already evaluated."""
-    eta, eta_dot = (q[6], q[7], q[8]), (q[9], q[10], q[11])
+    eta, eta_dot = _at3(q, Q_ETA0), _at3(q, Q_ETA_DOT0)
     T, _, eta_d, eta_dot_d, eta_ddot_d, _, _ = _command_rw_k(q, ref, kp_pos, kd_pos, mass, g, ax, R, Wm)
     for i in range(3):
         e[i] = _wrap_k(eta_d[i] - eta[i])
@@ -259,6 +273,6 @@ def _control_k(q, ref: np.ndarray, kp, ki, kd, kp_pos, kd_pos, xi: np.ndarray, l
     gains per axis (3,).  ``comp < 0`` stops after v (a user compensation
     finishes the tick in Python).  Allocation-free.
     """
-    R, Wm = _RW_k((q[6], q[7], q[8]), ax)
+    R, Wm = _RW_k(_at3(q, Q_ETA0), ax)
     return _control_rw_k(q, ref, kp, ki, kd, kp_pos, kd_pos, xi, last_w, comp, h, mass, g, J, A_pinv, j_r, dirs,
                          ax, lo, hi, limit, act, w, e, v, R, Wm)

@@ -13,8 +13,10 @@ from numba import njit
 
 from fbl.kernels.algebra import (
     _add3,
+    _at3,
     _cross_k,
     _dot3,
+    _join12,
     _load12,
     _m3,
     _mm3,
@@ -27,6 +29,8 @@ from fbl.kernels.algebra import (
     _sub3,
 )
 from fbl.kernels.euler import _dW_k, _RW_k, _solve_W_k, _W_dot_cols_k
+from fbl.kernels.handover import ModelId
+from fbl.kernels.layout import Q_ETA0, Q_ETA_DOT0, Q_P0, Q_P_DOT0, X_ETA0, X_OMEGA0, X_P0, X_V0
 
 
 @njit(cache=True, error_model="numpy")
@@ -78,16 +82,15 @@ def _rhs_ne_t(x, R, Wm, T: float, M, h_r, mass: float, g: float, J, ax, correcte
     ``eta_dot = W^-1 omega`` (eq. 10), ``J omega_dot = M - omega x h_r - omega x J omega``.
     ``corrected`` is unused (the signature is that of :func:`_rhs_el_t`).
     """
-    v = (x[3], x[4], x[5])
-    omega = (x[9], x[10], x[11])
+    v = _at3(x, X_V0)
+    omega = _at3(x, X_OMEGA0)
     p_dot = _mv3(R, v)
     ov = _cross_k(omega, v)
     eta_dot = _solve_W_k(Wm, omega, ax)
     torque = _sub3(_sub3(M, _cross_k(omega, h_r)), _cross_k(omega, _mv3(J, omega)))
     omega_dot = _solve3_k(J, torque)
-    return (p_dot[0], p_dot[1], p_dot[2], -ov[0] - g * R[2][0], -ov[1] - g * R[2][1],
-            (-ov[2] - g * R[2][2]) + T / mass, eta_dot[0], eta_dot[1], eta_dot[2],
-            omega_dot[0], omega_dot[1], omega_dot[2])
+    v_dot = (-ov[0] - g * R[2][0], -ov[1] - g * R[2][1], (-ov[2] - g * R[2][2]) + T / mass)
+    return _join12(p_dot, v_dot, eta_dot, omega_dot)
 
 
 @njit(cache=True, error_model="numpy")
@@ -98,7 +101,7 @@ def _rhs_el_t(x, R, Wm, T: float, M, h_r, mass: float, g: float, J, ax, correcte
     ``tau = M - omega x h_r`` (literature, eq. 12) or ``W^T (M - omega x h_r)``
     (corrected, eq. 32).
     """
-    eta_dot = (x[9], x[10], x[11])
+    eta_dot = _at3(x, Q_ETA_DOT0)
     omega = _mv3(Wm, eta_dot)
     tau = _sub3(M, _cross_k(omega, h_r))
     if corrected:
@@ -106,8 +109,7 @@ def _rhs_el_t(x, R, Wm, T: float, M, h_r, mass: float, g: float, J, ax, correcte
     J_R = _mm3(_mm3(_mt3(Wm), J), Wm)
     eta_ddot = _solve3_k(J_R, _sub3(tau, _coriolis_k(Wm, eta_dot, J)))
     ta = T / mass
-    return (x[3], x[4], x[5], ta * R[0][2], ta * R[1][2], ta * R[2][2] - g, eta_dot[0], eta_dot[1], eta_dot[2],
-            eta_ddot[0], eta_ddot[1], eta_ddot[2])
+    return _join12(_at3(x, Q_P_DOT0), (ta * R[0][2], ta * R[1][2], ta * R[2][2] - g), eta_dot, eta_ddot)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -119,15 +121,15 @@ def _rhs_rw_t(model: int, x, R, Wm, T: float, M, h_r, mass: float, g: float, J, 
     ``h_r`` their angular momentum, ``J`` the inertia (row tuples), ``ax`` the
     sequence's axes.  Tuples in, a tuple out: no allocation.
     """
-    if model == 0:
+    if model == ModelId.NE:
         return _rhs_ne_t(x, R, Wm, T, M, h_r, mass, g, J, ax, False)
-    return _rhs_el_t(x, R, Wm, T, M, h_r, mass, g, J, ax, model == 2)
+    return _rhs_el_t(x, R, Wm, T, M, h_r, mass, g, J, ax, model == ModelId.CEL)
 
 
 @njit(cache=True, error_model="numpy")
 def _rhs_t(model: int, x, T: float, M, h_r, mass: float, g: float, J, ax):
     """:func:`_rhs_rw_t` with R and W evaluated from x's attitude and the sequence's axes ``ax``."""
-    R, Wm = _RW_k((x[6], x[7], x[8]), ax)
+    R, Wm = _RW_k(_at3(x, X_ETA0), ax)
     return _rhs_rw_t(model, x, R, Wm, T, M, h_r, mass, g, J, ax)
 
 
@@ -151,32 +153,32 @@ def _rhs_k(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: n
 @njit(cache=True, error_model="numpy")
 def _to_generalized_rw_t(model: int, x, R, Wm, ax):
     """q = [p, p_dot, eta, eta_dot] (12-tuple) of the model state x, given R and W of its attitude."""
-    if model != 0:
+    if model != ModelId.NE:
         return _load12(x)
-    p_dot = _mv3(R, (x[3], x[4], x[5]))
-    eta_dot = _solve_W_k(Wm, (x[9], x[10], x[11]), ax)
-    return (x[0], x[1], x[2], p_dot[0], p_dot[1], p_dot[2], x[6], x[7], x[8], eta_dot[0], eta_dot[1], eta_dot[2])
+    p_dot = _mv3(R, _at3(x, X_V0))
+    eta_dot = _solve_W_k(Wm, _at3(x, X_OMEGA0), ax)
+    return _join12(_at3(x, X_P0), p_dot, _at3(x, X_ETA0), eta_dot)
 
 
 @njit(cache=True, error_model="numpy")
 def _to_generalized_t(model: int, x, ax):
     """q = [p, p_dot, eta, eta_dot] (12-tuple) of the model state x (eqs. 9-10: p_dot = R v, eta_dot = W^-1 omega)."""
-    if model != 0:
+    if model != ModelId.NE:
         return _load12(x)
-    R, Wm = _RW_k((x[6], x[7], x[8]), ax)
+    R, Wm = _RW_k(_at3(x, X_ETA0), ax)
     return _to_generalized_rw_t(model, x, R, Wm, ax)
 
 
 @njit(cache=True, error_model="numpy")
 def _from_generalized_t(model: int, q, ax):
     """The model state x (12-tuple) of q = [p, p_dot, eta, eta_dot]."""
-    if model != 0:
+    if model != ModelId.NE:
         return _load12(q)
-    eta = (q[6], q[7], q[8])
+    eta = _at3(q, Q_ETA0)
     R, Wm = _RW_k(eta, ax)
-    v = _mtv3(R, (q[3], q[4], q[5]))
-    omega = _mv3(Wm, (q[9], q[10], q[11]))
-    return (q[0], q[1], q[2], v[0], v[1], v[2], q[6], q[7], q[8], omega[0], omega[1], omega[2])
+    v = _mtv3(R, _at3(q, Q_P_DOT0))
+    omega = _mv3(Wm, _at3(q, Q_ETA_DOT0))
+    return _join12(_at3(q, Q_P0), v, eta, omega)
 
 
 @njit(cache=True, error_model="numpy")

@@ -83,7 +83,7 @@ def _W_k(eta, ax: np.ndarray):
 
 
 @njit(cache=True, error_model="numpy")
-def _RW_k(eta, ax: np.ndarray):
+def _RW_k(eta, ax):
     """(R(eta), W(eta)) sharing the trigonometry."""
     c0, s0, c1, s1 = np.cos(eta[0]), np.sin(eta[0]), np.cos(eta[1]), np.sin(eta[1])
     return _rotation_cs_k(c0, s0, c1, s1, np.cos(eta[2]), np.sin(eta[2]), ax), _W_cs_k(c0, s0, c1, s1, ax)

@@ -1,8 +1,9 @@
 """The packed layouts the kernels and their wrappers share, each named once.
 
 Every array the kernel layer reads or writes by position is laid out here; code
-elsewhere indexes with these names instead of ``6:9``.  Slices are module-level
-constants, so numba kernels may use them as compile-time globals too.
+elsewhere indexes with these names instead of ``6:9`` or an entry by its number: each block of three has its first
+index (``Q_ETA0``) and its slice (``Q_ETA``).  They are module-level constants, so numba kernels use
+them as compile-time globals (``_at3(q, Q_ETA0)``, :func:`fbl.kernels.algebra._at3`).
 
 States (12 entries per vehicle).  The same positions mean different quantities in
 the two states, so each has its own names:
@@ -29,50 +30,47 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["STATE_SIZE", "Q_P", "Q_P_DOT", "Q_ETA", "Q_ETA_DOT", "Q_ETA0", "X_P", "X_V", "X_ETA", "X_OMEGA",
-           "REF_SIZE", "REF_P", "REF_V", "REF_A", "REF_J", "REF_S", "REF_PSI", "REF_PSI_DOT", "REF_PSI_DDOT",
-           "DA_SIZE", "DA_T", "DA_ETA", "DA_ETA_DOT", "DA_ETA_DDOT", "DA_OMEGA", "DA_OMEGA_DOT", "DA_R", "DA_R0",
-           "VehicleArrays"]
+__all__ = ["STATE_SIZE", "Q_P", "Q_P_DOT", "Q_ETA", "Q_ETA_DOT", "Q_P0", "Q_P_DOT0", "Q_ETA0", "Q_ETA_DOT0",
+           "X_P", "X_V", "X_ETA", "X_OMEGA", "X_P0", "X_V0", "X_ETA0", "X_OMEGA0", "X_ROTOR0",
+           "REF_SIZE", "REF_P", "REF_V", "REF_A", "REF_J", "REF_S", "REF_P0", "REF_V0", "REF_A0", "REF_J0", "REF_S0",
+           "REF_PSI", "REF_PSI_DOT", "REF_PSI_DDOT", "DA_SIZE", "DA_T", "DA_ETA", "DA_ETA_DOT", "DA_ETA_DDOT",
+           "DA_OMEGA", "DA_OMEGA_DOT", "DA_R", "DA_ETA0", "DA_ETA_DOT0", "DA_ETA_DDOT0", "DA_OMEGA0",
+           "DA_OMEGA_DOT0", "DA_R0", "VehicleArrays"]
 
 #: entries of a state (q or x)
 STATE_SIZE = 12
 
-# generalized state q = [p, p_dot, eta, eta_dot]
-Q_P = slice(0, 3)
-Q_P_DOT = slice(3, 6)
-Q_ETA = slice(6, 9)
-Q_ETA_DOT = slice(9, 12)
-#: index of eta[0] in q (and x)
-Q_ETA0 = 6
+
+def _block3(first: int) -> slice:
+    """The slice of the 3 entries from ``first`` on."""
+    return slice(first, first + 3)
+
+
+# generalized state q = [p, p_dot, eta, eta_dot]: the first index of each block, then the block
+Q_P0, Q_P_DOT0, Q_ETA0, Q_ETA_DOT0 = 0, 3, 6, 9
+Q_P, Q_P_DOT, Q_ETA, Q_ETA_DOT = (_block3(i) for i in (Q_P0, Q_P_DOT0, Q_ETA0, Q_ETA_DOT0))
 
 # Newton-Euler state x = [p, v_body, eta, omega]
-X_P = slice(0, 3)
-X_V = slice(3, 6)
-X_ETA = slice(6, 9)
-X_OMEGA = slice(9, 12)
+X_P0, X_V0, X_ETA0, X_OMEGA0 = 0, 3, 6, 9
+X_P, X_V, X_ETA, X_OMEGA = (_block3(i) for i in (X_P0, X_V0, X_ETA0, X_OMEGA0))
+#: the rotor plant's state (:mod:`fbl.kernels.rotors`) is x, then the n rotor spin speeds [rad/s] from here
+X_ROTOR0 = STATE_SIZE
 
 # packed reference row
 REF_SIZE = 18
-REF_P = slice(0, 3)
-REF_V = slice(3, 6)
-REF_A = slice(6, 9)
-REF_J = slice(9, 12)
-REF_S = slice(12, 15)
-REF_PSI = 15
-REF_PSI_DOT = 16
-REF_PSI_DDOT = 17
+REF_P0, REF_V0, REF_A0, REF_J0, REF_S0 = 0, 3, 6, 9, 12
+REF_P, REF_V, REF_A, REF_J, REF_S = (_block3(i) for i in (REF_P0, REF_V0, REF_A0, REF_J0, REF_S0))
+REF_PSI, REF_PSI_DOT, REF_PSI_DDOT = 15, 16, 17
 
 # packed desired attitude
 DA_SIZE = 25
 DA_T = 0
-DA_ETA = slice(1, 4)
-DA_ETA_DOT = slice(4, 7)
-DA_ETA_DDOT = slice(7, 10)
-DA_OMEGA = slice(10, 13)
-DA_OMEGA_DOT = slice(13, 16)
-DA_R = slice(16, 25)
+DA_ETA0, DA_ETA_DOT0, DA_ETA_DDOT0, DA_OMEGA0, DA_OMEGA_DOT0 = 1, 4, 7, 10, 13
+DA_ETA, DA_ETA_DOT, DA_ETA_DDOT, DA_OMEGA, DA_OMEGA_DOT = (
+    _block3(i) for i in (DA_ETA0, DA_ETA_DOT0, DA_ETA_DDOT0, DA_OMEGA0, DA_OMEGA_DOT0))
 #: index of R[0][0] in the desired attitude (row i of R at DA_R0 + 3 i .. DA_R0 + 3 i + 2)
 DA_R0 = 16
+DA_R = slice(DA_R0, DA_R0 + 9)
 
 
 class VehicleArrays(NamedTuple):

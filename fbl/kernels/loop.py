@@ -14,127 +14,179 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from fbl.kernels.algebra import _det3_k, _m3
+from fbl.kernels.algebra import _at3, _det3_k, _m3
 from fbl.kernels.control import _command_rw_k, _control_rw_k
+from fbl.kernels.detector import _early_k
 from fbl.kernels.dynamics import _to_generalized_rw_t
 from fbl.kernels.euler import _RW_k, _wrap_k
+from fbl.kernels.handover import (
+    ActuatorConstants,
+    EarlyConstants,
+    LoopConfig,
+    LoopOutputs,
+    MethodId,
+    ModelId,
+    RotorConfig,
+    Status,
+)
 from fbl.kernels.integrate import _advance_rw_into_k
-from fbl.kernels.layout import Q_ETA0
+from fbl.kernels.layout import Q_ETA0, REF_P0, STATE_SIZE, X_ETA0
 from fbl.kernels.rotors import _advance_rotor_k
-from fbl.kernels.stability import _early_k
 
 
 @njit(cache=True, error_model="numpy")
 def _finite12(q) -> bool:
     ok = True
-    for i in range(12):
+    for i in range(STATE_SIZE):
         ok = ok and np.isfinite(q[i])
     return ok
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _actuator_t(cfg: LoopConfig) -> ActuatorConstants:
+    """The allocation constants of the loop's configuration."""
+    return ActuatorConstants(cfg.mode, cfg.a_r, cfg.gamma, cfg.b, cfg.k_m)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _early_t(cfg: LoopConfig) -> EarlyConstants:
+    """The early-verdict constants of the loop's configuration."""
+    return EarlyConstants(cfg.early, cfg.n_min, cfg.decay, cfg.margin, cfg.z, cfg.fit_from, cfg.floor, cfg.amplitude,
+                          cfg.sigma_tol)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _record_reference_k(b: int, k: int, ref: np.ndarray, cfg: LoopConfig, outs) -> None:
+    """Record member b's reference position on tick k (also on the tick it stops) where records are kept."""
+    if cfg.record_every > 0 and k % cfg.record_every == 0:
+        for i in range(3):
+            outs.rec_p[k // cfg.record_every, b, i] = ref[REF_P0 + i]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _stopped_on_state_k(b: int, k: int, finite: bool, Wm, cfg: LoopConfig, outs) -> bool:
+    """Stop member b on tick k if its state is not finite or its attitude singular (|det W| < tol, eq. 10)."""
+    if not finite:
+        outs.status[b], outs.stop_tick[b] = Status.NON_FINITE, k
+        return True
+    det = abs(_det3_k(Wm))
+    if det < cfg.singular_tol:
+        outs.status[b], outs.stop_tick[b], outs.stop_value[b] = Status.SINGULAR, k, det
+        return True
+    return False
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _control_tick_k(k: int, n_ticks: int, q, ref: np.ndarray, gb, xib: np.ndarray, lwb: np.ndarray, cb: int,
+                    cfg: LoopConfig, veh, dirs: np.ndarray, axt, w: np.ndarray, e: np.ndarray, v: np.ndarray, R,
+                    Wm) -> bool:
+    """The controller's tick k of one member (rotor speeds w, attitude error e, v; its state advanced);
+    tick ``n_ticks`` only measures e.  Returns whether the rotor speeds were clipped."""
+    kpb, kib, kdb, kppb, kdpb = gb
+    if k < n_ticks:
+        _, clip = _control_rw_k(q, ref, kpb, kib, kdb, kppb, kdpb, xib, lwb, cb, cfg.h, veh.mass, veh.gravity,
+                                veh.J, veh.A_pinv, veh.j_r, dirs, axt, cfg.lo, cfg.hi, cfg.limit, _actuator_t(cfg), w,
+                                e, v, R, Wm)
+        return clip
+    eta_d = _command_rw_k(q, ref, kppb, kdpb, veh.mass, veh.gravity, axt, R, Wm)[2]
+    for i in range(3):
+        e[i] = _wrap_k(eta_d[i] - q[Q_ETA0 + i])
+    return False
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _detect_tick_k(b: int, k: int, n_ticks: int, q, e: np.ndarray, w: np.ndarray, cfg: LoopConfig, outs) -> bool:
+    """The detector's tick k of member b (error bound, envelope, records, the end, the early rule); returns
+    whether the member stops here (its status and stop tick written)."""
+    err = 0.0
+    for i in range(3):
+        err = max(err, abs(e[i]))
+    if not err <= cfg.error_bound:
+        outs.status[b], outs.stop_tick[b], outs.stop_value[b] = Status.DIVERGED, k, err
+        return True
+    tpw = cfg.ticks_per_window
+    env = outs.envelope
+    win = k // tpw
+    if win < env.shape[2]:
+        for i in range(3):
+            a = abs(e[i])
+            cur = env[b, i, win]
+            env[b, i, win] = a if np.isnan(cur) else max(cur, a)
+    outs.max_error[b] = max(outs.max_error[b], err)
+    rec_every = cfg.record_every
+    if rec_every > 0 and k % rec_every == 0:  # the recorded series, as the step-by-step loop keeps them
+        r = k // rec_every
+        for i in range(3):
+            outs.rec_e[r, b, i] = e[i]
+        for i in range(STATE_SIZE):
+            outs.rec_q[r, b, i] = q[i]
+        if k < n_ticks:
+            for i in range(w.shape[0]):
+                outs.rec_w[r, b, i] = w[i]
+    if k == n_ticks:
+        outs.final_error[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        return True
+    if cfg.early and (k + 1) % tpw == 0 and (k + 1) // tpw <= env.shape[2]:
+        if _early_k(env[b], (k + 1) // tpw, cfg.h * tpw, _early_t(cfg)) != 0:  # the verdict is certain: stop here
+            outs.status[b], outs.stop_tick[b] = Status.EARLY, k
+            outs.final_error[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray,
-                  last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int,
-                  gains, veh, cfg, rot, outs) -> None:
+                  last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax, method: int, model: int,
+                  gains, veh, cfg: LoopConfig, rot: RotorConfig, outs: LoopOutputs) -> None:
     """Advance live member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures).
 
-    ``gains`` = (kp, ki, kd, kp_pos, kd_pos), each (B, 3); ``veh`` = (J, A, A_pinv,
-    J_r, mass, g); ``cfg`` = (h, nsub, lo, hi, limit, singular_tol, error_bound,
-    ticks per window, the five allocation constants, the nine early-verdict constants, record_every (0: no
-    records)); ``outs`` = (status, stop_tick, stop_value, envelope, max_err, final_err, clipped, and the
-    records e_eta (K, B, 3), q (K, B, 12), p_ref (K, B, 3), commanded rotor speeds (K, B, n)), written for
-    member b.  ``rot`` = (rotors, Ja, tau_r, u_max, ideal): with ``rotors`` the plant is the analytic plant with
-    rotor dynamics (x (B, 12 + n), advanced by :func:`fbl.kernels.rotors._advance_rotor_k`; a tick whose servo
-    torque hit ``u_max`` counts as clipped, as :meth:`plants.rotors.RotorPlant.step` reports it), else the model
-    ``model`` (x (B, 12)).
+    ``gains`` (:class:`~fbl.kernels.handover.KernelGains`), each (B, 3); ``veh`` the vehicle
+    (:class:`~fbl.kernels.layout.VehicleArrays`); ``cfg`` the loop's scalars
+    (:class:`~fbl.kernels.handover.LoopConfig`); ``outs`` (:class:`~fbl.kernels.handover.LoopOutputs`) written
+    for member b.  ``rot`` (:class:`~fbl.kernels.handover.RotorConfig`): with ``rot.rotors`` the plant is the
+    analytic plant with rotor dynamics (x (B, 12 + n), advanced by :func:`fbl.kernels.rotors._advance_rotor_k`;
+    a tick whose servo torque hit ``u_max`` counts as clipped, as :meth:`plants.rotors.RotorPlant.step`
+    reports it), else the model ``model`` (x (B, 12)).
     """
-    status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p, rec_w = outs
     kp, ki, kd, kp_pos, kd_pos = gains
-    J, A, A_pinv, j_r, mass, g = veh
-    (h, nsub, lo, hi, limit, singular_tol, error_bound, tpw, mode, a_r, gam, b_r, k_m,
-     early, e_n, e_decay, e_margin, e_z, e_fit, e_floor, e_amp, e_sig, rec_every) = cfg
-    act = (mode, a_r, gam, b_r, k_m)
-    ec = (early, e_n, e_decay, e_margin, e_z, e_fit, e_floor, e_amp, e_sig)
     nb = refs.shape[0]
     shared_ref = refs.shape[1] == 1
     n = last_w.shape[1]
     axt = (ax[0], ax[1], ax[2])
-    hs = h / nsub
+    nsub = cfg.substeps
+    hs = cfg.h / nsub
     # per member, once per block: scratch and the member's gains; the ticks allocate nothing
     w = np.empty(n)
     e = np.empty(3)
     v = np.empty(3)
     xb, xib, lwb = x[b], xi[b], last_w[b]
-    kpb, kib, kdb = (kp[b, 0], kp[b, 1], kp[b, 2]), (ki[b, 0], ki[b, 1], ki[b, 2]), (kd[b, 0], kd[b, 1], kd[b, 2])
-    kppb, kdpb = (kp_pos[b, 0], kp_pos[b, 1], kp_pos[b, 2]), (kd_pos[b, 0], kd_pos[b, 1], kd_pos[b, 2])
+    gb = (_at3(kp[b], 0), _at3(ki[b], 0), _at3(kd[b], 0), _at3(kp_pos[b], 0), _at3(kd_pos[b], 0))
     cb = comp[b]
-    rotors, Ja, tau_r, u_max, ideal = rot
-    Jt, Jat = _m3(J), _m3(Ja)
+    Jt, Jat = _m3(veh.J), _m3(rot.Ja)
     kbuf = np.zeros((4, xb.shape[0] + 1))
     xs = np.empty(xb.shape[0])
     w_sim = np.empty(n)
     for kk in range(nb):
         k = k0 + kk
         # R and W of the attitude once per tick, shared by the observation, the detector and the controller
-        R, Wm = _RW_k((xb[6], xb[7], xb[8]), axt)
+        R, Wm = _RW_k(_at3(xb, X_ETA0), axt)
         q = _to_generalized_rw_t(model, xb, R, Wm, axt)
         ref = refs[kk, 0] if shared_ref else refs[kk, b]
-        if rec_every > 0 and k % rec_every == 0:  # the reference is recorded also on the tick a member stops
-            for i in range(3):
-                rec_p[k // rec_every, b, i] = ref[i]
-        if not _finite12(q):
-            status[b], stop_tick[b] = 1, k
+        _record_reference_k(b, k, ref, cfg, outs)
+        if _stopped_on_state_k(b, k, _finite12(q), Wm, cfg, outs):
             break
-        det = abs(_det3_k(Wm))
-        if det < singular_tol:
-            status[b], stop_tick[b], stop_value[b] = 2, k, det
+        clip = _control_tick_k(k, n_ticks, q, ref, gb, xib, lwb, cb, cfg, veh, dirs, axt, w, e, v, R, Wm)
+        if _detect_tick_k(b, k, n_ticks, q, e, w, cfg, outs):
             break
-        if k < n_ticks:
-            _, clip = _control_rw_k(q, ref, kpb, kib, kdb, kppb, kdpb, xib, lwb, cb, h, mass, g, J, A_pinv, j_r,
-                                    dirs, axt, lo, hi, limit, act, w, e, v, R, Wm)
-        else:
-            eta_d = _command_rw_k(q, ref, kppb, kdpb, mass, g, axt, R, Wm)[2]
-            for i in range(3):
-                e[i] = _wrap_k(eta_d[i] - q[Q_ETA0 + i])
-            clip = False
-        err = 0.0
-        for i in range(3):
-            err = max(err, abs(e[i]))
-        if not err <= error_bound:
-            status[b], stop_tick[b], stop_value[b] = 3, k, err
-            break
-        win = k // tpw
-        if win < env.shape[2]:
-            for i in range(3):
-                a = abs(e[i])
-                cur = env[b, i, win]
-                env[b, i, win] = a if np.isnan(cur) else max(cur, a)
-        max_err[b] = max(max_err[b], err)
-        if rec_every > 0 and k % rec_every == 0:  # the recorded series, as the step-by-step loop keeps them
-            r = k // rec_every
-            for i in range(3):
-                rec_e[r, b, i] = e[i]
-            for i in range(12):
-                rec_q[r, b, i] = q[i]
-            if k < n_ticks:
-                for i in range(n):
-                    rec_w[r, b, i] = w[i]
-        if k == n_ticks:
-            final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-            break
-        if early and (k + 1) % tpw == 0 and (k + 1) // tpw <= env.shape[2]:
-            if _early_k(env[b], (k + 1) // tpw, h * tpw, ec) != 0:  # the verdict is certain: stop here
-                status[b], stop_tick[b] = 4, k
-                final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-                break
         if clip:
-            clipped[b] += 1
-        if rotors:
-            if _advance_rotor_k(method, xb, w, hs, nsub, ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max, axt,
-                                kbuf, xs, w_sim):
-                clipped[b] += 1
+            outs.clipped[b] += 1
+        if rot.rotors:
+            if _advance_rotor_k(method, xb, w, hs, nsub, rot.ideal, veh.mass, veh.gravity, Jt, Jat, veh.A, veh.j_r,
+                                dirs, rot.tau_r, rot.u_max, axt, kbuf, xs, w_sim):
+                outs.clipped[b] += 1
         else:
-            _advance_rw_into_k(method, model, xb, R, Wm, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
+            _advance_rw_into_k(method, model, xb, R, Wm, w, hs, nsub, veh.mass, veh.gravity, veh.J, veh.A, veh.j_r,
+                               dirs, axt)
 
 
 @njit(cache=True, error_model="numpy")
@@ -143,9 +195,10 @@ def _run_member(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, 
                 gains, veh, cfg, rot, outs) -> None:
     """:func:`_member_ticks`; the default (RK4 on the N-E plant) gets its own compiled copy of the loop, with
     the tableau and the model known at compile time.  Anything else runs the generic copy of the same code."""
-    if method == 2 and model == 0 and ax[0] == 2 and ax[1] == 1 and ax[2] == 0:
+    rk4, ne = MethodId.RK4, ModelId.NE
+    if method == rk4 and model == ne and ax[0] == 2 and ax[1] == 1 and ax[2] == 0:
         _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, (2, 1, 0), 2, 0, gains, veh, cfg, rot, outs)
-    elif method == 2 and model == 0:
+    elif method == rk4 and model == ne:
         _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, 2, 0, gains, veh, cfg, rot, outs)
     else:
         _member_ticks(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
@@ -157,9 +210,9 @@ def _run_block(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.nd
                comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg, rot,
                outs) -> None:
     """Advance every live member through ticks k0 .. k0 + len(refs) - 1, in parallel over the members."""
-    status = outs[0]
+    status = outs.status
     for b in prange(x.shape[0]):
-        if status[b] == 0:
+        if status[b] == Status.COMPLETED:
             _run_member(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
                         outs)
 
@@ -169,8 +222,8 @@ def _run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi
                       comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg,
                       rot, outs) -> None:
     """:func:`_run_block` in the calling thread (one member: no hand-over to a worker thread per block)."""
-    status = outs[0]
+    status = outs.status
     for b in range(x.shape[0]):
-        if status[b] == 0:
+        if status[b] == Status.COMPLETED:
             _run_member(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
                         outs)

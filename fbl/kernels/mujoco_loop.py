@@ -25,11 +25,11 @@ from numba import carray, get_thread_id, njit, prange, types
 from numba.core.cgutils import ir  # numba's own llvmlite IR module (the intrinsics' code)
 from numba.extending import intrinsic
 
-from fbl.kernels.algebra import _det3_k
-from fbl.kernels.control import _command_rw_k, _control_rw_k
-from fbl.kernels.euler import _euler_k, _RW_k, _solve_W_k, _unwrap_near_k, _W_k, _wrap_k
-from fbl.kernels.layout import Q_ETA0
-from fbl.kernels.stability import _early_k
+from fbl.kernels.algebra import _at3, _det3_k
+from fbl.kernels.euler import _euler_k, _RW_k, _solve_W_k, _unwrap_near_k, _W_k
+from fbl.kernels.handover import LoopConfig, MujocoHandover, MujocoOutputs, Status
+from fbl.kernels.layout import Q_ETA, Q_ETA0, Q_ETA_DOT0, Q_P0, Q_P_DOT0, STATE_SIZE
+from fbl.kernels.loop import _control_tick_k, _detect_tick_k, _record_reference_k, _stopped_on_state_k
 
 #: the columns of the per-thread table of addresses (``MujocoLoop.data``)
 D_DATA, D_QPOS, D_QVEL, D_CTRL, D_ACT, D_FORCE, D_WARN = range(7)
@@ -119,43 +119,36 @@ def _observe_k(qpos: np.ndarray, qvel: np.ndarray, near: np.ndarray, ax, det_eps
     else:
         eta_dot = (np.nan, np.nan, np.nan)
     for j in range(3):
-        q[j] = qpos[j]
-        q[3 + j] = qvel[j]
-        q[6 + j] = eta[j]
-        q[9 + j] = eta_dot[j]
+        q[Q_P0 + j] = qpos[j]
+        q[Q_P_DOT0 + j] = qvel[j]
+        q[Q_ETA0 + j] = eta[j]
+        q[Q_ETA_DOT0 + j] = eta_dot[j]
 
 
 @njit(cache=True, error_model="numpy")
 def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndarray, xi: np.ndarray,
-                     last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh, cfg, mj,
-                     outs) -> None:
+                     last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh,
+                     cfg: LoopConfig, mj: MujocoHandover, outs: MujocoOutputs) -> None:
     """Fly member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures) on MuJoCo.
 
-    ``gains``, ``veh``, ``cfg`` and ``outs`` are those of :func:`fbl.kernels.loop._member_ticks` (``cfg``'s
-    substeps are MuJoCo steps per tick; ``outs`` has two more arrays: ``diverged`` (B,) bool, the member's
-    MuJoCo simulation went bad, and ``sat_last`` (B,) bool, its servo torque at the limit after the last step).
-    ``mj`` = (fns (3,) int64 the addresses of mj_step, mj_setState, mj_getState; model address; data (T, 7)
-    int64 per-thread addresses (:data:`D_DATA` ...); state (nsim, nstate) the batch's state rows; rows (B,)
-    the members' rows; state spec; warn (k,) int64 the watched warnings; nq, nv, nu, na; k_f; spin, lumped,
-    set_act; force limit (inf: none); det_eps; fresh (the plant's observation at reset is current)).
+    ``gains``, ``veh`` and ``cfg`` are those of :func:`fbl.kernels.loop._member_ticks` (``cfg.substeps`` are
+    MuJoCo steps per tick); ``outs`` (:class:`~fbl.kernels.handover.MujocoOutputs`) has two more arrays:
+    ``diverged`` (B,) bool, the member's MuJoCo simulation went bad, and ``sat_last`` (B,) bool, its servo torque
+    at the limit after the last step.
+    ``mj`` the plant's :class:`~fbl.kernels.handover.MujocoHandover`.
     """
-    (status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p, rec_w, diverged,
-     sat_last) = outs
+    clipped, diverged, sat_last = outs.clipped, outs.diverged, outs.sat_last
     kp, ki, kd, kp_pos, kd_pos = gains
-    J, A, A_pinv, j_r, mass, g = veh
-    (h, nstep, lo, hi, limit, singular_tol, error_bound, tpw, mode, a_r, gam, b_r, k_m,
-     early, e_n, e_decay, e_margin, e_z, e_fit, e_floor, e_amp, e_sig, rec_every) = cfg
+    nstep = cfg.substeps
     (fns, m_addr, dtab, state, rows, spec, warn, nq, nv, nu, na, k_f, spin, lumped, set_act, force_limit,
      det_eps, fresh) = mj
-    act_c = (mode, a_r, gam, b_r, k_m)
-    ec = (early, e_n, e_decay, e_margin, e_z, e_fit, e_floor, e_amp, e_sig)
     nb = refs.shape[0]
     shared_ref = refs.shape[1] == 1
     n = last_w.shape[1]
     axt = (ax[0], ax[1], ax[2])
     row = dtab[get_thread_id()]
     d = row[D_DATA]
-    qpos = carray(_f64_ptr(row[D_QPOS]), nq)
+    qpos = carray(_f64_ptr(row[D_QPOS]), nq)  # type: ignore[call-arg]
     qvel = carray(_f64_ptr(row[D_QVEL]), nv)
     ctrl = carray(_f64_ptr(row[D_CTRL]), nu)
     act = carray(_f64_ptr(row[D_ACT]), max(na, 1))
@@ -165,74 +158,34 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
     w = np.empty(n)
     e = np.empty(3)
     v = np.empty(3)
-    q = np.empty(12)
+    q = np.empty(STATE_SIZE)
     wb = np.empty(warn.shape[0], np.int32)
     xib, lwb, qb = xi[b], last_w[b], qprev[b]
-    kpb, kib, kdb = kp[b], ki[b], kd[b]
-    kppb, kdpb = kp_pos[b], kd_pos[b]
+    gb = (kp[b], ki[b], kd[b], kp_pos[b], kd_pos[b])
     cb = comp[b]
     for kk in range(nb):
         k = k0 + kk
         if fresh and k == 0:  # the plant's observation at reset
-            for i in range(12):
+            for i in range(STATE_SIZE):
                 q[i] = qb[i]
         elif diverged[b]:
-            for i in range(12):
+            for i in range(STATE_SIZE):
                 q[i] = np.nan
         else:
-            _observe_k(qpos, qvel, qb[6:9], axt, det_eps, q)
-        for i in range(12):
+            _observe_k(qpos, qvel, qb[Q_ETA], axt, det_eps, q)
+        for i in range(STATE_SIZE):
             qb[i] = q[i]
         ref = refs[kk, 0] if shared_ref else refs[kk, b]
-        if rec_every > 0 and k % rec_every == 0:
-            for i in range(3):
-                rec_p[k // rec_every, b, i] = ref[i]
+        _record_reference_k(b, k, ref, cfg, outs)
         if not _finite(q):
-            status[b], stop_tick[b] = 1, k
+            outs.status[b], outs.stop_tick[b] = Status.NON_FINITE, k
             break
-        R, Wm = _RW_k((q[6], q[7], q[8]), axt)
-        det = abs(_det3_k(Wm))
-        if det < singular_tol:
-            status[b], stop_tick[b], stop_value[b] = 2, k, det
+        R, Wm = _RW_k(_at3(q, Q_ETA0), axt)
+        if _stopped_on_state_k(b, k, True, Wm, cfg, outs):
             break
-        if k < n_ticks:
-            _, clip = _control_rw_k(q, ref, kpb, kib, kdb, kppb, kdpb, xib, lwb, cb, h, mass, g, J, A_pinv, j_r,
-                                    dirs, axt, lo, hi, limit, act_c, w, e, v, R, Wm)
-        else:
-            eta_d = _command_rw_k(q, ref, kppb, kdpb, mass, g, axt, R, Wm)[2]
-            for i in range(3):
-                e[i] = _wrap_k(eta_d[i] - q[Q_ETA0 + i])
-            clip = False
-        err = 0.0
-        for i in range(3):
-            err = max(err, abs(e[i]))
-        if not err <= error_bound:
-            status[b], stop_tick[b], stop_value[b] = 3, k, err
+        clip = _control_tick_k(k, n_ticks, q, ref, gb, xib, lwb, cb, cfg, veh, dirs, axt, w, e, v, R, Wm)
+        if _detect_tick_k(b, k, n_ticks, q, e, w, cfg, outs):
             break
-        win = k // tpw
-        if win < env.shape[2]:
-            for i in range(3):
-                a = abs(e[i])
-                cur = env[b, i, win]
-                env[b, i, win] = a if np.isnan(cur) else max(cur, a)
-        max_err[b] = max(max_err[b], err)
-        if rec_every > 0 and k % rec_every == 0:
-            r = k // rec_every
-            for i in range(3):
-                rec_e[r, b, i] = e[i]
-            for i in range(12):
-                rec_q[r, b, i] = q[i]
-            if k < n_ticks:
-                for i in range(n):
-                    rec_w[r, b, i] = w[i]
-        if k == n_ticks:
-            final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-            break
-        if early and (k + 1) % tpw == 0 and (k + 1) // tpw <= env.shape[2]:
-            if _early_k(env[b], (k + 1) // tpw, h * tpw, ec) != 0:
-                status[b], stop_tick[b] = 4, k
-                final_err[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-                break
         if clip:
             clipped[b] += 1
         # MujocoPlant.step: a non-finite command marks the member diverged (not stepped)
@@ -277,9 +230,9 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
 def _mj_run_block(k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
                   comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh, cfg, mj, outs) -> None:
     """Advance every live member through ticks k0 .. k0 + len(refs) - 1, in parallel over the members."""
-    status = outs[0]
+    status = outs.status
     for b in prange(qprev.shape[0]):
-        if status[b] == 0:
+        if status[b] == Status.COMPLETED:
             _mj_member_ticks(b, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj, outs)
 
 
@@ -288,7 +241,7 @@ def _mj_run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndar
                          last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh, cfg, mj,
                          outs) -> None:
     """:func:`_mj_run_block` in the calling thread (one member: no hand-over to a worker thread per block)."""
-    status = outs[0]
+    status = outs.status
     for b in range(qprev.shape[0]):
-        if status[b] == 0:
+        if status[b] == Status.COMPLETED:
             _mj_member_ticks(b, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj, outs)

@@ -12,61 +12,62 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fbl.kernels.algebra import _add3, _cross_k, _mv3, _solve3_k, _sub3
+from fbl.kernels.algebra import _add3, _at3, _cross_k, _mv3, _solve3_k, _sub3
 from fbl.kernels.dynamics import _wrench_k
 from fbl.kernels.euler import _RW_k, _solve_W_k
 from fbl.kernels.integrate import _A_ALL, _B_ALL
+from fbl.kernels.layout import X_ETA0, X_OMEGA0, X_P0, X_ROTOR0, X_V0
 
 
 @njit(cache=True, error_model="numpy")
 def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: float, J, Ja, A: np.ndarray,
                  j_r: float, dirs: np.ndarray, tau_r: float, u_max: float, ax, w_sim: np.ndarray,
                  dx: np.ndarray) -> None:
-    """dx/dt of one member (see the module docstring) written into dx (12 + n); ``dx[12 + n]`` is set to 1 where
+    """dx/dt of one member (see the module docstring) written into dx (12 + n); ``dx[X_ROTOR0 + n]`` is set to 1 where
     a servo torque is limited to ``u_max``.  ``w_sim`` (n,) is scratch space for the simulated rotor speeds
     (a lagged motor's thrust and drag follow them)."""
     n = dirs.shape[0]
-    eta = (x[6], x[7], x[8])
-    v = (x[3], x[4], x[5])
-    omega = (x[9], x[10], x[11])
+    eta = _at3(x, X_ETA0)
+    v = _at3(x, X_V0)
+    omega = _at3(x, X_OMEGA0)
     R, Wm = _RW_k(eta, ax)
     if ideal:
         T, M = _wrench_k(w_cmd, A)  # eq. 3: [T, M] = A w^2 of the commanded speeds
     else:
         for i in range(n):
-            w_sim[i] = dirs[i] * x[12 + i]
+            w_sim[i] = dirs[i] * x[X_ROTOR0 + i]
         T, M = _wrench_k(w_sim, A)  # of the simulated speeds w_i = d_i s_i
     hs = 0.0
     for i in range(n):
-        hs += x[12 + i]
+        hs += x[X_ROTOR0 + i]
     H = _add3(_mv3(J, omega), (0.0, 0.0, j_r * hs))
     torque = _sub3(M, _cross_k(omega, H))
     if j_r > 0.0:
         kv = j_r / tau_r
         Q = 0.0
         for i in range(n):
-            u = kv * (dirs[i] * w_cmd[i] - x[12 + i])
+            u = kv * (dirs[i] * w_cmd[i] - x[X_ROTOR0 + i])
             if u_max > 0.0 and abs(u) > u_max:
                 u = u_max if u > 0.0 else -u_max
-                dx[12 + n] = 1.0  # saturation flag (not a state)
-            dx[12 + i] = u / j_r
+                dx[X_ROTOR0 + n] = 1.0  # saturation flag (not a state)
+            dx[X_ROTOR0 + i] = u / j_r
             Q += u
         omega_dot = _solve3_k(Ja, (torque[0], torque[1], torque[2] - Q))
         for i in range(n):
-            dx[12 + i] -= omega_dot[2]
+            dx[X_ROTOR0 + i] -= omega_dot[2]
     else:
         omega_dot = _solve3_k(J, torque)
         for i in range(n):
-            dx[12 + i] = (dirs[i] * w_cmd[i] - x[12 + i]) / tau_r
+            dx[X_ROTOR0 + i] = (dirs[i] * w_cmd[i] - x[X_ROTOR0 + i]) / tau_r
     p_dot = _mv3(R, v)
     ov = _cross_k(omega, v)
     eta_dot = _solve_W_k(Wm, omega, ax)
-    dx[0], dx[1], dx[2] = p_dot
-    dx[3] = -ov[0] - g * R[2][0]
-    dx[4] = -ov[1] - g * R[2][1]
-    dx[5] = (-ov[2] - g * R[2][2]) + T / mass
-    dx[6], dx[7], dx[8] = eta_dot
-    dx[9], dx[10], dx[11] = omega_dot
+    dx[X_P0], dx[X_P0 + 1], dx[X_P0 + 2] = p_dot
+    dx[X_V0] = -ov[0] - g * R[2][0]
+    dx[X_V0 + 1] = -ov[1] - g * R[2][1]
+    dx[X_V0 + 2] = (-ov[2] - g * R[2][2]) + T / mass
+    dx[X_ETA0], dx[X_ETA0 + 1], dx[X_ETA0 + 2] = eta_dot
+    dx[X_OMEGA0], dx[X_OMEGA0 + 1], dx[X_OMEGA0 + 2] = omega_dot
 
 
 @njit(cache=True, error_model="numpy")

@@ -5,7 +5,7 @@ tick for the whole batch, the plant stepped over the control period with the
 rotor speeds held (zero-order hold).  A member that diverges (non-finite state,
 singular attitude, attitude error above the bound) is stopped, its reason
 recorded, and dropped from the batch if the plant supports it; the others fly
-on.  Each run ends with a verdict from :mod:`fbl.sim.stability`.
+on.  Each run ends with a verdict from the detector, :mod:`fbl.sim.detector`.
 """
 
 from __future__ import annotations
@@ -17,11 +17,12 @@ import numpy as np
 from fbl.control.controller import Controller
 from fbl.control.flatness import desired_attitude
 from fbl.dynamics import kinematics as kin
+from fbl.dynamics.integrators import substeps
 from fbl.errors import ParameterError, check_finite
-from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, Q_P, Q_P_DOT, REF_SIZE
-from fbl.sim.fused import reference_table
-from fbl.sim.stability import DetectorSettings, Envelope, early_decision, judge
-from plants.analytic import substeps
+from fbl.kernels.handover import Status
+from fbl.kernels.layout import Q_ETA, Q_ETA0, Q_ETA_DOT, Q_P, Q_P_DOT, REF_SIZE
+from fbl.sim.detector import DetectorSettings, Envelope, early_decision, judge
+from fbl.sim.fused import Progress, reference_table
 from plants.base import Plant
 from trajectories.reference import Reference, Trajectory
 
@@ -34,7 +35,7 @@ class FlightResult:
 
     Attributes
     ----------
-    verdict : list of B str, one of :data:`fbl.sim.stability.VERDICTS`: ``"stable"``, ``"unstable"`` (diverged
+    verdict : list of B str, one of :data:`fbl.sim.detector.VERDICTS`: ``"stable"``, ``"unstable"`` (diverged
         outright or growing), ``"limit cycle"`` (a large envelope that does not decay) or ``"undetermined"``
         (too short to fit a growth rate)
     stable : (B,) bool, True only where the verdict is ``"stable"``
@@ -67,19 +68,20 @@ class FlightResult:
     envelope: np.ndarray
     window: float
     clipped_ticks: np.ndarray
-    verdict: list[str] | None = None
+    verdict: list[str] = field(default_factory=list)
     t: np.ndarray | None = None
     e_eta: np.ndarray | None = None
     q: np.ndarray | None = None
     p_ref: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
-    decided_early: np.ndarray | None = None
+    decided_early: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     rotor_speeds: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if self.decided_early is None:
-            self.decided_early = np.zeros(np.asarray(self.stable).shape[0], bool)
-        if self.verdict is None:  # built without one (older callers): stable or unstable, from ``stable``
+        B = np.asarray(self.stable).shape[0]
+        if self.decided_early is None or (np.size(self.decided_early) == 0 and B):  # not given: none
+            self.decided_early = np.zeros(B, bool)
+        if self.verdict is None or (len(self.verdict) == 0 and B):  # not given (older callers): from ``stable``
             self.verdict = ["stable" if s else "unstable" for s in np.asarray(self.stable, bool)]
         else:
             self.verdict = [str(v) for v in self.verdict]
@@ -150,7 +152,7 @@ class FlightResult:
         last = np.nanmax(env[:, -1]) if np.isfinite(env[:, -1]).any() else np.nan
         bounded = np.isfinite(sigma) and np.isfinite(last) and sigma <= DetectorSettings.sigma_tol
         if self.status[i] == "completed" and bounded and np.isfinite(env[:, 0]).all():
-            # grew from the kick into a bounded oscillation (fbl.sim.stability's growth_factor rule); what bounds it
+            # grew from the kick into a bounded oscillation (fbl.sim.detector's growth_factor rule); what bounds it
             # is said from the same field as `saturated` (clipped rotor speeds), never assumed
             what = ("by saturation: rotor speeds clipped" if self.saturated[i]
                     else "by the loop's nonlinearity: no rotor speed clipped")
@@ -210,11 +212,11 @@ def initial_state(trajectory: Trajectory, vehicle_mass: float, gravity: float, s
     return q
 
 
-def _reason(code: str, t: float, seq: str, eta1: float = 0.0, value: float = 0.0, bound: float = 0.0) -> str:
+def _reason(code: Status, t: float, seq: str, eta1: float = 0.0, value: float = 0.0, bound: float = 0.0) -> str:
     """The human-readable reason a member stopped (the same words from both loops)."""
-    if code == "non-finite state":
+    if code == Status.NON_FINITE:
         return f"non-finite state at t = {t:.4f} s"
-    if code == "singular attitude":
+    if code == Status.SINGULAR:
         return f"singular attitude at t = {t:.4f} s ({seq}, eta[1] = {eta1:.4f} rad, |det W| = {value:.2e})"
     return f"attitude error {value:.3g} rad exceeded {bound} rad at t = {t:.4f} s"
 
@@ -271,7 +273,7 @@ def can_compile(plant: Plant, controller: Controller, period: float) -> bool:
 
 def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: float,
         q0: np.ndarray | None = None, *, record: bool = False, record_every: int = 1,
-        detector: DetectorSettings | None = None, progress: object | None = None,
+        detector: DetectorSettings | None = None, progress: Progress | None = None,
         fused: bool = True) -> FlightResult:
     """Fly B closed-loop runs for ``duration`` [s] and classify each.
 
@@ -308,7 +310,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
         Record every this many ticks.
     detector : DetectorSettings, optional
         The stability detector's settings (default ``DetectorSettings()``).
-    progress : object, optional
+    progress : Progress, optional
         Anything with ``update(n)`` (a tqdm bar), told the ticks flown.
     fused : bool, default True
         Use the fused kernel or the compiled MuJoCo loop where it applies.
@@ -347,7 +349,7 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     tpw = max(1, int(round(detector.window / h)))
     env = Envelope(B, n_ticks, tpw)
     active = np.arange(B)
-    status = ["completed"] * B
+    status = [Status.COMPLETED.label] * B
     reason = [""] * B
     t_end = np.full(B, n_ticks * h)
     max_err = np.zeros(B)
@@ -357,10 +359,10 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     early = np.zeros(B, bool)
     n_rec = n_ticks // record_every + 1 if record else 0
     rec_t = np.full(n_rec, np.nan)
-    rec_e = np.full((n_rec, B, 3), np.nan) if record else None
-    rec_q = np.full((n_rec, B, 12), np.nan) if record else None
-    rec_p = np.full((n_rec, B, 3), np.nan) if record else None
-    rec_w = np.full((n_rec, B, veh.n_rotors), np.nan) if record else None
+    rec_e = np.full((n_rec, B, 3), np.nan)  # (0, B, 3) ... without records
+    rec_q = np.full((n_rec, B, 12), np.nan)
+    rec_p = np.full((n_rec, B, 3), np.nan)
+    rec_w = np.full((n_rec, B, veh.n_rotors), np.nan)
     tabulated = getattr(trajectory, "tabulate", None) is not None
     with np.errstate(all="ignore"):
         for k in range(n_ticks + 1):
@@ -405,15 +407,10 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
                 i = active[j]
                 diverged[i] = True
                 t_end[i] = t
-                if bad_state[j]:
-                    status[i] = "non-finite state"
-                    reason[i] = _reason(status[i], t, seq)
-                elif singular[j]:
-                    status[i] = "singular attitude"
-                    reason[i] = _reason(status[i], t, seq, q[j, 7], det[j])
-                else:
-                    status[i] = "diverged"
-                    reason[i] = _reason(status[i], t, seq, value=norm_inf[j], bound=detector.error_bound)
+                code = Status.NON_FINITE if bad_state[j] else Status.SINGULAR if singular[j] else Status.DIVERGED
+                status[i] = code.label
+                reason[i] = _reason(code, t, seq, q[j, Q_ETA0 + 1], det[j] if singular[j] else norm_inf[j],
+                                    detector.error_bound)
             if out is None:
                 final_err[active] = np.where(stop, np.nan, norm2)
                 break
@@ -443,25 +440,26 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
 
 
 def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_ticks: int, q0: np.ndarray,
-               detector: DetectorSettings, progress: object | None, record_every: int = 0,
+               detector: DetectorSettings, progress: Progress | None, record_every: int = 0,
                mujoco: bool = False) -> FlightResult:
-    from fbl.sim.fused import EARLY, STATUS, run_fused, run_fused_mujoco
+    from fbl.sim.fused import run_fused, run_fused_mujoco
 
     run = run_fused_mujoco if mujoco else run_fused
     out = run(plant, controller, trajectory, n_ticks, q0, detector, progress=progress, record_every=record_every)
     h, seq = controller.period, controller.sequence
     code = out["status"]
     t_end = out["stop_tick"] * h
-    status = [STATUS[int(c)] for c in code]
+    status = [Status(int(c)).label for c in code]
     q_stop = out["q_stop"] if mujoco else plant.observe()
-    reason = ["" if c in (0, EARLY) else _reason(STATUS[int(c)], t_end[i], seq, q_stop[i, 7], out["stop_value"][i],
-                                        detector.error_bound) for i, c in enumerate(code)]
-    early = code == EARLY
-    diverged = (code != 0) & ~early
+    reason = ["" if c in (Status.COMPLETED, Status.EARLY) else
+              _reason(Status(int(c)), t_end[i], seq, q_stop[i, Q_ETA0 + 1], out["stop_value"][i], detector.error_bound)
+              for i, c in enumerate(code)]
+    early = code == Status.EARLY
+    diverged = (code != Status.COMPLETED) & ~early
     verdict, sigma = judge(out["envelope"], out["tpw"] * h, diverged, detector)
     res = FlightResult(np.asarray(verdict == "stable", bool), sigma, status, reason,
-                       np.where(code != 0, t_end, n_ticks * h), out["max_error"], out["final_error"], out["envelope"],
-                       out["tpw"] * h, out["clipped"].astype(int), list(verdict), decided_early=early)
+                       np.where(code != Status.COMPLETED, t_end, n_ticks * h), out["max_error"], out["final_error"],
+                       out["envelope"], out["tpw"] * h, out["clipped"].astype(int), list(verdict), decided_early=early)
     if "record" in out:
         res.t, res.e_eta, res.q, res.p_ref, res.rotor_speeds = out["record"]
     return res

@@ -22,20 +22,39 @@ and per-thread ``mjData`` instead (:meth:`plants.mujoco_plant.MujocoPlant.compil
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numba
 import numpy as np
 
 from fbl.errors import ParameterError
 from fbl.kernels.dynamics import _convert_b
-from fbl.kernels.layout import REF_SIZE
+from fbl.kernels.handover import (
+    ActuatorConstants,
+    KernelGains,
+    LoopConfig,
+    LoopOutputs,
+    MujocoOutputs,
+    RotorConfig,
+    Status,
+)
+from fbl.kernels.layout import REF_SIZE, STATE_SIZE, VehicleArrays
 from fbl.kernels.loop import _run_block, _run_block_serial
 
-__all__ = ["run_fused", "run_fused_mujoco", "reference_table", "STATUS", "EARLY"]
+__all__ = ["run_fused", "run_fused_mujoco", "reference_table", "Progress", "STATUS", "EARLY"]
 
-#: status codes of the kernel -> FlightResult.status strings
-STATUS = {0: "completed", 1: "non-finite state", 2: "singular attitude", 3: "diverged", 4: "completed"}
-#: the status code of a member stopped by the early-verdict rule (:func:`fbl.sim.stability.early_decision`)
-EARLY = 4
+#: status codes of the kernel -> FlightResult.status strings (deprecated: :class:`fbl.kernels.handover.Status`
+#: and its ``label``)
+STATUS = {int(c): c.label for c in Status if c != Status.RUNAWAY}
+#: the status code of a member stopped by the early-verdict rule (deprecated: ``Status.EARLY``)
+EARLY = Status.EARLY
+
+
+class Progress(Protocol):
+    """What the loops tell of their progress: anything with ``update(n)`` (a tqdm bar)."""
+
+    def update(self, n: int) -> object:
+        """``n`` more ticks flown."""
 
 
 def _plain(a: np.ndarray) -> np.ndarray:
@@ -46,6 +65,59 @@ def _plain(a: np.ndarray) -> np.ndarray:
 
 def _from_q(model: int, q0: np.ndarray, ax: np.ndarray) -> np.ndarray:
     return _convert_b(model, np.ascontiguousarray(q0, dtype=float), ax, False)
+
+
+def _handover(controller, detector, n_ticks: int, substeps: int, record_every: int,
+              mujoco: bool) -> tuple[KernelGains, VehicleArrays, LoopConfig, LoopOutputs | MujocoOutputs]:
+    """The named hand-overs of both fused loops: gains, vehicle, the loop's scalars and the output arrays."""
+    from fbl.dynamics import kinematics as kin
+
+    veh = controller.vehicle
+    B = controller.batch_size
+    h = controller.period
+    cs = controller.kernel_state()
+    tpw = max(1, int(round(detector.window / h)))
+    n_windows = max(1, n_ticks // tpw)  # whole windows only, as fbl.sim.detector.Envelope
+    va = veh.kernel_arrays()
+    vehicle = VehicleArrays(float(va.mass), float(va.gravity), _plain(va.J), _plain(va.A), _plain(va.A_pinv),
+                            float(va.j_r), _plain(va.dirs))
+    cfg = LoopConfig.make(h, substeps, cs.lo, cs.hi, cs.limit, kin.SINGULAR_TOL, detector.error_bound, tpw,
+                          ActuatorConstants(*cs.actuator), detector.early_constants(), record_every)
+    n_rec = n_ticks // record_every + 1 if record_every > 0 else 0
+    arrays = (np.zeros(B, np.int64), np.full(B, n_ticks, np.int64), np.zeros(B), np.full((B, 3, n_windows), np.nan),
+              np.zeros(B), np.full(B, np.nan), np.zeros(B, np.int64), np.full((n_rec, B, 3), np.nan),
+              np.full((n_rec, B, STATE_SIZE), np.nan), np.full((n_rec, B, 3), np.nan),
+              np.full((n_rec, B, veh.n_rotors), np.nan))
+    outs: LoopOutputs | MujocoOutputs = (
+        MujocoOutputs(*arrays, np.zeros(B, np.bool_), np.zeros(B, np.bool_)) if mujoco else LoopOutputs(*arrays))
+    return KernelGains(*(_plain(g) for g in cs.gains)), vehicle, cfg, outs
+
+
+def _fly_blocks(run_block, args: tuple, trajectory, n_ticks: int, h: float, block: int, status: np.ndarray,
+                progress: Progress | None) -> None:
+    """Fly the kernel ``run_block(k0, n_ticks, refs, *args)`` block by block until every member stopped."""
+    for k0 in range(0, n_ticks + 1, block):
+        ks = range(k0, min(k0 + block, n_ticks + 1))
+        refs = reference_table(trajectory, np.array(ks) * h)
+        # members are handed to the threads one at a time (dynamic scheduling): the ones that diverged
+        # (dropped: skipped) and the ones still flying are spread evenly whatever their order in the batch
+        with numba.parallel_chunksize(1):
+            run_block(k0, n_ticks, refs, *args)
+        if progress is not None:
+            progress.update(min(len(ks), n_ticks - k0))
+        if np.all(status != Status.COMPLETED):
+            break
+
+
+def _outcome(outs: LoopOutputs | MujocoOutputs, cfg: LoopConfig, n_ticks: int, last: int) -> dict:
+    """What :func:`fbl.sim.closed_loop.fly` reads of a fused flight (``last``: the last tick any member flew)."""
+    out = {"status": outs.status, "stop_tick": outs.stop_tick, "stop_value": outs.stop_value,
+           "envelope": outs.envelope, "max_error": outs.max_error, "final_error": outs.final_error,
+           "clipped": outs.clipped, "tpw": cfg.ticks_per_window}
+    if cfg.record_every > 0:  # a tick's time is recorded where some member was still flying at its start
+        ks = np.arange(outs.rec_e.shape[0]) * cfg.record_every
+        out["record"] = (np.where(ks <= last, ks * cfg.h, np.nan), outs.rec_e, outs.rec_q, outs.rec_p, outs.rec_w)
+    return out
 
 
 def reference_table(trajectory, times: np.ndarray) -> np.ndarray:
@@ -79,7 +151,7 @@ def reference_table(trajectory, times: np.ndarray) -> np.ndarray:
 
 
 def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detector, block: int = 1000,
-              progress: object | None = None, record_every: int = 0) -> dict:
+              progress: Progress | None = None, record_every: int = 0) -> dict:
     """Run the whole flight in the fused kernel the plant offers; returns what :func:`~fbl.sim.closed_loop.fly` reads.
 
     The kernel is ``plant.fused_loop`` (:class:`plants.base.FusedLoop`); the plant takes back its advanced state
@@ -101,7 +173,7 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
         The stability detector's settings.
     block : int, default 1000
         Ticks per tabulated block of the reference (bounds memory).
-    progress : object, optional
+    progress : Progress, optional
         Anything with ``update(n)``, told the ticks flown.
     record_every : int, default 0
         Record every this many ticks; 0: no records.
@@ -117,64 +189,30 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
     B = controller.batch_size
     h = controller.period
     loop = plant.fused_loop(h)
-    nsub, model, method = loop.substeps, loop.model, loop.method
     ax = kin.axes(controller.sequence)
     if loop.rotors is None:
-        x = _from_q(model, np.asarray(q0, dtype=float), ax)
-        rot = (False, _plain(veh.kernel_arrays().J), 1.0, 0.0, True)  # unused by the kernel
+        x = _from_q(loop.model, np.asarray(q0, dtype=float), ax)
+        rot = RotorConfig(False, _plain(veh.kernel_arrays().J), 1.0, 0.0, True)  # unused by the kernel
     else:  # the plant's own state (airframe and rotor speeds, as reset)
         x = _plain(plant.model_state())
         Ja, tau_r, u_max, ideal = loop.rotors
-        rot = (True, _plain(Ja), float(tau_r), float(u_max), bool(ideal))
+        rot = RotorConfig(True, _plain(Ja), float(tau_r), float(u_max), bool(ideal))
     controller.reset()
+    gains, vehicle, cfg, outs = _handover(controller, detector, n_ticks, loop.substeps, record_every, False)
     cs = controller.kernel_state()
-    xi, last_w = cs.xi, cs.last_w
-    tpw = max(1, int(round(detector.window / h)))
-    n_windows = max(1, n_ticks // tpw)  # whole windows only, as fbl.sim.stability.Envelope
-    env = np.full((B, 3, n_windows), np.nan)
-    status = np.zeros(B, np.int64)
-    stop_tick = np.full(B, n_ticks, np.int64)
-    stop_value = np.zeros(B)
-    max_err = np.zeros(B)
-    final_err = np.full(B, np.nan)
-    clipped = np.zeros(B, np.int64)
-    gains = tuple(_plain(g) for g in cs.gains)
-    va = veh.kernel_arrays()
-    vehicle = (_plain(va.J), _plain(va.A), _plain(va.A_pinv), float(va.j_r), float(va.mass), float(va.gravity))
-    cfg = (float(h), int(nsub), float(cs.lo), float(cs.hi), cs.limit, float(kin.SINGULAR_TOL),
-           float(detector.error_bound), int(tpw)) + cs.actuator + detector.early_constants() + (int(record_every),)
-    n_rec = n_ticks // record_every + 1 if record_every > 0 else 0
-    rec_e, rec_q, rec_p = (np.full((n_rec, B, 3), np.nan), np.full((n_rec, B, 12), np.nan),
-                           np.full((n_rec, B, 3), np.nan))
-    rec_w = np.full((n_rec, B, veh.n_rotors), np.nan)
-    outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p, rec_w)
-    comp, dirs = cs.compensation, _plain(va.dirs)
     run_block = loop.run_block
     if B == 1 and run_block is _run_block:  # one member: flown in this thread (a worker's wake-up costs more)
         run_block = _run_block_serial
-    for k0 in range(0, n_ticks + 1, block):
-        ks = range(k0, min(k0 + block, n_ticks + 1))
-        refs = reference_table(trajectory, np.array(ks) * h)
-        # members are handed to the threads one at a time (dynamic scheduling): the ones that diverged
-        # (dropped: skipped) and the ones still flying are spread evenly whatever their order in the batch
-        with numba.parallel_chunksize(1):
-            run_block(k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, vehicle, cfg, rot, outs)
-        if progress is not None:
-            progress.update(min(len(ks), n_ticks - k0))
-        if np.all(status != 0):
-            break
+    _fly_blocks(run_block, (x, cs.xi, cs.last_w, cs.compensation, vehicle.dirs, ax, loop.method, loop.model, gains,
+                            vehicle, cfg, rot, outs), trajectory, n_ticks, h, block, outs.status, progress)
     plant.set_model_state(x, n_ticks * h)
-    out = {"status": status, "stop_tick": stop_tick, "stop_value": stop_value, "envelope": env,
-           "max_error": max_err, "final_error": final_err, "clipped": clipped, "tpw": tpw, "x": x}
-    if record_every > 0:  # a tick's time is recorded where some member was still flying at its start
-        last = int(np.max(stop_tick)) if B else -1
-        ks = np.arange(n_rec) * record_every
-        out["record"] = (np.where(ks <= last, ks * h, np.nan), rec_e, rec_q, rec_p, rec_w)
+    out = _outcome(outs, cfg, n_ticks, int(np.max(outs.stop_tick)) if B else -1)
+    out["x"] = x
     return out
 
 
 def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detector, block: int = 1000,
-                     progress: object | None = None, record_every: int = 0) -> dict:
+                     progress: Progress | None = None, record_every: int = 0) -> dict:
     """Fly the whole flight on the MuJoCo plant in the compiled loop (:mod:`fbl.kernels.mujoco_loop`).
 
     Returns what :func:`run_fused` returns (``x`` aside); the plant takes back its bookkeeping
@@ -197,7 +235,7 @@ def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray
         The stability detector's settings.
     block : int, default 1000
         Ticks per tabulated block of the reference (bounds memory).
-    progress : object, optional
+    progress : Progress, optional
         Anything with ``update(n)``, told the ticks stepped.
     record_every : int, default 0
         Record every this many ticks; 0: no records.
@@ -210,55 +248,21 @@ def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray
     from fbl.dynamics import kinematics as kin
     from fbl.kernels.mujoco_loop import _mj_run_block, _mj_run_block_serial
 
-    veh = controller.vehicle
     B = controller.batch_size
     h = controller.period
     loop = plant.compiled_loop(h)
     ax = kin.axes(controller.sequence)
+    gains, vehicle, cfg, outs = _handover(controller, detector, n_ticks, loop.substeps, record_every, True)
+    assert isinstance(outs, MujocoOutputs)
     cs = controller.kernel_state()
-    xi, last_w = cs.xi, cs.last_w
-    tpw = max(1, int(round(detector.window / h)))
-    n_windows = max(1, n_ticks // tpw)
-    env = np.full((B, 3, n_windows), np.nan)
-    status = np.zeros(B, np.int64)
-    stop_tick = np.full(B, n_ticks, np.int64)
-    stop_value = np.zeros(B)
-    max_err = np.zeros(B)
-    final_err = np.full(B, np.nan)
-    clipped = np.zeros(B, np.int64)
-    diverged = np.zeros(B, np.bool_)
-    sat_last = np.zeros(B, np.bool_)
-    gains = tuple(_plain(g) for g in cs.gains)
-    va = veh.kernel_arrays()
-    vehicle = (_plain(va.J), _plain(va.A), _plain(va.A_pinv), float(va.j_r), float(va.mass), float(va.gravity))
-    cfg = (float(h), int(loop.substeps), float(cs.lo), float(cs.hi), cs.limit, float(kin.SINGULAR_TOL),
-           float(detector.error_bound), int(tpw)) + cs.actuator + detector.early_constants() + (int(record_every),)
-    n_rec = n_ticks // record_every + 1 if record_every > 0 else 0
-    rec_e, rec_q, rec_p = (np.full((n_rec, B, 3), np.nan), np.full((n_rec, B, 12), np.nan),
-                           np.full((n_rec, B, 3), np.nan))
-    rec_w = np.full((n_rec, B, veh.n_rotors), np.nan)
-    outs = (status, stop_tick, stop_value, env, max_err, final_err, clipped, rec_e, rec_q, rec_p, rec_w, diverged,
-            sat_last)
-    comp, dirs = cs.compensation, _plain(va.dirs)
     qprev = np.array(loop.observed, dtype=float, order="C")  # the observation at reset, then each tick's
-    mj = loop.kernel_tuple()
     run_block = _mj_run_block_serial if B == 1 else _mj_run_block  # one member: in this thread
-    for k0 in range(0, n_ticks + 1, block):
-        ks = range(k0, min(k0 + block, n_ticks + 1))
-        refs = reference_table(trajectory, np.array(ks) * h)
-        with numba.parallel_chunksize(1):
-            run_block(k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, vehicle, cfg, mj, outs)
-        if progress is not None:
-            progress.update(min(len(ks), n_ticks - k0))
-        if np.all(status != 0):
-            break
-    last = int(np.max(stop_tick)) if B else 0
-    keep = np.flatnonzero(stop_tick == last)
-    plant.finish_compiled(keep, qprev, diverged, sat_last, last * loop.substeps)
+    _fly_blocks(run_block, (qprev, cs.xi, cs.last_w, cs.compensation, vehicle.dirs, ax, gains, vehicle, cfg,
+                            loop.kernel_tuple(), outs), trajectory, n_ticks, h, block, outs.status, progress)
+    last = int(np.max(outs.stop_tick)) if B else 0
+    keep = np.flatnonzero(outs.stop_tick == last)
+    plant.finish_compiled(keep, qprev, outs.diverged, outs.sat_last, last * loop.substeps)
     controller.keep(keep)
-    out = {"status": status, "stop_tick": stop_tick, "stop_value": stop_value, "envelope": env,
-           "max_error": max_err, "final_error": final_err, "clipped": clipped, "tpw": tpw, "q_stop": qprev}
-    if record_every > 0:
-        ks = np.arange(n_rec) * record_every
-        out["record"] = (np.where(ks <= last, ks * h, np.nan), rec_e, rec_q, rec_p, rec_w)
+    out = _outcome(outs, cfg, n_ticks, last)
+    out["q_stop"] = qprev
     return out

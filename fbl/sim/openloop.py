@@ -27,8 +27,9 @@ t = 9.312 s``.  The other members go on; the run ends early when every member
 has stopped.
 
 Speed: where the model exposes the package's one-vehicle numba kernel
-(``fbl.kernels.dynamics._rhs_k``), chunks of steps run in a compiled loop with the input
-pre-evaluated at every stage time and exactly the stage arithmetic of
+(``Model.model_id``, ``Model.kernel_args``), chunks of steps run in the compiled stage loop
+(:func:`fbl.kernels.integrate._advance_staged_b`) with the input pre-evaluated at every stage time and
+exactly the stage arithmetic of
 :func:`fbl.dynamics.integrators.rk_step` (a 60 s run at 1 ms takes about 1 s); any
 other model or input uses a Python loop over :func:`fbl.dynamics.integrators.step`.
 """
@@ -38,6 +39,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -46,6 +48,7 @@ from fbl.dynamics import kinematics as kin
 from fbl.dynamics.models import Model
 from fbl.errors import ParameterError, check_finite, check_positive
 from fbl.io.results import atomic_write  # noqa: F401 - re-exported for callers
+from fbl.kernels.integrate import _advance_staged_b
 from fbl.kernels.layout import Q_ETA, Q_ETA_DOT
 
 __all__ = [
@@ -250,45 +253,11 @@ def _fmt_t(t: float) -> str:
 
 
 # ------------------------------------------------------------- fast path
-# A numba loop over a chunk of steps, used when the model exposes the package's
-# one-vehicle kernel (fbl.kernels.dynamics._rhs_k with Model.kernel_args / model_id) and
-# the input can be evaluated on an array of times.  It performs exactly the
-# stage arithmetic of fbl.dynamics.integrators.rk_step, so both paths agree to rounding
-# (tests/sim/test_openloop.py checks it); anything else uses the generic path.
-try:  # pragma: no branch
-    from numba import njit
-
-    from fbl.dynamics.integrators import TABLEAUS as _TABLEAUS
-    from fbl.kernels.dynamics import _rhs_k
-
-    @njit(cache=True, error_model="numpy")
-    def _chunk_k(model: int, x0: np.ndarray, U: np.ndarray, h: float, A: np.ndarray, b: np.ndarray, ns: int,
-                 mass: float, g: float, J: np.ndarray, Al: np.ndarray, j_r: float, dirs: np.ndarray,
-                 ax: np.ndarray) -> np.ndarray:
-        """States after each of U.shape[0] steps for every member; U[s, i] = rotor speeds of stage i of step s."""
-        C = U.shape[0]
-        B = x0.shape[0]
-        X = np.empty((C, B, 12))
-        k = np.empty((4, 12))
-        for m in range(B):
-            x = x0[m].copy()
-            for s in range(C):
-                for i in range(ns):
-                    xi = x.copy()
-                    for j in range(i):
-                        if A[i, j] != 0.0:
-                            xi = xi + (h * A[i, j]) * k[j]
-                    k[i] = _rhs_k(model, xi, U[s, i], mass, g, J, Al, j_r, dirs, ax)
-                out = x.copy()
-                for i in range(ns):
-                    out = out + (h * b[i]) * k[i]
-                x = out
-                X[s, m] = x
-        return X
-
-    _FAST = True
-except ImportError:  # pragma: no cover - the package without numba kernels
-    _FAST = False
+# The compiled loop over a chunk of steps (fbl.kernels.integrate._advance_staged_b, the one compiled RK stage
+# loop), used when the model exposes the package's one-vehicle kernel (Model.kernel_args / model_id) and the
+# input can be evaluated on an array of times.  It performs exactly the stage arithmetic of
+# fbl.dynamics.integrators.rk_step, so both paths agree (tests/sim/test_openloop.py checks it); anything else
+# uses the generic path.
 
 
 def _stage_inputs(u: Callable, left: Callable | None, t: np.ndarray, c: np.ndarray, h: float) -> np.ndarray:
@@ -301,9 +270,10 @@ def _stage_inputs(u: Callable, left: Callable | None, t: np.ndarray, c: np.ndarr
     return np.ascontiguousarray(U)
 
 
-def _fast_plan(model: Model, u: Callable, integrator: str, t0: float, n_rot: int) -> tuple | None:
-    """The arguments of :func:`_chunk_k` if the fast path applies, else None."""
-    if not _FAST or not hasattr(model, "kernel_args") or not hasattr(model, "model_id"):
+def _fast_plan(model: Model, u: Callable, integrator: str, t0: float, n_rot: int) -> tuple[int, np.ndarray] | None:
+    """(method code, the stage times' fractions c of a step) of
+    :func:`fbl.kernels.integrate._advance_staged_b` if the fast path applies, else None."""
+    if not hasattr(model, "kernel_args") or not hasattr(model, "model_id"):
         return None
     try:
         probe = np.asarray(u(np.array([t0, t0])), dtype=float)
@@ -311,9 +281,8 @@ def _fast_plan(model: Model, u: Callable, integrator: str, t0: float, n_rot: int
         return None
     if probe.shape != (2, n_rot):
         return None
-    A, b, c = (np.asarray(a, dtype=float) for a in _TABLEAUS[integrator])
-    ns = int(np.max(np.flatnonzero(b != 0.0))) + 1
-    return A, b, c[:ns], ns
+    c = np.asarray(integrators.TABLEAUS[integrator][2], dtype=float)
+    return integrators.METHOD_ID[integrator], c[:integrators.STAGES[integrator]]
 
 
 def _advance_generic(model: Model, stepper: Callable, u: Callable, left: Callable | None, x: np.ndarray,
@@ -323,7 +292,7 @@ def _advance_generic(model: Model, stepper: Callable, u: Callable, left: Callabl
     C, B = t.size, x.shape[0]
     X = np.empty((C, B, 12))
     raised = np.full(B, C)
-    cur = {"end_stage": 0.0, "rows": slice(None)}
+    cur: dict[str, Any] = {"end_stage": 0.0, "rows": slice(None)}
 
     def f(tau: float, xa: np.ndarray) -> np.ndarray:
         w = left(tau) if left is not None and tau >= cur["end_stage"] else u(tau)
@@ -482,10 +451,11 @@ def integrate(
         with np.errstate(all="ignore"):
             X = None
             if plan is not None:
-                A, b, c, ns = plan
+                method, c = plan
                 U = _stage_inputs(u, left, t, c, h)
                 try:
-                    X = _chunk_k(model.model_id, np.ascontiguousarray(xa), U, h, A, b, ns, *model.kernel_args)
+                    X = _advance_staged_b(method, model.model_id, np.ascontiguousarray(xa), U, h,
+                                          *model.kernel_args)
                     raised = np.full(active.size, C)
                 except ZeroDivisionError:  # an exactly singular matrix: redo the chunk member by member
                     X = None

@@ -18,7 +18,8 @@ from fbl.dynamics.integrators import INTEGRATORS
 from fbl.dynamics.vehicle import Vehicle, load_vehicle
 from fbl.errors import ParameterError, check_choice, check_finite
 from fbl.sim.closed_loop import FlightResult, fly, initial_state
-from fbl.sim.stability import DetectorSettings
+from fbl.sim.detector import DetectorSettings
+from fbl.sim.fused import Progress
 from trajectories.reference import Trajectory
 
 __all__ = ["FlightSetup", "fly_gains", "check_rate", "STARTS"]
@@ -123,7 +124,7 @@ class FlightSetup:
                             ("plant_step", "a finite integration step > 0 s")):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value)
-                                                                                      and value > 0):
+                                                                                      and float(value) > 0):
                 raise ParameterError(name, value, valid)
         check_rate(self.rate, self.plant_step)
         check_choice("plant", self.plant, PLANTS)
@@ -134,7 +135,7 @@ class FlightSetup:
         if kick.shape != (3,):
             raise ParameterError("kick", self.kick, "3 angles [rad] (dphi, dtheta, dpsi)")
         if not isinstance(self.detector, DetectorSettings):
-            raise ParameterError("detector", self.detector, "a fbl.sim.stability.DetectorSettings")
+            raise ParameterError("detector", self.detector, "a fbl.sim.detector.DetectorSettings")
         check_choice("allocation", self.allocation, ("auto",) + ALLOCATIONS)
         if self.allocation == "reaction" and self.plant not in ROTOR_DYNAMICS:
             raise ParameterError("allocation", self.allocation, f"'static' or 'auto' on the {self.plant} plant, or a "
@@ -176,7 +177,7 @@ class FlightSetup:
 
 
 def fly_gains(setup: FlightSetup, gains: Gains, compensation: str | list, record: bool = False,
-              record_every: int = 1, progress: object | None = None) -> FlightResult:
+              record_every: int = 1, progress: Progress | None = None) -> FlightResult:
     """Fly one batch: gains (B) x compensation (1 or B) on ``setup``.
 
     Parameters
@@ -191,7 +192,7 @@ def fly_gains(setup: FlightSetup, gains: Gains, compensation: str | list, record
         Keep the time series.
     record_every : int, default 1
         Record every this many ticks.
-    progress : object, optional
+    progress : Progress, optional
         Anything with ``update(n)``, told the ticks flown.
 
     Returns

@@ -1,4 +1,4 @@
-"""The growth-rate detector (``fbl.sim.stability``) on constructed error series.
+"""The growth-rate detector (``fbl.sim.detector``) on constructed error series.
 
 Near the stability boundary the dominant attitude mode is ``exp(sigma t)``
 with |sigma| of order 1e-2 1/s: over a 10 s record a growing and a decaying
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from fbl.errors import ParameterError
-from fbl.sim.stability import DetectorSettings, Envelope, detect, detect_verdict, growth_rate
+from fbl.sim.detector import DetectorSettings, Envelope, detect, detect_verdict, growth_rate
 
 DT = 1e-3
 T_END = 10.0
@@ -239,3 +239,25 @@ def test_fly_json_reports_an_undetermined_run_as_undetermined(capsys):
     obj = json.loads(capsys.readouterr().out)
     assert obj["verdict"] == "undetermined" and obj["stable"] is False and obj["growth_rate_per_s"] is None
     assert obj["summary"].startswith("undetermined") and obj["saturated"] is False
+
+
+def test_the_early_rule_fits_what_growth_rate_fits_on_the_windows_flown():
+    """One fit (fbl.kernels.detector._log_fit_k) serves the final verdict and the early rule: on windows 0 .. n-1
+    of an envelope the early rule's slope is growth_rate's of those windows, bit for bit."""
+    from fbl.kernels.detector import _fit_start_k, _log_fit_k
+
+    rng = np.random.default_rng(3)
+    for n in (3, 6, 8, 17, 40, 130):
+        env = np.exp(0.05 * np.arange(n) + 0.1 * rng.standard_normal((3, n)))
+        sigma = growth_rate(env, 0.5, 0.5)
+        for i in range(3):
+            slope, se, m = _log_fit_k(np.ascontiguousarray(env[i]), _fit_start_k(n, 0.5), n, 0.5)
+            assert slope == sigma[i] and m == n - _fit_start_k(n, 0.5) and se >= 0
+
+
+def test_the_old_module_name_is_the_detector():
+    """``fbl.sim.stability`` (deprecated) hands out the detector's own objects."""
+    from fbl.sim import detector, stability
+
+    assert stability.DetectorSettings is detector.DetectorSettings and stability.judge is detector.judge
+    assert set(stability.__all__) == set(detector.__all__)

@@ -1,6 +1,6 @@
 """Early verdicts: a member of a batched flight stops once its verdict is certain, and no verdict changes.
 
-* The rule (:func:`fbl.sim.stability.early_decision`) on constructed envelopes: a fast decay is decided stable, a
+* The rule (:func:`fbl.sim.detector.early_decision`) on constructed envelopes: a fast decay is decided stable, a
   slow decay (near the boundary) is not, a growing large oscillation is decided unstable.
 * The fused and the step-by-step loops stop the same members at the same tick (bit-identical results).
 * On the default K_i grid of ``fbl sweep`` (reduced size here; ``fbl bench`` runs the full one and reports any
@@ -18,8 +18,8 @@ import pytest
 from fbl.control.controller import Controller, Gains
 from fbl.errors import ParameterError
 from fbl.sim.closed_loop import fly, initial_state
+from fbl.sim.detector import DetectorSettings, early_decision
 from fbl.sim.setup import FlightSetup, fly_gains
-from fbl.sim.stability import DetectorSettings, early_decision
 from plants.analytic import AnalyticPlant
 from trajectories.shapes import Helix
 

@@ -14,7 +14,7 @@ from fbl.control.controller import Controller, Gains
 from fbl.dynamics.vehicle import preset
 from fbl.sim import fused as engine
 from fbl.sim.closed_loop import can_fuse, fly, initial_state
-from fbl.sim.stability import DetectorSettings
+from fbl.sim.detector import DetectorSettings
 from plants.analytic import AnalyticPlant
 from trajectories.shapes import Helix
 

@@ -151,7 +151,7 @@ class FlightResult:
         env = self.envelope[i]
         last = np.nanmax(env[:, -1]) if np.isfinite(env[:, -1]).any() else np.nan
         bounded = np.isfinite(sigma) and np.isfinite(last) and sigma <= DetectorSettings.sigma_tol
-        if self.status[i] == "completed" and bounded and np.isfinite(env[:, 0]).all():
+        if self.status[i] == Status.COMPLETED.label and bounded and np.isfinite(env[:, 0]).all():
             # grew from the kick into a bounded oscillation (fbl.sim.detector's growth_factor rule); what bounds it
             # is said from the same field as `saturated` (clipped rotor speeds), never assumed
             what = ("by saturation: rotor speeds clipped" if self.saturated[i]
@@ -159,7 +159,7 @@ class FlightResult:
             return (f"unstable: grew from {np.max(env[:, 0]):.3g} rad into a sustained oscillation of "
                     f"{last:.3g} rad (growth rate {rate} at the end, bounded {what}) up to t = "
                     f"{self.t_end[i]:.3f} s")
-        if self.status[i] == "completed":
+        if self.status[i] == Status.COMPLETED.label:
             return (f"unstable, growth rate {rate}, attitude error {self.final_error[i]:.3g} rad "
                     f"at t = {self.t_end[i]:.3f} s")
         return f"unstable, growth rate {rate}: {self.reason[i]}"

@@ -48,8 +48,9 @@ from fbl.dynamics import kinematics as kin
 from fbl.dynamics.models import Model
 from fbl.errors import ParameterError, check_finite, check_positive
 from fbl.io.results import atomic_write  # noqa: F401 - re-exported for callers
+from fbl.kernels.handover import Status
 from fbl.kernels.integrate import _advance_staged_b
-from fbl.kernels.layout import Q_ETA, Q_ETA_DOT
+from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, X_ETA0
 
 __all__ = [
     "COMPLETED",
@@ -65,10 +66,11 @@ __all__ = [
     "atomic_write",
 ]
 
-COMPLETED = "completed"
-SINGULAR = "singular attitude"
-NON_FINITE = "non-finite state"
-RUNAWAY = "attitude runaway"
+# the statuses' words (fbl.kernels.handover.Status, shared with the closed loop)
+COMPLETED = Status.COMPLETED.label
+SINGULAR = Status.SINGULAR.label
+NON_FINITE = Status.NON_FINITE.label
+RUNAWAY = Status.RUNAWAY.label
 
 #: Runaway bound on the body-rate norm |omega| = |W eta_dot| [rad/s] (see the module docstring).
 RUNAWAY_BODY_RATE = 100.0
@@ -493,7 +495,7 @@ def integrate(
             t_ends[g] = float(t[s])
             if hit[s, m]:
                 statuses[g] = SINGULAR
-                th = X[s - 1, m, 7] if s else xa[m, 7]
+                th = X[s - 1, m, X_ETA0 + 1] if s else xa[m, X_ETA0 + 1]
                 reasons[g] = (f"singular attitude ({seq}, theta = {th:.4f} rad before the step, "
                               f"W(eta) exactly singular in the model) at t = {tt} s")
             elif not finite[s, m]:

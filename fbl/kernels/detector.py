@@ -45,43 +45,82 @@ def _entry_k(kind: int, env: np.ndarray, w: int, start: int, window: float, tm: 
 
 
 @njit(cache=True, error_model="numpy")
-def _pairwise_k(kind: int, env: np.ndarray, lo: int, n: int, start: int, window: float, tm: float, ym: float,
-                slope: float) -> float:
-    """The sum of entries lo .. lo + n - 1 of row ``kind`` in numpy's pairwise order (``np.add.reduce``)."""
+def _block_sum_k(kind: int, env: np.ndarray, lo: int, n: int, start: int, window: float, tm: float, ym: float,
+                 slope: float) -> float:
+    """numpy's sum of a block of n <= ``_PW_BLOCK`` entries: sequential below 8, else 8 accumulators."""
     if n < 8:
         s = 0.0
         for w in range(lo, lo + n):
             s += _entry_k(kind, env, w, start, window, tm, ym, slope)
         return s
-    if n <= _PW_BLOCK:
-        r0 = _entry_k(kind, env, lo, start, window, tm, ym, slope)
-        r1 = _entry_k(kind, env, lo + 1, start, window, tm, ym, slope)
-        r2 = _entry_k(kind, env, lo + 2, start, window, tm, ym, slope)
-        r3 = _entry_k(kind, env, lo + 3, start, window, tm, ym, slope)
-        r4 = _entry_k(kind, env, lo + 4, start, window, tm, ym, slope)
-        r5 = _entry_k(kind, env, lo + 5, start, window, tm, ym, slope)
-        r6 = _entry_k(kind, env, lo + 6, start, window, tm, ym, slope)
-        r7 = _entry_k(kind, env, lo + 7, start, window, tm, ym, slope)
-        i = 8
-        while i < n - n % 8:
-            r0 += _entry_k(kind, env, lo + i, start, window, tm, ym, slope)
-            r1 += _entry_k(kind, env, lo + i + 1, start, window, tm, ym, slope)
-            r2 += _entry_k(kind, env, lo + i + 2, start, window, tm, ym, slope)
-            r3 += _entry_k(kind, env, lo + i + 3, start, window, tm, ym, slope)
-            r4 += _entry_k(kind, env, lo + i + 4, start, window, tm, ym, slope)
-            r5 += _entry_k(kind, env, lo + i + 5, start, window, tm, ym, slope)
-            r6 += _entry_k(kind, env, lo + i + 6, start, window, tm, ym, slope)
-            r7 += _entry_k(kind, env, lo + i + 7, start, window, tm, ym, slope)
-            i += 8
-        s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            s += _entry_k(kind, env, lo + i, start, window, tm, ym, slope)
-            i += 1
-        return s
+    r0 = _entry_k(kind, env, lo, start, window, tm, ym, slope)
+    r1 = _entry_k(kind, env, lo + 1, start, window, tm, ym, slope)
+    r2 = _entry_k(kind, env, lo + 2, start, window, tm, ym, slope)
+    r3 = _entry_k(kind, env, lo + 3, start, window, tm, ym, slope)
+    r4 = _entry_k(kind, env, lo + 4, start, window, tm, ym, slope)
+    r5 = _entry_k(kind, env, lo + 5, start, window, tm, ym, slope)
+    r6 = _entry_k(kind, env, lo + 6, start, window, tm, ym, slope)
+    r7 = _entry_k(kind, env, lo + 7, start, window, tm, ym, slope)
+    i = 8
+    while i < n - n % 8:
+        r0 += _entry_k(kind, env, lo + i, start, window, tm, ym, slope)
+        r1 += _entry_k(kind, env, lo + i + 1, start, window, tm, ym, slope)
+        r2 += _entry_k(kind, env, lo + i + 2, start, window, tm, ym, slope)
+        r3 += _entry_k(kind, env, lo + i + 3, start, window, tm, ym, slope)
+        r4 += _entry_k(kind, env, lo + i + 4, start, window, tm, ym, slope)
+        r5 += _entry_k(kind, env, lo + i + 5, start, window, tm, ym, slope)
+        r6 += _entry_k(kind, env, lo + i + 6, start, window, tm, ym, slope)
+        r7 += _entry_k(kind, env, lo + i + 7, start, window, tm, ym, slope)
+        i += 8
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        s += _entry_k(kind, env, lo + i, start, window, tm, ym, slope)
+        i += 1
+    return s
+
+
+@njit(cache=True, error_model="numpy")
+def _half_k(n: int) -> int:
+    """Where numpy splits n > ``_PW_BLOCK`` entries: half, rounded down to a multiple of 8."""
     n2 = n // 2
-    n2 -= n2 % 8
-    return (_pairwise_k(kind, env, lo, n2, start, window, tm, ym, slope)
-            + _pairwise_k(kind, env, lo + n2, n - n2, start, window, tm, ym, slope))
+    return n2 - n2 % 8
+
+
+@njit(cache=True, error_model="numpy")
+def _pairwise_k(kind: int, env: np.ndarray, lo: int, n: int, start: int, window: float, tm: float, ym: float,
+                slope: float) -> float:
+    """The sum of entries lo .. lo + n - 1 of row ``kind`` in numpy's pairwise order (``np.add.reduce``):
+    blocks of up to ``_PW_BLOCK`` by :func:`_block_sum_k`, larger ranges split in two (:func:`_half_k`) and the
+    halves' sums added.  Written with an explicit stack, not recursion (numba's cache cannot reload a recursive
+    kernel)."""
+    if n <= _PW_BLOCK:
+        return _block_sum_k(kind, env, lo, n, start, window, tm, ym, slope)
+    f_lo = np.empty(64, np.int64)  # frames: range, stage (0 new, 1 left half running, 2 right half running)
+    f_n = np.empty(64, np.int64)
+    f_stage = np.zeros(64, np.int64)
+    f_left = np.zeros(64)
+    depth = 0
+    f_lo[0], f_n[0], f_stage[0] = lo, n, 0
+    v = 0.0
+    while depth >= 0:
+        if f_n[depth] <= _PW_BLOCK:
+            v = _block_sum_k(kind, env, f_lo[depth], f_n[depth], start, window, tm, ym, slope)
+            depth -= 1
+            while depth >= 0:  # hand v up: to a frame waiting for its left half, or add it to a left half
+                if f_stage[depth] == 1:
+                    f_left[depth] = v
+                    f_stage[depth] = 2
+                    n2 = _half_k(f_n[depth])
+                    f_lo[depth + 1], f_n[depth + 1], f_stage[depth + 1] = f_lo[depth] + n2, f_n[depth] - n2, 0
+                    depth += 1
+                    break
+                v = f_left[depth] + v
+                depth -= 1
+        else:
+            f_stage[depth] = 1
+            f_lo[depth + 1], f_n[depth + 1], f_stage[depth + 1] = f_lo[depth], _half_k(f_n[depth]), 0
+            depth += 1
+    return v
 
 
 @njit(cache=True, error_model="numpy")

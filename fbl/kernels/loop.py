@@ -205,6 +205,10 @@ def _run_member(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, 
                       outs)
 
 
+#: Status.COMPLETED as a plain int: the parallel loops' prange bodies read no enum (numba's cache of a
+#: parfor that reads an IntEnum global does not reload)
+_COMPLETED = int(Status.COMPLETED)
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def _run_block(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
                comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg, rot,
@@ -212,7 +216,7 @@ def _run_block(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.nd
     """Advance every live member through ticks k0 .. k0 + len(refs) - 1, in parallel over the members."""
     status = outs.status
     for b in prange(x.shape[0]):
-        if status[b] == Status.COMPLETED:
+        if status[b] == _COMPLETED:
             _run_member(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
                         outs)
 
@@ -224,6 +228,6 @@ def _run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi
     """:func:`_run_block` in the calling thread (one member: no hand-over to a worker thread per block)."""
     status = outs.status
     for b in range(x.shape[0]):
-        if status[b] == Status.COMPLETED:
+        if status[b] == _COMPLETED:
             _run_member(b, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
                         outs)

@@ -226,13 +226,17 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
     _call_mds(fns[2], m_addr, d, st_addr, spec)  # and back
 
 
+#: Status.COMPLETED as a plain int: the parallel loops' prange bodies read no enum (numba's cache of a
+#: parfor that reads an IntEnum global does not reload)
+_COMPLETED = int(Status.COMPLETED)
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def _mj_run_block(k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
                   comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh, cfg, mj, outs) -> None:
     """Advance every live member through ticks k0 .. k0 + len(refs) - 1, in parallel over the members."""
     status = outs.status
     for b in prange(qprev.shape[0]):
-        if status[b] == Status.COMPLETED:
+        if status[b] == _COMPLETED:
             _mj_member_ticks(b, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj, outs)
 
 
@@ -243,5 +247,5 @@ def _mj_run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndar
     """:func:`_mj_run_block` in the calling thread (one member: no hand-over to a worker thread per block)."""
     status = outs.status
     for b in range(qprev.shape[0]):
-        if status[b] == Status.COMPLETED:
+        if status[b] == _COMPLETED:
             _mj_member_ticks(b, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj, outs)

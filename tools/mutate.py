@@ -62,12 +62,12 @@ class Mutation:
 MUTATIONS = (
     # ------------------------------------------------------------------ compensations (the three)
     Mutation("none-Jv", "fbl/kernels/control.py",
-             "    if comp == 2:\n        return JWv\n",
-             "    if comp == 2:\n        return _mv3(J, v)\n",
+             "    if comp == ModelId.INERTIA:\n        return JWv\n",
+             "    if comp == ModelId.INERTIA:\n        return _mv3(J, v)\n",
              "`none` computes J v instead of J W v"),
     Mutation("el-no-C", "fbl/kernels/control.py",
-             "    if comp == 1:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n",
-             "    if comp == 1:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n"
+             "    if comp == ModelId.CEL:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n",
+             "    if comp == ModelId.CEL:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n"
              "    else:\n        rhs = _sub3(rhs, C_eta_dot)\n",
              "E-L compensation without its C eta_dot term"),
     Mutation("cel-tau_g-inside-solve", "fbl/kernels/control.py",

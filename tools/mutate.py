@@ -62,12 +62,12 @@ class Mutation:
 MUTATIONS = (
     # ------------------------------------------------------------------ compensations (the three)
     Mutation("none-Jv", "fbl/kernels/control.py",
-             "    if comp == 2:\n        return JWv\n",
-             "    if comp == 2:\n        return _mv3(J, v)\n",
+             "    if comp == ModelId.INERTIA:\n        return JWv\n",
+             "    if comp == ModelId.INERTIA:\n        return _mv3(J, v)\n",
              "`none` computes J v instead of J W v"),
     Mutation("el-no-C", "fbl/kernels/control.py",
-             "    if comp == 1:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n",
-             "    if comp == 1:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n"
+             "    if comp == ModelId.CEL:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n",
+             "    if comp == ModelId.CEL:\n        rhs = _solve_WT_k(Wm, rhs, ax)\n"
              "    else:\n        rhs = _sub3(rhs, C_eta_dot)\n",
              "E-L compensation without its C eta_dot term"),
     Mutation("cel-tau_g-inside-solve", "fbl/kernels/control.py",
@@ -117,13 +117,13 @@ MUTATIONS = (
              "            k_m * dirs,\n",
              "allocation matrix: drag torque +k_m d_i w_i^2 (a rotor turning +z pushes the frame +z)"),
     # ------------------------------------------------------------------ detector
-    Mutation("detector-all-axes", "fbl/sim/stability.py",
+    Mutation("detector-all-axes", "fbl/sim/detector.py",
              "    growing = np.any(live & (sigma > settings.sigma_tol), axis=-1)\n",
              "    growing = np.all(live & (sigma > settings.sigma_tol), axis=-1)\n",
              "detector: unstable only if every axis grows"),
-    Mutation("detector-time-in-windows", "fbl/sim/stability.py",
-             "    t = (idx + 0.5) * window\n",
-             "    t = idx + 0.5\n",
+    Mutation("detector-time-in-windows", "fbl/kernels/detector.py",
+             "    t = (w + 0.5) * window\n",
+             "    t = w + 0.5\n",
              "detector: growth rate per window instead of per second"),
 )
 

@@ -19,6 +19,7 @@ from fbl.control.controller import Gains
 from fbl.errors import FblError, ParameterError
 from fbl.io.results import to_jsonable
 from fbl.sim.closed_loop import FlightResult
+from fbl.sim.fused import Progress
 from fbl.sim.setup import FlightSetup
 from plants.base import Plant, ReportsRotorSpeeds, capability
 from trajectories.reference import trajectory_name as name_of
@@ -118,7 +119,10 @@ class Flight:
     @property
     def n_valid(self) -> int:
         """Number of recorded ticks up to the last finite state."""
-        ok = np.all(np.isfinite(self.result.q[:, 0, :]), axis=1)
+        q = self.result.q
+        if q is None:  # a Flight is made by fly_one, which records: a result without its series is not one
+            raise FblError("the flight's result has no recorded states (fly with record=True)")
+        ok = np.all(np.isfinite(q[:, 0, :]), axis=1)
         return int(np.argmin(ok)) if not ok.all() else int(ok.size)
 
     def rotor_speed_range(self) -> dict:
@@ -163,7 +167,7 @@ class Flight:
 
 
 def fly_one(setup: FlightSetup, comp: str, gains: Gains | None = None, trajectory_name: str | None = None,
-            progress: object | None = None, **gain_values: float) -> Flight:
+            progress: Progress | None = None, **gain_values: float) -> Flight:
     """Fly one configuration on ``setup`` and record every tick (see :class:`Flight`).
 
     Parameters
@@ -210,6 +214,8 @@ def fly_one(setup: FlightSetup, comp: str, gains: Gains | None = None, trajector
         w_cmd = np.array(recorder.commanded).reshape(-1, n)
         w_act = None if recorder.actual is None else np.array(recorder.actual).reshape(-1, n)
     else:  # the ticks whose commands were flown: up to the first that was not (the last tick, or a stop)
+        if res.rotor_speeds is None:  # fly(record=True) records them
+            raise FblError("the recorded flight has no rotor speeds")
         w = res.rotor_speeds[:, 0]
         flown = np.isfinite(w).all(axis=1)
         w_cmd, w_act = w[: int(np.argmin(flown)) if not flown.all() else len(w)], None

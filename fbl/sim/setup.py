@@ -25,7 +25,8 @@ from fbl.dynamics.integrators import INTEGRATORS
 from fbl.dynamics.vehicle import Vehicle, load_vehicle
 from fbl.errors import ParameterError, check_choice, check_finite
 from fbl.sim.closed_loop import FlightResult, fly, initial_state
-from fbl.sim.stability import DetectorSettings
+from fbl.sim.detector import DetectorSettings
+from fbl.sim.fused import Progress
 from plants.base import Plant
 from trajectories.reference import Trajectory
 
@@ -97,7 +98,7 @@ class BuiltFlight(NamedTuple):
     controller: Controller
     q0: np.ndarray
 
-    def fly(self, record: bool = False, record_every: int = 1, progress: object | None = None,
+    def fly(self, record: bool = False, record_every: int = 1, progress: Progress | None = None,
             fused: bool = True) -> FlightResult:
         """Fly the batch (:func:`fbl.sim.closed_loop.fly`) on the setup's trajectory, duration and detector.
 
@@ -209,7 +210,7 @@ class FlightSetup:
         if kick.shape != (3,):
             raise ParameterError("kick", self.kick, "3 angles [rad] (dphi, dtheta, dpsi)")
         if not isinstance(self.detector, DetectorSettings):
-            raise ParameterError("detector", self.detector, "a fbl.sim.stability.DetectorSettings")
+            raise ParameterError("detector", self.detector, "a fbl.sim.detector.DetectorSettings")
         check_choice("allocation", self.allocation, ("auto",) + ALLOCATIONS)
         if self.allocation == "reaction" and self.plant_name not in ROTOR_DYNAMICS:
             raise ParameterError("allocation", self.allocation, f"'static' or 'auto' on the {self.plant_name} plant, "
@@ -327,7 +328,7 @@ class FlightSetup:
 
 
 def fly_gains(setup: FlightSetup, gains: Gains, compensation: str | list, record: bool = False,
-              record_every: int = 1, progress: object | None = None) -> FlightResult:
+              record_every: int = 1, progress: Progress | None = None) -> FlightResult:
     """Fly one batch: gains (B) x compensation (1 or B) on ``setup``.
 
     Parameters

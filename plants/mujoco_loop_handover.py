@@ -1,9 +1,9 @@
 """What the MuJoCo plant hands its compiled closed loop (:func:`fbl.sim.fused.run_fused_mujoco`).
 
 :class:`MujocoLoop` holds the addresses the compiled tick (:mod:`fbl.kernels.mujoco_loop`) works on: the C
-functions ``mj_step``, ``mj_setState``, ``mj_getState`` of the MuJoCo library the bindings load (:func:`_c_api`),
+functions ``mj_step``, ``mj_setState``, ``mj_getState`` of the MuJoCo library the bindings load (:func:`c_api`),
 the plant's ``mjModel``, a per-thread ``mjData`` and its arrays, and the batch's state rows.  The warnings that mark
-a simulation diverged (:data:`_BAD_WARNINGS`) and the singular-W threshold of an observation (:data:`_DET_EPS`) are
+a simulation diverged (:data:`BAD_WARNINGS`) and the singular-W threshold of an observation (:data:`DET_EPS`) are
 defined here once, for the plant's step-by-step path and the compiled loop alike.
 """
 
@@ -19,11 +19,11 @@ import numpy as np
 
 from fbl.kernels.handover import MujocoHandover
 
-__all__ = ["MujocoLoop"]
+__all__ = ["MujocoLoop", "c_api", "BAD_WARNINGS", "DET_EPS", "STATE_SPEC"]
 
 #: |det W| below this counts as exactly singular in observe(): eta_dot is NaN there.
-_DET_EPS = 1e-12
-_BAD_WARNINGS = (
+DET_EPS = 1e-12
+BAD_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQACC,
@@ -32,7 +32,7 @@ _BAD_WARNINGS = (
 
 
 #: the state rows of ``mujoco.batch.Batch`` (its module docstring: each simulation is its mjSTATE_INTEGRATION row)
-_STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION)
 
 
 class MujocoLoop(NamedTuple):
@@ -45,7 +45,7 @@ class MujocoLoop(NamedTuple):
     state : (nsim, nstate) float64, the batch's live state rows (``Batch.state``), read and written back
     rows : (B,) int64, the members' rows
     spec : int, the state rows' ``mjtState`` signature
-    warn : (k,) int64, the warnings that mark a simulation diverged (``_BAD_WARNINGS``)
+    warn : (k,) int64, the warnings that mark a simulation diverged (``BAD_WARNINGS``)
     dims : (nq, nv, nu, na)
     k_f : float, the thrust coefficient (``ctrl = k_f w^2``)
     spin, lumped, set_act : bool, spinning rotor bodies; one lumped body; a lagged motor's filter state is set
@@ -85,15 +85,15 @@ class MujocoLoop(NamedTuple):
                               bool(self.set_act), float(self.force_limit), float(self.det_eps), bool(self.fresh))
 
 
-_C_API: dict = {}
+C_API: dict = {}
 
 
-def _c_api() -> dict | None:
+def c_api() -> dict | None:
     """The C addresses of mj_step, mj_setState, mj_getState in the MuJoCo library the bindings load, and the
     byte offset of ``mjData.warning`` (found by writing marks through the bindings; checked twice); None if
     the library cannot be found."""
-    if "fns" in _C_API:
-        return _C_API["fns"]
+    if "fns" in C_API:
+        return C_API["fns"]
     fns = None
     names = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
                    + glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*.dylib")))
@@ -105,10 +105,10 @@ def _c_api() -> dict | None:
         m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><freejoint/><geom size='.1'/></body>"
                                            "</worldbody></mujoco>")
         d = mujoco.MjData(m)
-        watched = max(int(w) for w in _BAD_WARNINGS) < len(d.warning)  # the kernel reads these counters
+        watched = max(int(w) for w in BAD_WARNINGS) < len(d.warning)  # the kernel reads these counters
         offsets = [-1, -1]
         d.warning[1].number = 0x5A17C0DE  # warning[1].number lies 8 + 4 bytes past warning[0]
-        for start in range(0, _WARN_SCAN, 1024):  # read forward in small pieces: never past the struct's end
+        for start in range(0, WARN_SCAN, 1024):  # read forward in small pieces: never past the struct's end
             raw = np.frombuffer(ctypes.string_at(d._address + start, 1024), dtype=np.int32)
             hit = np.flatnonzero(raw == 0x5A17C0DE)
             if hit.size:
@@ -122,9 +122,9 @@ def _c_api() -> dict | None:
             addr = [ctypes.cast(getattr(lib, f), ctypes.c_void_p).value for f in ("mj_step", "mj_setState",
                                                                                   "mj_getState")]
             fns = {"fns": np.array(addr, dtype=np.int64), "warning_offset": offsets[0], "lib": lib}
-    _C_API["fns"] = fns
+    C_API["fns"] = fns
     return fns
 
 
 #: bytes of mjData scanned for the warning statistics (they lie about 160 kB in, MuJoCo 4.1)
-_WARN_SCAN = 1 << 18
+WARN_SCAN = 1 << 18

@@ -100,7 +100,7 @@ from plants.mjcf import (
     resolve_rotor_radius,
     resolve_rotor_time_constant,
 )
-from plants.mujoco_loop_handover import _BAD_WARNINGS, _DET_EPS, _STATE_SPEC, MujocoLoop, _c_api
+from plants.mujoco_loop_handover import BAD_WARNINGS, DET_EPS, STATE_SPEC, MujocoLoop, c_api
 
 try:  # mujoco >= 4.0
     import mujoco.batch as _mjbatch
@@ -252,7 +252,7 @@ class MujocoPlant:
         self._spin = spin
         self._lumped = spin and rotors == "lumped"
         self._dirs = np.asarray(vehicle.rotor_directions, dtype=float)
-        self._warn_idx = np.array([int(w) for w in _BAD_WARNINGS])
+        self._warn_idx = np.array([int(w) for w in BAD_WARNINGS])
         # per batch row (nsim); the members are the rows self._rows, in order
         self._rows = np.arange(nsim, dtype=np.int32)
         self._diverged = np.zeros(nsim, dtype=bool)
@@ -352,7 +352,7 @@ class MujocoPlant:
         warn = self._warnings()
         tripped = np.any(warn[ids] > self._warn0[ids], axis=1) & ~self._diverged[ids]
         for r in ids[tripped]:
-            names = [w.name for w, c in zip(_BAD_WARNINGS, warn[r] > self._warn0[r], strict=True) if c]
+            names = [w.name for w, c in zip(BAD_WARNINGS, warn[r] > self._warn0[r], strict=True) if c]
             self._messages[int(r)] = f"MuJoCo warning {', '.join(names)} before t = {self.time:.6g} s (unstable)"
         self._diverged[ids[tripped]] = True
         self._warn0 = warn
@@ -422,7 +422,7 @@ class MujocoPlant:
         """
         import numba
 
-        api = _c_api()
+        api = c_api()
         rows = self._rows
         if api is None or (rows.size > 1 and not np.all(np.diff(rows) > 0)):
             return None
@@ -442,10 +442,10 @@ class MujocoPlant:
         state = self._batch.state
         if state.dtype != np.float64 or not state.flags.c_contiguous or not state.flags.writeable:
             return None  # pragma: no cover - a MuJoCo build with another mjtNum
-        return MujocoLoop(api["fns"], m._address, table, state, rows.astype(np.int64), _STATE_SPEC,
+        return MujocoLoop(api["fns"], m._address, table, state, rows.astype(np.int64), STATE_SPEC,
                           self._warn_idx.astype(np.int64), (m.nq, m.nv, m.nu, m.na), float(self.vehicle.k_f),
                           self._spin, self._lumped, self._act is not None and self._spin and not self._lumped,
-                          float(self._force_limit), _DET_EPS, self._fresh, self._q[rows].copy(),
+                          float(self._force_limit), DET_EPS, self._fresh, self._q[rows].copy(),
                           self._substeps(period), pool)
 
     def finish_compiled(self, keep: np.ndarray, q_last: np.ndarray, diverged: np.ndarray,
@@ -569,7 +569,7 @@ class MujocoPlant:
             return q
         q_ok = np.empty((int(ok.sum()), 12))
         _observe_b(self._qpos, self._qvel, np.ascontiguousarray(rows[ok], dtype=np.int64),
-                   np.ascontiguousarray(near[ok], dtype=float), kin.axes(self.sequence), _DET_EPS, q_ok)
+                   np.ascontiguousarray(near[ok], dtype=float), kin.axes(self.sequence), DET_EPS, q_ok)
         q[ok] = q_ok
         return q
 

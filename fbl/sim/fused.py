@@ -54,7 +54,13 @@ class Progress(Protocol):
     """What the loops tell of their progress: anything with ``update(n)`` (a tqdm bar)."""
 
     def update(self, n: int) -> object:
-        """``n`` more ticks flown."""
+        """Told that ``n`` more ticks were flown.
+
+        Parameters
+        ----------
+        n : int
+            Ticks flown since the last call.
+        """
 
 
 def _plain(a: np.ndarray) -> np.ndarray:

@@ -123,7 +123,8 @@ class TrajectorySpec:
         ``"tangent"`` (heading along the path) or a constant heading [rad].
     """
 
-    name: str = field(default=TrajectoryName.HELIX.value, metadata={"help": "reference trajectory"})
+    name: str = field(default=TrajectoryName.HELIX.value, metadata={"help": "reference trajectory",
+                                                                    "option": "trajectory"})
     radius: float = field(default=_HELIX["radius"].default, metadata={"help": "helix radius", "unit": "m"})
     helix_rate: float = field(default=_HELIX["rate"].default, metadata={"help": "helix angular rate",
                                                                         "unit": "rad/s"})

@@ -69,7 +69,7 @@ def register(sub: Any) -> None:
     common.add_field_options(p, FlightSetup, ("plant_name",), defaults={"plant_name": DEFAULT_PLANT},
                              helps={"plant_name": "analytic-rotors: the vehicle's rotor states, motor lag and the "
                                                   "reaction allocation; analytic: the paper's N-E plant"},
-                             extra={"plant_name": {"flag": "--plant", "choices": ATLAS_PLANTS}})
+                             extra={"plant_name": {"choices": ATLAS_PLANTS}})
     common.add_trajectory_options(p, choices=(), helix=("radius", "climb"), yaw=False)
     common.add_gain_options(p, ("kp_pos", "kd_pos"))
     common.add_rate_option(p)

@@ -45,8 +45,15 @@ STARTS = SETUP_STARTS
 
 
 # ------------------------------------------------------------------------------ options from dataclass fields
+def dest_of(f: Field[Any]) -> str:
+    """The dest of a dataclass field's option: its metadata's ``option`` where the option keeps a name the field
+    no longer has (``FlightSetup.plant_name`` -> ``plant``, ``TrajectorySpec.name`` -> ``trajectory``), else the
+    field's name."""
+    return str(f.metadata.get("option", f.name))
+
+
 def option_of(name: str) -> str:
-    """The option of a dataclass field: ``kp_pos`` -> ``--kp-pos`` (its dest is the field's name again)."""
+    """The option of a dest: ``kp_pos`` -> ``--kp-pos``."""
     return "--" + name.replace("_", "-")
 
 
@@ -62,7 +69,7 @@ def add_field_options(g: Any, cls: type, names: Sequence[str], *, defaults: dict
     """One option per field ``names`` of the dataclass ``cls`` (into a parser or a group): ``--field-name``, its
     default the field's (or ``defaults[name]``), its help and unit the field's metadata (or ``helps[name]``), its
     type and number of values those of the default (a flag for a bool); ``extra[name]`` adds ``add_argument``
-    arguments (``choices``, ``metavar``, ``flag``: another option name)."""
+    arguments (``choices``, ``metavar``); the option is named by :func:`dest_of`."""
     by_name = {f.name: f for f in fields(cls)}
     for name in names:
         f = by_name[name]
@@ -75,17 +82,15 @@ def add_field_options(g: Any, cls: type, names: Sequence[str], *, defaults: dict
         elif isinstance(default, tuple):
             kwargs |= {"type": type(default[0]), "nargs": len(default)}
         more = dict((extra or {}).get(name, {}))
-        flag = more.pop("flag", option_of(name))
-        g.add_argument(flag, **(kwargs | more))
+        g.add_argument(option_of(dest_of(f)), **(kwargs | more))
 
 
-def values_of(args: argparse.Namespace, cls: type, names: Sequence[str] | None = None,
-              dests: dict[str, str] | None = None) -> dict[str, Any]:
+def values_of(args: argparse.Namespace, cls: type, names: Sequence[str] | None = None) -> dict[str, Any]:
     """The parsed values of the fields of ``cls`` that the command has options for (``names`` only, when given),
-    by field name; ``dests`` maps a field to another option's dest (``name`` -> ``trajectory``)."""
+    by field name (each read from its option's dest, :func:`dest_of`)."""
     out = {}
     for f in fields(cls):
-        dest = (dests or {}).get(f.name, f.name)
+        dest = dest_of(f)
         if (names is None or f.name in names) and hasattr(args, dest):
             value = getattr(args, dest)
             out[f.name] = tuple(value) if isinstance(value, list) else value
@@ -130,7 +135,7 @@ def add_trajectory_options(g: Any, *, choices: tuple[str, ...] = BASIC_TRAJECTOR
     ``--trajectory`` when ``choices`` is empty: the helix)."""
     names = (("name",) if choices else ()) + tuple(helix) + (("yaw",) if yaw else ())
     add_field_options(g, TrajectorySpec, names, defaults={"name": default}, helps={"name": help} if help else None,
-                      extra={"name": {"flag": "--trajectory", "choices": choices}})
+                      extra={"name": {"choices": choices}})
 
 
 def add_flight_options(p: CommandParser, *, plant: str = FlightSetup.plant_name, duration: float = 20.0,
@@ -143,7 +148,7 @@ def add_flight_options(p: CommandParser, *, plant: str = FlightSetup.plant_name,
     integrator = field_help(_field(FlightSetup, "integrator")) + ": " + ", ".join(INTEGRATORS)
     add_field_options(g, FlightSetup, ("plant_name", "allocation", "sequence", "rate", "plant_step", "integrator"),
                       defaults={"plant_name": plant}, helps={"integrator": integrator},
-                      extra={"plant_name": {"flag": "--plant", "choices": PLANTS},
+                      extra={"plant_name": {"choices": PLANTS},
                              "allocation": {"choices": ("auto", *ALLOCATIONS)}})
     t = p.group("trajectory")
     add_trajectory_options(t, choices=trajectories, help=trajectory_help)
@@ -188,7 +193,7 @@ def trajectory_spec_from_args(args: argparse.Namespace) -> TrajectorySpec:
     """``--trajectory`` with ``--radius``, ``--helix-rate``, ``--climb``, ``--yaw`` (the fields a command has no
     option for keep :class:`TrajectorySpec`'s defaults: a command without ``--yaw``, one that needs a relative
     equilibrium, gets the heading along the path; one without ``--trajectory`` the helix)."""
-    values = values_of(args, TrajectorySpec, dests={"name": "trajectory"})
+    values = values_of(args, TrajectorySpec)
     if "yaw" in values:
         values["yaw"] = yaw_from_args(args)
     return TrajectorySpec(**values)
@@ -208,7 +213,7 @@ def setup_from_args(args: argparse.Namespace, trajectory: TrajectorySpec | None 
         raise ParameterError("--duration", duration, "a finite flight time > 0 s")
     if not (math.isfinite(args.rate) and args.rate > 0):  # before anything counts ticks (progress bars)
         raise ParameterError("--rate", args.rate, "a finite control rate > 0 Hz")
-    values = values_of(args, FlightSetup, dests={"plant_name": "plant"}) | {"vehicle": load_vehicle(args.vehicle)}
+    values = values_of(args, FlightSetup) | {"vehicle": load_vehicle(args.vehicle)}
     if "sequence" in values:
         values["sequence"] = kin.check_sequence(values["sequence"])
     detector = built(DetectorSettings, **values_of(args, DetectorSettings, DETECTOR_OPTIONS))

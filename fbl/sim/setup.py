@@ -167,6 +167,7 @@ class FlightSetup:
     trajectory: Trajectory = field(metadata={"help": "reference trajectory"})
     duration: float = field(default=10.0, metadata={"help": "flight time", "unit": "s"})
     plant_name: str = field(default="analytic", metadata={
+        "option": "plant",  # the option and TOML key keep the field's first name
         "help": "analytic: the paper's N-E truth plant; analytic-rotors: N-E with rotor dynamics (reaction torque, "
                 "motor lag); mujoco: multibody simulation of the same vehicle"})
     rate: float = field(default=1000.0, metadata={"help": "controller rate", "unit": "Hz", "note": "(zero-order hold)"})

@@ -56,82 +56,86 @@ def _early_t(cfg: LoopConfig) -> EarlyConstants:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _record_reference_k(b: int, k: int, ref: np.ndarray, cfg: LoopConfig, outs) -> None:
-    """Record member b's reference position on tick k (also on the tick it stops) where records are kept."""
-    if cfg.record_every > 0 and k % cfg.record_every == 0:
-        for i in range(3):
-            outs.rec_p[k // cfg.record_every, b, i] = ref[REF_P0 + i]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _stopped_on_state_k(b: int, k: int, finite: bool, Wm, cfg: LoopConfig, outs) -> bool:
-    """Stop member b on tick k if its state is not finite or its attitude singular (|det W| < tol, eq. 10)."""
-    if not finite:
-        outs.status[b], outs.stop_tick[b] = Status.NON_FINITE, k
-        return True
-    det = abs(_det3_k(Wm))
-    if det < cfg.singular_tol:
-        outs.status[b], outs.stop_tick[b], outs.stop_value[b] = Status.SINGULAR, k, det
-        return True
-    return False
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _control_tick_k(k: int, n_ticks: int, q, ref: np.ndarray, gb, xib: np.ndarray, lwb: np.ndarray, cb: int,
-                    cfg: LoopConfig, veh, dirs: np.ndarray, axt, w: np.ndarray, e: np.ndarray, v: np.ndarray, R,
-                    Wm) -> bool:
-    """The controller's tick k of one member (rotor speeds w, attitude error e, v; its state advanced);
-    tick ``n_ticks`` only measures e.  Returns whether the rotor speeds were clipped."""
-    kpb, kib, kdb, kppb, kdpb = gb
-    if k < n_ticks:
-        _, clip = _control_rw_k(q, ref, kpb, kib, kdb, kppb, kdpb, xib, lwb, cb, cfg.h, veh.mass, veh.gravity,
-                                veh.J, veh.A_pinv, veh.j_r, dirs, axt, cfg.lo, cfg.hi, cfg.limit, _actuator_t(cfg), w,
-                                e, v, R, Wm)
-        return clip
-    eta_d = _command_rw_k(q, ref, kppb, kdpb, veh.mass, veh.gravity, axt, R, Wm)[2]
+def _record_reference_k(b: int, r: int, ref: np.ndarray, rec_p: np.ndarray) -> None:
+    """Record member b's reference position in record r (also on the tick it stops)."""
     for i in range(3):
-        e[i] = _wrap_k(eta_d[i] - q[Q_ETA0 + i])
-    return False
+        rec_p[r, b, i] = ref[REF_P0 + i]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _detect_tick_k(b: int, k: int, n_ticks: int, q, e: np.ndarray, w: np.ndarray, cfg: LoopConfig, outs) -> bool:
-    """The detector's tick k of member b (error bound, envelope, records, the end, the early rule); returns
-    whether the member stops here (its status and stop tick written)."""
+def _state_verdict_k(finite: bool, Wm, singular_tol: float):
+    """(status, value) of a member's state on a tick: ``NON_FINITE`` if it is not finite, ``SINGULAR`` (with
+    |det W|) if its attitude is singular (|det W| < singular_tol, eq. 10), else ``COMPLETED`` (fly on)."""
+    if not finite:
+        return Status.NON_FINITE, np.nan
+    det = abs(_det3_k(Wm))
+    if det < singular_tol:
+        return Status.SINGULAR, det
+    return Status.COMPLETED, np.nan
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _attitude_error_t(q, ref: np.ndarray, kp_pos, kd_pos, mass: float, g: float, axt, R, Wm):
+    """The attitude error e_eta = wrap(eta_d - eta) [rad] (3-tuple) of state q against reference ref, the
+    outer loop's desired attitude (:func:`fbl.kernels.control._command_rw_k`) without the inner loop: what the
+    last tick, which only measures, records."""
+    eta_d = _command_rw_k(q, ref, kp_pos, kd_pos, mass, g, axt, R, Wm)[2]
+    return (_wrap_k(eta_d[0] - q[Q_ETA0]), _wrap_k(eta_d[1] - q[Q_ETA0 + 1]), _wrap_k(eta_d[2] - q[Q_ETA0 + 2]))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _detect_tick_k(b: int, k: int, n_ticks: int, e, cfg: LoopConfig, ec: EarlyConstants, env: np.ndarray,
+                   max_err: np.ndarray):
+    """The detector's tick k of member b, its attitude error e (3-tuple) [rad]: the error bound, the envelope,
+    the end of the horizon and the early rule.  Returns (stop, status, value): whether the member stops
+    here, and how (``COMPLETED`` at the horizon's end, ``DIVERGED`` with its error [rad], ``EARLY``), for
+    :func:`_stop_k`."""
     err = 0.0
     for i in range(3):
         err = max(err, abs(e[i]))
     if not err <= cfg.error_bound:
-        outs.status[b], outs.stop_tick[b], outs.stop_value[b] = Status.DIVERGED, k, err
-        return True
+        return True, Status.DIVERGED, err
     tpw = cfg.ticks_per_window
-    env = outs.envelope
     win = k // tpw
     if win < env.shape[2]:
         for i in range(3):
             a = abs(e[i])
             cur = env[b, i, win]
             env[b, i, win] = a if np.isnan(cur) else max(cur, a)
-    outs.max_error[b] = max(outs.max_error[b], err)
-    rec_every = cfg.record_every
-    if rec_every > 0 and k % rec_every == 0:  # the recorded series, as the step-by-step loop keeps them
-        r = k // rec_every
-        for i in range(3):
-            outs.rec_e[r, b, i] = e[i]
-        for i in range(STATE_SIZE):
-            outs.rec_q[r, b, i] = q[i]
-        if k < n_ticks:
-            for i in range(w.shape[0]):
-                outs.rec_w[r, b, i] = w[i]
+    max_err[b] = max(max_err[b], err)
     if k == n_ticks:
-        outs.final_error[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-        return True
+        return True, Status.COMPLETED, np.nan
     if cfg.early and (k + 1) % tpw == 0 and (k + 1) // tpw <= env.shape[2]:
-        if _early_k(env[b], (k + 1) // tpw, cfg.h * tpw, _early_t(cfg)) != 0:  # the verdict is certain: stop here
-            outs.status[b], outs.stop_tick[b] = Status.EARLY, k
-            outs.final_error[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-            return True
-    return False
+        if _early_k(env[b], (k + 1) // tpw, cfg.h * tpw, ec) != 0:  # the verdict is certain: stop here
+            return True, Status.EARLY, np.nan
+    return False, Status.COMPLETED, np.nan
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _record_tick_k(b: int, r: int, q, e: np.ndarray, w: np.ndarray, with_w: bool, rec_e: np.ndarray,
+                   rec_q: np.ndarray, rec_w: np.ndarray) -> None:
+    """Record member b's e_eta, q and (``with_w``: not on the last tick, which only measures) its commanded
+    rotor speeds in record r, as the step-by-step loop keeps them."""
+    for i in range(3):
+        rec_e[r, b, i] = e[i]
+    for i in range(STATE_SIZE):
+        rec_q[r, b, i] = q[i]
+    if with_w:
+        for i in range(w.shape[0]):
+            rec_w[r, b, i] = w[i]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _stop_k(b: int, k: int, status_b: int, value: float, e: np.ndarray, outs) -> None:
+    """Write down how member b stopped on tick k: its status and stop tick (a completed horizon keeps
+    ``COMPLETED`` and no stop tick), the |det W| or error that stopped it, the final error of a run that
+    completed (at the horizon's end or decided early)."""
+    if status_b != Status.COMPLETED:
+        outs.status[b], outs.stop_tick[b] = status_b, k
+    if status_b == Status.SINGULAR or status_b == Status.DIVERGED:
+        outs.stop_value[b] = value
+    if status_b == Status.COMPLETED or status_b == Status.EARLY:
+        outs.final_error[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -160,33 +164,54 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
     e = np.empty(3)
     v = np.empty(3)
     xb, xib, lwb = x[b], xi[b], last_w[b]
-    gb = (_at3(kp[b], 0), _at3(ki[b], 0), _at3(kd[b], 0), _at3(kp_pos[b], 0), _at3(kd_pos[b], 0))
+    kpb, kib, kdb, kppb, kdpb = _at3(kp[b], 0), _at3(ki[b], 0), _at3(kd[b], 0), _at3(kp_pos[b], 0), _at3(kd_pos[b], 0)
     cb = comp[b]
     Jt, Jat = _m3(veh.J), _m3(rot.Ja)
     kbuf = np.zeros((4, xb.shape[0] + 1))
     xs = np.empty(xb.shape[0])
     w_sim = np.empty(n)
+    # the arrays the ticks write and read, out of their tuples once per block: numba reference-counts every
+    # array handed to an inlined helper, alone or inside a tuple, so per tick the helpers take scalars and
+    # tuples, and arrays only where they write (handing on the tuples each tick cost the loop about 15 %)
+    env, max_err, clipped = outs.envelope, outs.max_error, outs.clipped
+    rec_e, rec_q, rec_p, rec_w = outs.rec_e, outs.rec_q, outs.rec_p, outs.rec_w
+    J, A, A_pinv, mass, g, j_r = veh.J, veh.A, veh.A_pinv, veh.mass, veh.gravity, veh.j_r
+    alloc, ec = _actuator_t(cfg), _early_t(cfg)
+    rec_every = cfg.record_every
     for kk in range(nb):
         k = k0 + kk
         # R and W of the attitude once per tick, shared by the observation, the detector and the controller
         R, Wm = _RW_k(_at3(xb, X_ETA0), axt)
         q = _to_generalized_rw_t(model, xb, R, Wm, axt)
         ref = refs[kk, 0] if shared_ref else refs[kk, b]
-        _record_reference_k(b, k, ref, cfg, outs)
-        if _stopped_on_state_k(b, k, _finite12(q), Wm, cfg, outs):
+        recorded = rec_every > 0 and k % rec_every == 0
+        if recorded:
+            _record_reference_k(b, k // rec_every, ref, rec_p)
+        code, value = _state_verdict_k(_finite12(q), Wm, cfg.singular_tol)
+        if code != Status.COMPLETED:
+            _stop_k(b, k, code, value, e, outs)
             break
-        clip = _control_tick_k(k, n_ticks, q, ref, gb, xib, lwb, cb, cfg, veh, dirs, axt, w, e, v, R, Wm)
-        if _detect_tick_k(b, k, n_ticks, q, e, w, cfg, outs):
+        # the controller's tick (rotor speeds w, attitude error e, v; its state advanced); the last only measures
+        clip = False
+        if k < n_ticks:
+            _, clip = _control_rw_k(q, ref, kpb, kib, kdb, kppb, kdpb, xib, lwb, cb, cfg.h, mass, g, J, A_pinv, j_r,
+                                    dirs, axt, cfg.lo, cfg.hi, cfg.limit, alloc, w, e, v, R, Wm)
+        else:
+            e[0], e[1], e[2] = _attitude_error_t(q, ref, kppb, kdpb, mass, g, axt, R, Wm)
+        stop, code, value = _detect_tick_k(b, k, n_ticks, _at3(e, 0), cfg, ec, env, max_err)
+        if recorded and code != Status.DIVERGED:
+            _record_tick_k(b, k // rec_every, q, e, w, k < n_ticks, rec_e, rec_q, rec_w)
+        if stop:
+            _stop_k(b, k, code, value, e, outs)
             break
         if clip:
-            outs.clipped[b] += 1
+            clipped[b] += 1
         if rot.rotors:
-            if _advance_rotor_k(method, xb, w, hs, nsub, rot.ideal, veh.mass, veh.gravity, Jt, Jat, veh.A, veh.j_r,
-                                dirs, rot.tau_r, rot.u_max, axt, kbuf, xs, w_sim):
-                outs.clipped[b] += 1
+            if _advance_rotor_k(method, xb, w, hs, nsub, rot.ideal, mass, g, Jt, Jat, A, j_r, dirs, rot.tau_r,
+                                rot.u_max, axt, kbuf, xs, w_sim):
+                clipped[b] += 1
         else:
-            _advance_rw_into_k(method, model, xb, R, Wm, w, hs, nsub, veh.mass, veh.gravity, veh.J, veh.A, veh.j_r,
-                               dirs, axt)
+            _advance_rw_into_k(method, model, xb, R, Wm, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
 
 
 @njit(cache=True, error_model="numpy")

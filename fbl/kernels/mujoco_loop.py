@@ -26,10 +26,20 @@ from numba.core.cgutils import ir  # numba's own llvmlite IR module (the intrins
 from numba.extending import intrinsic
 
 from fbl.kernels.algebra import _at3, _det3_k
+from fbl.kernels.control import _control_rw_k
 from fbl.kernels.euler import _euler_k, _RW_k, _solve_W_k, _unwrap_near_k, _W_k
 from fbl.kernels.handover import LoopConfig, MujocoHandover, MujocoOutputs, Status
 from fbl.kernels.layout import Q_ETA, Q_ETA0, Q_ETA_DOT0, Q_P0, Q_P_DOT0, STATE_SIZE
-from fbl.kernels.loop import _control_tick_k, _detect_tick_k, _record_reference_k, _stopped_on_state_k
+from fbl.kernels.loop import (
+    _actuator_t,
+    _attitude_error_t,
+    _detect_tick_k,
+    _early_t,
+    _record_reference_k,
+    _record_tick_k,
+    _state_verdict_k,
+    _stop_k,
+)
 
 #: the columns of the per-thread table of addresses (``MujocoLoop.data``)
 D_DATA, D_QPOS, D_QVEL, D_CTRL, D_ACT, D_FORCE, D_WARN = range(7)
@@ -137,7 +147,13 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
     at the limit after the last step.
     ``mj`` the plant's :class:`~fbl.kernels.handover.MujocoHandover`.
     """
+    # the arrays the ticks write and read, out of their tuples once per block (see fbl.kernels.loop._member_ticks)
     clipped, diverged, sat_last = outs.clipped, outs.diverged, outs.sat_last
+    env, max_err = outs.envelope, outs.max_error
+    rec_e, rec_q, rec_p, rec_w = outs.rec_e, outs.rec_q, outs.rec_p, outs.rec_w
+    J, A_pinv, mass, g, j_r = veh.J, veh.A_pinv, veh.mass, veh.gravity, veh.j_r
+    alloc, ec = _actuator_t(cfg), _early_t(cfg)
+    rec_every = cfg.record_every
     kp, ki, kd, kp_pos, kd_pos = gains
     nstep = cfg.substeps
     (fns, m_addr, dtab, state, rows, spec, warn, nq, nv, nu, na, k_f, spin, lumped, set_act, force_limit,
@@ -161,7 +177,7 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
     q = np.empty(STATE_SIZE)
     wb = np.empty(warn.shape[0], np.int32)
     xib, lwb, qb = xi[b], last_w[b], qprev[b]
-    gb = (kp[b], ki[b], kd[b], kp_pos[b], kd_pos[b])
+    kpb, kib, kdb, kppb, kdpb = _at3(kp[b], 0), _at3(ki[b], 0), _at3(kd[b], 0), _at3(kp_pos[b], 0), _at3(kd_pos[b], 0)
     cb = comp[b]
     for kk in range(nb):
         k = k0 + kk
@@ -176,15 +192,29 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
         for i in range(STATE_SIZE):
             qb[i] = q[i]
         ref = refs[kk, 0] if shared_ref else refs[kk, b]
-        _record_reference_k(b, k, ref, cfg, outs)
+        recorded = rec_every > 0 and k % rec_every == 0
+        if recorded:
+            _record_reference_k(b, k // rec_every, ref, rec_p)
         if not _finite(q):
-            outs.status[b], outs.stop_tick[b] = Status.NON_FINITE, k
+            _stop_k(b, k, Status.NON_FINITE, np.nan, e, outs)
             break
         R, Wm = _RW_k(_at3(q, Q_ETA0), axt)
-        if _stopped_on_state_k(b, k, True, Wm, cfg, outs):
+        code, value = _state_verdict_k(True, Wm, cfg.singular_tol)
+        if code != Status.COMPLETED:
+            _stop_k(b, k, code, value, e, outs)
             break
-        clip = _control_tick_k(k, n_ticks, q, ref, gb, xib, lwb, cb, cfg, veh, dirs, axt, w, e, v, R, Wm)
-        if _detect_tick_k(b, k, n_ticks, q, e, w, cfg, outs):
+        # the controller's tick (rotor speeds w, attitude error e, v; its state advanced); the last only measures
+        clip = False
+        if k < n_ticks:
+            _, clip = _control_rw_k(q, ref, kpb, kib, kdb, kppb, kdpb, xib, lwb, cb, cfg.h, mass, g, J, A_pinv, j_r,
+                                    dirs, axt, cfg.lo, cfg.hi, cfg.limit, alloc, w, e, v, R, Wm)
+        else:
+            e[0], e[1], e[2] = _attitude_error_t(q, ref, kppb, kdpb, mass, g, axt, R, Wm)
+        stop, code, value = _detect_tick_k(b, k, n_ticks, _at3(e, 0), cfg, ec, env, max_err)
+        if recorded and code != Status.DIVERGED:
+            _record_tick_k(b, k // rec_every, q, e, w, k < n_ticks, rec_e, rec_q, rec_w)
+        if stop:
+            _stop_k(b, k, code, value, e, outs)
             break
         if clip:
             clipped[b] += 1

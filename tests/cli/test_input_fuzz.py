@@ -99,8 +99,10 @@ def _stub(*_a, **_k):
     raise _ReachedWork
 
 
+# where each command's work is looked up when it runs (a re-export such as fbl.analysis.margins.margins would
+# leave the command's own import unstubbed: test_stubs_stop_the_work checks that every stub is reached)
 _WORK = [("fbl.analysis.boundary", "simulated_boundary"), ("sweeps.robustness", "robustness_curve"),
-         ("sweeps.stability_map", "stability_dataset"), ("fbl.analysis.margins", "margins")]
+         ("sweeps.stability_map", "stability_dataset"), ("fbl.analysis.frequency_margins", "margins")]
 
 _NUMBERS = st.one_of(
     st.integers(-10**12, 10**12), st.floats(allow_nan=True, allow_infinity=True, width=64),
@@ -141,13 +143,27 @@ def _argv(command: str):
         lambda parts: [command, *_BASE[command], *[x for p in parts for x in p], "--no-files", "--quiet"])
 
 
-@pytest.mark.parametrize("command", sorted(_SCALAR))
-def test_random_option_values(command, monkeypatch, capsys):
+def _stub_the_work(monkeypatch) -> None:
     import importlib
-    import tracemalloc
 
     for module, name in _WORK:
         monkeypatch.setattr(importlib.import_module(module), name, _stub)
+
+
+@pytest.mark.parametrize("command", sorted(_SCALAR))
+def test_stubs_stop_the_work(command, monkeypatch):
+    """The base request of each command reaches its stub: the fuzz below stops every accepted request where
+    the work would begin, rather than running it."""
+    _stub_the_work(monkeypatch)
+    with pytest.raises(_ReachedWork):
+        main([command, *_BASE[command], "--no-files", "--quiet"])
+
+
+@pytest.mark.parametrize("command", sorted(_SCALAR))
+def test_random_option_values(command, monkeypatch, capsys):
+    import tracemalloc
+
+    _stub_the_work(monkeypatch)
 
     @OPTIONS
     @given(argv=_argv(command))

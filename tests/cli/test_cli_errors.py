@@ -142,13 +142,14 @@ def test_ctrl_c_exits_130_with_one_line(command, tmp_path, monkeypatch, capsys):
 
 
 def test_sigint_in_a_real_process_exits_130_without_traceback(tmp_path):
-    """SIGINT delivered to a running `fbl tilt` (simulated bisections at two tilts: tens of seconds of work; its
-    forty linearised boundaries alone now take about a second, so a SIGINT after 2 s could land after the work)."""
+    """SIGINT delivered to a running `fbl tilt`, 2 s after main starts: forty linearised boundaries (about a
+    second) and simulated bisections at sixteen tilts (about 7 s on the 2-core development machine; at two
+    tilts the whole command now ends in about 2 s, so the SIGINT could land after the work)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     code = "import sys; from fbl.cli import main; print('ready', flush=True); sys.exit(main())"
     tilts = [str(t) for t in range(0, 80, 2)]
     proc = subprocess.Popen([sys.executable, "-c", code, "tilt", "--no-files", "--tilts", *tilts,
-                             "--simulate", "10", "20"],
+                             "--simulate", *[str(t) for t in range(0, 80, 5)]],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
     assert proc.stdout.readline() == "ready\n"  # main is running from here on: a SIGINT lands inside it
     time.sleep(2.0)

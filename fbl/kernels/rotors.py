@@ -15,7 +15,7 @@ from numba import njit
 from fbl.kernels.algebra import _add3, _at3, _cross_k, _mv3, _solve3_k, _sub3
 from fbl.kernels.dynamics import _wrench_k
 from fbl.kernels.euler import _RW_k, _solve_W_k
-from fbl.kernels.integrate import _A_ALL, _B_ALL
+from fbl.kernels.integrate import _A_ALL, _B_ALL, _S_ALL
 from fbl.kernels.layout import X_ETA0, X_OMEGA0, X_P0, X_ROTOR0, X_V0
 
 
@@ -74,13 +74,13 @@ def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: 
 def _advance_rotor_k(method: int, xb: np.ndarray, w: np.ndarray, h: float, nsub: int, ideal: bool, mass: float,
                      g: float, Jt, Jat, A: np.ndarray, j_r: float, dirs: np.ndarray, tau_r: float, u_max: float,
                      axt, k: np.ndarray, xs: np.ndarray, w_sim: np.ndarray) -> bool:
-    """``nsub`` explicit Runge-Kutta steps of size h (method ``method``, the tableau of
-    :data:`fbl.kernels.integrate.TABLEAUS` with all four padded stages evaluated) of one member xb (12 + n,), in
-    place, rotor commands w held;
+    """``nsub`` explicit Runge-Kutta steps of size h (method ``method``: the tableau of
+    :data:`fbl.kernels.integrate.TABLEAUS`, its ``STAGES`` stages, zero coefficients skipped, as
+    :func:`fbl.kernels.integrate._rk_t` takes them) of one member xb (12 + n,), in place, rotor commands w held;
     returns whether a servo torque hit ``u_max`` at some stage.  ``Jt``, ``Jat`` are J and the airframe's J_a as
     row tuples; ``k`` (4, 13 + n), ``xs`` (12 + n,), ``w_sim`` (n,) scratch."""
     a_rows, b = _A_ALL[method], _B_ALL[method]
-    s = len(b)
+    s = _S_ALL[method]
     m = xb.shape[0]
     saturated = False
     for _ in range(nsub):
@@ -88,7 +88,8 @@ def _advance_rotor_k(method: int, xb: np.ndarray, w: np.ndarray, h: float, nsub:
             for j in range(m):
                 acc = xb[j]
                 for r in range(st):
-                    acc += h * a_rows[st][r] * k[r, j]
+                    if a_rows[st][r] != 0.0:
+                        acc += h * a_rows[st][r] * k[r, j]
                 xs[j] = acc
             k[st, m] = 0.0
             _rhs_rotor_k(xs, w, ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max, axt, w_sim, k[st])

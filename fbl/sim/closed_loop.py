@@ -442,6 +442,11 @@ def fly(plant: Plant, controller: Controller, trajectory: Trajectory, duration: 
     return res
 
 
+#: the kernels' status codes as plain ints: their words, and those of runs that flew their horizon
+_LABEL_OF_CODE = {int(c): c.label for c in Status}
+_COMPLETED_CODES = (int(Status.COMPLETED), int(Status.EARLY))
+
+
 def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_ticks: int, q0: np.ndarray,
                detector: DetectorSettings, progress: Progress | None, record_every: int = 0,
                mujoco: bool = False) -> FlightResult:
@@ -452,11 +457,12 @@ def _fly_fused(plant: Plant, controller: Controller, trajectory: Trajectory, n_t
     h, seq = controller.period, controller.sequence
     code = out["status"]
     t_end = out["stop_tick"] * h
-    status = [Status(int(c)).label for c in code]
+    codes = code.tolist()  # plain ints: an IntEnum compared with numpy integers costs microseconds a member
+    status = [_LABEL_OF_CODE[c] for c in codes]
     q_stop = out["q_stop"] if mujoco else plant.observe()
-    reason = ["" if c in (Status.COMPLETED, Status.EARLY) else
-              _reason(Status(int(c)), t_end[i], seq, q_stop[i, Q_ETA0 + 1], out["stop_value"][i], detector.error_bound)
-              for i, c in enumerate(code)]
+    reason = ["" if c in _COMPLETED_CODES else
+              _reason(Status(c), t_end[i], seq, q_stop[i, Q_ETA0 + 1], out["stop_value"][i], detector.error_bound)
+              for i, c in enumerate(codes)]
     early = code == Status.EARLY
     diverged = (code != Status.COMPLETED) & ~early
     verdict, sigma = judge(out["envelope"], out["tpw"] * h, diverged, detector)

@@ -172,7 +172,8 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
     w_sim = np.empty(n)
     # the arrays the ticks write and read, out of their tuples once per block: numba reference-counts every
     # array handed to an inlined helper, alone or inside a tuple, so per tick the helpers take scalars and
-    # tuples, and arrays only where they write (handing on the tuples each tick cost the loop about 15 %)
+    # tuples, and arrays only where they write (handing on the tuples each tick cost the loop about 15 %); so
+    # the controller-and-detector tick below is written out here and in fbl.kernels.mujoco_loop, not one helper
     env, max_err, clipped = outs.envelope, outs.max_error, outs.clipped
     rec_e, rec_q, rec_p, rec_w = outs.rec_e, outs.rec_q, outs.rec_p, outs.rec_w
     J, A, A_pinv, mass, g, j_r = veh.J, veh.A, veh.A_pinv, veh.mass, veh.gravity, veh.j_r

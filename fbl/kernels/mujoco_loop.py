@@ -147,7 +147,8 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
     at the limit after the last step.
     ``mj`` the plant's :class:`~fbl.kernels.handover.MujocoHandover`.
     """
-    # the arrays the ticks write and read, out of their tuples once per block (see fbl.kernels.loop._member_ticks)
+    # the arrays the ticks write and read, out of their tuples once per block, and the controller-and-detector
+    # tick written out as in fbl.kernels.loop._member_ticks (an array handed to an inlined helper costs per tick)
     clipped, diverged, sat_last = outs.clipped, outs.diverged, outs.sat_last
     env, max_err = outs.envelope, outs.max_error
     rec_e, rec_q, rec_p, rec_w = outs.rec_e, outs.rec_q, outs.rec_p, outs.rec_w

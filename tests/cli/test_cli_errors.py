@@ -146,7 +146,11 @@ def test_sigint_in_a_real_process_exits_130_without_traceback(tmp_path):
     second) and simulated bisections at sixteen tilts (about 7 s on the 2-core development machine; at two
     tilts the whole command now ends in about 2 s, so the SIGINT could land after the work)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    code = "import sys; from fbl.cli import main; print('ready', flush=True); sys.exit(main())"
+    # SIGINT at its default in the child, as a shell starts a command: a child inherits an ignored SIGINT, and
+    # in the whole suite this test runner's process has it ignored by the time this test runs (SIG_IGN, seen
+    # in CI: the child then flew its whole work and exited 0)
+    code = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "from fbl.cli import main; print('ready', flush=True); sys.exit(main())")
     tilts = [str(t) for t in range(0, 80, 2)]
     proc = subprocess.Popen([sys.executable, "-c", code, "tilt", "--no-files", "--tilts", *tilts,
                              "--simulate", *[str(t) for t in range(0, 80, 5)]],

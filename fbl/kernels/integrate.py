@@ -151,13 +151,23 @@ def _advance_staged_b(method: int, model: int, x0: np.ndarray, U: np.ndarray, h:
     X = np.empty((C, B, 12))
     axt = (ax[0], ax[1], ax[2])
     Jm = _m3(J)
+    # the rotors' wrench (T, M, h_r) at each stage of each step, once: the input is every member's
+    wrench = np.empty((C, 4, 7))
+    for st in range(C):
+        for i in range(ns):
+            T, M, h_r = _rotor_wrench_k(U[st, i], A, j_r, dirs)
+            wrench[st, i, 0] = T
+            for j in range(3):
+                wrench[st, i, 1 + j] = M[j]
+                wrench[st, i, 4 + j] = h_r[j]
     for m in range(B):
         s = _load12(x0[m])
         for st in range(C):
-            w0 = _rotor_wrench_k(U[st, 0], A, j_r, dirs)
-            w1 = _rotor_wrench_k(U[st, 1], A, j_r, dirs) if ns > 1 else w0
-            w2 = _rotor_wrench_k(U[st, 2], A, j_r, dirs) if ns > 2 else w0
-            w3 = _rotor_wrench_k(U[st, 3], A, j_r, dirs) if ns > 3 else w0
+            wr = wrench[st]
+            w0 = (wr[0, 0], _at3(wr[0], 1), _at3(wr[0], 4))
+            w1 = (wr[1, 0], _at3(wr[1], 1), _at3(wr[1], 4)) if ns > 1 else w0
+            w2 = (wr[2, 0], _at3(wr[2], 1), _at3(wr[2], 4)) if ns > 2 else w0
+            w3 = (wr[3, 0], _at3(wr[3], 1), _at3(wr[3], 4)) if ns > 3 else w0
             R, Wm = _RW_k(_at3(s, X_ETA0), axt)
             s = _rk_t(method, model, s, R, Wm, (w0, w1, w2, w3), h, mass, g, Jm, axt)
             _store12(X[st, m], s)

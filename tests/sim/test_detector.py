@@ -261,3 +261,21 @@ def test_the_old_module_name_is_the_detector():
 
     assert stability.DetectorSettings is detector.DetectorSettings and stability.judge is detector.judge
     assert set(stability.__all__) == set(detector.__all__)
+
+
+def test_the_compiled_fit_is_an_independent_least_squares_slope():
+    """growth_rate (fbl.kernels.detector._log_fit_k) is the least-squares slope of log(envelope) against the
+    windows' mid times over the fitted windows (the last half, at least 3), as np.polyfit computes it: they
+    differ only by rounding, a few ulp of the log-envelope's range over the fitted time span."""
+    rng = np.random.default_rng(11)
+    window = 0.5
+    for n in (3, 4, 9, 40, 129, 300):
+        env = np.exp(rng.uniform(-0.2, 0.2) * np.arange(n) * window + 0.3 * rng.standard_normal((3, n)))
+        sigma = growth_rate(env, window, 0.5)
+        start = min(int(np.floor(0.5 * n)), max(n - 3, 0))
+        t = (np.arange(start, n) + 0.5) * window
+        for i in range(3):
+            y = np.log(env[i, start:])
+            ref = np.polyfit(t, y, 1)[0]
+            scale = np.ptp(y) / np.ptp(t)  # the slope's natural size: rounding is relative to it
+            assert abs(sigma[i] - ref) <= 1e-12 * max(scale, abs(ref)), (n, i, sigma[i], ref)

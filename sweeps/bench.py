@@ -514,7 +514,7 @@ def bench_floquet(vehicle, rate: float = 1000.0, radius: float = 0.2, peak_tilt_
     from trajectories.registry import TrajectorySpec
 
     ref = TrajectorySpec(name="lissajous", radius=radius, peak_tilt=peak_tilt_deg).build()
-    settings = LoopSettings(vehicle, "analytic", rate)
+    settings = LoopSettings.of(vehicle, rate=rate)
     P = period_ticks(ref, rate)
     groups = [Group(ref, c, np.array([400.0]), np.array([40.0])) for c in ("el", "cel")]  # type: ignore[arg-type]
     t0 = time.perf_counter()

@@ -94,7 +94,7 @@ def tilt_study(vehicle: Vehicle, tilt_deg: np.ndarray, radius: float = 5.0, clim
     check_tilts("simulate_at", simulate_at, vehicle)
     check_positive("radius", radius)
     plant = default_linear_plant(vehicle) if plant is None else plant
-    settings = LoopSettings(vehicle, plant=plant, rate=rate)
+    settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate)
     W = helix_rate_for_tilt(np.radians(tilt_deg), radius, vehicle.gravity)
 
     named = list(comps) + ([el_inertia_error, el_coriolis_error] if decompose else [])

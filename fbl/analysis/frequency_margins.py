@@ -240,8 +240,9 @@ def _engine_torque_loop(vehicle: Vehicle, compensation: str | Compensation, gain
                         allocation: str) -> TorqueLoop:
     """:func:`torque_loop`: one cell of the batched engine (:func:`linear_engine.torque_jacobians`)."""
     kp, ki, kd, kp_pos, kd_pos, r = single_gain_set(gains)
-    settings = LoopSettings(vehicle, plant, rate, plant_step, integrator, sequence, allocation, controller_vehicle,
-                            yaw_ratio=r)
+    settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
+                               sequence=sequence, allocation=allocation, controller_vehicle=controller_vehicle,
+                               yaw_ratio=r)
     group = Group(cast(TabulatedTrajectory, trajectory), compensation, np.array([kp]), np.array([kd]), kp_pos, kd_pos)
     tj = torque_jacobians(settings, group, ki, eps_torque, newton_steps)
     if not tj.residual < 1e-8:

@@ -45,8 +45,10 @@ from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_choice
 from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, Q_P, Q_P_DOT, REF_P, REF_PSI, REF_PSI_DDOT, REF_PSI_DOT, REF_V
 from fbl.sim.closed_loop import initial_state
+from fbl.sim.setup import FlightSetup
 from plants import make_plant
 from trajectories.reference import Reference, Trajectory, trajectory_name
+from trajectories.shapes import Hover
 
 __all__ = ["BatchTick", "stencil_points", "stencil_jacobians", "relative_residual", "flatness_guess", "NEWTON_TOL",
            "LAG_BASE", "STATUS_OF_CODE", "single_gain_set", "LINEAR_PLANTS", "LoopSettings",
@@ -135,46 +137,100 @@ _RESIDUAL_TOL = 1e-10
 
 @dataclass(frozen=True)
 class LoopSettings:
-    """What every cell shares: the vehicle, the plant and the timing of the sampled loop.
+    """What every cell shares: a :class:`~fbl.sim.setup.FlightSetup` (the vehicle, the plant and the timing of the
+    sampled loop), the controller's model of the vehicle and the yaw loop's ratio.
+
+    The setup is the one a flight of the same loop flies, so the engine and :func:`fbl.sim.setup.fly_gains` read the
+    same plant, rate, integrator, sequence and allocation (``auto`` resolved as in a flight).  Its trajectory,
+    duration, start, kick and detector are not read: each :class:`Group` carries its reference.  Build one from
+    loose fields with :meth:`of`.
 
     Parameters
     ----------
-    vehicle : Vehicle
-        The plant's vehicle (and the controller's model unless ``controller_vehicle`` is given).
-    plant : {"analytic", "analytic-rotors"}, default "analytic"
-        The plant linearised (:data:`LINEAR_PLANTS`).
-    rate : float, default 1000
-        Control rate [Hz] (zero-order hold).
-    plant_step : float, default 1e-3
-        The plant's integration step [s].
-    integrator : str, default "rk4"
-        The plant's fixed-step method.
-    sequence : str, default "ZYX"
-        Euler sequence (first rotation about z on a turning reference: :func:`check_relative_equilibrium`).
-    allocation : str, default "auto"
-        The controller's allocation (``auto``: resolved for the plant as in a flight).
+    setup : FlightSetup
+        The plant flown (:attr:`FlightSetup.plant_name` one of :data:`LINEAR_PLANTS`), its vehicle and timing.
     controller_vehicle : Vehicle, optional
-        The vehicle the controller believes in, when it is not ``vehicle`` (model error).
+        The vehicle the controller believes in, when it is not the setup's (model error).
     yaw_ratio : float, default 1
         The yaw loop's bandwidth relative to roll and pitch, r > 0: the yaw axis (eta_3) flies ``r^2 K_p``,
         ``r K_d`` and ``r^3 K_i`` (:func:`fbl.control.controller.yaw_scaled`); a cell's K_p, K_d and K_i are
         those of roll and pitch.  1: the same gains on every axis.
     """
 
-    vehicle: Vehicle
-    plant: str = "analytic"
-    rate: float = 1000.0
-    plant_step: float = 1e-3
-    integrator: str = "rk4"
-    sequence: str = kin.DEFAULT_SEQUENCE
-    allocation: str = "auto"
+    setup: FlightSetup
     controller_vehicle: Vehicle | None = None
     yaw_ratio: float = 1.0
 
     def __post_init__(self) -> None:
-        check_choice("plant", self.plant, LINEAR_PLANTS)
+        if not isinstance(self.setup, FlightSetup):
+            raise ParameterError("setup", self.setup, "a fbl.sim.setup.FlightSetup (LoopSettings.of builds one from "
+                                 "a vehicle and loose fields)")
+        check_choice("plant", self.setup.plant_name, LINEAR_PLANTS)
         object.__setattr__(self, "yaw_ratio", check_yaw_ratio(self.yaw_ratio))
-        object.__setattr__(self, "sequence", kin.check_sequence(self.sequence))
+        object.__setattr__(self, "setup", replace(self.setup, sequence=kin.check_sequence(self.setup.sequence)))
+
+    @classmethod
+    def of(cls, vehicle: Vehicle | str, *, controller_vehicle: Vehicle | None = None, yaw_ratio: float = 1.0,
+           **setup: object) -> LoopSettings:
+        """The settings of ``vehicle`` with the :class:`~fbl.sim.setup.FlightSetup` fields ``setup``
+        (``plant_name``, ``rate`` [Hz], ``plant_step`` [s], ``integrator``, ``sequence``, ``allocation``; their
+        defaults are the setup's), on a hover reference that the engine does not read.
+
+        Parameters
+        ----------
+        vehicle : Vehicle or str
+            The plant's vehicle (a preset name or a vehicle .toml file is loaded).
+        controller_vehicle : Vehicle, optional
+            The controller's model of the vehicle, when it is not ``vehicle``.
+        yaw_ratio : float, default 1
+            The yaw loop's ratio (see the class).
+        **setup
+            Fields of the :class:`~fbl.sim.setup.FlightSetup`, each checked there.
+
+        Returns
+        -------
+        LoopSettings
+        """
+        return cls(FlightSetup(vehicle, Hover(), **setup), controller_vehicle, yaw_ratio)  # type: ignore[arg-type]
+
+    @property
+    def vehicle(self) -> Vehicle:
+        """The plant's vehicle (and the controller's model unless :attr:`controller_vehicle` is given)."""
+        return self.setup.vehicle
+
+    @property
+    def plant(self) -> str:
+        """The plant linearised (one of :data:`LINEAR_PLANTS`)."""
+        return self.setup.plant_name
+
+    @property
+    def rate(self) -> float:
+        """Control rate [Hz] (zero-order hold)."""
+        return float(self.setup.rate)
+
+    @property
+    def plant_step(self) -> float:
+        """The plant's integration step [s]."""
+        return float(self.setup.plant_step)
+
+    @property
+    def integrator(self) -> str:
+        """The plant's fixed-step method."""
+        return self.setup.integrator
+
+    @property
+    def sequence(self) -> str:
+        """Euler sequence (first rotation about z on a turning reference: :func:`check_relative_equilibrium`)."""
+        return self.setup.sequence
+
+    @property
+    def allocation(self) -> str:
+        """The controller's allocation as the setup gives it (``auto``: resolved for the plant as in a flight)."""
+        return self.setup.allocation
+
+    def with_allocation(self, allocation: str) -> LoopSettings:
+        """The same settings with another allocation."""
+        return replace(self, setup=replace(self.setup, allocation=allocation))
 
     @property
     def rotor_states(self) -> bool:
@@ -686,7 +742,7 @@ def linearize_groups(settings: LoopSettings, groups: Sequence[Group], newton_ste
         # the motor-lag lead (gain 1/gamma, up to ~70) clips every rotor at the flatness guess (hover speeds), where
         # Newton's Jacobian is singular; the relative equilibrium is that of the allocation without the lead (at it
         # the model speeds equal the commanded ones and the lead does nothing), so Newton starts there
-        y0, _ = _newton(replace(settings, allocation=LAG_BASE[settings.allocation]), cells, first, y0,
+        y0, _ = _newton(settings.with_allocation(LAG_BASE[settings.allocation]), cells, first, y0,
                         ki_a[first], newton_steps)
     y_rep, _ = _newton(settings, cells, first, y0, ki_a[first], newton_steps)
     axis = _ki_axes(settings)  # each axis's K_i per unit of the cell's K_i (yaw: r^3)

@@ -192,7 +192,8 @@ def el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray | float,
     radius = float(radius)
     if not (np.isfinite(radius) and radius > 0):
         raise ParameterError("radius", radius, "a helix radius > 0 m")
-    settings = LoopSettings(vehicle, plant, rate, plant_step, integrator, sequence, allocation, yaw_ratio=yaw_ratio)
+    settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
+                               sequence=sequence, allocation=allocation, yaw_ratio=yaw_ratio)
     W = helix_rate_for_tilt(np.radians(tilts), radius, vehicle.gravity)
     groups = [Group(Helix(radius, float(w), climb), c, kp_a.ravel(), kd_a.ravel(), kp_pos, kd_pos)
               for w in W for c in COMPS]
@@ -249,7 +250,8 @@ def periodic_el_penalty(vehicle: Vehicle, kp: float, kd: float, trajectory: str 
     if np.any(tilts <= 0):
         raise ParameterError("peak_tilt_deg", float(tilts[tilts <= 0][0]), "peak tilts in (0, 90) deg (a path "
                              "that moves; at 0 it is hover: fbl.analysis.penalty.el_penalty)")
-    settings = LoopSettings(vehicle, plant, rate, plant_step, integrator, sequence, allocation, yaw_ratio=yaw_ratio)
+    settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
+                               sequence=sequence, allocation=allocation, yaw_ratio=yaw_ratio)
     ki = np.zeros((tilts.size, 1, len(COMPS)))
     status = np.empty((tilts.size, 1, len(COMPS)), dtype=object)
     for t, tilt in enumerate(tilts):

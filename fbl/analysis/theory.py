@@ -413,7 +413,8 @@ def closed_loop_linearization(vehicle: Vehicle, compensation: str | Compensation
     ClosedLoopLinearization
     """
     kp, ki, kd, kp_pos, kd_pos, r = single_gain_set(gains)
-    settings = LoopSettings(vehicle, "analytic", rate, plant_step, integrator, sequence, yaw_ratio=r)
+    settings = LoopSettings.of(vehicle, rate=rate, plant_step=plant_step, integrator=integrator, sequence=sequence,
+                               yaw_ratio=r)
     lin = linearize_groups(settings, [Group(cast(TabulatedTrajectory, trajectory), compensation, np.array([kp]),
                                             np.array([kd]), kp_pos, kd_pos)], newton_steps)
     A = lin.jacobian(ki)[0]
@@ -480,8 +481,9 @@ def linear_boundary(vehicle: Vehicle, compensation: str, trajectory: TabulatedTr
         K_i [1/s^3].
     """
     routh_hurwitz_boundary(kp, kd)  # the gains' checks
-    settings = LoopSettings(vehicle, plant, rate, plant_step, integrator, sequence, allocation, controller_vehicle,
-                            yaw_ratio)
+    settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
+                               sequence=sequence, allocation=allocation, controller_vehicle=controller_vehicle,
+                               yaw_ratio=yaw_ratio)
     lin = linearize_groups(settings, [Group(trajectory, compensation, np.array([float(kp)]), np.array([float(kd)]),
                                             float(kp_pos), float(kd_pos))])
     return float(ki_boundaries(lin, rtol).ki[0])

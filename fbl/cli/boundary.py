@@ -13,7 +13,7 @@ Parse -> :class:`BoundarySpec` -> :func:`run`.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -213,8 +213,7 @@ def linearized_theory(setup: Any, comp: str, kp: float, kd: float, kp_pos: float
                                                        allocation=setup.allocation, yaw_ratio=yaw_ratio)
         else:
             out["linearized_method"] = "floquet"
-            settings = LoopSettings(setup.vehicle, lin_plant, setup.rate, setup.plant_step, setup.integrator,
-                                    setup.sequence, setup.allocation, yaw_ratio=yaw_ratio)
+            settings = LoopSettings(replace(setup, plant_name=lin_plant), yaw_ratio=yaw_ratio)
             kpkd = kp * kd
             bracket = (0.8 * simulated / kpkd, 1.25 * simulated / kpkd) if simulated > 0 else (0.05, 1.2)
             fb = periodic_boundary(settings, reference, comp, kp, kd, kp_pos, kd_pos, bracket=bracket)

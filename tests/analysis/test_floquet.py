@@ -82,7 +82,7 @@ CASES = [("paper-x", "analytic", 30.0), ("x500", "analytic-rotors", 20.0)]
 def test_a_helix_is_a_periodic_orbit_whose_monodromy_is_the_relative_equilibrium_jacobian_to_the_power_p(
         vehicle, plant, tilt):
     v = preset(vehicle)
-    s = LoopSettings(v, plant)
+    s = LoopSettings.of(v, plant_name=plant)
     tr = Helix(5.0, float(helix_rate_for_tilt(np.radians(tilt), 5.0)), 0.5)
     kp, kd = (np.array([400.0, 1000.0]), np.array([40.0, 60.0])) if vehicle == "paper-x" else \
         (np.array([150.0, 300.0]), np.array([25.0, 35.0]))
@@ -115,8 +115,8 @@ def test_on_a_figure_eight_the_floquet_boundary_is_the_simulated_one():
     peak = np.degrees(np.max(np.arctan2(np.hypot(a[:, 0], a[:, 1]), v.gravity + a[:, 2])))
     assert 9.5 < peak < 11.0
     kp, kd = np.array([400.0]), np.array([40.0])
-    fb = floquet_boundaries(LoopSettings(v, "analytic"), [Group(tr, "el", kp, kd), Group(tr, "cel", kp, kd)], P,
-                            rtol=1e-3)
+    fb = floquet_boundaries(LoopSettings.of(v, plant_name="analytic"),
+                            [Group(tr, "el", kp, kd), Group(tr, "cel", kp, kd)], P, rtol=1e-3)
     assert list(fb.status) == ["ok", "ok"]
     for c, comp in enumerate(("el", "cel")):
         setup = FlightSetup(v, tr, duration=8.0, plant_name="analytic", kick=(2e-4, 2e-4, 2e-4))
@@ -128,7 +128,7 @@ def test_on_a_figure_eight_the_floquet_boundary_is_the_simulated_one():
 
 def test_as_the_figure_eight_shrinks_el_penalty_goes_to_zero():
     v = preset("paper-x")
-    s = LoopSettings(v, "analytic")
+    s = LoopSettings.of(v, plant_name="analytic")
     kp, kd = np.array([400.0]), np.array([40.0])
     hover = ki_boundaries(linearize_groups(s, [Group(Hover(), "cel", kp, kd)]), rtol=1e-4).ki[0]
     P = 500

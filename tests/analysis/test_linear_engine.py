@@ -16,6 +16,7 @@ from fbl.analysis import theory
 from fbl.analysis.linear_engine import (
     STATUS_NO_STABLE,
     STATUS_OK,
+    BatchTick,
     Group,
     LoopSettings,
     ki_boundaries,
@@ -23,6 +24,7 @@ from fbl.analysis.linear_engine import (
 )
 from fbl.control.controller import Gains
 from fbl.dynamics.presets import preset
+from fbl.errors import ParameterError
 from trajectories.shapes import Helix, Hover
 
 RTOL = 1e-4  # the bisection tolerance of both searches
@@ -59,7 +61,7 @@ def test_boundary_equals_per_ki_linearisation(name, comp, tilt, kp, kd, seq):
     """Both searches bracket the same crossing to a relative width <= RTOL, so their midpoints differ by <= RTOL."""
     veh = preset(name)
     traj = _helix(tilt)
-    lin = linearize_groups(LoopSettings(veh, sequence=seq), [Group(traj, comp, [kp], [kd])])
+    lin = linearize_groups(LoopSettings.of(veh, sequence=seq), [Group(traj, comp, [kp], [kd])])
     b = ki_boundaries(lin, RTOL)
     assert b.status[0] == STATUS_OK
     ref = _per_ki_boundary(veh, comp, traj, kp, kd, seq)
@@ -75,7 +77,7 @@ def test_equilibrium_independent_of_attitude_gains(plant):
     kp = np.geomspace(30.0, 3000.0, 7)
     kd = np.geomspace(3.0, 150.0, 7)[::-1]
     groups = [Group(_helix(t), c, kp, kd) for t in (0.0, 30.0) for c in ("el", "cel")]
-    lin = linearize_groups(LoopSettings(veh, plant=plant), groups)
+    lin = linearize_groups(LoopSettings.of(veh, plant_name=plant), groups)
     assert np.all(lin.residual < 1e-10), lin.residual
 
 
@@ -87,7 +89,7 @@ def test_jacobian_affine_in_ki():
     veh = preset("paper-x")
     traj = _helix(27.0)
     kp, kd, ki = 400.0, 40.0, 0.3 * 16000.0
-    lin = linearize_groups(LoopSettings(veh), [Group(traj, "el", [kp], [kd])])
+    lin = linearize_groups(LoopSettings.of(veh), [Group(traj, "el", [kp], [kd])])
     ref = theory.closed_loop_linearization(veh, "el", Gains(kp=kp, ki=ki, kd=kd), traj).sys.A
     np.testing.assert_allclose(lin.jacobian(ki)[0], ref, rtol=1e-6, atol=1e-6)
 
@@ -97,10 +99,11 @@ def test_chunking_is_bit_identical_and_cells_alone_agree():
     a cell linearised alone (its own Newton solve instead of its group's) agrees to the search tolerance."""
     veh = preset("paper-x")
     groups = [Group(_helix(30.0), c, [200.0, 900.0, 400.0], [50.0, 30.0, 40.0]) for c in ("el", "cel")]
-    whole = ki_boundaries(linearize_groups(LoopSettings(veh), groups)).ki
-    pieces = ki_boundaries(linearize_groups(LoopSettings(veh), groups, chunk=1)).ki
+    whole = ki_boundaries(linearize_groups(LoopSettings.of(veh), groups)).ki
+    pieces = ki_boundaries(linearize_groups(LoopSettings.of(veh), groups, chunk=1)).ki
     assert whole.tolist() == pieces.tolist()
-    alone = [ki_boundaries(linearize_groups(LoopSettings(veh), [Group(g.trajectory, g.compensation, [p], [d])])).ki[0]
+    settings = LoopSettings.of(veh)
+    alone = [ki_boundaries(linearize_groups(settings, [Group(g.trajectory, g.compensation, [p], [d])])).ki[0]
              for g in groups for p, d in zip(g.kp, g.kd, strict=True)]
     np.testing.assert_allclose(whole, alone, rtol=RTOL)
 
@@ -111,7 +114,8 @@ def test_hover_is_the_sampled_axis_boundary_for_both_compensations():
     within the two bisections' tolerances."""
     veh = preset("paper-x")
     for kp, kd in ((400.0, 40.0), (900.0, 20.0), (100.0, 80.0)):
-        b = ki_boundaries(linearize_groups(LoopSettings(veh), [Group(Hover(), c, [kp], [kd]) for c in ("el", "cel")]))
+        groups = [Group(Hover(), c, [kp], [kd]) for c in ("el", "cel")]
+        b = ki_boundaries(linearize_groups(LoopSettings.of(veh), groups))
         assert b.ki[0] == b.ki[1]
         assert b.ki[0] == pytest.approx(theory.sampled_boundary(kp, kd, 1000.0), rel=RTOL + 1e-6)
 
@@ -119,7 +123,7 @@ def test_hover_is_the_sampled_axis_boundary_for_both_compensations():
 def test_helix_at_zero_tilt_is_hover():
     """A helix of rate 0 is a vertical climb at constant speed: the same loop as hover, the same boundary."""
     veh = preset("hexa")
-    b = ki_boundaries(linearize_groups(LoopSettings(veh), [Group(Hover(), "el", [500.0], [30.0]),
+    b = ki_boundaries(linearize_groups(LoopSettings.of(veh), [Group(Hover(), "el", [500.0], [30.0]),
                                                           Group(_helix(0.0), "el", [500.0], [30.0])]))
     assert b.ki[0] == pytest.approx(b.ki[1], rel=RTOL)
 
@@ -129,7 +133,7 @@ def test_no_stable_ki_is_a_named_result_and_true():
     that the bottom of the search is unstable."""
     veh = preset("paper-x")
     traj = _helix(27.0)
-    b = ki_boundaries(linearize_groups(LoopSettings(veh), [Group(traj, "el", [2500.0], [8.0])]))
+    b = ki_boundaries(linearize_groups(LoopSettings.of(veh), [Group(traj, "el", [2500.0], [8.0])]))
     assert b.status[0] == STATUS_NO_STABLE and b.ki[0] == 0.0
     g = Gains(kp=2500.0, ki=1e-4 * 2500.0 * 8.0, kd=8.0)
     assert not theory.closed_loop_linearization(veh, "el", g, traj).stable
@@ -140,6 +144,34 @@ def test_lagged_motor_lowers_the_boundary_below_the_continuous_limit():
     hover boundary with the lag must lie below the ideal motor's and fall as tau grows."""
     veh = preset("paper-x")
     taus = (0.0, 0.01, 0.02, 0.04)
-    ki = [ki_boundaries(linearize_groups(LoopSettings(veh.replace(motor_time_constant=t), plant="analytic-rotors"),
+    ki = [ki_boundaries(linearize_groups(LoopSettings.of(veh.replace(motor_time_constant=t),
+                                                         plant_name="analytic-rotors"),
                                          [Group(Hover(), "cel", [400.0], [40.0])])).ki[0] for t in taus]
     assert all(a > b for a, b in zip(ki, ki[1:], strict=False)), ki
+
+
+def test_loop_settings_are_a_flight_setup_and_repeat_none_of_its_fields():
+    """The engine reads the setup a flight flies: no field of LoopSettings repeats one of FlightSetup's, the setup's
+    allocation ("auto") resolves as in the flight, and LoopSettings.of gives the same linearisation bit for bit."""
+    from dataclasses import fields
+
+    from fbl.sim.setup import FlightSetup
+    from trajectories.shapes import Helix
+
+    assert not {f.name for f in fields(LoopSettings)} & {f.name for f in fields(FlightSetup)}
+    veh = preset("crazyflie")
+    traj = Helix(1.0, 1.5, 0.0)
+    setup = FlightSetup(veh, traj, plant_name="analytic-rotors", rate=500.0)
+    groups = [Group(traj, "el", [81.0], [14.6])]
+    a = linearize_groups(LoopSettings(setup), groups)
+    b = linearize_groups(LoopSettings.of(veh, plant_name="analytic-rotors", rate=500.0), groups)
+    assert np.array_equal(a.jacobian(100.0), b.jacobian(100.0))
+    tick = BatchTick(LoopSettings(setup), traj.tabulate(np.array([0.0]))[0], traj.tabulate(np.array([2e-3]))[0],
+                     ["el"], np.array([81.0]), np.array([0.0]), np.array([14.6]), np.array([1.0]), np.array([2.0]))
+    flown = setup.make_controller(Gains(kp=81.0, kd=14.6), "el")
+    flown.match_plant(setup.make_plant(1))
+    assert tick.controller.allocation_mode == flown.allocation_mode == setup.allocation_mode == "reaction"
+    with pytest.raises(ParameterError, match="plant"):
+        LoopSettings(FlightSetup(veh, traj, plant_name="mujoco"))
+    with pytest.raises(ParameterError, match="rate"):
+        LoopSettings.of(veh, rate=-1.0)

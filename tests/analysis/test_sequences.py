@@ -52,7 +52,7 @@ def test_body_axis_map_is_the_permutation_to_body_axes() -> None:
 
 def _hover_boundaries(vehicle, seq: str) -> np.ndarray:
     """Linearised K_i boundaries [E-L, c-E-L] at hover on the N-E plant (the batched engine)."""
-    settings = LoopSettings(vehicle, sequence=seq)
+    settings = LoopSettings.of(vehicle, sequence=seq)
     groups = [Group(Hover(), c, np.array([KP]), np.array([KD])) for c in ("el", "cel")]
     lin = linearize_groups(settings, groups)
     return ki_boundaries(lin, rtol=1e-6).ki
@@ -157,7 +157,7 @@ def test_helix_el_boundary_equals_the_body_axis_el_written_here(paper_x, seq: st
 
     helix = Helix(5.0, float(helix_rate_for_tilt(np.radians(20.0), 5.0, paper_x.gravity)), 0.5)
     groups = [Group(helix, c, np.array([KP]), np.array([KD])) for c in ("el", _body_axis_el, "cel")]
-    ki = ki_boundaries(linearize_groups(LoopSettings(paper_x, sequence=seq), groups), rtol=1e-6).ki
+    ki = ki_boundaries(linearize_groups(LoopSettings.of(paper_x, sequence=seq), groups), rtol=1e-6).ki
     assert ki[0] == pytest.approx(ki[1], rel=3e-6)
     assert ki[0] < 0.97 * ki[2]
 

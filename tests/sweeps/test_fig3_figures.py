@@ -105,3 +105,44 @@ def test_a_figure_worker_whose_job_fails_raises_fbl_error(fig3_result, tmp_path)
     assert not worker.started
     with pytest.raises(FblError, match="not running"):
         worker.submit(write_figures, fig3_result, tmp_path, ("png",))
+
+
+def _crowded_tick_labels(ax, renderer) -> dict[str, list[str]]:
+    """The x and y tick labels of a 3-D axes that a reader cannot tell apart: neighbours (inside the axis limits)
+    whose boxes, centred on the projected ticks, are less than a space apart horizontally and less than a line
+    apart vertically."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    lims = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()])
+    crowded = {}
+    for i, axis in enumerate((ax.xaxis, ax.yaxis)):
+        ticks = [(loc, t) for loc, t in zip(axis.get_ticklocs(), axis.get_ticklabels(), strict=False)
+                 if lims[i, 0] <= loc <= lims[i, 1] and t.get_text()]
+        pts = np.tile(lims[:, 0], (len(ticks), 1))
+        pts[:, i] = [loc for loc, _ in ticks]
+        xs, ys, _ = proj3d.proj_transform(pts[:, 0], pts[:, 1], pts[:, 2], ax.get_proj())
+        centre = ax.transData.transform(np.c_[xs, ys])
+        prop = ticks[0][1].get_fontproperties()
+        size = [renderer.get_text_width_height_descent(t.get_text(), prop, ismath=False)[:2] for _, t in ticks]
+        space = renderer.get_text_width_height_descent("a a", prop, ismath=False)[0] - \
+            renderer.get_text_width_height_descent("aa", prop, ismath=False)[0]
+        w, h = max(s[0] for s in size), max(s[1] for s in size)
+        d = np.abs(np.diff(centre, axis=0))
+        bad = np.flatnonzero((d[:, 0] < w + space) & (d[:, 1] < h + space))
+        if bad.size:
+            crowded[axis.axis_name] = [ticks[j][1].get_text() for j in bad]
+    return crowded
+
+
+@pytest.mark.parametrize("name", ["helix", "lissajous", "circle", "circle-fixed-heading", "lemniscate"])
+def test_the_flight_path_figure_keeps_its_tick_labels_apart(name):
+    """Issue 30: the lissajous path3d's x labels ran together ("−2.0−1.5−1.0…", eight labels of 31 px 31 px apart);
+    on every named path the labels of x and y are at least a space apart where they are side by side."""
+    from fbl.sim.recorded import fly_one
+    from sweeps.flight_plots import plot_path
+    from trajectories.registry import make_trajectory
+
+    f = fly_one(FlightSetup(preset("paper-x"), make_trajectory(name), duration=2.0), "cel")
+    fig = plot_path(f)
+    fig.canvas.draw()
+    assert _crowded_tick_labels(fig.axes[0], fig.canvas.get_renderer()) == {}

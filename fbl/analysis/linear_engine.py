@@ -229,7 +229,13 @@ class LoopSettings:
         return self.setup.allocation
 
     def with_allocation(self, allocation: str) -> LoopSettings:
-        """The same settings with another allocation."""
+        """The same settings with another allocation.
+
+        Parameters
+        ----------
+        allocation : str
+            The controller's allocation (:data:`fbl.control.controller.ALLOCATIONS`, or ``auto``).
+        """
         return replace(self, setup=replace(self.setup, allocation=allocation))
 
     @property

@@ -36,6 +36,13 @@ runs.csv, summary.json) timed as a whole process (``extra.fig3_process_wall_s``)
 (``extra.fig3_physics_floor_s``: raw per-tick ``Batch.step`` of its member-steps, 6 x 20 s at 1 kHz on the same
 model, measured in the same run) and its import floor (``extra.import_floor_s``: a process that only imports what
 the command imports, its figure worker's matplotlib included, and builds its parser).
+(e') ``fbl fly --plant analytic`` (one flight of the same horizon) as a whole process with its default files
+(three PNGs, flight.csv, summary.json: ``extra.fly_process_wall_s``) and without files
+(``extra.fly_no_files_wall_s``), beside its physics floor (``extra.fly_physics_floor_s``: the same flight in this
+process, its kernels warm), its import floor (``extra.fly_import_floor_s``: a process that imports what the command
+imports and builds its parser) and its kernel floor (``extra.fly_kernel_floor_s``: those imports and one tick of
+the flight, which adds numba's one-time start in a process and the loads of the cached kernels the flight calls);
+``extra.fly_to_floors`` and ``extra.fly_to_kernel_floor`` are the process's wall over each floor plus physics.
 (f) The default atlas of the vehicle (:func:`sweeps.atlas.atlas`: 4 tilts x ``atlas_n`` x ``atlas_n`` gains x 2
 compensations, in the process, its kernels warm) on the N-E plant and on the plant with rotor dynamics:
 ``extra.atlas_wall_s`` = {"analytic": s, "analytic-rotors": s}, ``extra.atlas_cells`` the boundaries.
@@ -82,6 +89,7 @@ TARGETS = {
     "mujoco_ratio_at_6_and_more": 0.9,
     "analytic_rotors_to_analytic": 0.5,
     "fig3_to_floors": 1.5,
+    "fly_to_floors": 1.5,
     "analytic_steps_per_s_at_256": 2.0e6,
     "sweep_wall_s_analytic": 30.0,
     "sweep_wall_s_mujoco": 60.0,
@@ -303,6 +311,48 @@ def _fig3(settings: BenchSettings, vehicle, q0: np.ndarray) -> dict:
             "fig3_to_floors": wall / (floor + imports), "fig3_member_steps": 6 * ticks}
 
 
+#: what ``fbl fly`` imports before it flies: the command line (its parser), the recorded flight, its files and figures
+_FLY_IMPORTS = ("import fbl.cli.app as a; a.build_parser(); import fbl.sim.recorded, sweeps.flight, "
+                "sweeps.flight_plots, plants.analytic, matplotlib.figure")
+#: ... and then one tick of the flight: numba's one-time start in a process (its target's registries, which import
+#: scipy.linalg for its BLAS check) and the loads of the cached kernels the flight calls
+_FLY_KERNEL_START = _FLY_IMPORTS + ("; from fbl.dynamics.presets import preset; from fbl.sim.setup import FlightSetup; "
+                                    "from trajectories.shapes import Helix; fbl.sim.recorded.fly_one(FlightSetup("
+                                    "preset('{vehicle}'), Helix(), duration=0.001), 'cel')")
+
+
+def _fly(settings: BenchSettings, vehicle) -> dict:
+    """(e'): ``fbl fly --plant analytic`` (one flight of ``fig3_duration``) as a process, with its default files and
+    without files, beside its physics floor (the same flight in this process, warm), its import floor and its
+    kernel floor (the imports and one tick: numba's start in a process)."""
+    import tempfile
+
+    from fbl.sim.recorded import fly_one
+    from fbl.sim.setup import FlightSetup
+    from trajectories.shapes import Helix
+
+    setup = FlightSetup(vehicle, Helix(), duration=settings.fig3_duration, rate=settings.rate)
+    fly_one(setup, "cel")  # warm
+    physics = []
+    for _ in range(3):
+        with _Timer() as t:
+            fly_one(setup, "cel")
+        physics.append(t.wall)
+    imports = min(_process_wall(["-c", _FLY_IMPORTS]) for _ in range(2))
+    kernel = min(_process_wall(["-c", _FLY_KERNEL_START.format(vehicle=settings.vehicle)]) for _ in range(2))
+    base = ["-m", "fbl.cli", "fly", "--quiet", "--plant", "analytic", "--duration", f"{settings.fig3_duration:g}",
+            "--vehicle", settings.vehicle, "--rate", f"{settings.rate:g}"]
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = base + ["--out", os.path.join(tmp, "fly")]
+        _process_wall(argv)  # warm-up: numba's caches and the files' directory, outside the timing
+        wall = min(_process_wall(argv) for _ in range(2))
+    no_files = min(_process_wall(base + ["--no-files"]) for _ in range(2))
+    floor = min(physics)
+    return {"fly_process_wall_s": wall, "fly_no_files_wall_s": no_files, "fly_physics_floor_s": floor,
+            "fly_import_floor_s": imports, "fly_kernel_floor_s": kernel, "fly_to_floors": wall / (imports + floor),
+            "fly_to_kernel_floor": wall / (kernel + floor)}
+
+
 #: the commands whose first run ``extra.cold_start_s`` times (name -> the command line after ``fbl``)
 COLD_START_COMMANDS = {
     "fig3": ["fig3", "--no-files", "--quiet"],
@@ -389,6 +439,13 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
         extra |= _fig3(s, vehicle, q0)
         say(f"fbl fig3: {extra['fig3_process_wall_s']:.2f} s; physics floor {extra['fig3_physics_floor_s']:.2f} s, "
             f"import floor {extra['import_floor_s']:.2f} s")
+    if s.fig3_duration > 0:
+        say(f"fbl fly ({s.fig3_duration:g} s on the analytic plant, with and without its files) as a process, its "
+            "physics, import and kernel floors ...")
+        extra |= _fly(s, vehicle)
+        say(f"fbl fly: {extra['fly_process_wall_s']:.2f} s ({extra['fly_no_files_wall_s']:.2f} s without files); "
+            f"physics floor {extra['fly_physics_floor_s']:.3f} s, import floor {extra['fly_import_floor_s']:.2f} s, "
+            f"kernel floor {extra['fly_kernel_floor_s']:.2f} s")
     if s.cold_start:
         say("first runs (numba's caches empty) and second runs of " + ", ".join(COLD_START_COMMANDS)
             + " as processes ...")
@@ -418,7 +475,8 @@ class _BenchTables:
             "mujoco_raw_one_call": [None] * n, "cpu_per_wall": {k: [None] * n for k in self.sps}, "ticks": [],
             "analytic_closed_loop_pretabulated": [None] * n, "reference_us_per_tick": None,
             "analytic_rotors_to_analytic": [None] * n, "fig3_process_wall_s": None, "fig3_physics_floor_s": None,
-            "import_floor_s": None, "fig3_to_floors": None}
+            "import_floor_s": None, "fig3_to_floors": None,
+            "fly_process_wall_s": None}
         self.pair_ratio: dict[str, list[float | None]] = {"mujoco_closed_loop": [None] * n,
                                                           "mujoco_lumped_closed_loop": [None] * n}
 
@@ -609,7 +667,7 @@ def _meets(r: dict) -> dict:
     at1 = [x for key in ("mujoco_closed_loop", "mujoco_lumped_closed_loop")
            for B, x in zip(bs, r["ratio_to_raw"][key], strict=True) if x is not None and B == 1]
     rot = [x for x in r["extra"]["analytic_rotors_to_analytic"] if x is not None]
-    f3 = r["extra"].get("fig3_to_floors")
+    f3, fl = r["extra"].get("fig3_to_floors"), r["extra"].get("fly_to_floors")
     cold, ctw = r["extra"].get("cold_start_s"), r["extra"].get("cold_to_warm")
     return {
         "cold_start_s_fig3": None if not cold else cold["fig3"] <= TARGETS["cold_start_s_fig3"],
@@ -620,6 +678,7 @@ def _meets(r: dict) -> dict:
         "mujoco_ratio_at_6_and_more": min(both) >= TARGETS["mujoco_ratio_at_6_and_more"] if both else None,
         "analytic_rotors_to_analytic": min(rot) >= TARGETS["analytic_rotors_to_analytic"] if rot else None,
         "fig3_to_floors": None if f3 is None else f3 <= TARGETS["fig3_to_floors"],
+        "fly_to_floors": None if fl is None else fl <= TARGETS["fly_to_floors"],
         "analytic_steps_per_s_at_256": None if ana is None else ana >= TARGETS["analytic_steps_per_s_at_256"],
         "sweep_wall_s_analytic": None if (sw["analytic"] is None or not full)
         else sw["analytic"] <= TARGETS["sweep_wall_s_analytic"],
@@ -659,6 +718,11 @@ def format_report(r: dict) -> str:
         lines.append(f"fbl fig3 with its files: {ex['fig3_process_wall_s']:.2f} s as a process; physics floor "
                      f"{ex['fig3_physics_floor_s']:.2f} s ({ex['fig3_member_steps']} member-steps of raw stepping), "
                      f"import floor {ex['import_floor_s']:.2f} s: {ex['fig3_to_floors']:.2f} x their sum")
+    if ex.get("fly_process_wall_s") is not None:
+        lines.append(f"fbl fly with its files: {ex['fly_process_wall_s']:.2f} s as a process "
+                     f"({ex['fly_no_files_wall_s']:.2f} s without); physics floor {ex['fly_physics_floor_s']:.3f} s, "
+                     f"import floor {ex['fly_import_floor_s']:.2f} s ({ex['fly_to_floors']:.2f} x their sum), "
+                     f"kernel floor {ex['fly_kernel_floor_s']:.2f} s ({ex['fly_to_kernel_floor']:.2f} x)")
     if ex.get("cold_start_s"):
         lines.append("first run (numba's caches empty) / second run, as processes: " + ", ".join(
             f"fbl {k} {ex['cold_start_s'][k]:.1f} / {ex['warm_run_s'][k]:.1f} s" for k in ex["cold_start_s"]))

@@ -38,9 +38,13 @@ def test_bench_quick_json_has_the_documented_keys(mujoco, capsys):
         assert r["sweep_wall_s"]["mujoco"] > 0
         assert all(r["extra"][k] > 0 for k in fig3)
         assert r["meets"]["fig3_to_floors"] in (True, False)
+        fly = ("fly_process_wall_s", "fly_no_files_wall_s", "fly_physics_floor_s", "fly_import_floor_s",
+               "fly_kernel_floor_s", "fly_to_floors", "fly_to_kernel_floor")
+        assert all(r["extra"][k] > 0 for k in fly) and r["meets"]["fly_to_floors"] in (True, False)
     else:
         assert r["steps_per_s"]["mujoco_raw"] == [None, None] and r["sweep_wall_s"]["mujoco"] is None
         assert all(r["extra"][k] is None for k in fig3)
+        assert r["extra"]["fly_process_wall_s"] is None and r["meets"]["fly_to_floors"] is None
     assert set(r["sweep_wall_s"]) == {"analytic", "mujoco"} and r["sweep_wall_s"]["analytic"] > 0
     assert len(r["extra"]["analytic_closed_loop_pretabulated"]) == 2 and r["extra"]["reference_us_per_tick"] > 0
     # the atlas on both linearised plants (--quick: 4 tilts x 2 x 2 gains x 2 compensations)
@@ -50,7 +54,8 @@ def test_bench_quick_json_has_the_documented_keys(mujoco, capsys):
     assert isinstance(r["cpu"], str) and r["cpu"]
     assert isinstance(r["threads"], int) and r["threads"] >= 1
     assert set(r["meets"]) == {"mujoco_ratio_at_256", "mujoco_ratio_at_1", "mujoco_ratio_at_6_and_more",
-                               "analytic_rotors_to_analytic", "fig3_to_floors", "analytic_steps_per_s_at_256",
+                               "analytic_rotors_to_analytic", "fig3_to_floors", "fly_to_floors",
+                               "analytic_steps_per_s_at_256",
                                "sweep_wall_s_analytic", "sweep_wall_s_mujoco", "peak_memory_mib",
                                "cold_start_s_fig3", "cold_to_warm_atlas_fly"}
     assert r["meets"]["cold_start_s_fig3"] is None and "cold_start_s" not in r["extra"]  # --quick: not timed

@@ -125,7 +125,9 @@ def _observe_b(qpos: np.ndarray, qvel: np.ndarray, rows: np.ndarray, near: np.nd
     unwrapped near near[i])."""
     axt = (ax[0], ax[1], ax[2])
     for i in range(rows.shape[0]):
-        _observe_k(qpos[rows[i]], qvel[rows[i]], near[i], axt, det_eps, q[i])
+        # C-contiguous rows, as the fused loop hands them on (one compiled signature of _observe_k)
+        _observe_k(np.ascontiguousarray(qpos[rows[i]]), np.ascontiguousarray(qvel[rows[i]]), near[i], axt, det_eps,
+                   q[i])
 
 
 # --------------------------------------------------------------------- plant

@@ -37,8 +37,9 @@ def _desired_attitude_b(a: np.ndarray, j: np.ndarray, s: np.ndarray, psi: np.nda
                         psi_dd: np.ndarray, mass: float, g: float, ax: np.ndarray, near: np.ndarray,
                         use_near: bool) -> np.ndarray:
     out = np.empty((a.shape[0], DA_SIZE))
+    axt = (ax[0], ax[1], ax[2])  # the axes as the fused loops hand them on: one compiled signature of the callees
     for b in range(a.shape[0]):
-        d = _desired_attitude_k(_v3(a[b]), _v3(j[b]), _v3(s[b]), psi[b], psi_d[b], psi_dd[b], mass, g, ax,
+        d = _desired_attitude_k(_v3(a[b]), _v3(j[b]), _v3(s[b]), psi[b], psi_d[b], psi_dd[b], mass, g, axt,
                                 _v3(near[b]), use_near)
         _pack_desired_k(d, out[b])
     return out

@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from fbl.errors import ParameterError, SingularAttitudeError
-from fbl.kernels.algebra import _det3_k, _m3, _store_m3, _store_v3
+from fbl.kernels.algebra import _det3_k, _m3, _store_m3, _store_v3, _v3
 from fbl.kernels.euler import _dW_k, _euler_k, _rotation_k, _W_k
 
 __all__ = [
@@ -122,16 +122,19 @@ _ROTATION, _W = 0, 1  # which matrix _matrix_b builds
 def _matrix_b(eta: np.ndarray, ax: np.ndarray, which: int) -> np.ndarray:
     """R(eta) (``which = _ROTATION``) or W(eta) (``_W``) of every attitude of the batch, (B, 3, 3)."""
     out = np.empty((eta.shape[0], 3, 3))
+    axt = (ax[0], ax[1], ax[2])  # the axes as the fused loops hand them on: one compiled signature of the callees
     for b in range(eta.shape[0]):
-        _store_m3(out[b], _rotation_k(eta[b], ax) if which == _ROTATION else _W_k(eta[b], ax))
+        e = _v3(eta[b])
+        _store_m3(out[b], _rotation_k(e, axt) if which == _ROTATION else _W_k(e, axt))
     return out
 
 
 @njit(cache=True, error_model="numpy")
 def _dW_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.zeros((eta.shape[0], 3, 3, 3))
+    axt = (ax[0], ax[1], ax[2])
     for b in range(eta.shape[0]):
-        d01, d02, d12 = _dW_k(_W_k(eta[b], ax))
+        d01, d02, d12 = _dW_k(_W_k(_v3(eta[b]), axt))
         for i in range(3):
             out[b, 0, i, 1] = d01[i]
             out[b, 0, i, 2] = d02[i]
@@ -142,16 +145,18 @@ def _dW_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
 @njit(cache=True, error_model="numpy")
 def _det_W_b(eta: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty(eta.shape[0])
+    axt = (ax[0], ax[1], ax[2])
     for b in range(eta.shape[0]):
-        out[b] = _det3_k(_W_k(eta[b], ax))
+        out[b] = _det3_k(_W_k(_v3(eta[b]), axt))
     return out
 
 
 @njit(cache=True, error_model="numpy")
 def _euler_b(R: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty((R.shape[0], 3))
+    axt = (ax[0], ax[1], ax[2])
     for b in range(R.shape[0]):
-        _store_v3(out[b], _euler_k(_m3(R[b]), ax))
+        _store_v3(out[b], _euler_k(_m3(R[b]), axt))
     return out
 
 

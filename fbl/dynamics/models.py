@@ -68,8 +68,9 @@ MODEL_ID = {"ne": ModelId.NE, "el": ModelId.EL, "cel": ModelId.CEL}
 def _rhs_b(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: np.ndarray, A: np.ndarray,
            j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty_like(x)
+    axt = (ax[0], ax[1], ax[2])  # the axes as the fused loops hand them on: one compiled signature of the callees
     for b in range(x.shape[0]):
-        _rhs_into_k(model, x[b], w[b], mass, g, J, A, j_r, dirs, ax, out[b])
+        _rhs_into_k(model, x[b], w[b], mass, g, J, A, j_r, dirs, axt, out[b])
     return out
 
 
@@ -77,8 +78,9 @@ def _rhs_b(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: n
 def _coriolis_b(eta: np.ndarray, eta_dot: np.ndarray, J: np.ndarray, ax: np.ndarray) -> np.ndarray:
     out = np.empty_like(eta)
     Jm = _m3(J)
+    axt = (ax[0], ax[1], ax[2])  # the axes as the fused loops hand them on: one compiled signature of the callees
     for b in range(eta.shape[0]):
-        _store_v3(out[b], _coriolis_k(_W_k(eta[b], ax), _v3(eta_dot[b]), Jm))
+        _store_v3(out[b], _coriolis_k(_W_k(_v3(eta[b]), axt), _v3(eta_dot[b]), Jm))
     return out
 
 

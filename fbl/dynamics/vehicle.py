@@ -307,6 +307,15 @@ class Vehicle:
                      else "ideal motor")
         return "; ".join(parts)
 
+    def __copy__(self) -> Vehicle:
+        return self
+
+    def __deepcopy__(self, memo: dict) -> Vehicle:
+        """The vehicle itself: it is immutable (frozen, its arrays read-only), so a deep copy of what holds it (a
+        controller's twin, :mod:`fbl.sim.closed_loop`) shares it.  A copy would hand the kernels writable arrays,
+        a second compiled signature of every kernel they reach (numba types read-only arrays apart)."""
+        return self
+
     def replace(self, **changes: object) -> Vehicle:
         """A copy with some fields changed (validated again).
 

@@ -182,8 +182,9 @@ def _command_rw_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np
     a_cmd_dd = (r_s[0] + kp_pos[0] * (r_a[0] - p_ddot[0]) + kd_pos[0] * (r_j[0] - p_dddot[0]),
                 r_s[1] + kp_pos[1] * (r_a[1] - p_ddot[1]) + kd_pos[1] * (r_j[1] - p_dddot[1]),
                 r_s[2] + kp_pos[2] * (r_a[2] - p_ddot[2]) + kd_pos[2] * (r_j[2] - p_dddot[2]))
+    # use_near as a run-time bool, not Literal[bool]: the signature fbl.control.flatness's batch call compiles too
     return _desired_attitude_k(a_cmd, a_cmd_d, a_cmd_dd, ref[REF_PSI], ref[REF_PSI_DOT], ref[REF_PSI_DDOT], mass, g,
-                               ax, eta, True)
+                               ax, eta, np.bool_(True))
 
 
 @njit(cache=True, error_model="numpy")

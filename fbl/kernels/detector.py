@@ -143,12 +143,12 @@ def _log_fit_k(env: np.ndarray, start: int, n: int, window: float):
             m += 1
     if m < 3:
         return np.nan, np.nan, m
-    zero = m - m  # the rows' kinds as run-time int64, not Literal[int]: one compiled sum for all five
-    tm = _pairwise_k(_T + zero, env, 0, n, start, window, 0.0, 0.0, 0.0) / m
-    ym = _pairwise_k(_Y + zero, env, 0, n, start, window, 0.0, 0.0, 0.0) / m
-    sxx = _pairwise_k(_SXX + zero, env, 0, n, start, window, tm, ym, 0.0)
-    slope = _pairwise_k(_SXY + zero, env, 0, n, start, window, tm, ym, 0.0) / sxx
-    res = _pairwise_k(_RES + zero, env, 0, n, start, window, tm, ym, slope)
+    zero = m - m  # the rows' kinds and the first window as run-time int64, not Literal[int]: one compiled sum
+    tm = _pairwise_k(_T + zero, env, zero, n, start, window, 0.0, 0.0, 0.0) / m
+    ym = _pairwise_k(_Y + zero, env, zero, n, start, window, 0.0, 0.0, 0.0) / m
+    sxx = _pairwise_k(_SXX + zero, env, zero, n, start, window, tm, ym, 0.0)
+    slope = _pairwise_k(_SXY + zero, env, zero, n, start, window, tm, ym, 0.0) / sxx
+    res = _pairwise_k(_RES + zero, env, zero, n, start, window, tm, ym, slope)
     return slope, np.sqrt(res / max(m - 2, 1) / sxx), m
 
 

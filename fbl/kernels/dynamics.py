@@ -186,9 +186,10 @@ def _from_generalized_t(model: int, q, ax):
 @njit(cache=True, error_model="numpy")
 def _convert_b(model: int, x: np.ndarray, ax: np.ndarray, to_generalized: bool) -> np.ndarray:
     out = np.empty_like(x)
+    axt = (ax[0], ax[1], ax[2])  # the axes as the fused loops hand them on: one compiled signature of the callees
     for b in range(x.shape[0]):
         if to_generalized:
-            _store12(out[b], _to_generalized_t(model, x[b], ax))
+            _store12(out[b], _to_generalized_t(model, x[b], axt))
         else:
-            _store12(out[b], _from_generalized_t(model, x[b], ax))
+            _store12(out[b], _from_generalized_t(model, x[b], axt))
     return out

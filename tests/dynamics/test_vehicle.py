@@ -426,3 +426,20 @@ def test_toml_bad_values_name_source_and_field(old, new, field, valid):
         from_toml(_GOOD.replace(old, new, 1), source="v.toml")
     msg = str(exc.value)
     assert "v.toml" in msg and field in msg and valid in msg, msg
+
+
+def test_a_deep_copy_of_a_controller_shares_its_immutable_vehicle_and_its_read_only_arrays():
+    """The step loop's twins deep-copy the controller; the vehicle (frozen, arrays read-only) is shared, so the
+    kernels see the same read-only arrays from flight and twin (a copy was writable: numba compiled every kernel the
+    controller reaches a second time for it)."""
+    import copy
+
+    from fbl.control.controller import Controller, Gains
+
+    v = preset("crazyflie")
+    c = Controller(v, Gains(), "cel")
+    twin = copy.deepcopy(c)
+    assert copy.copy(v) is v and twin.vehicle is v
+    k = twin.vehicle.kernel_arrays()
+    assert not any(a.flags.writeable for a in (k.J, k.A, k.A_pinv, k.dirs))
+    assert twin.xi is not c.xi  # the controller's own state is still copied

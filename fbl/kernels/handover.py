@@ -11,8 +11,12 @@ and an ``IntEnum`` member as its integer, so the kernels read ``cfg.h`` and ``St
   it inverts);
 * :class:`MethodId`: the fixed-step integrators (indices into :data:`fbl.kernels.integrate.INTEGRATORS`);
 * :class:`EarlyConstants`, :class:`ActuatorConstants`, :class:`LoopConfig`, :class:`KernelGains`,
-  :class:`RotorConfig`, :class:`LoopOutputs`, :class:`MujocoOutputs`, :class:`MujocoHandover`: the fused loops'
-  arguments.
+  :class:`LoopState`, :class:`PlantModel`, :class:`RotorConfig`, :class:`LoopOutputs`, :class:`MujocoOutputs`,
+  :class:`MujocoHandover`: the fused loops' arguments.
+
+A kernel that Python calls takes these bundles (and :class:`fbl.kernels.layout.VehicleArrays`), at most 12
+positional arguments (tests/test_kernel_arity.py); kernels called only from other kernels may take their fields
+loose.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = ["Status", "ModelId", "MethodId", "EarlyConstants", "ActuatorConstants", "LoopConfig", "KernelGains",
-           "RotorConfig", "LoopOutputs", "MujocoOutputs", "MujocoHandover"]
+           "LoopState", "PlantModel", "RotorConfig", "LoopOutputs", "MujocoOutputs", "MujocoHandover"]
 
 
 class Status(IntEnum):
@@ -168,13 +172,38 @@ class LoopConfig(NamedTuple):
 
 
 class KernelGains(NamedTuple):
-    """The controller's gains per member, each (B, 3) C-contiguous (eqs. 13-14 and the outer loop)."""
+    """The controller's law per member: its gains, each (B, 3) C-contiguous (eqs. 13-14 and the outer loop), and
+    its compensation (the inversion the attitude loop applies)."""
 
-    kp: np.ndarray
-    ki: np.ndarray
-    kd: np.ndarray
-    kp_pos: np.ndarray
-    kd_pos: np.ndarray
+    kp: np.ndarray  #: [1/s^2] attitude proportional gain
+    ki: np.ndarray  #: [1/s^3] attitude integral gain
+    kd: np.ndarray  #: [1/s] attitude derivative gain
+    kp_pos: np.ndarray  #: [1/s^2] position proportional gain
+    kd_pos: np.ndarray  #: [1/s] position derivative gain
+    comp: np.ndarray  #: (B,) int64 the compensation's :class:`ModelId` code (-1: a user callable)
+
+
+class LoopState(NamedTuple):
+    """The per-member arrays a fused loop advances in place, B first (the flights, then their twins).
+
+    ``x`` is the plant's state: in :mod:`fbl.kernels.loop` the analytic plant's, in its model's coordinates
+    ((B, 12): N-E ``[p, v_body, eta, omega]``, E-L ``q``; with rotor dynamics (B, 12 + n), the rotor spin speeds
+    [rad/s] after); in :mod:`fbl.kernels.mujoco_loop` the last observation ``q = [p, p_dot, eta, eta_dot]``
+    (B, 12) (MuJoCo's own state lives in its ``mjData`` rows, :class:`MujocoHandover`).
+    """
+
+    x: np.ndarray  #: (B, 12) or (B, 12 + n) the plant's state (see above)
+    xi: np.ndarray  #: (B, 3) [rad s] the controller's integral of the attitude error
+    last_w: np.ndarray  #: (B, n) [rad/s] the previous tick's commanded rotor speeds (the allocation's servo model)
+
+
+class PlantModel(NamedTuple):
+    """How the fused loop integrates the analytic plant between ticks and reads its attitude
+    (:class:`plants.base.FusedLoop`'s ``method`` and ``model``, and the Euler sequence)."""
+
+    method: int  #: the integrator, :class:`MethodId`
+    model: int  #: the model whose coordinates ``x`` is in, :class:`ModelId` (0 for the plant with rotors)
+    ax: np.ndarray  #: (3,) int64 the axes of the Euler sequence of eta (ZYX: 2, 1, 0)
 
 
 class RotorConfig(NamedTuple):

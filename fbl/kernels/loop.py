@@ -22,10 +22,13 @@ from fbl.kernels.euler import _RW_k, _wrap_k
 from fbl.kernels.handover import (
     ActuatorConstants,
     EarlyConstants,
+    KernelGains,
     LoopConfig,
     LoopOutputs,
+    LoopState,
     MethodId,
     ModelId,
+    PlantModel,
     RotorConfig,
     Status,
 )
@@ -167,9 +170,8 @@ def _stop_k(b: int, k: int, status_b: int, value: float, e: np.ndarray, outs) ->
 
 
 @njit(cache=True, error_model="numpy")
-def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray,
-                  last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax, method: int, model: int,
-                  gains, veh, cfg: LoopConfig, rot: RotorConfig, outs: LoopOutputs, mode: int,
+def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax, method: int, model: int,
+                  gains: KernelGains, veh, cfg: LoopConfig, rot: RotorConfig, outs: LoopOutputs, mode: int,
                   steady: np.ndarray) -> None:
     """Advance live member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures).
 
@@ -177,15 +179,20 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
     (:func:`_detect_tick_k`); a twin writes its attitude errors into ``steady``, its flight reads them there, and
     a twin records nothing (``outs``' records are the flights').
 
-    ``gains`` (:class:`~fbl.kernels.handover.KernelGains`), each (B, 3); ``veh`` the vehicle
-    (:class:`~fbl.kernels.layout.VehicleArrays`); ``cfg`` the loop's scalars
+    ``state`` (:class:`~fbl.kernels.handover.LoopState`) the plant's state ``x``, the integral state and the last
+    rotor speeds, advanced in place for member b; ``ax``, ``method``, ``model`` those of
+    :class:`~fbl.kernels.handover.PlantModel`, loose (the default copy passes them as literals);
+    ``gains`` (:class:`~fbl.kernels.handover.KernelGains`), each (B, 3), and the compensation codes; ``veh`` the
+    vehicle (:class:`~fbl.kernels.layout.VehicleArrays`, its spin directions too); ``cfg`` the loop's scalars
     (:class:`~fbl.kernels.handover.LoopConfig`); ``outs`` (:class:`~fbl.kernels.handover.LoopOutputs`) written
     for member b.  ``rot`` (:class:`~fbl.kernels.handover.RotorConfig`): with ``rot.rotors`` the plant is the
     analytic plant with rotor dynamics (x (B, 12 + n), advanced by :func:`fbl.kernels.rotors._advance_rotor_k`;
     a tick whose servo torque hit ``u_max`` counts as clipped, as :meth:`plants.rotors.RotorPlant.step`
     reports it), else the model ``model`` (x (B, 12)).
     """
-    kp, ki, kd, kp_pos, kd_pos = gains
+    x, xi, last_w = state.x, state.xi, state.last_w
+    kp, ki, kd, kp_pos, kd_pos, comp = gains.kp, gains.ki, gains.kd, gains.kp_pos, gains.kd_pos, gains.comp
+    dirs = veh.dirs
     nb = refs.shape[0]
     shared_ref = refs.shape[1] == 1
     rb = b % refs.shape[1]  # the member's reference: a twin (b >= the flights) flies its flight's
@@ -252,10 +259,8 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray
 
 
 @njit(cache=True, error_model="numpy")
-def _run_pair(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray,
-              last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray,
-              ax: np.ndarray | tuple[int, int, int], method: int, model: int, gains,
-              veh, cfg, rot, outs) -> None:
+def _run_pair(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState,
+              ax: np.ndarray | tuple[int, int, int], method: int, model: int, gains, veh, cfg, rot, outs) -> None:
     """Flight p through the block: alone (``n_flights`` = the batch: no twins), or after its twin
     ``n_flights + p`` (the batch is the flights, then their twins), judged on its deviation from it; a twin
     whose flight stopped stops too."""
@@ -266,20 +271,17 @@ def _run_pair(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, x
     # of the whole loop for each literal value
     zero = p - p
     mode = RAW + zero
-    if n_flights == x.shape[0]:
+    if n_flights == state.x.shape[0]:
         if status[p] == _COMPLETED:
-            _member_ticks(p, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
-                          outs, mode, steady)
+            _member_ticks(p, k0, n_ticks, refs, state, ax, method, model, gains, veh, cfg, rot, outs, mode, steady)
         return
     t = n_flights + p
     mode = TWIN + zero
     if status[t] == _COMPLETED:
-        _member_ticks(t, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
-                      outs, mode, steady)
+        _member_ticks(t, k0, n_ticks, refs, state, ax, method, model, gains, veh, cfg, rot, outs, mode, steady)
     mode = PAIRED + zero
     if status[p] == _COMPLETED:
-        _member_ticks(p, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg, rot,
-                      outs, mode, steady)
+        _member_ticks(p, k0, n_ticks, refs, state, ax, method, model, gains, veh, cfg, rot, outs, mode, steady)
     if status[p] != _COMPLETED and status[t] == _COMPLETED:
         status[t] = _EARLY
 
@@ -291,25 +293,31 @@ _EARLY = int(Status.EARLY)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def _run_block(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
-               comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg, rot,
-               outs, n_flights: int) -> None:
+def _run_block(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, plant_model: PlantModel, gains, veh, cfg,
+               rot, outs, n_flights: int) -> None:
     """Advance every live flight (and its twin) through ticks k0 .. k0 + len(refs) - 1, in parallel over the
-    flights (:func:`_run_pair`)."""
+    flights (:func:`_run_pair`).
+
+    ``state`` (:class:`~fbl.kernels.handover.LoopState`), ``plant_model``
+    (:class:`~fbl.kernels.handover.PlantModel`), ``gains`` (:class:`~fbl.kernels.handover.KernelGains`), ``veh``
+    (:class:`~fbl.kernels.layout.VehicleArrays`), ``cfg`` (:class:`~fbl.kernels.handover.LoopConfig`), ``rot``
+    (:class:`~fbl.kernels.handover.RotorConfig`), ``outs`` (:class:`~fbl.kernels.handover.LoopOutputs`);
+    ``n_flights`` the flights (the batch, or its first half when their twins follow)."""
+    # the plant model opened here, not in the parallel loop's body (which takes no tuple field)
+    ax, method, model = plant_model.ax, plant_model.method, plant_model.model
     for p in prange(n_flights):
         # p as int64 (int(p) stays unsigned): the parfor makes its index unsigned, which compiles the loop twice
-        _run_pair(np.int64(p), n_flights, k0, n_ticks, refs, x, xi, last_w, comp,  # type: ignore[arg-type]
-                  dirs, ax, method, model, gains, veh, cfg, rot, outs)
+        _run_pair(np.int64(p), n_flights, k0, n_ticks, refs, state, ax, method, model,  # type: ignore[arg-type]
+                  gains, veh, cfg, rot, outs)
 
 
 @njit(cache=True, error_model="numpy")
-def _run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
-                      comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg,
-                      rot, outs, n_flights: int) -> None:
+def _run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, plant_model: PlantModel, gains, veh,
+                      cfg, rot, outs, n_flights: int) -> None:
     """:func:`_run_block` in the calling thread (one flight: no hand-over to a worker thread per block)."""
+    ax, method, model = plant_model.ax, plant_model.method, plant_model.model
     for p in range(n_flights):
-        _run_pair(p, n_flights, k0, n_ticks, refs, x, xi, last_w, comp, dirs, ax, method, model, gains, veh, cfg,
-                  rot, outs)
+        _run_pair(p, n_flights, k0, n_ticks, refs, state, ax, method, model, gains, veh, cfg, rot, outs)
 
 
 # The default, RK4 with the N-E model (or the rotor plant, which passes model 0) and the ZYX sequence, gets its own
@@ -319,32 +327,30 @@ def _run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi
 
 
 @njit(cache=True, error_model="numpy")
-def _run_pair_default(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray,
-                      xi: np.ndarray, last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, gains, veh, cfg, rot,
-                      outs) -> None:
+def _run_pair_default(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, gains, veh,
+                      cfg, rot, outs) -> None:
     """:func:`_run_pair` with RK4, model 0 and ZYX as literals (here, not in the parallel loop's body: the parfor
-    hands its body's constants over as run-time arguments, which would compile the generic copy instead)."""
-    _run_pair(p, n_flights, k0, n_ticks, refs, x, xi, last_w, comp, dirs, (2, 1, 0), 2, 0, gains, veh, cfg, rot,
-              outs)
+    hands its body's constants over as run-time arguments, which would compile the generic copy instead; and
+    loose, not in a :class:`~fbl.kernels.handover.PlantModel`: numba types a named tuple's fields built of
+    constants as plain integers, not literals)."""
+    _run_pair(p, n_flights, k0, n_ticks, refs, state, (2, 1, 0), 2, 0, gains, veh, cfg, rot, outs)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def _run_block_default(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
-                       comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int, model: int, gains, veh, cfg,
-                       rot, outs, n_flights: int) -> None:
-    """:func:`_run_block` for RK4, model 0 and ZYX (``ax``, ``method`` and ``model`` must be those)."""
+def _run_block_default(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, plant_model: PlantModel, gains,
+                       veh, cfg, rot, outs, n_flights: int) -> None:
+    """:func:`_run_block` for RK4, model 0 and ZYX (``plant_model`` must be those; the copy does not read it)."""
     for p in prange(n_flights):
-        _run_pair_default(np.int64(p), n_flights, k0, n_ticks, refs, x, xi, last_w,  # type: ignore[arg-type]
-                          comp, dirs, gains, veh, cfg, rot, outs)
+        _run_pair_default(np.int64(p), n_flights, k0, n_ticks, refs, state,  # type: ignore[arg-type]
+                          gains, veh, cfg, rot, outs)
 
 
 @njit(cache=True, error_model="numpy")
-def _run_block_default_serial(k0: int, n_ticks: int, refs: np.ndarray, x: np.ndarray, xi: np.ndarray,
-                              last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, method: int,
-                              model: int, gains, veh, cfg, rot, outs, n_flights: int) -> None:
+def _run_block_default_serial(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, plant_model: PlantModel,
+                              gains, veh, cfg, rot, outs, n_flights: int) -> None:
     """:func:`_run_block_default` in the calling thread."""
     for p in range(n_flights):
-        _run_pair_default(p, n_flights, k0, n_ticks, refs, x, xi, last_w, comp, dirs, gains, veh, cfg, rot, outs)
+        _run_pair_default(p, n_flights, k0, n_ticks, refs, state, gains, veh, cfg, rot, outs)
 
 
 def block_kernel(method: int, model: int, ax: np.ndarray, n_flights: int):

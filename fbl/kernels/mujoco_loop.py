@@ -28,7 +28,7 @@ from numba.extending import intrinsic
 from fbl.kernels.algebra import _at3, _det3_k
 from fbl.kernels.control import _control_rw_k
 from fbl.kernels.euler import _euler_k, _RW_k, _solve_W_k, _unwrap_near_k, _W_k
-from fbl.kernels.handover import LoopConfig, MujocoHandover, MujocoOutputs, Status
+from fbl.kernels.handover import KernelGains, LoopConfig, LoopState, MujocoHandover, MujocoOutputs, Status
 from fbl.kernels.layout import Q_ETA, Q_ETA0, Q_ETA_DOT0, Q_P0, Q_P_DOT0, STATE_SIZE
 from fbl.kernels.loop import (
     PAIRED,
@@ -152,15 +152,16 @@ def _observe_k(qpos: np.ndarray, qvel: np.ndarray, near: np.ndarray, ax, det_eps
 
 
 @njit(cache=True, error_model="numpy")
-def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndarray, xi: np.ndarray,
-                     last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh,
-                     cfg: LoopConfig, mj: MujocoHandover, outs: MujocoOutputs, mode: int,
+def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray,
+                     gains: KernelGains, veh, cfg: LoopConfig, mj: MujocoHandover, outs: MujocoOutputs, mode: int,
                      steady: np.ndarray) -> None:
     """Fly member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures) on MuJoCo.
 
     ``mode`` and ``steady``: how the member is judged, as in :func:`fbl.kernels.loop._member_ticks` (a twin's
     state row is ``mj.rows[b]`` of its own handover's ``state``).
 
+    ``state`` (:class:`~fbl.kernels.handover.LoopState`): ``state.x`` the members' last observations q (B, 12),
+    the integral state and the last rotor speeds, advanced in place for member b.
     ``gains``, ``veh`` and ``cfg`` are those of :func:`fbl.kernels.loop._member_ticks` (``cfg.substeps`` are
     MuJoCo steps per tick); ``outs`` (:class:`~fbl.kernels.handover.MujocoOutputs`) has two more arrays:
     ``diverged`` (B,) bool, the member's MuJoCo simulation went bad, and ``sat_last`` (B,) bool, its servo torque
@@ -175,9 +176,11 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
     J, A_pinv, mass, g, j_r = veh.J, veh.A_pinv, veh.mass, veh.gravity, veh.j_r
     alloc, ec = _actuator_t(cfg), _early_t(cfg)
     rec_every = cfg.record_every
-    kp, ki, kd, kp_pos, kd_pos = gains
+    qprev, xi, last_w = state.x, state.xi, state.last_w
+    kp, ki, kd, kp_pos, kd_pos, comp = gains.kp, gains.ki, gains.kd, gains.kp_pos, gains.kd_pos, gains.comp
+    dirs = veh.dirs
     nstep = cfg.substeps
-    (fns, m_addr, dtab, state, rows, spec, warn, nq, nv, nu, na, k_f, spin, lumped, set_act, force_limit,
+    (fns, m_addr, dtab, mj_state, rows, spec, warn, nq, nv, nu, na, k_f, spin, lumped, set_act, force_limit,
      det_eps, fresh) = mj
     nb = refs.shape[0]
     shared_ref = refs.shape[1] == 1
@@ -191,7 +194,7 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.
     ctrl = carray(_f64_ptr(row[D_CTRL]), nu)
     act = carray(_f64_ptr(row[D_ACT]), max(na, 1))
     force = carray(_f64_ptr(row[D_FORCE]), nu)
-    st_addr = state.ctypes.data + rows[b] * state.shape[1] * 8
+    st_addr = mj_state.ctypes.data + rows[b] * mj_state.shape[1] * 8
     _call_mds(fns[1], m_addr, d, st_addr, spec)  # the member's batch row into this thread's mjData
     # and the watched warnings' counters at 0, as a simulation of its own starts them: the thread's mjData is
     # shared by the members it flies, and MuJoCo's reset of a bad simulation zeroes the counters and counts 1,
@@ -317,50 +320,49 @@ _EARLY = int(Status.EARLY)
 
 
 @njit(cache=True, error_model="numpy")
-def _mj_run_pair(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndarray, xi: np.ndarray,
-                 last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh, cfg, mj, mj_twin,
-                 outs) -> None:
+def _mj_run_pair(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray,
+                 gains, veh, cfg, mj, mj_twin, outs) -> None:
     """Flight p through the block, alone or after its twin ``n_flights + p`` (on the state rows of ``mj_twin``), as
     :func:`fbl.kernels.loop._run_pair`."""
     status = outs.status
     steady = np.full((refs.shape[0], 3), np.nan)
     zero = p - p  # the modes as run-time int64 (not Literal[int]): one compiled copy of the tick for all three
     mode = RAW + zero
-    if n_flights == qprev.shape[0]:
+    if n_flights == state.x.shape[0]:
         if status[p] == _COMPLETED:
-            _mj_member_ticks(p, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj, outs, mode,
-                             steady)
+            _mj_member_ticks(p, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, mode, steady)
         return
     t = n_flights + p
     mode = TWIN + zero
     if status[t] == _COMPLETED:
-        _mj_member_ticks(t, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj_twin, outs,
-                         mode, steady)
+        _mj_member_ticks(t, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj_twin, outs, mode, steady)
     mode = PAIRED + zero
     if status[p] == _COMPLETED:
-        _mj_member_ticks(p, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj, outs, mode,
-                         steady)
+        _mj_member_ticks(p, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, mode, steady)
     if status[p] != _COMPLETED and status[t] == _COMPLETED:
         status[t] = _EARLY
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def _mj_run_block(k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndarray, xi: np.ndarray, last_w: np.ndarray,
-                  comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh, cfg, mj, mj_twin, outs,
-                  n_flights: int) -> None:
+def _mj_run_block(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray, gains, veh, cfg, mj,
+                  mj_twin, outs, n_flights: int) -> None:
     """Advance every live flight (and its twin) through ticks k0 .. k0 + len(refs) - 1, in parallel over the
-    flights."""
+    flights.
+
+    ``state`` (:class:`~fbl.kernels.handover.LoopState`, ``x`` the last observations q), ``ax`` (3,) the Euler
+    sequence's axes, ``gains`` (:class:`~fbl.kernels.handover.KernelGains`), ``veh``
+    (:class:`~fbl.kernels.layout.VehicleArrays`), ``cfg`` (:class:`~fbl.kernels.handover.LoopConfig`), ``mj`` and
+    ``mj_twin`` (:class:`~fbl.kernels.handover.MujocoHandover`, the twins' on their own state rows), ``outs``
+    (:class:`~fbl.kernels.handover.MujocoOutputs`)."""
     for p in prange(n_flights):
         # p as int64 (int(p) stays unsigned): the parfor makes its index unsigned, which compiles the loop twice
-        _mj_run_pair(np.int64(p), n_flights, k0, n_ticks, refs, qprev, xi, last_w,  # type: ignore[arg-type]
-                     comp, dirs, ax, gains, veh, cfg, mj, mj_twin, outs)
+        _mj_run_pair(np.int64(p), n_flights, k0, n_ticks, refs, state, ax,  # type: ignore[arg-type]
+                     gains, veh, cfg, mj, mj_twin, outs)
 
 
 @njit(cache=True, error_model="numpy")
-def _mj_run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, qprev: np.ndarray, xi: np.ndarray,
-                         last_w: np.ndarray, comp: np.ndarray, dirs: np.ndarray, ax: np.ndarray, gains, veh, cfg, mj,
-                         mj_twin, outs, n_flights: int) -> None:
+def _mj_run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray, gains, veh, cfg,
+                         mj, mj_twin, outs, n_flights: int) -> None:
     """:func:`_mj_run_block` in the calling thread (one flight: no hand-over to a worker thread per block)."""
     for p in range(n_flights):
-        _mj_run_pair(p, n_flights, k0, n_ticks, refs, qprev, xi, last_w, comp, dirs, ax, gains, veh, cfg, mj, mj_twin,
-                     outs)
+        _mj_run_pair(p, n_flights, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, mj_twin, outs)

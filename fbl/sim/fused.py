@@ -34,7 +34,9 @@ from fbl.kernels.handover import (
     KernelGains,
     LoopConfig,
     LoopOutputs,
+    LoopState,
     MujocoOutputs,
+    PlantModel,
     RotorConfig,
     Status,
 )
@@ -70,8 +72,9 @@ def _from_q(model: int, q0: np.ndarray, ax: np.ndarray) -> np.ndarray:
 def _handover(controller, detector, n_ticks: int, substeps: int, record_every: int,
               mujoco: bool, twins: bool = False) -> tuple[KernelGains, VehicleArrays, LoopConfig,
                                                           LoopOutputs | MujocoOutputs]:
-    """The named hand-overs of both fused loops: gains, vehicle, the loop's scalars and the output arrays (with
-    ``twins``, for the flights and then their twins; the records are the flights' only)."""
+    """The named hand-overs of both fused loops: gains (with the compensation codes), vehicle, the loop's scalars
+    and the output arrays (with ``twins``, for the flights and then their twins; the records are the flights'
+    only)."""
     from fbl.dynamics import kinematics as kin
 
     veh = controller.vehicle
@@ -93,7 +96,8 @@ def _handover(controller, detector, n_ticks: int, substeps: int, record_every: i
               np.full((n_rec, Bf, veh.n_rotors), np.nan))
     outs: LoopOutputs | MujocoOutputs = (
         MujocoOutputs(*arrays, np.zeros(B, np.bool_), np.zeros(B, np.bool_)) if mujoco else LoopOutputs(*arrays))
-    return KernelGains(*(_plain(_twice(g, twins)) for g in cs.gains)), vehicle, cfg, outs
+    gains = KernelGains(*(_plain(_twice(g, twins)) for g in cs.gains), _twice(cs.compensation, twins))
+    return gains, vehicle, cfg, outs
 
 
 def _twice(a: np.ndarray, twins: bool) -> np.ndarray:
@@ -101,18 +105,19 @@ def _twice(a: np.ndarray, twins: bool) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([a, a])) if twins else a
 
 
-def _controller_arrays(cs, twins: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The controller's integral state, previous rotor speeds and compensation codes the kernel advances: its own
-    arrays, or (``twins``) copies for the flights and their twins, given back by :func:`_give_back`."""
-    return _twice(cs.xi, twins), _twice(cs.last_w, twins), _twice(cs.compensation, twins)
+def _loop_state(x: np.ndarray, cs, twins: bool) -> LoopState:
+    """The arrays the kernel advances (:class:`~fbl.kernels.handover.LoopState`): the plant's ``x`` and the
+    controller's integral state and previous rotor speeds, its own arrays or (``twins``) copies for the flights and
+    their twins, given back by :func:`_give_back`."""
+    return LoopState(x, _twice(cs.xi, twins), _twice(cs.last_w, twins))
 
 
-def _give_back(cs, xi: np.ndarray, last_w: np.ndarray) -> None:
+def _give_back(cs, state: LoopState) -> None:
     """Leave the controller where the kernel left its flights (its own arrays, the twins' rows dropped)."""
-    if xi is not cs.xi:
+    if state.xi is not cs.xi:
         n = cs.xi.shape[0]
-        cs.xi[...] = xi[:n]
-        cs.last_w[...] = last_w[:n]
+        cs.xi[...] = state.xi[:n]
+        cs.last_w[...] = state.last_w[:n]
 
 
 def _fly_blocks(run_block, args: tuple, trajectory, n_ticks: int, h: float, block: int, status: np.ndarray,
@@ -236,13 +241,13 @@ def run_fused(plant, controller, trajectory, n_ticks: int, q0: np.ndarray, detec
         rot = RotorConfig(True, _plain(Ja), float(tau_r), float(u_max), bool(ideal))
     gains, vehicle, cfg, outs = _handover(controller, detector, n_ticks, loop.substeps, record_every, False, twins)
     cs = controller.kernel_state()
-    xi, last_w, comp = _controller_arrays(cs, twins)
+    state = _loop_state(x, cs, twins)
     run_block = loop.run_block
     if run_block is _run_block:  # the default's own compiled copy, or the generic one; one flight in this thread
         run_block = block_kernel(loop.method, loop.model, ax, B)
-    _fly_blocks(run_block, (x, xi, last_w, comp, vehicle.dirs, ax, loop.method, loop.model, gains,
-                            vehicle, cfg, rot, outs, B), trajectory, n_ticks, h, block, outs.status[:B], progress)
-    _give_back(cs, xi, last_w)
+    _fly_blocks(run_block, (state, PlantModel(loop.method, loop.model, ax), gains, vehicle, cfg, rot, outs, B),
+                trajectory, n_ticks, h, block, outs.status[:B], progress)
+    _give_back(cs, state)
     plant.set_model_state(x[:B], n_ticks * h)
     out = _outcome(outs, cfg, n_ticks, int(np.max(outs.stop_tick[:B])) if B else -1, B)
     out["x"] = x[:B]
@@ -304,7 +309,6 @@ def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray
     gains, vehicle, cfg, outs = _handover(controller, detector, n_ticks, loop.substeps, record_every, True, twins)
     assert isinstance(outs, MujocoOutputs)
     cs = controller.kernel_state()
-    xi, last_w, comp = _controller_arrays(cs, twins)
     mj = loop.kernel_tuple()
     qprev = np.array(loop.observed, dtype=float, order="C")  # the observation at reset, then each tick's
     if twins:
@@ -312,10 +316,11 @@ def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray
         mj_twin = mj._replace(state=twin_state, rows=np.concatenate([np.zeros(B, np.int64), np.arange(B)]))
     else:
         mj_twin = mj
+    state = _loop_state(qprev, cs, twins)
     run_block = _mj_run_block_serial if B == 1 else _mj_run_block  # one flight: in this thread
-    _fly_blocks(run_block, (qprev, xi, last_w, comp, vehicle.dirs, ax, gains, vehicle, cfg, mj, mj_twin, outs, B),
-                trajectory, n_ticks, h, block, outs.status[:B], progress)
-    _give_back(cs, xi, last_w)
+    _fly_blocks(run_block, (state, ax, gains, vehicle, cfg, mj, mj_twin, outs, B), trajectory, n_ticks, h, block,
+                outs.status[:B], progress)
+    _give_back(cs, state)
     last = int(np.max(outs.stop_tick[:B])) if B else 0
     keep = np.flatnonzero(outs.stop_tick[:B] == last)
     plant.finish_compiled(keep, qprev[:B], outs.diverged[:B], outs.sat_last[:B], last * loop.substeps)

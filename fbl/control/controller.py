@@ -55,7 +55,7 @@ from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_finite
 from fbl.kernels.control import _allocate_b, _command_k, _control_k, _pack_desired_k
-from fbl.kernels.layout import DA_SIZE, Q_ETA, Q_ETA_DOT
+from fbl.kernels.layout import DA_SIZE, Q_ETA, Q_ETA_DOT, VehicleArrays
 from trajectories.reference import Reference
 
 __all__ = ["Gains", "Controller", "ControlOutput", "ControllerState", "ALLOCATIONS", "LAG_ALLOCATIONS",
@@ -324,14 +324,20 @@ def _command_b(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.nd
 
 
 @njit(cache=True, error_model="numpy")
-def _control_b(q: np.ndarray, ref: np.ndarray, kp: np.ndarray, ki: np.ndarray, kd: np.ndarray,
-               kp_pos: np.ndarray, kd_pos: np.ndarray, xi: np.ndarray, last_w: np.ndarray, comp: np.ndarray,
-               h: float, mass: float, g: float, J: np.ndarray, A_pinv: np.ndarray, j_r: float,
-               dirs: np.ndarray, ax: np.ndarray, lo: float, hi: float, limit: bool, act,
+def _control_b(q: np.ndarray, ref: np.ndarray, cs: ControllerState, h: float, veh: VehicleArrays, ax: np.ndarray,
                w_out: np.ndarray, e_out: np.ndarray, v_out: np.ndarray, T_out: np.ndarray,
                clipped: np.ndarray) -> None:
-    """:func:`fbl.kernels.control._control_k` for every member of the batch."""
+    """:func:`fbl.kernels.control._control_k` for every member of the batch: measured states ``q`` (B, 12) against
+    the packed references ``ref`` (B, 18), the controller's hand-over ``cs`` (:class:`ControllerState`: its gains,
+    integral state and previous rotor speeds, advanced in place, compensation codes, allocation constants, speed
+    limits), control period ``h`` [s], vehicle ``veh``, Euler axes ``ax`` (3,); writes the rotor speeds ``w_out``
+    (B, n) [rad/s], the attitude errors ``e_out`` (B, 3) [rad], the PID outputs ``v_out`` (B, 3) [rad/s^2], the
+    thrusts ``T_out`` (B,) [N] and ``clipped`` (B,)."""
     axt = (ax[0], ax[1], ax[2])
+    kp, ki, kd, kp_pos, kd_pos = cs.gains
+    xi, last_w, comp = cs.xi, cs.last_w, cs.compensation
+    mass, g, J, A_pinv, j_r, dirs = veh.mass, veh.gravity, veh.J, veh.A_pinv, veh.j_r, veh.dirs
+    lo, hi, limit, act = cs.lo, cs.hi, cs.limit, cs.actuator
     for b in range(q.shape[0]):
         T_out[b], clipped[b] = _control_k(q[b], ref[b], kp[b], ki[b], kd[b], kp_pos[b], kd_pos[b], xi[b],
                                           last_w[b], comp[b], h, mass, g, J, A_pinv, j_r, dirs, axt, lo, hi,
@@ -573,12 +579,8 @@ class Controller:
         v = np.empty((B, 3))
         T = np.empty(B)
         clipped = np.zeros(B, dtype=np.bool_)
-        lo, hi = self.speed_limits if self.speed_limits is not None else (0.0, np.inf)
-        k = veh.kernel_arrays()
-        kp, ki, kd, kp_pos, kd_pos = self._full_gains
-        _control_b(q, ref.broadcast(B).packed(), kp, ki, kd, kp_pos, kd_pos, self.xi, self._last_w, self._comp_id,
-                   self.period, k.mass, k.gravity, k.J, k.A_pinv, k.j_r, k.dirs, self._ax, lo, hi,
-                   self.speed_limits is not None, self._act, w, e, v, T, clipped)
+        _control_b(q, ref.broadcast(B).packed(), self.kernel_state(), self.period, veh.kernel_arrays(), self._ax, w,
+                   e, v, T, clipped)
         custom = np.flatnonzero(self._comp_id < 0)
         if custom.size:
             self._custom(q, custom, v, T, w, clipped)

@@ -17,7 +17,7 @@ from fbl.dynamics.models import make_model
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_finite
 from fbl.kernels.integrate import _advance_into_k
-from fbl.kernels.layout import STATE_SIZE
+from fbl.kernels.layout import STATE_SIZE, VehicleArrays
 from fbl.kernels.loop import _run_block
 from plants.base import PLANT_STEP_MAX, FusedLoop
 
@@ -51,11 +51,13 @@ def check_plant_args(batch_size: object, plant_step: object, integrator: str) ->
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_b(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, n: int, mass: float, g: float,
-               J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
-    """n steps of size h for every member, rotor speeds held."""
+def _advance_b(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, n: int, veh: VehicleArrays,
+               ax: np.ndarray) -> np.ndarray:
+    """n steps of size h [s] of integrator ``method`` and model ``model`` for every member of x (B, 12), the rotor
+    speeds w (B, n) [rad/s] held, of vehicle ``veh`` in the Euler axes ``ax`` (3,); a new array."""
     out = x.copy()
     axt = (ax[0], ax[1], ax[2])
+    mass, g, J, A, j_r, dirs = veh.mass, veh.gravity, veh.J, veh.A, veh.j_r, veh.dirs
     for b in range(x.shape[0]):
         _advance_into_k(method, model, out[b], w[b], h, n, mass, g, J, A, j_r, dirs, axt)
     return out
@@ -113,7 +115,7 @@ class AnalyticPlant:
         n = substeps(dt, self.plant_step)
         w = np.ascontiguousarray(rotor_speeds, dtype=float)
         self.x = _advance_b(integrators.METHOD_ID[self.integrator], self.model.model_id, self.x, w, dt / n, n,
-                            *self.model.kernel_args)
+                            self.model.vehicle.kernel_arrays(), kin.axes(self.model.sequence))
         self.time += dt
 
     def observe(self) -> np.ndarray:

@@ -38,6 +38,8 @@ from fbl.dynamics.models import NewtonEuler
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import FblError, ParameterError
 from fbl.kernels.algebra import _m3
+from fbl.kernels.handover import RotorConfig
+from fbl.kernels.layout import VehicleArrays
 from fbl.kernels.loop import _run_block
 from fbl.kernels.rotors import _advance_rotor_k
 from plants.analytic import check_plant_args, substeps
@@ -46,14 +48,18 @@ from plants.base import FusedLoop, reset_arguments
 __all__ = ["RotorPlant"]
 
 @njit(cache=True, error_model="numpy")
-def _advance_rotor_b(method: int, x: np.ndarray, w: np.ndarray, h: float, nsub: int, ideal: bool, mass: float,
-                     g: float, J: np.ndarray, Ja: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray,
-                     tau_r: float, u_max: float, ax: np.ndarray, saturated: np.ndarray) -> None:
-    """:func:`fbl.kernels.rotors._advance_rotor_k` (``nsub`` steps of size h of integrator ``method``) for every
-    member, in place; ``saturated`` (B,) is set where a servo torque hit ``u_max`` at some stage."""
+def _advance_rotor_b(method: int, x: np.ndarray, w: np.ndarray, h: float, nsub: int, veh: VehicleArrays,
+                     rot: RotorConfig, ax: np.ndarray, saturated: np.ndarray) -> None:
+    """:func:`fbl.kernels.rotors._advance_rotor_k` (``nsub`` steps of size h [s] of integrator ``method``) for every
+    member of x (B, 12 + n), in place, the commanded rotor speeds w (B, n) [rad/s] held; the vehicle ``veh``, the
+    rotor physics ``rot`` (:class:`~fbl.kernels.handover.RotorConfig`: airframe inertia, servo time constant and
+    torque limit, ideal motor), Euler axes ``ax`` (3,); ``saturated`` (B,) is set where a servo torque hit
+    ``rot.u_max`` at some stage."""
     m = x.shape[1]
     axt = (ax[0], ax[1], ax[2])
-    Jt, Jat = _m3(J), _m3(Ja)
+    mass, g, A, j_r, dirs = veh.mass, veh.gravity, veh.A, veh.j_r, veh.dirs
+    ideal, tau_r, u_max = rot.ideal, rot.tau_r, rot.u_max
+    Jt, Jat = _m3(veh.J), _m3(rot.Ja)
     k = np.zeros((4, m + 1))  # the extra column is the servo-saturation flag of the stage
     xs = np.empty(m)
     w_sim = np.empty(dirs.shape[0])
@@ -96,6 +102,7 @@ class RotorPlant:
         self.rotor_time_constant = vehicle.servo_time_constant(self.plant_step)
         n = vehicle.n_rotors
         k = vehicle.kernel_arrays()
+        self._veh = k
         self._dirs = k.dirs
         self._J = k.J
         Ja = self._J.copy()
@@ -105,7 +112,6 @@ class RotorPlant:
                                  f"less than J_zz / n = {self._J[2, 2] / n:.4g} kg m^2 (the airframe's own inertia "
                                  "must stay positive)")
         self._Ja = Ja
-        self._A = k.A
         self._u_max = float(vehicle.motor_torque_max or 0.0)
         self._ideal = vehicle.motor_time_constant == 0.0
         self._ax = kin.axes(self.sequence)
@@ -147,11 +153,9 @@ class RotorPlant:
         nsub = substeps(dt, self.plant_step)
         w = np.ascontiguousarray(np.broadcast_to(rotor_speeds, (self.batch_size, self.vehicle.n_rotors)),
                                  dtype=float)
-        veh = self.vehicle
         sat = np.zeros(self.batch_size, np.bool_)
-        _advance_rotor_b(self._method, self.x, w, dt / nsub, nsub, self._ideal, veh.mass, veh.gravity, self._J,
-                         self._Ja, self._A, veh.rotor_inertia, self._dirs, self.rotor_time_constant, self._u_max,
-                         self._ax, sat)
+        rot = RotorConfig(True, self._Ja, float(self.rotor_time_constant), self._u_max, self._ideal)
+        _advance_rotor_b(self._method, self.x, w, dt / nsub, nsub, self._veh, rot, self._ax, sat)
         self.last_step_saturated = sat
         self.time += dt
 

@@ -6,7 +6,7 @@ specification).  :func:`run_chunks` runs the chunks that are missing
 
 * **locally**, one after the other in this process (each chunk is one batched
   flight, which already spreads its members over every core: the fused numba
-  kernel of :mod:`fbl.sim.fused` with ``prange``, or MuJoCo's batch threads), or
+  kernel of :mod:`fbl.sim.fused` with ``prange``, the compiled MuJoCo loop on as many Python threads), or
 * **on Dask** when given a ``dask.distributed.Client`` or a scheduler address
   (``"tcp://HOST:PORT"``): one task per chunk, results gathered as they finish.
 

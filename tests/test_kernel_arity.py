@@ -105,7 +105,7 @@ def test_the_package_has_python_called_kernels():
     """The scan sees the kernels it guards (a scan that found none would pass vacuously)."""
     kernels, called = scan(package_trees())
     for name in ("_run_block", "_run_block_serial", "_run_block_default", "_run_block_default_serial",
-                 "_mj_run_block", "_mj_run_block_serial", "_control_b", "_advance_rotor_b", "_advance_b"):
+                 "_mj_run_share", "_control_b", "_advance_rotor_b", "_advance_b"):
         assert name in kernels and name in called, name
 
 

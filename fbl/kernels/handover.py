@@ -12,7 +12,7 @@ and an ``IntEnum`` member as its integer, so the kernels read ``cfg.h`` and ``St
 * :class:`MethodId`: the fixed-step integrators (indices into :data:`fbl.kernels.integrate.INTEGRATORS`);
 * :class:`EarlyConstants`, :class:`ActuatorConstants`, :class:`LoopConfig`, :class:`KernelGains`,
   :class:`LoopState`, :class:`PlantModel`, :class:`RotorConfig`, :class:`LoopOutputs`, :class:`MujocoOutputs`,
-  :class:`MujocoHandover`: the fused loops' arguments.
+  :class:`MujocoHandover`, :class:`FlightShare`: the fused loops' arguments.
 
 A kernel that Python calls takes these bundles (and :class:`fbl.kernels.layout.VehicleArrays`), at most 12
 positional arguments (tests/test_kernel_arity.py); kernels called only from other kernels may take their fields
@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = ["Status", "ModelId", "MethodId", "EarlyConstants", "ActuatorConstants", "LoopConfig", "KernelGains",
-           "LoopState", "PlantModel", "RotorConfig", "LoopOutputs", "MujocoOutputs", "MujocoHandover"]
+           "LoopState", "PlantModel", "RotorConfig", "LoopOutputs", "MujocoOutputs", "MujocoHandover", "FlightShare"]
 
 
 class Status(IntEnum):
@@ -273,3 +273,14 @@ class MujocoHandover(NamedTuple):
     force_limit: float  #: [N m] servo torque limit (inf: none)
     det_eps: float  #: |det W| below which eta_dot is NaN
     fresh: bool  #: the plant's observation at reset is current
+
+
+class FlightShare(NamedTuple):
+    """The flights one thread flies through a block: flights ``lo .. hi - 1`` of ``n_flights`` (and their twins,
+    rows ``n_flights + p``), on the per-thread ``mjData`` of row ``slot``
+    (:func:`fbl.kernels.mujoco_loop._mj_run_share`, handed out by :func:`fbl.sim.fused.run_fused_mujoco`)."""
+
+    n_flights: int  #: flights in the batch (their twins follow them in the state arrays)
+    lo: int  #: the first flight of the share
+    hi: int  #: one past its last
+    slot: int  #: the row of the per-thread table (:attr:`MujocoHandover.data`) of the thread that flies it

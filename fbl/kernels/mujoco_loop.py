@@ -11,8 +11,9 @@ detector kernels in the same order) with the plant's observation (:func:`_observ
 bookkeeping of :meth:`plants.mujoco_plant.MujocoPlant.step` (control written as ``k_f w^2`` and the servo
 commands, a lagged motor's filter state set to ``k_f w^2`` of the hinge speed, MuJoCo's warning counters,
 the finite-state check and the servo torque limit), so the results are bit-identical with the
-step-by-step loop of :func:`fbl.sim.closed_loop.fly`.  Members are spread over the cores
-(``numba.prange``, one at a time); nothing is allocated per tick.
+step-by-step loop of :func:`fbl.sim.closed_loop.fly`.  Members are spread over the cores by Python threads, each
+flying its share of the flights (:class:`~fbl.kernels.handover.FlightShare`) in :func:`_mj_run_share` without the
+GIL, on an ``mjData`` of its own; nothing is allocated per tick.
 
 The C functions are called through intrinsics that take their addresses as integers (cacheable: no
 address is compiled in).
@@ -21,14 +22,22 @@ address is compiled in).
 from __future__ import annotations
 
 import numpy as np
-from numba import carray, get_thread_id, njit, prange, types
+from numba import carray, njit, types
 from numba.core.cgutils import ir  # numba's own llvmlite IR module (the intrinsics' code)
 from numba.extending import intrinsic
 
 from fbl.kernels.algebra import _at3, _det3_k
 from fbl.kernels.control import _control_rw_k
 from fbl.kernels.euler import _euler_k, _RW_k, _solve_W_k, _unwrap_near_k, _W_k
-from fbl.kernels.handover import KernelGains, LoopConfig, LoopState, MujocoHandover, MujocoOutputs, Status
+from fbl.kernels.handover import (
+    FlightShare,
+    KernelGains,
+    LoopConfig,
+    LoopState,
+    MujocoHandover,
+    MujocoOutputs,
+    Status,
+)
 from fbl.kernels.layout import Q_ETA, Q_ETA0, Q_ETA_DOT0, Q_P0, Q_P_DOT0, STATE_SIZE
 from fbl.kernels.loop import (
     PAIRED,
@@ -152,10 +161,11 @@ def _observe_k(qpos: np.ndarray, qvel: np.ndarray, near: np.ndarray, ax, det_eps
 
 
 @njit(cache=True, error_model="numpy")
-def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray,
+def _mj_member_ticks(b: int, slot: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray,
                      gains: KernelGains, veh, cfg: LoopConfig, mj: MujocoHandover, outs: MujocoOutputs, mode: int,
                      steady: np.ndarray) -> None:
-    """Fly member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures) on MuJoCo.
+    """Fly member b through ticks k0 .. k0 + len(refs) - 1 (tick n_ticks only measures) on MuJoCo, on the
+    ``mjData`` of row ``slot`` of ``mj.dtab`` (the calling thread's: :class:`~fbl.kernels.handover.FlightShare`).
 
     ``mode`` and ``steady``: how the member is judged, as in :func:`fbl.kernels.loop._member_ticks` (a twin's
     state row is ``mj.rows[b]`` of its own handover's ``state``).
@@ -187,7 +197,7 @@ def _mj_member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, state: Loo
     rb = b % refs.shape[1]  # the member's reference: a twin (b >= the flights) flies its flight's
     n = last_w.shape[1]
     axt = (ax[0], ax[1], ax[2])
-    row = dtab[get_thread_id()]
+    row = dtab[slot]
     d = row[D_DATA]
     qpos = carray(_f64_ptr(row[D_QPOS]), nq)  # type: ignore[call-arg]
     qvel = carray(_f64_ptr(row[D_QVEL]), nv)
@@ -313,56 +323,49 @@ def _mj_step_k(w: np.ndarray, dirs: np.ndarray, k_f: float, spin: bool, lumped: 
     return bad, sat
 
 
-#: Status.COMPLETED and Status.EARLY as plain ints: the parallel loops' prange bodies read no enum (numba's cache of
-#: a parfor that reads an IntEnum global does not reload)
+#: Status.COMPLETED and Status.EARLY as plain ints (numba's cache of a parallel loop that reads an IntEnum global
+#: does not reload; kept as ints here as in fbl.kernels.loop)
 _COMPLETED = int(Status.COMPLETED)
 _EARLY = int(Status.EARLY)
 
 
 @njit(cache=True, error_model="numpy")
-def _mj_run_pair(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray,
-                 gains, veh, cfg, mj, mj_twin, outs) -> None:
+def _mj_run_pair(p: int, slot: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState,
+                 ax: np.ndarray, gains, veh, cfg, mj, mj_twin, outs) -> None:
     """Flight p through the block, alone or after its twin ``n_flights + p`` (on the state rows of ``mj_twin``), as
-    :func:`fbl.kernels.loop._run_pair`."""
+    :func:`fbl.kernels.loop._run_pair`, on the ``mjData`` of row ``slot``."""
     status = outs.status
     steady = np.full((refs.shape[0], 3), np.nan)
     zero = p - p  # the modes as run-time int64 (not Literal[int]): one compiled copy of the tick for all three
     mode = RAW + zero
     if n_flights == state.x.shape[0]:
         if status[p] == _COMPLETED:
-            _mj_member_ticks(p, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, mode, steady)
+            _mj_member_ticks(p, slot, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, mode, steady)
         return
     t = n_flights + p
     mode = TWIN + zero
     if status[t] == _COMPLETED:
-        _mj_member_ticks(t, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj_twin, outs, mode, steady)
+        _mj_member_ticks(t, slot, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj_twin, outs, mode, steady)
     mode = PAIRED + zero
     if status[p] == _COMPLETED:
-        _mj_member_ticks(p, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, mode, steady)
+        _mj_member_ticks(p, slot, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, mode, steady)
     if status[p] != _COMPLETED and status[t] == _COMPLETED:
         status[t] = _EARLY
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def _mj_run_block(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray, gains, veh, cfg, mj,
-                  mj_twin, outs, n_flights: int) -> None:
-    """Advance every live flight (and its twin) through ticks k0 .. k0 + len(refs) - 1, in parallel over the
-    flights.
+@njit(cache=True, error_model="numpy", nogil=True)
+def _mj_run_share(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray, gains, veh, cfg, mj,
+                  mj_twin, outs, share: FlightShare) -> None:
+    """Advance the live flights ``share.lo .. share.hi - 1`` (and their twins) through ticks k0 .. k0 + len(refs) - 1
+    on the ``mjData`` of row ``share.slot``, without the GIL: the threads of :func:`fbl.sim.fused.run_fused_mujoco`
+    fly the shares of a block side by side (Python threads, not a numba ``prange``: a parallel loop compiled the
+    whole loop a second time, 5-8 s of a first run's compilation, issue 30).
 
     ``state`` (:class:`~fbl.kernels.handover.LoopState`, ``x`` the last observations q), ``ax`` (3,) the Euler
     sequence's axes, ``gains`` (:class:`~fbl.kernels.handover.KernelGains`), ``veh``
     (:class:`~fbl.kernels.layout.VehicleArrays`), ``cfg`` (:class:`~fbl.kernels.handover.LoopConfig`), ``mj`` and
     ``mj_twin`` (:class:`~fbl.kernels.handover.MujocoHandover`, the twins' on their own state rows), ``outs``
-    (:class:`~fbl.kernels.handover.MujocoOutputs`)."""
-    for p in prange(n_flights):
-        # p as int64 (int(p) stays unsigned): the parfor makes its index unsigned, which compiles the loop twice
-        _mj_run_pair(np.int64(p), n_flights, k0, n_ticks, refs, state, ax,  # type: ignore[arg-type]
-                     gains, veh, cfg, mj, mj_twin, outs)
-
-
-@njit(cache=True, error_model="numpy")
-def _mj_run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray, gains, veh, cfg,
-                         mj, mj_twin, outs, n_flights: int) -> None:
-    """:func:`_mj_run_block` in the calling thread (one flight: no hand-over to a worker thread per block)."""
-    for p in range(n_flights):
-        _mj_run_pair(p, n_flights, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, mj_twin, outs)
+    (:class:`~fbl.kernels.handover.MujocoOutputs`), ``share`` (:class:`~fbl.kernels.handover.FlightShare`)."""
+    for p in range(share.lo, share.hi):
+        _mj_run_pair(p, share.slot, share.n_flights, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, mj_twin,
+                     outs)

@@ -22,6 +22,8 @@ and per-thread ``mjData`` instead (:meth:`plants.mujoco_plant.MujocoPlant.compil
 
 from __future__ import annotations
 
+import itertools
+import threading
 from typing import Protocol
 
 import numba
@@ -31,6 +33,7 @@ from fbl.errors import ParameterError
 from fbl.kernels.dynamics import _convert_b
 from fbl.kernels.handover import (
     ActuatorConstants,
+    FlightShare,
     KernelGains,
     LoopConfig,
     LoopOutputs,
@@ -134,6 +137,57 @@ def _fly_blocks(run_block, args: tuple, trajectory, n_ticks: int, h: float, bloc
             progress.update(min(len(ks), n_ticks - k0))
         if np.all(status != Status.COMPLETED):
             break
+
+
+class _FlightShares:
+    """A kernel of shares (``kernel(k0, n_ticks, refs, *args, share)``: :func:`fbl.kernels.mujoco_loop._mj_run_share`)
+    called as a block kernel: the block's ``n_flights`` flights
+    handed out in shares of :attr:`chunk` consecutive flights (one flight, up to 32 shares per thread, so that the
+    hand-outs cost nothing beside a block of a thousand ticks) to up to ``n_threads`` threads (this one and
+    ``n_threads - 1`` more, each with its own slot of the per-thread tables), so that the flights still flying are
+    spread evenly whatever the order of the ones that stopped.  The kernel runs without the GIL.  An interrupt
+    (Ctrl-C) lets each thread finish the share it flies, then stops handing out.  Which thread flies a flight does not
+    change its numbers (a flight's state is its own; the MuJoCo loop loads it into the thread's ``mjData``)."""
+
+    def __init__(self, kernel, n_flights: int, n_threads: int) -> None:
+        self.kernel, self.n = kernel, int(n_flights)
+        self.threads = max(1, min(int(n_threads), self.n))
+        self.chunk = max(1, -(-self.n // (32 * self.threads)))
+
+    def __call__(self, k0: int, n_ticks: int, refs: np.ndarray, *args) -> None:
+        n = self.n
+        if self.threads == 1:
+            self.kernel(k0, n_ticks, refs, *args, FlightShare(n, 0, n, 0))
+            return
+        handed, chunk = itertools.count(0, self.chunk), self.chunk  # next() is atomic under the GIL
+        stop = threading.Event()
+        failed: list[BaseException] = []
+
+        def fly_shares(slot: int) -> None:
+            while not stop.is_set():
+                p = next(handed)
+                if p >= n:
+                    return
+                self.kernel(k0, n_ticks, refs, *args, FlightShare(n, p, min(p + chunk, n), slot))
+
+        def worker(slot: int) -> None:
+            try:
+                fly_shares(slot)
+            except BaseException as exc:  # noqa: BLE001 - raised again in the calling thread
+                failed.append(exc)
+                stop.set()
+
+        workers = [threading.Thread(target=worker, args=(slot,), daemon=True) for slot in range(1, self.threads)]
+        for w in workers:
+            w.start()
+        try:
+            fly_shares(0)
+        finally:
+            stop.set()
+            for w in workers:
+                w.join()
+        if failed:
+            raise failed[0]
 
 
 def _outcome(outs: LoopOutputs | MujocoOutputs, cfg: LoopConfig, n_ticks: int, last: int, n: int) -> dict:
@@ -293,7 +347,7 @@ def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray
         The per-member outcome arrays (status, envelope, errors, records).
     """
     from fbl.dynamics import kinematics as kin
-    from fbl.kernels.mujoco_loop import _mj_run_block, _mj_run_block_serial
+    from fbl.kernels.mujoco_loop import _mj_run_share
 
     twins = twin_q0 is not None
     B = controller.batch_size
@@ -317,8 +371,9 @@ def run_fused_mujoco(plant, controller, trajectory, n_ticks: int, q0: np.ndarray
     else:
         mj_twin = mj
     state = _loop_state(qprev, cs, twins)
-    run_block = _mj_run_block_serial if B == 1 else _mj_run_block  # one flight: in this thread
-    _fly_blocks(run_block, (state, ax, gains, vehicle, cfg, mj, mj_twin, outs, B), trajectory, n_ticks, h, block,
+    # the flights on up to numba's thread count of threads, each on an mjData of its own (one per numba thread)
+    run_block = _FlightShares(_mj_run_share, B, min(numba.get_num_threads(), mj.data.shape[0]))
+    _fly_blocks(run_block, (state, ax, gains, vehicle, cfg, mj, mj_twin, outs), trajectory, n_ticks, h, block,
                 outs.status[:B], progress)
     _give_back(cs, state)
     last = int(np.max(outs.stop_tick[:B])) if B else 0

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fbl.analysis.bisection import check_rtol, solve_signed
+from fbl.analysis.bisection import NO_STABLE_VALUE, NO_UNSTABLE_VALUE, OK, check_rtol, solve_signed
 from fbl.analysis.linear_engine import (
     LAG_BASE,
     NEWTON_TOL,
@@ -47,11 +47,10 @@ from fbl.analysis.linear_engine import (
     stencil_jacobians,
     stencil_points,
 )
-from fbl.errors import ParameterError
+from fbl.errors import ParameterError, check_choice
 
-__all__ = ["PeriodicOrbits", "monodromy_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries", "period_ticks",
-           "periodic_boundary",
-           "floquet_boundaries"]
+__all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries",
+           "OrbitLinearization", "METHODS", "period_ticks", "periodic_boundary", "floquet_boundaries"]
 
 #: A state coordinate beyond this magnitude means the orbit diverged (rotor speeds are ~1e3 rad/s, angles O(1)).
 _DIVERGED = 1e8
@@ -92,7 +91,8 @@ class PeriodicOrbits:
         return rho
 
 
-def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> tuple[np.ndarray, np.ndarray]:
+def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int,
+                   jacobians: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One period from ``y0`` (C, N): ``(Phi(y0), M)``, the state after P ticks and the monodromy along the way.
 
     Each tick evaluates the nominal member and its central-difference stencil (2 N + 1 members per cell) in one
@@ -106,6 +106,8 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> tuple[np.
         Start points.
     period : int
         Ticks P.
+    jacobians : ndarray, shape (C, P, N, N), optional
+        Filled with every tick's Jacobian ``J_k`` along the way (:class:`OrbitLinearization`).
     """
     C, N = y0.shape
     M = np.broadcast_to(np.eye(N), (C, N, N)).copy()
@@ -116,11 +118,38 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> tuple[np.
             lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > _DIVERGED)
             y_t = np.where(lost[:, None], y0, y)
             F = step(k, np.concatenate([stencil_points(y_t), y_t[:, None, :]], axis=1))
-            M = stencil_jacobians(F[:, :-1], y_t) @ M
+            J = stencil_jacobians(F[:, :-1], y_t)
+            if jacobians is not None:
+                jacobians[:, k] = J
+            M = J @ M
             y = F[:, -1]
     lost |= ~np.all(np.isfinite(y), axis=1)
     y[lost], M[lost] = np.nan, np.nan
     return y, M
+
+
+def orbit_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> np.ndarray:
+    """``Phi(y0)`` (C, N): one period of the nominal members only (no stencil), NaN where the state diverged.
+
+    Parameters
+    ----------
+    step : callable
+        ``step(k, Y)`` with Y (C, 1, N).
+    y0 : ndarray, shape (C, N)
+        Start points.
+    period : int
+        Ticks P.
+    """
+    y = y0
+    lost = np.zeros(y0.shape[0], bool)
+    with np.errstate(all="ignore"):
+        for k in range(period):
+            lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > _DIVERGED)
+            y = step(k, np.where(lost[:, None], y0, y)[:, None, :])[:, 0]
+    lost |= ~np.all(np.isfinite(y), axis=1)
+    y = y.copy()
+    y[lost] = np.nan
+    return y
 
 
 def periodic_orbit(step: PeriodicStep, y0: np.ndarray, period: int, newton_steps: int = 8,
@@ -248,6 +277,10 @@ class FloquetBoundaries:
         Ticks per period.
     evaluations : int
         (cell, K_i) orbits solved.
+    model_evaluations : int
+        (cell, K_i) monodromies of :class:`OrbitLinearization` taken (``method="relinearized"``).
+    fallback_cells : int
+        Cells ``"relinearized"`` left to ``"orbit-per-ki"``.
     """
 
     ki: np.ndarray
@@ -258,6 +291,8 @@ class FloquetBoundaries:
     orbits_not_found: np.ndarray
     period: int
     evaluations: int
+    model_evaluations: int = 0
+    fallback_cells: int = 0
 
 
 def _tables(settings: LoopSettings, groups: Sequence[Group], period: int) -> np.ndarray:
@@ -265,15 +300,358 @@ def _tables(settings: LoopSettings, groups: Sequence[Group], period: int) -> np.
     return np.stack([g.trajectory.tabulate(np.arange(period + 1) * h)[:, 0] for g in groups])
 
 
+#: The integral state's coordinates in the tick map (``xi``, three axes).
+XI = slice(12, 15)
+#: Ticks between rescalings of a product of tick Jacobians (a far unstable K_i would overflow it).
+_RESCALE = 32
+
+
+class OrbitLinearization:
+    """The tick Jacobians of C cells along their periodic orbits at ``ki_ref``, and the monodromy they give at any K_i.
+
+    K_i acts on the tick only through ``v = ... + K_i (xi + h e(q))`` (:mod:`fbl.control.controller`:
+    ``xi <- xi + h e``, no clamp; each axis's K_i is the cell's times the same factor, 1 or the yaw ratio's r^3,
+    so the ratio K_i / K_i,ref is one number per cell).  Along an orbit whose (q, K_i xi, rotor speeds) stay the
+    same, the rows of the tick Jacobian other than xi's change with K_i as
+
+        ``J_k(K_i) = J_k + (K_i / K_i,ref - 1) Z_k X_k``,
+
+    with ``Z_k = J_k[:, xi]`` (xi's rows zeroed: the plant's and controller's response to K_i xi, divided by
+    K_i,ref) and ``X_k = J_k[xi, :]`` (xi's own rows, ``[h de/dq, I, 0]``, independent of K_i).  That is exact at a
+    relative equilibrium (the engine's fact 2, :mod:`fbl.analysis.linear_engine`).  On a periodic reference the
+    orbit itself moves with K_i where the attitude error along it is not zero (E-L's inversion error, the sampling):
+    the formula is then a first-order model of the monodromy about ``ki_ref``, exact at ``ki_ref`` and accurate to
+    the orbit's displacement (``tests/analysis/test_floquet.py``), which :func:`floquet_boundaries` re-linearises
+    near each boundary.
+
+    Parameters
+    ----------
+    jacobians : ndarray, shape (C, P, N, N)
+        ``J_k`` along each orbit (:func:`monodromy_pass`), taken over (not copied).
+    ki_ref : ndarray, shape (C,)
+        The K_i [1/s^3] of the orbits.
+    """
+
+    def __init__(self, jacobians: np.ndarray, ki_ref: np.ndarray) -> None:
+        self.J = jacobians
+        self.ki_ref = np.asarray(ki_ref, dtype=float)
+        self.Z = np.ascontiguousarray(jacobians[..., XI])
+        self.Z[:, :, XI, :] = 0.0
+        self.evaluations = 0
+
+    def jacobian(self, k: int, ki: np.ndarray) -> np.ndarray:
+        """(C, N, N) the model's tick Jacobian ``J_k(K_i)`` at tick k and each cell's K_i.
+
+        Parameters
+        ----------
+        k : int
+            The tick.
+        ki : ndarray, shape (C,)
+            K_i [1/s^3].
+        """
+        r = np.asarray(ki, dtype=float) / self.ki_ref - 1.0
+        return self.J[:, k] + r[:, None, None] * (self.Z[:, k] @ self.J[:, k, XI, :])
+
+    def monodromy(self, cells: np.ndarray, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, log_scale)``: the model's monodromy at ``ki`` for ``cells`` (indices, repeats allowed) as
+        ``exp(log_scale) M``, M (m, N, N) rescaled every few ticks so that a far unstable K_i does not overflow.
+
+        Parameters
+        ----------
+        cells : ndarray of int, shape (m,)
+            The cells.
+        ki : ndarray, shape (m,)
+            K_i [1/s^3] per entry.
+        """
+        cells = np.asarray(cells)
+        m, P, N = cells.size, self.J.shape[1], self.J.shape[2]
+        r = (np.asarray(ki, dtype=float) / self.ki_ref[cells] - 1.0)[:, None, None]
+        whole = m == self.J.shape[0] and np.array_equal(cells, np.arange(m))
+        M = np.broadcast_to(np.eye(N), (m, N, N)).copy()
+        log_scale = np.zeros(m)
+        self.evaluations += m
+        with np.errstate(all="ignore"):
+            for k in range(P):
+                Jk = self.J[:, k] if whole else self.J[cells, k]
+                Zk = self.Z[:, k] if whole else self.Z[cells, k]
+                T = Jk[:, XI, :] @ M
+                M = Jk @ M
+                M += r * (Zk @ T)
+                if k % _RESCALE == _RESCALE - 1 or k == P - 1:
+                    sc = np.max(np.abs(M), axis=(1, 2))
+                    sc = np.where(np.isfinite(sc) & (sc > 0), sc, 1.0)
+                    M /= sc[:, None, None]
+                    log_scale += np.log(sc)
+        return M, log_scale
+
+    def log_rho(self, cells: np.ndarray, ki: np.ndarray) -> np.ndarray:
+        """(m,) ``log rho`` of the model's monodromy at ``ki`` (+inf where it is not finite).
+
+        Parameters
+        ----------
+        cells : ndarray of int, shape (m,)
+            The cells.
+        ki : ndarray, shape (m,)
+            K_i [1/s^3].
+        """
+        return _log_rho(*self.monodromy(cells, ki))
+
+
+def _log_rho(M: np.ndarray, log_scale: np.ndarray | float = 0.0) -> np.ndarray:
+    ok = np.all(np.isfinite(M), axis=(1, 2))
+    out = np.full(M.shape[0], np.inf)
+    if ok.any():
+        with np.errstate(divide="ignore"):
+            out[ok] = np.log(np.max(np.abs(np.linalg.eigvals(M[ok])), axis=-1))
+    return out + log_scale
+
+
+@dataclass
+class _Flat:
+    """The cells of :func:`floquet_boundaries` flattened over groups."""
+
+    settings: LoopSettings
+    tables: np.ndarray
+    group: np.ndarray
+    comps: list
+    kp: np.ndarray
+    kd: np.ndarray
+    kpp: np.ndarray
+    kdp: np.ndarray
+    guess: np.ndarray
+    period: int
+
+    def loop(self, idx: np.ndarray, ki: np.ndarray) -> PeriodicLoop:
+        return PeriodicLoop(self.settings, self.tables, self.group[idx], [self.comps[c] for c in idx], self.kp[idx],
+                            self.kd[idx], np.asarray(ki, dtype=float), self.kpp[idx], self.kdp[idx])
+
+
+def _flat(settings: LoopSettings, groups: Sequence[Group], period: int) -> _Flat:
+    tables = _tables(settings, groups, period)
+    veh = settings.vehicle
+    hover_w = veh.rotor_speeds(np.array([veh.weight]), np.zeros((1, 3)))[0]
+    group = np.concatenate([np.full(g.kp.size, i) for i, g in enumerate(groups)])
+    guess = np.stack([flatness_guess(settings, g.trajectory, tables[i, :1], hover_w) for i, g in enumerate(groups)])
+    return _Flat(settings, tables, group, [g.compensation for g in groups for _ in range(g.kp.size)],
+                 np.concatenate([g.kp for g in groups]), np.concatenate([g.kd for g in groups]),
+                 np.concatenate([np.full(g.kp.size, float(g.kp_pos)) for g in groups]),
+                 np.concatenate([np.full(g.kp.size, float(g.kd_pos)) for g in groups]), guess[group].copy(), period)
+
+
+@dataclass
+class _Out:
+    """Per-cell results of a search (indices of :class:`_Flat`)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    code: np.ndarray
+    worst: np.ndarray
+    lost: np.ndarray
+    orbits: int = 0
+    linear: int = 0
+
+
+def _search_per_ki(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo: np.ndarray, hi: np.ndarray,
+                   floor: np.ndarray, ceiling: np.ndarray, newton_steps: int, orbit_tol: float) -> None:
+    """The search with an orbit and a monodromy pass per (cell, K_i) evaluated (``method="orbit-per-ki"``)."""
+    last_y = flat.guess[idx].copy()
+    last_ki = np.full(idx.size, np.nan)
+
+    def signed(cells: np.ndarray, ki: np.ndarray) -> np.ndarray:
+        cells = np.asarray(cells)
+        ki = np.asarray(ki, dtype=float)
+        y0 = last_y[cells].copy()
+        known = np.isfinite(last_ki[cells])
+        # keep K_i xi from the cell's last orbit (every axis's K_i scales with the cell's: the yaw ratio cancels)
+        y0[known, XI] *= (last_ki[cells][known] / ki[known])[:, None]
+        loop = flat.loop(idx[cells], ki)
+        orb = periodic_orbit(loop, y0, flat.period, newton_steps, orbit_tol, restrict=loop.restrict)
+        out.orbits += cells.size
+        ok = orb.residual < orbit_tol
+        rho = orb.spectral_radius
+        rho[~ok] = np.inf
+        np.maximum.at(out.worst, idx[cells[ok]], orb.residual[ok])
+        np.add.at(out.lost, idx[cells[~ok]], 1)
+        # remember converged orbits for the next warm start (a cell evaluated twice keeps one of its two)
+        done = np.flatnonzero(ok)
+        last_y[cells[done]] = orb.y0[done]
+        last_ki[cells[done]] = ki[done]
+        with np.errstate(divide="ignore"):
+            return np.log(rho)
+
+    br = solve_signed(signed, lo, hi, rtol, floor, ceiling, shrink=4.0, grow=2.0)
+    out.lower[idx], out.upper[idx], out.code[idx] = br.lower, br.upper, br.status
+
+
+def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.ndarray, M_chord: np.ndarray | None,
+                           steps: int, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                            np.ndarray]:
+    """The periodic orbits of cells ``idx`` at ``ki`` and the tick Jacobians along them.
+
+    Newton's method on ``Phi(y) = y`` whose Jacobian is, where ``M_chord`` gives one (a model's monodromy at this
+    K_i, :class:`OrbitLinearization`), that fixed matrix (chord steps: one nominal member per cell and tick), else
+    the monodromy of a stencil pass; once a point's residual is below ``tol`` a stencil pass at it gives the exact
+    monodromy and the tick Jacobians (the same nominal member: the same residual).  Returns ``(y0, M, J, residual,
+    found)``.
+    """
+    C, N, P = idx.size, flat.guess.shape[1], flat.period
+    y = np.array(y, dtype=float)
+    eye = np.eye(N)
+    J = np.empty((C, P, N, N))
+    M_out = np.full((C, N, N), np.nan)
+    res = np.full(C, np.inf)
+    found = np.zeros(C, bool)
+    live = np.ones(C, bool)
+    has = np.zeros(C, bool) if M_chord is None else np.all(np.isfinite(M_chord), axis=(1, 2))
+    Mc = np.full((C, N, N), np.nan) if M_chord is None else np.array(M_chord, dtype=float)
+    ready = np.zeros(C, bool)  # a point whose residual is below tol: its stencil pass is due
+    with np.errstate(all="ignore"):
+        for _ in range(steps + 1):
+            cheap = np.flatnonzero(live & has & ~ready)
+            if cheap.size:
+                phi = orbit_pass(flat.loop(idx[cheap], ki[cheap]), y[cheap], P)
+                r = relative_residual(phi, y[cheap])
+                res[cheap] = r
+                ready[cheap[r < tol]] = True
+                go = cheap[~(r < tol) & np.isfinite(r)]
+                has[cheap[~np.isfinite(r)]] = False  # the chord step left the orbit: Newton from here
+                if go.size:
+                    sel = np.isin(cheap, go)
+                    y[go] -= np.linalg.solve(Mc[go] - eye, (phi[sel] - y[go])[:, :, None])[:, :, 0]
+            sten = np.flatnonzero(live & (~has | ready))
+            if sten.size:
+                Js = np.empty((sten.size, P, N, N))
+                phi, M = monodromy_pass(flat.loop(idx[sten], ki[sten]), y[sten], P, Js)
+                r = relative_residual(phi, y[sten])
+                res[sten] = r
+                fin = np.all(np.isfinite(M), axis=(1, 2)) & np.isfinite(r)
+                ok = (r < tol) & fin
+                J[sten[ok]], M_out[sten[ok]] = Js[ok], M[ok]
+                found[sten[ok]] = True
+                live[sten[ok]] = False
+                live[sten[~fin]] = False
+                go = ~ok & fin
+                if go.any():  # a Newton step with the exact monodromy, then chord steps with it
+                    g = sten[go]
+                    Mc[g], has[g], ready[g] = M[go], True, False
+                    y[g] -= np.linalg.solve(M[go] - eye, (phi[go] - y[g])[:, :, None])[:, :, 0]
+            if not live.any():
+                break
+    return y, M_out, J, res, found
+
+
+def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo0: np.ndarray, hi0: np.ndarray,
+                         floor: np.ndarray, ceiling: np.ndarray, newton_steps: int, orbit_tol: float,
+                         max_stages: int = 5, safety: float = 10.0, guess_model: bool = True) -> np.ndarray:
+    """The search of ``method="relinearized"`` for cells ``idx``; returns the cells it leaves to the other method.
+
+    Stage j solves each cell's orbit at K_j (the first at the middle of the starting bracket, from the flatness
+    guess) and its tick Jacobians (:func:`_orbits_with_jacobians`), and runs the whole signed search on the model
+    monodromy of :class:`OrbitLinearization` about K_j.  A cell is done when its final bracket is judged by a model
+    linearised near enough: the previous stage's model erred by ``err`` at the distance ``d`` between the two
+    linearisation points, and the final bracket's ends (at most ``d_end`` from K_j) each have
+    ``|log rho| > safety err d_end / d + P 1e-10`` (the model's error taken as growing linearly with the distance,
+    plus the rounding of P central-difference Jacobians).  "No stable K_i" and "no upper bound" are done where the
+    stage was linearised at the floor (or the ceiling) and its exact monodromy says so.  Otherwise K_{j+1} is the
+    stage's boundary (or the floor, the ceiling), its orbit warm-started with K_i xi kept and Newton's Jacobian the
+    model's monodromy there.
+    """
+    C = idx.size
+    P = flat.period
+    noise = P * 1e-10
+    K = 0.5 * (lo0 + hi0)
+    y = flat.guess[idx].copy()
+    Mc: np.ndarray | None = None
+    f_pred = np.full(C, np.nan)  # the previous model's log rho at K
+    K_prev = np.full(C, np.nan)
+    live = np.arange(C)
+    for stage in range(max_stages):
+        exact = not (stage == 0 and guess_model)
+        if exact:
+            y0, M, J, res, found = _orbits_with_jacobians(flat, idx[live], K[live], y[live],
+                                                          None if Mc is None else Mc[live], newton_steps, orbit_tol)
+            out.orbits += live.size
+            np.add.at(out.lost, idx[live[~found]], 1)
+            np.maximum.at(out.worst, idx[live[found]], res[found])
+        else:  # the tick Jacobians along one period from the guess, and a Newton step towards the orbit
+            J = np.empty((live.size, P, y.shape[1], y.shape[1]))
+            phi, M = monodromy_pass(flat.loop(idx[live], K[live]), y[live], P, J)
+            found = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(phi), axis=1)
+            y0 = y[live].copy()
+            with np.errstate(all="ignore"):
+                y0[found] -= np.linalg.solve(M[found] - np.eye(y.shape[1]),
+                                             (phi[found] - y0[found])[:, :, None])[:, :, 0]
+        live, y0, M, J = live[found], y0[found], M[found], J[found]
+        if not live.size:
+            break
+        lin = OrbitLinearization(J, K[live])
+        del J
+        f_exact = _log_rho(M)
+        err = np.abs(f_pred[live] - f_exact)
+        dist = np.abs(K[live] / K_prev[live] - 1.0)
+        if stage == 0:
+            lo, hi = lo0[live], hi0[live]
+        else:
+            lo = np.maximum(K[live] * (1.0 - 2.0 * rtol), floor[live])
+            hi = np.minimum(K[live] * (1.0 + 2.0 * rtol), ceiling[live])
+            lo = np.minimum(lo, 0.5 * (lo + hi))  # at the floor: a bracket of positive width above it
+            hi = np.maximum(hi, lo * (1.0 + 4.0 * rtol))
+        br = solve_signed(lin.log_rho, lo, hi, rtol, floor[live], ceiling[live], shrink=4.0, grow=2.0)
+        out.linear += br.evaluations
+        Kl = K[live]
+        d_end = np.maximum(np.abs(br.lower / Kl - 1.0), np.abs(br.upper / Kl - 1.0))
+        with np.errstate(all="ignore"):
+            bound = safety * err * d_end / np.maximum(dist, 1e-300) + noise
+        margin = np.minimum(np.abs(br.f_lower), np.abs(br.f_upper))
+        at_floor = Kl <= floor[live] * (1 + 1e-12)
+        at_ceiling = Kl >= ceiling[live] * (1 - 1e-12)
+        ok = br.status == OK
+        accept = ok & (stage > 0) & np.isfinite(bound) & (margin > bound)
+        accept |= (br.status == NO_STABLE_VALUE) & at_floor & (f_exact >= 0.0)
+        accept |= (br.status == NO_UNSTABLE_VALUE) & at_ceiling & (f_exact < 0.0)
+        accept &= exact
+        c = idx[live[accept]]
+        out.lower[c], out.upper[c], out.code[c] = br.lower[accept], br.upper[accept], br.status[accept]
+        nxt = np.where(ok, 0.5 * (br.lower + br.upper), np.where(br.status == NO_STABLE_VALUE, floor[live],
+                                                                  ceiling[live]))
+        keep = ~accept
+        live, nxt, y0, Kl = live[keep], nxt[keep], y0[keep], Kl[keep]
+        if not live.size or stage == max_stages - 1:
+            break
+        Mn, sc = lin.monodromy(np.flatnonzero(keep), nxt)
+        out.linear += int(keep.sum())
+        f_pred[live] = _log_rho(Mn, sc)
+        Mc_new = np.full((C,) + Mn.shape[1:], np.nan)
+        Mc_new[live] = Mn * np.exp(sc)[:, None, None]
+        Mc = Mc_new
+        del lin
+        K_prev[live], K[live] = Kl, nxt
+        y[live] = y0
+        y[live, XI] *= (Kl / nxt)[:, None]
+    return idx[live]
+
+
+#: The methods of :func:`floquet_boundaries`.
+METHODS = ("relinearized", "orbit-per-ki")
+
+
 def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: int, rtol: float = 1e-3,
                        bracket: tuple[float, float] = (0.05, 1.2), ki_floor: float = 1e-4, ki_ceiling: float = 1e3,
-                       newton_steps: int = 8, orbit_tol: float = 1e-10) -> FloquetBoundaries:
+                       newton_steps: int = 8, orbit_tol: float = 1e-10, method: str = "relinearized",
+                       chunk: int = 32) -> FloquetBoundaries:
     """The largest K_i at which each cell's periodic orbit is stable (rho(M) < 1), for all cells at once.
 
     The search of :func:`fbl.analysis.linear_engine.ki_boundaries` (bracket, floor and ceiling as fractions of
-    K_p K_d) on ``log rho``, where every evaluation solves the orbit at that K_i (:func:`periodic_orbit`, warm
-    started from the cell's previous orbit with ``K_i xi`` kept) and takes its monodromy.  An orbit whose residual
-    stays above ``orbit_tol`` counts as unstable at that K_i and its residual is reported.
+    K_p K_d) on ``log rho``.  An orbit whose residual stays above ``orbit_tol`` counts as unstable at that K_i and
+    its residual is reported.
+
+    ``method="orbit-per-ki"``: every evaluation solves the orbit at that K_i (:func:`periodic_orbit`, warm started
+    from the cell's previous orbit with ``K_i xi`` kept) and takes its monodromy (a stencil pass per Newton step).
+    ``method="relinearized"`` (the default): a few orbits per cell, each with its tick Jacobians, and the whole search
+    on the monodromy those give at any K_i (:class:`OrbitLinearization`), re-linearised at the boundary found until
+    the model that judges the final bracket was linearised near enough to it (:func:`_search_relinearized`); a cell
+    it cannot settle (an orbit not found, too many stages) is searched by the other method.  Both give the same
+    boundaries within the search's tolerance (``tests/analysis/test_floquet.py``).
 
     Parameters
     ----------
@@ -292,64 +670,48 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         Newton updates per orbit.
     orbit_tol : float, default 1e-10
         The relative residual an orbit must reach.
+    method : str, default "relinearized"
+        :data:`METHODS`.
+    chunk : int, default 32
+        Cells searched together by ``"relinearized"`` (each holds its P tick Jacobians, P N^2 8 bytes).
 
     Returns
     -------
     FloquetBoundaries
     """
     rtol = check_rtol(rtol)
+    check_choice("method", method, METHODS)
     if settings.allocation in LAG_BASE:
         raise ParameterError("allocation", settings.allocation, "an allocation without motor-lag inversion "
                              "(the Floquet engine starts its orbits from the flatness guess)")
     if not groups:
         raise ParameterError("groups", [], "at least one group of cells")
+    if int(chunk) < 1:
+        raise ParameterError("chunk", chunk, "cells >= 1")
     period = int(period)
-    tables = _tables(settings, groups, period)
-    veh = settings.vehicle
-    hover_w = veh.rotor_speeds(np.array([veh.weight]), np.zeros((1, 3)))[0]
-    kp = np.concatenate([g.kp for g in groups])
-    kd = np.concatenate([g.kd for g in groups])
-    group = np.concatenate([np.full(g.kp.size, i) for i, g in enumerate(groups)])
-    comps = [g.compensation for g in groups for _ in range(g.kp.size)]
-    kpp = np.concatenate([np.full(g.kp.size, float(g.kp_pos)) for g in groups])
-    kdp = np.concatenate([np.full(g.kp.size, float(g.kd_pos)) for g in groups])
-    guess = np.stack([flatness_guess(settings, g.trajectory, tables[i, :1], hover_w) for i, g in enumerate(groups)])
-    last_y = guess[group].copy()
-    last_ki = np.full(kp.size, np.nan)
-    worst = np.zeros(kp.size)  # the largest residual of a converged orbit, per cell
-    lost = np.zeros(kp.size, int)  # evaluations whose orbit was not found (counted unstable)
-    count = [0]
-
-    def signed(cells: np.ndarray, ki: np.ndarray) -> np.ndarray:
-        cells = np.asarray(cells)
-        y0 = last_y[cells].copy()
-        known = np.isfinite(last_ki[cells])
-        # keep K_i xi from the cell's last orbit (every axis's K_i scales with the cell's: the yaw ratio cancels)
-        y0[known, 12:15] *= (last_ki[cells][known] / ki[known])[:, None]
-        loop = PeriodicLoop(settings, tables, group[cells], [comps[c] for c in cells], kp[cells], kd[cells],
-                            np.asarray(ki, dtype=float), kpp[cells], kdp[cells])
-        orb = periodic_orbit(loop, y0, period, newton_steps, orbit_tol, restrict=loop.restrict)
-        count[0] += cells.size
-        ok = orb.residual < orbit_tol
-        rho = orb.spectral_radius
-        rho[~ok] = np.inf
-        np.maximum.at(worst, cells[ok], orb.residual[ok])
-        np.add.at(lost, cells[~ok], 1)
-        # remember converged orbits for the next warm start (a cell evaluated twice keeps one of its two)
-        done = np.flatnonzero(ok)
-        last_y[cells[done]] = orb.y0[done]
-        last_ki[cells[done]] = np.asarray(ki, dtype=float)[done]
-        with np.errstate(divide="ignore"):
-            return np.log(rho)
-
-    kpkd = kp * kd
-    br = solve_signed(signed, bracket[0] * kpkd, bracket[1] * kpkd, rtol, ki_floor * kpkd, ki_ceiling * kpkd,
-                      shrink=4.0, grow=2.0)
-    status = np.array([STATUS_OF_CODE[s] for s in br.status], dtype=object)
-    ki = 0.5 * (br.lower + br.upper)
+    flat = _flat(settings, groups, period)
+    C = flat.kp.size
+    out = _Out(np.full(C, np.nan), np.full(C, np.nan), np.full(C, OK, dtype=object), np.zeros(C), np.zeros(C, int))
+    kpkd = flat.kp * flat.kd
+    lo, hi = bracket[0] * kpkd, bracket[1] * kpkd
+    floor, ceiling = ki_floor * kpkd, ki_ceiling * kpkd
+    rest = np.arange(C)
+    if method == "relinearized":
+        left = []
+        for start in range(0, C, int(chunk)):
+            c = np.arange(start, min(start + int(chunk), C))
+            left.append(_search_relinearized(flat, c, out, rtol, lo[c], hi[c], floor[c], ceiling[c], newton_steps,
+                                             orbit_tol))
+        rest = np.concatenate(left)
+    if rest.size:
+        _search_per_ki(flat, rest, out, rtol, lo[rest], hi[rest], floor[rest], ceiling[rest], newton_steps,
+                       orbit_tol)
+    status = np.array([STATUS_OF_CODE[s] for s in out.code], dtype=object)
+    ki = 0.5 * (out.lower + out.upper)
     ki[status == STATUS_NO_STABLE] = 0.0
-    ki[status == STATUS_NO_UPPER] = br.upper[status == STATUS_NO_UPPER]
-    return FloquetBoundaries(ki, br.lower, br.upper, status.astype(str), worst, lost, period, count[0])
+    ki[status == STATUS_NO_UPPER] = out.upper[status == STATUS_NO_UPPER]
+    return FloquetBoundaries(ki, out.lower, out.upper, status.astype(str), out.worst, out.lost, period, out.orbits,
+                             out.linear, int(rest.size) if method == "relinearized" else 0)
 
 
 def period_ticks(trajectory: object, rate: float) -> int:

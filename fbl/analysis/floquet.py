@@ -42,6 +42,7 @@ from fbl.analysis.linear_engine import (
     BatchTick,
     Group,
     LoopSettings,
+    _steps,
     flatness_guess,
     relative_residual,
     stencil_jacobians,
@@ -91,8 +92,8 @@ class PeriodicOrbits:
         return rho
 
 
-def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int,
-                   jacobians: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: np.ndarray | None = None,
+                   differences: str = "central") -> tuple[np.ndarray, np.ndarray]:
     """One period from ``y0`` (C, N): ``(Phi(y0), M)``, the state after P ticks and the monodromy along the way.
 
     Each tick evaluates the nominal member and its central-difference stencil (2 N + 1 members per cell) in one
@@ -108,8 +109,13 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int,
         Ticks P.
     jacobians : ndarray, shape (C, P, N, N), optional
         Filled with every tick's Jacobian ``J_k`` along the way (:class:`OrbitLinearization`).
+    differences : str, default "central"
+        ``"central"`` (2 N + 1 members per cell, the engine's stencil) or ``"forward"`` (N + 1 members: the same
+        steps, one side; ``step`` then gets Y (C, N + 1, N)).
     """
+    forward = check_choice("differences", differences, ("central", "forward")) == "forward"
     C, N = y0.shape
+    idx = np.arange(N)
     M = np.broadcast_to(np.eye(N), (C, N, N)).copy()
     y = y0
     lost = np.zeros(C, bool)  # cells whose orbit left the numbers: ticked from y0 (the plant refuses NaN), then NaN
@@ -117,8 +123,15 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int,
         for k in range(period):
             lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > _DIVERGED)
             y_t = np.where(lost[:, None], y0, y)
-            F = step(k, np.concatenate([stencil_points(y_t), y_t[:, None, :]], axis=1))
-            J = stencil_jacobians(F[:, :-1], y_t)
+            if forward:
+                eps = _steps(y_t)
+                Y = np.repeat(y_t[:, None, :], N + 1, axis=1)
+                Y[:, idx, idx] += eps
+                F = step(k, Y)
+                J = np.swapaxes((F[:, :N] - F[:, N:]) / eps[:, :, None], 1, 2)
+            else:
+                F = step(k, np.concatenate([stencil_points(y_t), y_t[:, None, :]], axis=1))
+                J = stencil_jacobians(F[:, :-1], y_t)
             if jacobians is not None:
                 jacobians[:, k] = J
             M = J @ M
@@ -304,6 +317,8 @@ def _tables(settings: LoopSettings, groups: Sequence[Group], period: int) -> np.
 XI = slice(12, 15)
 #: Ticks between rescalings of a product of tick Jacobians (a far unstable K_i would overflow it).
 _RESCALE = 32
+#: Where an orbit is not found near a boundary, the factors on K_i at which :func:`_search_relinearized` tries again.
+_RETRY = (0.9, 0.6)
 
 
 class OrbitLinearization:
@@ -324,20 +339,47 @@ class OrbitLinearization:
     the orbit's displacement (``tests/analysis/test_floquet.py``), which :func:`floquet_boundaries` re-linearises
     near each boundary.
 
+    Given the Jacobians along a second orbit of each cell (``secant``), the model is instead the secant
+    ``J_k(K_i) = J_k + t (J'_k - J_k)``, ``t = (K_i - K_i,ref) / (K'_i - K_i,ref)``: exact where the Jacobian is
+    affine in K_i (a fixed orbit), and to first order also where the orbit moves (its error second order in the
+    distances): the model of a cell whose orbit moves much with K_i (x500 on ``analytic-rotors``).
+
     Parameters
     ----------
     jacobians : ndarray, shape (C, P, N, N)
         ``J_k`` along each orbit (:func:`monodromy_pass`), taken over (not copied).
     ki_ref : ndarray, shape (C,)
         The K_i [1/s^3] of the orbits.
+    secant : (ndarray, ndarray, ndarray), optional
+        ``(J', pos, K'_i)``: the tick Jacobians of other orbits (C', P, N, N), the row of each cell in them (C,)
+        and their K_i (C,); ignored unless every K'_i differs from K_i,ref.
     """
 
-    def __init__(self, jacobians: np.ndarray, ki_ref: np.ndarray) -> None:
+    def __init__(self, jacobians: np.ndarray, ki_ref: np.ndarray,
+                 secant: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         self.J = jacobians
         self.ki_ref = np.asarray(ki_ref, dtype=float)
         self.Z = np.ascontiguousarray(jacobians[..., XI])
         self.Z[:, :, XI, :] = 0.0
+        self.secant = None
+        if secant is not None:
+            J_b, pos, ki_b = secant
+            ki_b = np.asarray(ki_b, dtype=float)
+            if np.all(np.abs(ki_b / self.ki_ref - 1.0) > 1e-9):
+                self.secant = (J_b, np.asarray(pos), ki_b)
         self.evaluations = 0
+
+    def _at(self, k: int, cells: np.ndarray | None, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(J_k(K_i) or J_k, Z_k) for ``cells`` (all where None): the secant's Jacobian (Z None) or the parts of the
+        affine one."""
+        Jk = self.J[:, k] if cells is None else self.J[cells, k]
+        if self.secant is None:
+            return Jk, (self.Z[:, k] if cells is None else self.Z[cells, k])
+        J_b, pos, ki_b = self.secant
+        ref = self.ki_ref if cells is None else self.ki_ref[cells]
+        t = (ki - ref) / ((ki_b if cells is None else ki_b[cells]) - ref)
+        Jb = J_b[pos if cells is None else pos[cells], k]
+        return Jk + t[:, None, None] * (Jb - Jk), None
 
     def jacobian(self, k: int, ki: np.ndarray) -> np.ndarray:
         """(C, N, N) the model's tick Jacobian ``J_k(K_i)`` at tick k and each cell's K_i.
@@ -349,8 +391,12 @@ class OrbitLinearization:
         ki : ndarray, shape (C,)
             K_i [1/s^3].
         """
-        r = np.asarray(ki, dtype=float) / self.ki_ref - 1.0
-        return self.J[:, k] + r[:, None, None] * (self.Z[:, k] @ self.J[:, k, XI, :])
+        ki = np.asarray(ki, dtype=float)
+        Jk, Zk = self._at(k, None, ki)
+        if Zk is None:
+            return Jk
+        r = ki / self.ki_ref - 1.0
+        return Jk + r[:, None, None] * (Zk @ Jk[:, XI, :])
 
     def monodromy(self, cells: np.ndarray, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(M, log_scale)``: the model's monodromy at ``ki`` for ``cells`` (indices, repeats allowed) as
@@ -364,19 +410,22 @@ class OrbitLinearization:
             K_i [1/s^3] per entry.
         """
         cells = np.asarray(cells)
+        ki = np.asarray(ki, dtype=float)
         m, P, N = cells.size, self.J.shape[1], self.J.shape[2]
-        r = (np.asarray(ki, dtype=float) / self.ki_ref[cells] - 1.0)[:, None, None]
+        r = (ki / self.ki_ref[cells] - 1.0)[:, None, None]
         whole = m == self.J.shape[0] and np.array_equal(cells, np.arange(m))
         M = np.broadcast_to(np.eye(N), (m, N, N)).copy()
         log_scale = np.zeros(m)
         self.evaluations += m
         with np.errstate(all="ignore"):
             for k in range(P):
-                Jk = self.J[:, k] if whole else self.J[cells, k]
-                Zk = self.Z[:, k] if whole else self.Z[cells, k]
-                T = Jk[:, XI, :] @ M
-                M = Jk @ M
-                M += r * (Zk @ T)
+                Jk, Zk = self._at(k, None if whole else cells, ki)
+                if Zk is None:
+                    M = Jk @ M
+                else:
+                    T = Jk[:, XI, :] @ M
+                    M = Jk @ M
+                    M += r * (Zk @ T)
                 if k % _RESCALE == _RESCALE - 1 or k == P - 1:
                     sc = np.max(np.abs(M), axis=(1, 2))
                     sc = np.where(np.isfinite(sc) & (sc > 0), sc, 1.0)
@@ -484,8 +533,8 @@ def _search_per_ki(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo: np.
 
 
 def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.ndarray, M_chord: np.ndarray | None,
-                           steps: int, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                                            np.ndarray]:
+                           steps: int, tol: float, differences: str = "central"
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The periodic orbits of cells ``idx`` at ``ki`` and the tick Jacobians along them.
 
     Newton's method on ``Phi(y) = y`` whose Jacobian is, where ``M_chord`` gives one (a model's monodromy at this
@@ -506,7 +555,7 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
     Mc = np.full((C, N, N), np.nan) if M_chord is None else np.array(M_chord, dtype=float)
     ready = np.zeros(C, bool)  # a point whose residual is below tol: its stencil pass is due
     with np.errstate(all="ignore"):
-        for _ in range(steps + 1):
+        for _ in range(2 * steps + 2):
             cheap = np.flatnonzero(live & has & ~ready)
             if cheap.size:
                 phi = orbit_pass(flat.loop(idx[cheap], ki[cheap]), y[cheap], P)
@@ -518,15 +567,21 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
                 if go.size:
                     sel = np.isin(cheap, go)
                     y[go] -= np.linalg.solve(Mc[go] - eye, (phi[sel] - y[go])[:, :, None])[:, :, 0]
-            sten = np.flatnonzero(live & (~has | ready))
+            # the stencil passes of ready points wait for the chord steps of the others: one pass for them all
+            waiting = bool(np.any(live & has & ~ready))
+            sten = np.flatnonzero(live & (~has | (ready & ~waiting)))
             if sten.size:
-                Js = np.empty((sten.size, P, N, N))
-                phi, M = monodromy_pass(flat.loop(idx[sten], ki[sten]), y[sten], P, Js)
+                whole = sten.size == C
+                Js = J if whole else np.empty((sten.size, P, N, N))
+                phi, M = monodromy_pass(flat.loop(idx[sten], ki[sten]), y[sten], P, Js, differences)
                 r = relative_residual(phi, y[sten])
                 res[sten] = r
                 fin = np.all(np.isfinite(M), axis=(1, 2)) & np.isfinite(r)
                 ok = (r < tol) & fin
-                J[sten[ok]], M_out[sten[ok]] = Js[ok], M[ok]
+                if not whole:
+                    J[sten[ok]] = Js[ok]
+                del Js
+                M_out[sten[ok]] = M[ok]
                 found[sten[ok]] = True
                 live[sten[ok]] = False
                 live[sten[~fin]] = False
@@ -542,19 +597,22 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
 
 def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo0: np.ndarray, hi0: np.ndarray,
                          floor: np.ndarray, ceiling: np.ndarray, newton_steps: int, orbit_tol: float,
-                         max_stages: int = 5, safety: float = 10.0, guess_model: bool = True) -> np.ndarray:
+                         max_stages: int = 5, safety: float = 10.0, guess_model: bool = True,
+                         differences: tuple[str, str] = ("central", "central")) -> np.ndarray:
     """The search of ``method="relinearized"`` for cells ``idx``; returns the cells it leaves to the other method.
 
-    Stage j solves each cell's orbit at K_j (the first at the middle of the starting bracket, from the flatness
-    guess) and its tick Jacobians (:func:`_orbits_with_jacobians`), and runs the whole signed search on the model
-    monodromy of :class:`OrbitLinearization` about K_j.  A cell is done when its final bracket is judged by a model
-    linearised near enough: the previous stage's model erred by ``err`` at the distance ``d`` between the two
-    linearisation points, and the final bracket's ends (at most ``d_end`` from K_j) each have
+    Stage 0 (``guess_model``) takes the tick Jacobians along one period from the flatness guess at the middle of
+    the starting bracket, K_0 (not an orbit: a model only), and a Newton step towards the orbit.  Every later stage
+    j solves each cell's orbit at K_j and its tick Jacobians (:func:`_orbits_with_jacobians`, Newton's Jacobian
+    the previous model's monodromy at K_j).  Each stage runs the whole signed search on the model monodromy of
+    :class:`OrbitLinearization` about K_j.  A cell is done when its final bracket is judged by a model linearised
+    on the orbit near enough: the previous model erred by ``err`` at K_j, a distance ``d`` from where it was
+    taken, and the final bracket's ends (at most ``d_end`` from K_j) each have
     ``|log rho| > safety err d_end / d + P 1e-10`` (the model's error taken as growing linearly with the distance,
-    plus the rounding of P central-difference Jacobians).  "No stable K_i" and "no upper bound" are done where the
-    stage was linearised at the floor (or the ceiling) and its exact monodromy says so.  Otherwise K_{j+1} is the
-    stage's boundary (or the floor, the ceiling), its orbit warm-started with K_i xi kept and Newton's Jacobian the
-    model's monodromy there.
+    plus the rounding of P difference Jacobians).  "No stable K_i" and "no upper bound" are done where the stage
+    was linearised at the floor (or the ceiling) and its exact monodromy says so.  Otherwise K_{j+1} is the stable
+    end of the stage's final bracket (or the floor, the ceiling), its orbit warm-started with K_i xi kept.
+    ``differences``: those of the stage-0 pass and of the orbits' passes.
     """
     C = idx.size
     P = flat.period
@@ -565,27 +623,58 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
     f_pred = np.full(C, np.nan)  # the previous model's log rho at K
     K_prev = np.full(C, np.nan)
     live = np.arange(C)
+    dropped = []  # cells whose orbit was not found: left to the other method
+    prev: tuple[OrbitLinearization, np.ndarray] | None = None  # the previous stage's model and its cells
+    prev_exact = False
     for stage in range(max_stages):
         exact = not (stage == 0 and guess_model)
         if exact:
             y0, M, J, res, found = _orbits_with_jacobians(flat, idx[live], K[live], y[live],
-                                                          None if Mc is None else Mc[live], newton_steps, orbit_tol)
+                                                          None if Mc is None else Mc[live], newton_steps, orbit_tol,
+                                                          differences[1])
             out.orbits += live.size
             np.add.at(out.lost, idx[live[~found]], 1)
+            for factor in _RETRY if prev is not None else ():
+                # not found (counted unstable, as the other method does): once more lower down, nearer the stable
+                # side, with the previous model's monodromy there as Newton's Jacobian
+                miss = np.flatnonzero(~found)
+                if not miss.size:
+                    break
+                m = live[miss]
+                k_new = np.maximum(factor * K[m], floor[m])
+                Mn, sc = prev[0].monodromy(np.searchsorted(prev[1], m), k_new)
+                out.linear += m.size
+                f_pred[m] = _log_rho(Mn, sc)
+                y_m = y[m].copy()
+                y_m[:, XI] *= (K[m] / k_new)[:, None]
+                K[m] = k_new
+                y0[miss], M[miss], J[miss], res[miss], found[miss] = _orbits_with_jacobians(
+                    flat, idx[m], k_new, y_m, Mn * np.exp(sc)[:, None, None], newton_steps, orbit_tol,
+                    differences[1])
+                out.orbits += m.size
+                np.add.at(out.lost, idx[m[~found[miss]]], 1)
             np.maximum.at(out.worst, idx[live[found]], res[found])
         else:  # the tick Jacobians along one period from the guess, and a Newton step towards the orbit
             J = np.empty((live.size, P, y.shape[1], y.shape[1]))
-            phi, M = monodromy_pass(flat.loop(idx[live], K[live]), y[live], P, J)
+            phi, M = monodromy_pass(flat.loop(idx[live], K[live]), y[live], P, J, differences[0])
             found = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(phi), axis=1)
             y0 = y[live].copy()
             with np.errstate(all="ignore"):
                 y0[found] -= np.linalg.solve(M[found] - np.eye(y.shape[1]),
                                              (phi[found] - y0[found])[:, :, None])[:, :, 0]
-        live, y0, M, J = live[found], y0[found], M[found], J[found]
+        dropped.append(live[~found])
+        if not found.all():
+            live, y0, M, J = live[found], y0[found], M[found], J[found]
         if not live.size:
             break
-        lin = OrbitLinearization(J, K[live])
-        del J
+        secant = None
+        if exact and prev is not None and prev_exact:
+            pos = np.searchsorted(prev[1], live)
+            secant = (prev[0].J, pos, prev[0].ki_ref[pos])
+        lin = OrbitLinearization(J, K[live], secant)
+        del J, secant
+        if prev is not None:
+            prev[0].secant = None  # the model before it is no longer needed
         f_exact = _log_rho(M)
         err = np.abs(f_pred[live] - f_exact)
         dist = np.abs(K[live] / K_prev[live] - 1.0)
@@ -596,7 +685,10 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
             hi = np.minimum(K[live] * (1.0 + 2.0 * rtol), ceiling[live])
             lo = np.minimum(lo, 0.5 * (lo + hi))  # at the floor: a bracket of positive width above it
             hi = np.maximum(hi, lo * (1.0 + 4.0 * rtol))
-        br = solve_signed(lin.log_rho, lo, hi, rtol, floor[live], ceiling[live], shrink=4.0, grow=2.0)
+        # after stage 0 the boundary is expected near K_j: widen gently (a model is only good near its orbits)
+        widen = 4.0 if stage == 0 else 1.25
+        br = solve_signed(lin.log_rho, lo, hi, rtol, floor[live], ceiling[live], shrink=widen,
+                          grow=min(widen, 2.0))
         out.linear += br.evaluations
         Kl = K[live]
         d_end = np.maximum(np.abs(br.lower / Kl - 1.0), np.abs(br.upper / Kl - 1.0))
@@ -612,8 +704,9 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
         accept &= exact
         c = idx[live[accept]]
         out.lower[c], out.upper[c], out.code[c] = br.lower[accept], br.upper[accept], br.status[accept]
-        nxt = np.where(ok, 0.5 * (br.lower + br.upper), np.where(br.status == NO_STABLE_VALUE, floor[live],
-                                                                  ceiling[live]))
+        # the next orbit at the stable end of the final bracket: past a boundary where a multiplier leaves through
+        # +1, M - I is singular nearby and Newton's method may not find the unstable orbit (x500 on analytic-rotors)
+        nxt = np.where(ok, br.lower, np.where(br.status == NO_STABLE_VALUE, floor[live], ceiling[live]))
         keep = ~accept
         live, nxt, y0, Kl = live[keep], nxt[keep], y0[keep], Kl[keep]
         if not live.size or stage == max_stages - 1:
@@ -624,11 +717,12 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
         Mc_new = np.full((C,) + Mn.shape[1:], np.nan)
         Mc_new[live] = Mn * np.exp(sc)[:, None, None]
         Mc = Mc_new
+        prev, prev_exact = (lin, live), exact
         del lin
         K_prev[live], K[live] = Kl, nxt
         y[live] = y0
         y[live, XI] *= (Kl / nxt)[:, None]
-    return idx[live]
+    return idx[np.concatenate(dropped + [live])]
 
 
 #: The methods of :func:`floquet_boundaries`.
@@ -638,7 +732,7 @@ METHODS = ("relinearized", "orbit-per-ki")
 def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: int, rtol: float = 1e-3,
                        bracket: tuple[float, float] = (0.05, 1.2), ki_floor: float = 1e-4, ki_ceiling: float = 1e3,
                        newton_steps: int = 8, orbit_tol: float = 1e-10, method: str = "relinearized",
-                       chunk: int = 32) -> FloquetBoundaries:
+                       chunk: int = 32, differences: str = "forward") -> FloquetBoundaries:
     """The largest K_i at which each cell's periodic orbit is stable (rho(M) < 1), for all cells at once.
 
     The search of :func:`fbl.analysis.linear_engine.ki_boundaries` (bracket, floor and ceiling as fractions of
@@ -674,6 +768,10 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         :data:`METHODS`.
     chunk : int, default 32
         Cells searched together by ``"relinearized"`` (each holds its P tick Jacobians, P N^2 8 bytes).
+    differences : str, default "forward"
+        The tick Jacobians of ``"relinearized"``: ``"forward"`` (N + 1 members per cell and tick) or ``"central"``
+        (2 N + 1, the stencil of ``"orbit-per-ki"``); their boundaries agree to about 1e-8 relative
+        (``tests/analysis/test_floquet.py``).
 
     Returns
     -------
@@ -681,6 +779,7 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
     """
     rtol = check_rtol(rtol)
     check_choice("method", method, METHODS)
+    check_choice("differences", differences, ("central", "forward"))
     if settings.allocation in LAG_BASE:
         raise ParameterError("allocation", settings.allocation, "an allocation without motor-lag inversion "
                              "(the Floquet engine starts its orbits from the flatness guess)")
@@ -701,7 +800,7 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         for start in range(0, C, int(chunk)):
             c = np.arange(start, min(start + int(chunk), C))
             left.append(_search_relinearized(flat, c, out, rtol, lo[c], hi[c], floor[c], ceiling[c], newton_steps,
-                                             orbit_tol))
+                                             orbit_tol, differences=(differences, differences)))
         rest = np.concatenate(left)
     if rest.size:
         _search_per_ki(flat, rest, out, rtol, lo[rest], hi[rest], floor[rest], ceiling[rest], newton_steps,

@@ -154,3 +154,120 @@ def test_which_references_are_relative_equilibria_for_which_sequence():
     assert all(is_relative_equilibrium(Hover(), s) for s in ("ZYX", "XYZ", "YZX"))
     for periodic in (_figure_eight(500, 0.1), CircleFixedHeading(2.0, 1.0), Lemniscate(0.8, 0.5)):
         assert not is_relative_equilibrium(periodic, "ZYX")
+
+
+def _orbit_jacobians(s, groups, P, ki):
+    """The periodic orbits of the groups' cells at ``ki`` and their tick Jacobians (J_k, k < P)."""
+    from fbl.analysis.floquet import PeriodicLoop, _flat
+
+    flat = _flat(s, groups, P)
+    idx = np.arange(flat.kp.size)
+    loop = flat.loop(idx, ki)
+    orb = periodic_orbit(loop, flat.guess, P, restrict=loop.restrict)
+    assert np.all(orb.residual < 1e-10)
+    J = np.empty((idx.size, P, flat.guess.shape[1], flat.guess.shape[1]))
+    monodromy_pass(PeriodicLoop(s, flat.tables, flat.group, flat.comps, flat.kp, flat.kd, ki, flat.kpp, flat.kdp),
+                   orb.y0, P, J)
+    return orb, J
+
+
+@pytest.mark.parametrize("yaw_ratio", [1.0, 0.5])
+@pytest.mark.parametrize(("vehicle", "plant", "tilt"), CASES)
+def test_along_an_orbit_that_stays_put_the_tick_jacobian_is_affine_in_ki(vehicle, plant, tilt, yaw_ratio):
+    """K_i acts only through K_i (xi + h e(q)): where the orbit in (q, K_i xi, rotor speeds) does not move with K_i
+    (a relative equilibrium: the tangent helix) the tick Jacobian at K_i is ``J + (K_i / K_ref - 1) Z X`` from the
+    one at K_ref (OrbitLinearization), to the central differences' rounding (measured below 1e-8 relative)."""
+    from fbl.analysis.floquet import OrbitLinearization
+
+    v = preset(vehicle)
+    s = LoopSettings.of(v, plant_name=plant, yaw_ratio=yaw_ratio)
+    tr = Helix(5.0, float(helix_rate_for_tilt(np.radians(tilt), 5.0)), 0.5)
+    kp, kd = (400.0, 40.0) if vehicle == "paper-x" else (150.0, 25.0)
+    groups = [Group(tr, c, np.array([kp]), np.array([kd])) for c in ("el", "cel")]
+    P = 3
+    k_ref, k_at = np.full(2, 0.5 * kp * kd), np.full(2, 0.9 * kp * kd)
+    _, J_ref = _orbit_jacobians(s, groups, P, k_ref)
+    _, J_at = _orbit_jacobians(s, groups, P, k_at)
+    lin = OrbitLinearization(J_ref, k_ref)
+    for k in range(P):
+        got = lin.jacobian(k, k_at)
+        scale = np.abs(J_at[:, k]).max(axis=(1, 2))[:, None, None]
+        assert np.max(np.abs(got - J_at[:, k]) / scale) < 1e-7
+        assert np.max(np.abs(J_ref[:, k] - J_at[:, k]) / scale) > 1e-3  # the Jacobian does move with K_i
+
+
+def test_on_a_figure_eight_the_orbit_moves_with_ki_and_the_affine_monodromy_is_a_first_order_model():
+    """Along a figure-eight the attitude error is not zero on the orbit (E-L's inversion error, the sampling), so
+    the orbit in (q, K_i xi, rotor speeds) moves with K_i and the affine Jacobian is a model, not an identity: its
+    error grows with the distance from the K_i it was taken at, linearly (the error model of the engine's
+    acceptance rule): in log rho, measured 1.4e-4 at 20 % away and 7e-7 at 0.1 % (the engine re-linearises near
+    each boundary)."""
+    from fbl.analysis.floquet import OrbitLinearization, _log_rho
+
+    v = preset("paper-x")
+    s = LoopSettings.of(v, plant_name="analytic")
+    P = 1000
+    tr = _figure_eight(P, 0.021)
+    groups = [Group(tr, c, np.array([400.0]), np.array([40.0])) for c in ("el", "cel")]
+    k_ref = np.full(2, 15000.0)
+    orb_ref, J_ref = _orbit_jacobians(s, groups, P, k_ref)
+    lin = OrbitLinearization(J_ref, k_ref)
+    errs = []
+    for f in (0.8, 1.001):
+        k_at = f * k_ref
+        orb_at, J_at = _orbit_jacobians(s, groups, P, k_at)
+        z_ref, z_at = orb_ref.y0[:, 12:15] * k_ref[:, None], orb_at.y0[:, 12:15] * k_at[:, None]
+        assert np.max(np.abs(z_at - z_ref)) > 1e-6  # K_i xi moves: no identity
+        exact = _log_rho(orb_at.monodromy)
+        model = lin.log_rho(np.arange(2), k_at)
+        errs.append(np.max(np.abs(model - exact)))
+    assert errs[0] < 3e-4 and errs[1] < 2e-6
+    assert errs[1] < 0.02 * errs[0]  # linear in the distance (the engine's error model): 200 times nearer
+
+
+FAST_CASES = [("paper-x", "analytic", 1.0, (300.0, 400.0), (30.0, 40.0), 1000, 0.021),
+              ("paper-x", "analytic", 0.5, (400.0,), (40.0,), 1000, 0.021),
+              ("x500", "analytic-rotors", 1.0, (150.0,), (25.0,), 2000, 0.084)]
+
+
+@pytest.mark.parametrize(("vehicle", "plant", "yaw_ratio", "kps", "kds", "P", "amplitude"), FAST_CASES)
+def test_the_relinearized_search_finds_the_boundaries_of_the_orbit_per_ki_search(vehicle, plant, yaw_ratio, kps,
+                                                                                 kds, P, amplitude):
+    """The default method (a few orbits per cell, the search on the affine monodromy re-linearised at the boundary)
+    against the old one (an orbit and a monodromy pass per K_i): the same statuses and boundaries within the search's
+    tolerance, on a figure-eight of 10 deg peak tilt, E-L and c-E-L.  (x500 flies it at 2 s: at 1 s its orbit moves
+    so fast with K_i near the boundary that a model needs several stages, and one cell of the two is left to the
+    old search.)"""
+    v = preset(vehicle)
+    s = LoopSettings.of(v, plant_name=plant, yaw_ratio=yaw_ratio)
+    tr = _figure_eight(P, amplitude)
+    KP, KD = (x.ravel() for x in np.meshgrid(np.array(kps), np.array(kds), indexing="ij"))
+    groups = [Group(tr, c, KP, KD) for c in ("el", "cel")]
+    fast = floquet_boundaries(s, groups, P, rtol=1e-3)
+    old = floquet_boundaries(s, groups, P, rtol=1e-3, method="orbit-per-ki")
+    assert list(fast.status) == list(old.status)
+    ok = old.status == "ok"
+    assert ok.any()
+    np.testing.assert_allclose(fast.ki[ok], old.ki[ok], rtol=1e-3)
+    assert np.all(fast.upper[ok] >= old.lower[ok]) and np.all(old.upper[ok] >= fast.lower[ok])  # brackets overlap
+    assert fast.fallback_cells == 0 and fast.evaluations < old.evaluations
+    assert np.all(fast.residual[ok] < 1e-10)
+
+
+def test_forward_differences_give_the_central_differences_boundary_and_both_the_orbit_per_ki_one():
+    """At a tight tolerance (1e-6): the relinearized search with forward differences (N + 1 members, the default),
+    with central ones, and the orbit-per-K_i search agree to well inside the tolerance (measured 1e-8 relative),
+    far inside the 1e-4 (rtol / 10 at the default 1e-3) asked of forward differences."""
+    v = preset("paper-x")
+    s = LoopSettings.of(v, plant_name="analytic")
+    P = 1000
+    tr = _figure_eight(P, 0.021)
+    groups = [Group(tr, c, np.array([400.0]), np.array([40.0])) for c in ("el", "cel")]
+    fwd = floquet_boundaries(s, groups, P, rtol=1e-6)
+    cen = floquet_boundaries(s, groups, P, rtol=1e-6, differences="central")
+    old = floquet_boundaries(s, groups, P, rtol=1e-6, method="orbit-per-ki")
+    for fb in (fwd, cen, old):
+        assert list(fb.status) == ["ok", "ok"]
+    np.testing.assert_allclose(fwd.ki, cen.ki, rtol=1e-6)
+    np.testing.assert_allclose(cen.ki, old.ki, rtol=2e-6)
+    np.testing.assert_allclose(fwd.ki, old.ki, rtol=2e-6)

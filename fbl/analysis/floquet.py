@@ -317,8 +317,6 @@ def _tables(settings: LoopSettings, groups: Sequence[Group], period: int) -> np.
 XI = slice(12, 15)
 #: Ticks between rescalings of a product of tick Jacobians (a far unstable K_i would overflow it).
 _RESCALE = 32
-#: Where an orbit is not found near a boundary, the factors on K_i at which :func:`_search_relinearized` tries again.
-_RETRY = (0.9, 0.6)
 
 
 class OrbitLinearization:
@@ -350,9 +348,9 @@ class OrbitLinearization:
         ``J_k`` along each orbit (:func:`monodromy_pass`), taken over (not copied).
     ki_ref : ndarray, shape (C,)
         The K_i [1/s^3] of the orbits.
-    secant : (ndarray, ndarray, ndarray), optional
-        ``(J', pos, K'_i)``: the tick Jacobians of other orbits (C', P, N, N), the row of each cell in them (C,)
-        and their K_i (C,); ignored unless every K'_i differs from K_i,ref.
+    secant : (ndarray, ndarray), optional
+        ``(J', K'_i)``: the tick Jacobians of a second orbit of each cell (C, P, N, N) and its K_i (C,); a cell
+        whose K'_i is NaN (or equal to K_i,ref) keeps the affine model.
     """
 
     def __init__(self, jacobians: np.ndarray, ki_ref: np.ndarray,
@@ -363,23 +361,27 @@ class OrbitLinearization:
         self.Z[:, :, XI, :] = 0.0
         self.secant = None
         if secant is not None:
-            J_b, pos, ki_b = secant
+            J_b, ki_b = secant
             ki_b = np.asarray(ki_b, dtype=float)
-            if np.all(np.abs(ki_b / self.ki_ref - 1.0) > 1e-9):
-                self.secant = (J_b, np.asarray(pos), ki_b)
+            has = np.isfinite(ki_b) & (np.abs(ki_b / self.ki_ref - 1.0) > 1e-9)
+            if has.any():
+                self.secant = (J_b, np.where(has, ki_b, np.nan))
         self.evaluations = 0
 
-    def _at(self, k: int, cells: np.ndarray | None, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """(J_k(K_i) or J_k, Z_k) for ``cells`` (all where None): the secant's Jacobian (Z None) or the parts of the
-        affine one."""
+    def _at(self, k: int, cells: np.ndarray | None, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(J_k + t (J'_k - J_k), r)`` for ``cells`` (all where None): the secant's Jacobian (t = 0 for a cell
+        without one) and the factor r of the affine part ``r Z_k X_k`` (0 for a cell with a secant)."""
         Jk = self.J[:, k] if cells is None else self.J[cells, k]
-        if self.secant is None:
-            return Jk, (self.Z[:, k] if cells is None else self.Z[cells, k])
-        J_b, pos, ki_b = self.secant
         ref = self.ki_ref if cells is None else self.ki_ref[cells]
-        t = (ki - ref) / ((ki_b if cells is None else ki_b[cells]) - ref)
-        Jb = J_b[pos if cells is None else pos[cells], k]
-        return Jk + t[:, None, None] * (Jb - Jk), None
+        r = ki / ref - 1.0
+        if self.secant is None:
+            return Jk, r
+        J_b, ki_b = self.secant
+        kb = ki_b if cells is None else ki_b[cells]
+        sec = np.isfinite(kb)
+        t = np.where(sec, (ki - ref) / np.where(sec, kb - ref, 1.0), 0.0)
+        Jb = J_b[:, k] if cells is None else J_b[cells, k]
+        return Jk + t[:, None, None] * (Jb - Jk), np.where(sec, 0.0, r)
 
     def jacobian(self, k: int, ki: np.ndarray) -> np.ndarray:
         """(C, N, N) the model's tick Jacobian ``J_k(K_i)`` at tick k and each cell's K_i.
@@ -391,12 +393,9 @@ class OrbitLinearization:
         ki : ndarray, shape (C,)
             K_i [1/s^3].
         """
-        ki = np.asarray(ki, dtype=float)
-        Jk, Zk = self._at(k, None, ki)
-        if Zk is None:
-            return Jk
-        r = ki / self.ki_ref - 1.0
-        return Jk + r[:, None, None] * (Zk @ Jk[:, XI, :])
+        Jk, r = self._at(k, None, np.asarray(ki, dtype=float))
+        X = self.J[:, k, XI, :]
+        return Jk + r[:, None, None] * (self.Z[:, k] @ X)
 
     def monodromy(self, cells: np.ndarray, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(M, log_scale)``: the model's monodromy at ``ki`` for ``cells`` (indices, repeats allowed) as
@@ -412,20 +411,19 @@ class OrbitLinearization:
         cells = np.asarray(cells)
         ki = np.asarray(ki, dtype=float)
         m, P, N = cells.size, self.J.shape[1], self.J.shape[2]
-        r = (ki / self.ki_ref[cells] - 1.0)[:, None, None]
         whole = m == self.J.shape[0] and np.array_equal(cells, np.arange(m))
+        sel = None if whole else cells
         M = np.broadcast_to(np.eye(N), (m, N, N)).copy()
         log_scale = np.zeros(m)
         self.evaluations += m
         with np.errstate(all="ignore"):
             for k in range(P):
-                Jk, Zk = self._at(k, None if whole else cells, ki)
-                if Zk is None:
-                    M = Jk @ M
-                else:
-                    T = Jk[:, XI, :] @ M
-                    M = Jk @ M
-                    M += r * (Zk @ T)
+                Jk, r = self._at(k, sel, ki)
+                X = self.J[:, k, XI, :] if whole else self.J[cells, k, XI, :]
+                Zk = self.Z[:, k] if whole else self.Z[cells, k]
+                T = X @ M
+                M = Jk @ M
+                M += r[:, None, None] * (Zk @ T)
                 if k % _RESCALE == _RESCALE - 1 or k == P - 1:
                     sc = np.max(np.abs(M), axis=(1, 2))
                     sc = np.where(np.isfinite(sc) & (sc > 0), sc, 1.0)
@@ -555,20 +553,23 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
     Mc = np.full((C, N, N), np.nan) if M_chord is None else np.array(M_chord, dtype=float)
     ready = np.zeros(C, bool)  # a point whose residual is below tol: its stencil pass is due
     with np.errstate(all="ignore"):
-        for _ in range(2 * steps + 2):
-            cheap = np.flatnonzero(live & has & ~ready)
+        rounds = 2 * steps + 2
+        for it in range(rounds):
+            cheap = np.flatnonzero(live & has & ~ready) if it < rounds - 1 else np.empty(0, int)
             if cheap.size:
                 phi = orbit_pass(flat.loop(idx[cheap], ki[cheap]), y[cheap], P)
                 r = relative_residual(phi, y[cheap])
+                # a chord step that did not gain a factor 10 (or left the numbers): Newton's from here
+                slow = ~(r < 0.1 * res[cheap]) & ~(r < tol)
                 res[cheap] = r
                 ready[cheap[r < tol]] = True
-                go = cheap[~(r < tol) & np.isfinite(r)]
-                has[cheap[~np.isfinite(r)]] = False  # the chord step left the orbit: Newton from here
+                go = cheap[~(r < tol) & np.isfinite(r) & ~slow]
+                has[cheap[slow]] = False
                 if go.size:
                     sel = np.isin(cheap, go)
                     y[go] -= np.linalg.solve(Mc[go] - eye, (phi[sel] - y[go])[:, :, None])[:, :, 0]
             # the stencil passes of ready points wait for the chord steps of the others: one pass for them all
-            waiting = bool(np.any(live & has & ~ready))
+            waiting = bool(np.any(live & has & ~ready)) and it < rounds - 1
             sten = np.flatnonzero(live & (~has | (ready & ~waiting)))
             if sten.size:
                 whole = sten.size == C
@@ -597,132 +598,157 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
 
 def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo0: np.ndarray, hi0: np.ndarray,
                          floor: np.ndarray, ceiling: np.ndarray, newton_steps: int, orbit_tol: float,
-                         max_stages: int = 5, safety: float = 10.0, guess_model: bool = True,
-                         differences: tuple[str, str] = ("central", "central")) -> np.ndarray:
+                         max_stages: int = 8, differences: str = "forward") -> np.ndarray:
     """The search of ``method="relinearized"`` for cells ``idx``; returns the cells it leaves to the other method.
 
-    Stage 0 (``guess_model``) takes the tick Jacobians along one period from the flatness guess at the middle of
-    the starting bracket, K_0 (not an orbit: a model only), and a Newton step towards the orbit.  Every later stage
-    j solves each cell's orbit at K_j and its tick Jacobians (:func:`_orbits_with_jacobians`, Newton's Jacobian
-    the previous model's monodromy at K_j).  Each stage runs the whole signed search on the model monodromy of
-    :class:`OrbitLinearization` about K_j.  A cell is done when its final bracket is judged by a model linearised
-    on the orbit near enough: the previous model erred by ``err`` at K_j, a distance ``d`` from where it was
-    taken, and the final bracket's ends (at most ``d_end`` from K_j) each have
-    ``|log rho| > safety err d_end / d + P 1e-10`` (the model's error taken as growing linearly with the distance,
-    plus the rounding of P difference Jacobians).  "No stable K_i" and "no upper bound" are done where the stage
-    was linearised at the floor (or the ceiling) and its exact monodromy says so.  Otherwise K_{j+1} is the stable
-    end of the stage's final bracket (or the floor, the ceiling), its orbit warm-started with K_i xi kept.
-    ``differences``: those of the stage-0 pass and of the orbits' passes.
+    A model (:class:`OrbitLinearization`) proposes where to evaluate; exact evaluations (an orbit and its monodromy,
+    :func:`_orbits_with_jacobians`) decide, as in ``"orbit-per-ki"``: a cell is done when its largest K_i found
+    stable (orbit found, rho < 1) and its smallest found unstable (rho >= 1, or no orbit found) are within ``rtol``,
+    when it is unstable at the floor with no stable K_i found ("no stable K_i"), or stable at the ceiling ("no
+    upper bound").
+
+    Stage 0 takes the tick Jacobians along one period from the flatness guess at K_0, the middle of the starting
+    bracket (not an orbit: a model only), and a Newton step towards the orbit.  Each stage runs the signed search
+    of :func:`fbl.analysis.bisection.solve_signed` on the last model (from the starting bracket at stage 0, else
+    from the cell's exact bracket, widened gently) and evaluates, in one batch, ``K (1 - rtol / 4)`` and
+    ``K (1 + rtol / 4)`` about its boundary K (only the side whose exact end is not yet that near; where the model
+    and the exact bracket disagree, the bracket's geometric middle; the floor or the ceiling for the statuses).
+    The orbits evaluated give the next model: the secant between the cell's two newest orbits, or the affine model
+    of one.  Newton's method at each point starts from the cell's last orbit with K_i xi kept, with the last
+    model's monodromy as its Jacobian.
     """
-    C = idx.size
-    P = flat.period
-    noise = P * 1e-10
-    K = 0.5 * (lo0 + hi0)
-    y = flat.guess[idx].copy()
-    Mc: np.ndarray | None = None
-    f_pred = np.full(C, np.nan)  # the previous model's log rho at K
-    K_prev = np.full(C, np.nan)
-    live = np.arange(C)
-    dropped = []  # cells whose orbit was not found: left to the other method
-    prev: tuple[OrbitLinearization, np.ndarray] | None = None  # the previous stage's model and its cells
-    prev_exact = False
+    C, P, N = idx.size, flat.period, flat.guess.shape[1]
+    s_K, s_f = np.full(C, np.nan), np.full(C, np.nan)  # the largest K_i evaluated stable and its log rho
+    u_K, u_f = np.full(C, np.nan), np.full(C, np.nan)  # the smallest evaluated unstable (inf: no orbit)
+    K0 = 0.5 * (lo0 + hi0)
+    # stage 0: one pass from the guess (a model) and a Newton step towards the orbit
+    J = np.empty((C, P, N, N))
+    y_g = flat.guess[idx].copy()
+    phi, M = monodromy_pass(flat.loop(idx, K0), y_g, P, J, differences)
+    fin = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(phi), axis=1)
+    y_last, K_last = y_g.copy(), K0.copy()  # each cell's last orbit (or Newton point) and its K_i
+    with np.errstate(all="ignore"):
+        y_last[fin] -= np.linalg.solve(M[fin] - np.eye(N), (phi[fin] - y_g[fin])[:, :, None])[:, :, 0]
+    model = OrbitLinearization(J, K0)
+    del J, M
+    row = np.arange(C)  # each cell's row in the model
+    model_exact = np.zeros(C, bool)
+    stalled = np.zeros(C, bool)  # cells whose last stage found no orbit
+    live = np.flatnonzero(fin)
+    left = [np.flatnonzero(~fin)]
     for stage in range(max_stages):
-        exact = not (stage == 0 and guess_model)
-        if exact:
-            y0, M, J, res, found = _orbits_with_jacobians(flat, idx[live], K[live], y[live],
-                                                          None if Mc is None else Mc[live], newton_steps, orbit_tol,
-                                                          differences[1])
-            out.orbits += live.size
-            np.add.at(out.lost, idx[live[~found]], 1)
-            for factor in _RETRY if prev is not None else ():
-                # not found (counted unstable, as the other method does): once more lower down, nearer the stable
-                # side, with the previous model's monodromy there as Newton's Jacobian
-                miss = np.flatnonzero(~found)
-                if not miss.size:
-                    break
-                m = live[miss]
-                k_new = np.maximum(factor * K[m], floor[m])
-                Mn, sc = prev[0].monodromy(np.searchsorted(prev[1], m), k_new)
-                out.linear += m.size
-                f_pred[m] = _log_rho(Mn, sc)
-                y_m = y[m].copy()
-                y_m[:, XI] *= (K[m] / k_new)[:, None]
-                K[m] = k_new
-                y0[miss], M[miss], J[miss], res[miss], found[miss] = _orbits_with_jacobians(
-                    flat, idx[m], k_new, y_m, Mn * np.exp(sc)[:, None, None], newton_steps, orbit_tol,
-                    differences[1])
-                out.orbits += m.size
-                np.add.at(out.lost, idx[m[~found[miss]]], 1)
-            np.maximum.at(out.worst, idx[live[found]], res[found])
-        else:  # the tick Jacobians along one period from the guess, and a Newton step towards the orbit
-            J = np.empty((live.size, P, y.shape[1], y.shape[1]))
-            phi, M = monodromy_pass(flat.loop(idx[live], K[live]), y[live], P, J, differences[0])
-            found = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(phi), axis=1)
-            y0 = y[live].copy()
-            with np.errstate(all="ignore"):
-                y0[found] -= np.linalg.solve(M[found] - np.eye(y.shape[1]),
-                                             (phi[found] - y0[found])[:, :, None])[:, :, 0]
-        dropped.append(live[~found])
-        if not found.all():
-            live, y0, M, J = live[found], y0[found], M[found], J[found]
         if not live.size:
             break
-        secant = None
-        if exact and prev is not None and prev_exact:
-            pos = np.searchsorted(prev[1], live)
-            secant = (prev[0].J, pos, prev[0].ki_ref[pos])
-        lin = OrbitLinearization(J, K[live], secant)
-        del J, secant
-        if prev is not None:
-            prev[0].secant = None  # the model before it is no longer needed
-        f_exact = _log_rho(M)
-        err = np.abs(f_pred[live] - f_exact)
-        dist = np.abs(K[live] / K_prev[live] - 1.0)
+        # the model's search
+        known_s, known_u = np.isfinite(s_K[live]), np.isfinite(u_K[live])
+        ref = model.ki_ref[row[live]]
         if stage == 0:
-            lo, hi = lo0[live], hi0[live]
+            lo, hi, widen = lo0[live], hi0[live], 4.0
         else:
-            lo = np.maximum(K[live] * (1.0 - 2.0 * rtol), floor[live])
-            hi = np.minimum(K[live] * (1.0 + 2.0 * rtol), ceiling[live])
-            lo = np.minimum(lo, 0.5 * (lo + hi))  # at the floor: a bracket of positive width above it
+            lo = np.where(known_s, s_K[live], np.maximum(ref * (1.0 - 2.0 * rtol), floor[live]))
+            hi = np.where(known_u, u_K[live], np.minimum(ref * (1.0 + 2.0 * rtol), ceiling[live]))
             hi = np.maximum(hi, lo * (1.0 + 4.0 * rtol))
-        # after stage 0 the boundary is expected near K_j: widen gently (a model is only good near its orbits)
-        widen = 4.0 if stage == 0 else 1.25
-        br = solve_signed(lin.log_rho, lo, hi, rtol, floor[live], ceiling[live], shrink=widen,
-                          grow=min(widen, 2.0))
+            widen = 1.25
+        br = solve_signed(lambda c, k, m=model, rl=row[live]: m.log_rho(rl[c], k), lo, hi, rtol, floor[live],
+                          ceiling[live], shrink=widen, grow=min(widen, 2.0))
         out.linear += br.evaluations
-        Kl = K[live]
-        d_end = np.maximum(np.abs(br.lower / Kl - 1.0), np.abs(br.upper / Kl - 1.0))
-        with np.errstate(all="ignore"):
-            bound = safety * err * d_end / np.maximum(dist, 1e-300) + noise
-        margin = np.minimum(np.abs(br.f_lower), np.abs(br.f_upper))
-        at_floor = Kl <= floor[live] * (1 + 1e-12)
-        at_ceiling = Kl >= ceiling[live] * (1 - 1e-12)
-        ok = br.status == OK
-        accept = ok & (stage > 0) & np.isfinite(bound) & (margin > bound)
-        accept |= (br.status == NO_STABLE_VALUE) & at_floor & (f_exact >= 0.0)
-        accept |= (br.status == NO_UNSTABLE_VALUE) & at_ceiling & (f_exact < 0.0)
-        accept &= exact
-        c = idx[live[accept]]
-        out.lower[c], out.upper[c], out.code[c] = br.lower[accept], br.upper[accept], br.status[accept]
-        # the next orbit at the stable end of the final bracket: past a boundary where a multiplier leaves through
-        # +1, M - I is singular nearby and Newton's method may not find the unstable orbit (x500 on analytic-rotors)
-        nxt = np.where(ok, br.lower, np.where(br.status == NO_STABLE_VALUE, floor[live], ceiling[live]))
-        keep = ~accept
-        live, nxt, y0, Kl = live[keep], nxt[keep], y0[keep], Kl[keep]
+        Kh = 0.5 * (br.lower + br.upper)
+        p_s = np.where(br.status == OK, Kh * (1.0 - 0.25 * rtol), np.nan)
+        p_u = np.where(br.status == OK, Kh * (1.0 + 0.25 * rtol), np.nan)
+        p_s = np.where(br.status == NO_STABLE_VALUE, floor[live], p_s)  # an unstable floor is the status
+        p_u = np.where(br.status == NO_UNSTABLE_VALUE, ceiling[live], p_u)  # a stable ceiling too
+        p_s[known_s & (s_K[live] >= p_s)] = np.nan  # that side is already near enough
+        p_u[known_u & (u_K[live] <= p_u)] = np.nan
+        # where the model contradicts the exact bracket: its geometric middle (or a step out of the one known end)
+        lo_x = np.where(known_s, s_K[live], 0.0)
+        hi_x = np.where(known_u, u_K[live], np.inf)
+        bad = stalled[live] | ((br.status == NO_STABLE_VALUE) & known_s) | ((br.status == NO_UNSTABLE_VALUE) & known_u)
+        bad |= ~np.isfinite(p_s) & ~np.isfinite(p_u)
+        for p in (p_s, p_u):
+            bad |= np.isfinite(p) & ~((p > lo_x) & (p < hi_x)) & ~((p == floor[live]) & ~known_s) \
+                & ~((p == ceiling[live]) & ~known_u)
+        mid = np.where(known_s & known_u, np.sqrt(s_K[live] * u_K[live]),
+                       np.where(known_u, np.maximum(0.9 * u_K[live], floor[live]),
+                                np.minimum(1.1 * s_K[live], ceiling[live])))
+        p_s[bad], p_u[bad] = mid[bad], np.nan
+        cell = np.concatenate([live, live])
+        pts = np.concatenate([p_s, p_u])
+        use = np.isfinite(pts)
+        cell, pts = cell[use], pts[use]
+        # the exact evaluations, Newton's Jacobian the model's monodromy there
+        Mn, sc = model.monodromy(row[cell], pts)
+        out.linear += cell.size
+        y0 = y_last[cell].copy()
+        y0[:, XI] *= (K_last[cell] / pts)[:, None]
+        y_o, M, J, res, found = _orbits_with_jacobians(flat, idx[cell], pts, y0, Mn * np.exp(sc)[:, None, None],
+                                                       newton_steps, orbit_tol, differences)
+        out.orbits += cell.size
+        np.add.at(out.lost, idx[cell[~found]], 1)
+        np.maximum.at(out.worst, idx[cell[found]], res[found])
+        f = np.where(found, _log_rho(np.where(found[:, None, None], M, 0.0)), np.inf)
+        stable = f < 0.0
+        for j in range(cell.size):  # update the exact brackets (at most two points per cell)
+            c, k = cell[j], pts[j]
+            if stable[j] and not (s_K[c] >= k):
+                s_K[c], s_f[c] = k, f[j]
+            if not stable[j] and not (u_K[c] <= k):
+                u_K[c], u_f[c] = k, f[j]
+        # done?
+        Ls, Lu = s_K[live], u_K[live]
+        ok = np.isfinite(Ls) & np.isfinite(Lu) & (Lu - Ls <= rtol * Ls)
+        none = ~np.isfinite(Ls) & (Lu <= floor[live] * (1 + 1e-12))
+        cap = ~np.isfinite(Lu) & (Ls >= ceiling[live] * (1 - 1e-12))
+        for mask, code in ((ok, OK), (none, NO_STABLE_VALUE), (cap, NO_UNSTABLE_VALUE)):
+            c = live[mask]
+            out.lower[idx[c]] = np.where(np.isfinite(s_K[c]), s_K[c], floor[c])
+            out.upper[idx[c]] = np.where(np.isfinite(u_K[c]), u_K[c], 2.0 * ceiling[c])
+            out.code[idx[c]] = code
+        live = live[~(ok | none | cap)]
         if not live.size or stage == max_stages - 1:
             break
-        Mn, sc = lin.monodromy(np.flatnonzero(keep), nxt)
-        out.linear += int(keep.sum())
-        f_pred[live] = _log_rho(Mn, sc)
-        Mc_new = np.full((C,) + Mn.shape[1:], np.nan)
-        Mc_new[live] = Mn * np.exp(sc)[:, None, None]
-        Mc = Mc_new
-        prev, prev_exact = (lin, live), exact
-        del lin
-        K_prev[live], K[live] = Kl, nxt
-        y[live] = y0
-        y[live, XI] *= (Kl / nxt)[:, None]
-    return idx[np.concatenate(dropped + [live])]
+        # the next model: per cell the orbit found nearest its boundary estimate, and the secant to its other orbit
+        # (this stage's other point, else the last model's orbit where that was one)
+        pick = np.full(C, -1)
+        other = np.full(C, -1)
+        for j in np.flatnonzero(found):
+            c = cell[j]
+            if pick[c] < 0:
+                pick[c] = j
+            else:
+                other[c] = j
+        keep = live[pick[live] >= 0]
+        stay = live[pick[live] < 0]  # nothing found this stage: keep the model, and bisect next
+        stalled[:] = False
+        stalled[stay] = True
+        if keep.size:
+            jp = pick[keep]
+            J_a = J[jp]
+            J_b = np.empty_like(J_a)
+            ki_b = np.full(keep.size, np.nan)
+            two = other[keep] >= 0
+            J_b[two] = J[other[keep][two]]
+            ki_b[two] = pts[other[keep][two]]
+            prev = ~two & model_exact[keep]
+            if prev.any():
+                J_b[prev] = model.J[row[keep[prev]]]
+                ki_b[prev] = model.ki_ref[row[keep[prev]]]
+            del J
+            ki_a = pts[jp]
+            if stay.size:  # cells that keep the old model (affine about its orbit): their rows appended
+                Jo = model.J[row[stay]]
+                J_a, J_b = np.concatenate([J_a, Jo]), np.concatenate([J_b, Jo])
+                ki_a = np.concatenate([ki_a, model.ki_ref[row[stay]]])
+                ki_b = np.concatenate([ki_b, np.full(stay.size, np.nan)])
+            model = OrbitLinearization(J_a, ki_a, (J_b, ki_b))
+            row = np.full(C, -1)
+            row[keep] = np.arange(keep.size)
+            row[stay] = keep.size + np.arange(stay.size)
+            model_exact[keep] = True
+            y_last[keep], K_last[keep] = y_o[jp], pts[jp]
+            del J_a, J_b
+        else:
+            del J
+    return idx[np.concatenate(left + [live])]
 
 
 #: The methods of :func:`floquet_boundaries`.
@@ -800,7 +826,7 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         for start in range(0, C, int(chunk)):
             c = np.arange(start, min(start + int(chunk), C))
             left.append(_search_relinearized(flat, c, out, rtol, lo[c], hi[c], floor[c], ceiling[c], newton_steps,
-                                             orbit_tol, differences=(differences, differences)))
+                                             orbit_tol, differences=differences))
         rest = np.concatenate(left)
     if rest.size:
         _search_per_ki(flat, rest, out, rtol, lo[rest], hi[rest], floor[rest], ceiling[rest], newton_steps,

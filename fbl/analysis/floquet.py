@@ -16,7 +16,10 @@ and, on ``analytic-rotors``, the actual ones).  The closed loop is then a period
 3. **Stability**: the orbit is stable when the spectral radius of M is below 1 (Floquet multipliers inside the
    unit circle).  The K_i boundary of every cell is searched at once on ``log rho(M(K_i))`` with the engine's
    signed search (:func:`fbl.analysis.bisection.solve_signed`, the statuses of
-   :func:`fbl.analysis.linear_engine.ki_boundaries`).
+   :func:`fbl.analysis.linear_engine.ki_boundaries`).  By default the search runs on a model of the monodromy at
+   any K_i built from the tick Jacobians kept along a few orbits (:class:`OrbitLinearization`: affine in K_i along
+   an orbit that stays put, the secant between two orbits where it moves), and only the final brackets' ends are
+   solved exactly (:func:`floquet_boundaries`, ``method="relinearized"``).
 
 A relative equilibrium (hover, the yaw-tangent helix) is the special case whose tick map is the same at every tick
 in these coordinates: its monodromy over P ticks is ``A^P`` and its boundary is the engine's
@@ -695,7 +698,7 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
                 u_K[c], u_f[c] = k, f[j]
         # done?
         Ls, Lu = s_K[live], u_K[live]
-        ok = np.isfinite(Ls) & np.isfinite(Lu) & (Lu - Ls <= rtol * Ls)
+        ok = np.isfinite(Ls) & np.isfinite(Lu) & (Lu > Ls) & (Lu - Ls <= rtol * Ls)
         none = ~np.isfinite(Ls) & (Lu <= floor[live] * (1 + 1e-12))
         cap = ~np.isfinite(Lu) & (Ls >= ceiling[live] * (1 - 1e-12))
         for mask, code in ((ok, OK), (none, NO_STABLE_VALUE), (cap, NO_UNSTABLE_VALUE)):
@@ -758,7 +761,7 @@ METHODS = ("relinearized", "orbit-per-ki")
 def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: int, rtol: float = 1e-3,
                        bracket: tuple[float, float] = (0.05, 1.2), ki_floor: float = 1e-4, ki_ceiling: float = 1e3,
                        newton_steps: int = 8, orbit_tol: float = 1e-10, method: str = "relinearized",
-                       chunk: int = 32, differences: str = "forward") -> FloquetBoundaries:
+                       chunk: int = 64, differences: str = "forward") -> FloquetBoundaries:
     """The largest K_i at which each cell's periodic orbit is stable (rho(M) < 1), for all cells at once.
 
     The search of :func:`fbl.analysis.linear_engine.ki_boundaries` (bracket, floor and ceiling as fractions of
@@ -792,8 +795,9 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         The relative residual an orbit must reach.
     method : str, default "relinearized"
         :data:`METHODS`.
-    chunk : int, default 32
-        Cells searched together by ``"relinearized"`` (each holds its P tick Jacobians, P N^2 8 bytes).
+    chunk : int, default 64
+        Cells searched together by ``"relinearized"`` (each evaluation holds its P tick Jacobians, P N^2 8 bytes:
+        1.3 GB at most for 64 cells at P = 1960, N = 19).
     differences : str, default "forward"
         The tick Jacobians of ``"relinearized"``: ``"forward"`` (N + 1 members per cell and tick) or ``"central"``
         (2 N + 1, the stencil of ``"orbit-per-ki"``); their boundaries agree to about 1e-8 relative

@@ -233,11 +233,10 @@ FAST_CASES = [("paper-x", "analytic", 1.0, (300.0, 400.0), (30.0, 40.0), 1000, 0
 @pytest.mark.parametrize(("vehicle", "plant", "yaw_ratio", "kps", "kds", "P", "amplitude"), FAST_CASES)
 def test_the_relinearized_search_finds_the_boundaries_of_the_orbit_per_ki_search(vehicle, plant, yaw_ratio, kps,
                                                                                  kds, P, amplitude):
-    """The default method (a few orbits per cell, the search on the affine monodromy re-linearised at the boundary)
-    against the old one (an orbit and a monodromy pass per K_i): the same statuses and boundaries within the search's
-    tolerance, on a figure-eight of 10 deg peak tilt, E-L and c-E-L.  (x500 flies it at 2 s: at 1 s its orbit moves
-    so fast with K_i near the boundary that a model needs several stages, and one cell of the two is left to the
-    old search.)"""
+    """The default method (a model of the monodromy from the tick Jacobians along a few orbits proposes, exact orbits
+    at both ends of each final bracket decide) against the old one (an orbit and a monodromy pass per K_i): the same
+    statuses and boundaries within the search's tolerance, on a figure-eight of 10 deg peak tilt, E-L and c-E-L.
+    (x500 flies a 2 s one, to keep the old search's cost down on its 23 coordinates.)"""
     v = preset(vehicle)
     s = LoopSettings.of(v, plant_name=plant, yaw_ratio=yaw_ratio)
     tr = _figure_eight(P, amplitude)

@@ -16,7 +16,10 @@ and, on ``analytic-rotors``, the actual ones).  The closed loop is then a period
 3. **Stability**: the orbit is stable when the spectral radius of M is below 1 (Floquet multipliers inside the
    unit circle).  The K_i boundary of every cell is searched at once on ``log rho(M(K_i))`` with the engine's
    signed search (:func:`fbl.analysis.bisection.solve_signed`, the statuses of
-   :func:`fbl.analysis.linear_engine.ki_boundaries`).
+   :func:`fbl.analysis.linear_engine.ki_boundaries`).  By default the search runs on a model of the monodromy at
+   any K_i built from the tick Jacobians kept along a few orbits (:class:`OrbitLinearization`: affine in K_i along
+   an orbit that stays put, the secant between two orbits where it moves), and only the final brackets' ends are
+   solved exactly (:func:`floquet_boundaries`, ``method="relinearized"``).
 
 A relative equilibrium (hover, the yaw-tangent helix) is the special case whose tick map is the same at every tick
 in these coordinates: its monodromy over P ticks is ``A^P`` and its boundary is the engine's
@@ -32,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fbl.analysis.bisection import check_rtol, solve_signed
+from fbl.analysis.bisection import NO_STABLE_VALUE, NO_UNSTABLE_VALUE, OK, check_rtol, solve_signed
 from fbl.analysis.linear_engine import (
     LAG_BASE,
     NEWTON_TOL,
@@ -42,16 +45,16 @@ from fbl.analysis.linear_engine import (
     BatchTick,
     Group,
     LoopSettings,
+    _steps,
     flatness_guess,
     relative_residual,
     stencil_jacobians,
     stencil_points,
 )
-from fbl.errors import ParameterError
+from fbl.errors import ParameterError, check_choice
 
-__all__ = ["PeriodicOrbits", "monodromy_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries", "period_ticks",
-           "periodic_boundary",
-           "floquet_boundaries"]
+__all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries",
+           "OrbitLinearization", "METHODS", "period_ticks", "periodic_boundary", "floquet_boundaries"]
 
 #: A state coordinate beyond this magnitude means the orbit diverged (rotor speeds are ~1e3 rad/s, angles O(1)).
 _DIVERGED = 1e8
@@ -92,7 +95,8 @@ class PeriodicOrbits:
         return rho
 
 
-def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> tuple[np.ndarray, np.ndarray]:
+def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: np.ndarray | None = None,
+                   differences: str = "central") -> tuple[np.ndarray, np.ndarray]:
     """One period from ``y0`` (C, N): ``(Phi(y0), M)``, the state after P ticks and the monodromy along the way.
 
     Each tick evaluates the nominal member and its central-difference stencil (2 N + 1 members per cell) in one
@@ -106,8 +110,15 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> tuple[np.
         Start points.
     period : int
         Ticks P.
+    jacobians : ndarray, shape (C, P, N, N), optional
+        Filled with every tick's Jacobian ``J_k`` along the way (:class:`OrbitLinearization`).
+    differences : str, default "central"
+        ``"central"`` (2 N + 1 members per cell, the engine's stencil) or ``"forward"`` (N + 1 members: the same
+        steps, one side; ``step`` then gets Y (C, N + 1, N)).
     """
+    forward = check_choice("differences", differences, ("central", "forward")) == "forward"
     C, N = y0.shape
+    idx = np.arange(N)
     M = np.broadcast_to(np.eye(N), (C, N, N)).copy()
     y = y0
     lost = np.zeros(C, bool)  # cells whose orbit left the numbers: ticked from y0 (the plant refuses NaN), then NaN
@@ -115,12 +126,46 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> tuple[np.
         for k in range(period):
             lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > _DIVERGED)
             y_t = np.where(lost[:, None], y0, y)
-            F = step(k, np.concatenate([stencil_points(y_t), y_t[:, None, :]], axis=1))
-            M = stencil_jacobians(F[:, :-1], y_t) @ M
+            if forward:
+                eps = _steps(y_t)
+                Y = np.repeat(y_t[:, None, :], N + 1, axis=1)
+                Y[:, idx, idx] += eps
+                F = step(k, Y)
+                J = np.swapaxes((F[:, :N] - F[:, N:]) / eps[:, :, None], 1, 2)
+            else:
+                F = step(k, np.concatenate([stencil_points(y_t), y_t[:, None, :]], axis=1))
+                J = stencil_jacobians(F[:, :-1], y_t)
+            if jacobians is not None:
+                jacobians[:, k] = J
+            M = J @ M
             y = F[:, -1]
     lost |= ~np.all(np.isfinite(y), axis=1)
     y[lost], M[lost] = np.nan, np.nan
     return y, M
+
+
+def orbit_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> np.ndarray:
+    """``Phi(y0)`` (C, N): one period of the nominal members only (no stencil), NaN where the state diverged.
+
+    Parameters
+    ----------
+    step : callable
+        ``step(k, Y)`` with Y (C, 1, N).
+    y0 : ndarray, shape (C, N)
+        Start points.
+    period : int
+        Ticks P.
+    """
+    y = y0
+    lost = np.zeros(y0.shape[0], bool)
+    with np.errstate(all="ignore"):
+        for k in range(period):
+            lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > _DIVERGED)
+            y = step(k, np.where(lost[:, None], y0, y)[:, None, :])[:, 0]
+    lost |= ~np.all(np.isfinite(y), axis=1)
+    y = y.copy()
+    y[lost] = np.nan
+    return y
 
 
 def periodic_orbit(step: PeriodicStep, y0: np.ndarray, period: int, newton_steps: int = 8,
@@ -248,6 +293,10 @@ class FloquetBoundaries:
         Ticks per period.
     evaluations : int
         (cell, K_i) orbits solved.
+    model_evaluations : int
+        (cell, K_i) monodromies of :class:`OrbitLinearization` taken (``method="relinearized"``).
+    fallback_cells : int
+        Cells ``"relinearized"`` left to ``"orbit-per-ki"``.
     """
 
     ki: np.ndarray
@@ -258,6 +307,8 @@ class FloquetBoundaries:
     orbits_not_found: np.ndarray
     period: int
     evaluations: int
+    model_evaluations: int = 0
+    fallback_cells: int = 0
 
 
 def _tables(settings: LoopSettings, groups: Sequence[Group], period: int) -> np.ndarray:
@@ -265,15 +316,465 @@ def _tables(settings: LoopSettings, groups: Sequence[Group], period: int) -> np.
     return np.stack([g.trajectory.tabulate(np.arange(period + 1) * h)[:, 0] for g in groups])
 
 
+#: The integral state's coordinates in the tick map (``xi``, three axes).
+XI = slice(12, 15)
+#: Ticks between rescalings of a product of tick Jacobians (a far unstable K_i would overflow it).
+_RESCALE = 32
+
+
+class OrbitLinearization:
+    """The tick Jacobians of C cells along their periodic orbits at ``ki_ref``, and the monodromy they give at any K_i.
+
+    K_i acts on the tick only through ``v = ... + K_i (xi + h e(q))`` (:mod:`fbl.control.controller`:
+    ``xi <- xi + h e``, no clamp; each axis's K_i is the cell's times the same factor, 1 or the yaw ratio's r^3,
+    so the ratio K_i / K_i,ref is one number per cell).  Along an orbit whose (q, K_i xi, rotor speeds) stay the
+    same, the rows of the tick Jacobian other than xi's change with K_i as
+
+        ``J_k(K_i) = J_k + (K_i / K_i,ref - 1) Z_k X_k``,
+
+    with ``Z_k = J_k[:, xi]`` (xi's rows zeroed: the plant's and controller's response to K_i xi, divided by
+    K_i,ref) and ``X_k = J_k[xi, :]`` (xi's own rows, ``[h de/dq, I, 0]``, independent of K_i).  That is exact at a
+    relative equilibrium (the engine's fact 2, :mod:`fbl.analysis.linear_engine`).  On a periodic reference the
+    orbit itself moves with K_i where the attitude error along it is not zero (E-L's inversion error, the sampling):
+    the formula is then a first-order model of the monodromy about ``ki_ref``, exact at ``ki_ref`` and accurate to
+    the orbit's displacement (``tests/analysis/test_floquet.py``), which :func:`floquet_boundaries` re-linearises
+    near each boundary.
+
+    Given the Jacobians along a second orbit of each cell (``secant``), the model is instead the secant
+    ``J_k(K_i) = J_k + t (J'_k - J_k)``, ``t = (K_i - K_i,ref) / (K'_i - K_i,ref)``: exact where the Jacobian is
+    affine in K_i (a fixed orbit), and to first order also where the orbit moves (its error second order in the
+    distances): the model of a cell whose orbit moves much with K_i (x500 on ``analytic-rotors``).
+
+    Parameters
+    ----------
+    jacobians : ndarray, shape (C, P, N, N)
+        ``J_k`` along each orbit (:func:`monodromy_pass`), taken over (not copied).
+    ki_ref : ndarray, shape (C,)
+        The K_i [1/s^3] of the orbits.
+    secant : (ndarray, ndarray), optional
+        ``(J', K'_i)``: the tick Jacobians of a second orbit of each cell (C, P, N, N) and its K_i (C,); a cell
+        whose K'_i is NaN (or equal to K_i,ref) keeps the affine model.
+    """
+
+    def __init__(self, jacobians: np.ndarray, ki_ref: np.ndarray,
+                 secant: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+        self.J = jacobians
+        self.ki_ref = np.asarray(ki_ref, dtype=float)
+        self.Z = np.ascontiguousarray(jacobians[..., XI])
+        self.Z[:, :, XI, :] = 0.0
+        self.secant = None
+        if secant is not None:
+            J_b, ki_b = secant
+            ki_b = np.asarray(ki_b, dtype=float)
+            has = np.isfinite(ki_b) & (np.abs(ki_b / self.ki_ref - 1.0) > 1e-9)
+            if has.any():
+                self.secant = (J_b, np.where(has, ki_b, np.nan))
+        self.evaluations = 0
+
+    def _at(self, k: int, cells: np.ndarray | None, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(J_k + t (J'_k - J_k), r)`` for ``cells`` (all where None): the secant's Jacobian (t = 0 for a cell
+        without one) and the factor r of the affine part ``r Z_k X_k`` (0 for a cell with a secant)."""
+        Jk = self.J[:, k] if cells is None else self.J[cells, k]
+        ref = self.ki_ref if cells is None else self.ki_ref[cells]
+        r = ki / ref - 1.0
+        if self.secant is None:
+            return Jk, r
+        J_b, ki_b = self.secant
+        kb = ki_b if cells is None else ki_b[cells]
+        sec = np.isfinite(kb)
+        t = np.where(sec, (ki - ref) / np.where(sec, kb - ref, 1.0), 0.0)
+        Jb = J_b[:, k] if cells is None else J_b[cells, k]
+        return Jk + t[:, None, None] * (Jb - Jk), np.where(sec, 0.0, r)
+
+    def jacobian(self, k: int, ki: np.ndarray) -> np.ndarray:
+        """(C, N, N) the model's tick Jacobian ``J_k(K_i)`` at tick k and each cell's K_i.
+
+        Parameters
+        ----------
+        k : int
+            The tick.
+        ki : ndarray, shape (C,)
+            K_i [1/s^3].
+        """
+        Jk, r = self._at(k, None, np.asarray(ki, dtype=float))
+        X = self.J[:, k, XI, :]
+        return Jk + r[:, None, None] * (self.Z[:, k] @ X)
+
+    def monodromy(self, cells: np.ndarray, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, log_scale)``: the model's monodromy at ``ki`` for ``cells`` (indices, repeats allowed) as
+        ``exp(log_scale) M``, M (m, N, N) rescaled every few ticks so that a far unstable K_i does not overflow.
+
+        Parameters
+        ----------
+        cells : ndarray of int, shape (m,)
+            The cells.
+        ki : ndarray, shape (m,)
+            K_i [1/s^3] per entry.
+        """
+        cells = np.asarray(cells)
+        ki = np.asarray(ki, dtype=float)
+        m, P, N = cells.size, self.J.shape[1], self.J.shape[2]
+        whole = m == self.J.shape[0] and np.array_equal(cells, np.arange(m))
+        sel = None if whole else cells
+        M = np.broadcast_to(np.eye(N), (m, N, N)).copy()
+        log_scale = np.zeros(m)
+        self.evaluations += m
+        with np.errstate(all="ignore"):
+            for k in range(P):
+                Jk, r = self._at(k, sel, ki)
+                X = self.J[:, k, XI, :] if whole else self.J[cells, k, XI, :]
+                Zk = self.Z[:, k] if whole else self.Z[cells, k]
+                T = X @ M
+                M = Jk @ M
+                M += r[:, None, None] * (Zk @ T)
+                if k % _RESCALE == _RESCALE - 1 or k == P - 1:
+                    sc = np.max(np.abs(M), axis=(1, 2))
+                    sc = np.where(np.isfinite(sc) & (sc > 0), sc, 1.0)
+                    M /= sc[:, None, None]
+                    log_scale += np.log(sc)
+        return M, log_scale
+
+    def log_rho(self, cells: np.ndarray, ki: np.ndarray) -> np.ndarray:
+        """(m,) ``log rho`` of the model's monodromy at ``ki`` (+inf where it is not finite).
+
+        Parameters
+        ----------
+        cells : ndarray of int, shape (m,)
+            The cells.
+        ki : ndarray, shape (m,)
+            K_i [1/s^3].
+        """
+        return _log_rho(*self.monodromy(cells, ki))
+
+
+def _log_rho(M: np.ndarray, log_scale: np.ndarray | float = 0.0) -> np.ndarray:
+    ok = np.all(np.isfinite(M), axis=(1, 2))
+    out = np.full(M.shape[0], np.inf)
+    if ok.any():
+        with np.errstate(divide="ignore"):
+            out[ok] = np.log(np.max(np.abs(np.linalg.eigvals(M[ok])), axis=-1))
+    return out + log_scale
+
+
+@dataclass
+class _Flat:
+    """The cells of :func:`floquet_boundaries` flattened over groups."""
+
+    settings: LoopSettings
+    tables: np.ndarray
+    group: np.ndarray
+    comps: list
+    kp: np.ndarray
+    kd: np.ndarray
+    kpp: np.ndarray
+    kdp: np.ndarray
+    guess: np.ndarray
+    period: int
+
+    def loop(self, idx: np.ndarray, ki: np.ndarray) -> PeriodicLoop:
+        return PeriodicLoop(self.settings, self.tables, self.group[idx], [self.comps[c] for c in idx], self.kp[idx],
+                            self.kd[idx], np.asarray(ki, dtype=float), self.kpp[idx], self.kdp[idx])
+
+
+def _flat(settings: LoopSettings, groups: Sequence[Group], period: int) -> _Flat:
+    tables = _tables(settings, groups, period)
+    veh = settings.vehicle
+    hover_w = veh.rotor_speeds(np.array([veh.weight]), np.zeros((1, 3)))[0]
+    group = np.concatenate([np.full(g.kp.size, i) for i, g in enumerate(groups)])
+    guess = np.stack([flatness_guess(settings, g.trajectory, tables[i, :1], hover_w) for i, g in enumerate(groups)])
+    return _Flat(settings, tables, group, [g.compensation for g in groups for _ in range(g.kp.size)],
+                 np.concatenate([g.kp for g in groups]), np.concatenate([g.kd for g in groups]),
+                 np.concatenate([np.full(g.kp.size, float(g.kp_pos)) for g in groups]),
+                 np.concatenate([np.full(g.kp.size, float(g.kd_pos)) for g in groups]), guess[group].copy(), period)
+
+
+@dataclass
+class _Out:
+    """Per-cell results of a search (indices of :class:`_Flat`)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    code: np.ndarray
+    worst: np.ndarray
+    lost: np.ndarray
+    orbits: int = 0
+    linear: int = 0
+
+
+def _search_per_ki(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo: np.ndarray, hi: np.ndarray,
+                   floor: np.ndarray, ceiling: np.ndarray, newton_steps: int, orbit_tol: float) -> None:
+    """The search with an orbit and a monodromy pass per (cell, K_i) evaluated (``method="orbit-per-ki"``)."""
+    last_y = flat.guess[idx].copy()
+    last_ki = np.full(idx.size, np.nan)
+
+    def signed(cells: np.ndarray, ki: np.ndarray) -> np.ndarray:
+        cells = np.asarray(cells)
+        ki = np.asarray(ki, dtype=float)
+        y0 = last_y[cells].copy()
+        known = np.isfinite(last_ki[cells])
+        # keep K_i xi from the cell's last orbit (every axis's K_i scales with the cell's: the yaw ratio cancels)
+        y0[known, XI] *= (last_ki[cells][known] / ki[known])[:, None]
+        loop = flat.loop(idx[cells], ki)
+        orb = periodic_orbit(loop, y0, flat.period, newton_steps, orbit_tol, restrict=loop.restrict)
+        out.orbits += cells.size
+        ok = orb.residual < orbit_tol
+        rho = orb.spectral_radius
+        rho[~ok] = np.inf
+        np.maximum.at(out.worst, idx[cells[ok]], orb.residual[ok])
+        np.add.at(out.lost, idx[cells[~ok]], 1)
+        # remember converged orbits for the next warm start (a cell evaluated twice keeps one of its two)
+        done = np.flatnonzero(ok)
+        last_y[cells[done]] = orb.y0[done]
+        last_ki[cells[done]] = ki[done]
+        with np.errstate(divide="ignore"):
+            return np.log(rho)
+
+    br = solve_signed(signed, lo, hi, rtol, floor, ceiling, shrink=4.0, grow=2.0)
+    out.lower[idx], out.upper[idx], out.code[idx] = br.lower, br.upper, br.status
+
+
+def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.ndarray, M_chord: np.ndarray | None,
+                           steps: int, tol: float, differences: str = "central"
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The periodic orbits of cells ``idx`` at ``ki`` and the tick Jacobians along them.
+
+    Newton's method on ``Phi(y) = y`` whose Jacobian is, where ``M_chord`` gives one (a model's monodromy at this
+    K_i, :class:`OrbitLinearization`), that fixed matrix (chord steps: one nominal member per cell and tick), else
+    the monodromy of a stencil pass; once a point's residual is below ``tol`` a stencil pass at it gives the exact
+    monodromy and the tick Jacobians (the same nominal member: the same residual).  Returns ``(y0, M, J, residual,
+    found)``.
+    """
+    C, N, P = idx.size, flat.guess.shape[1], flat.period
+    y = np.array(y, dtype=float)
+    eye = np.eye(N)
+    J = np.empty((C, P, N, N))
+    M_out = np.full((C, N, N), np.nan)
+    res = np.full(C, np.inf)
+    found = np.zeros(C, bool)
+    live = np.ones(C, bool)
+    has = np.zeros(C, bool) if M_chord is None else np.all(np.isfinite(M_chord), axis=(1, 2))
+    Mc = np.full((C, N, N), np.nan) if M_chord is None else np.array(M_chord, dtype=float)
+    ready = np.zeros(C, bool)  # a point whose residual is below tol: its stencil pass is due
+    with np.errstate(all="ignore"):
+        rounds = 2 * steps + 2
+        for it in range(rounds):
+            cheap = np.flatnonzero(live & has & ~ready) if it < rounds - 1 else np.empty(0, int)
+            if cheap.size:
+                phi = orbit_pass(flat.loop(idx[cheap], ki[cheap]), y[cheap], P)
+                r = relative_residual(phi, y[cheap])
+                # a chord step that did not gain a factor 10 (or left the numbers): Newton's from here
+                slow = ~(r < 0.1 * res[cheap]) & ~(r < tol)
+                res[cheap] = r
+                ready[cheap[r < tol]] = True
+                go = cheap[~(r < tol) & np.isfinite(r) & ~slow]
+                has[cheap[slow]] = False
+                if go.size:
+                    sel = np.isin(cheap, go)
+                    y[go] -= np.linalg.solve(Mc[go] - eye, (phi[sel] - y[go])[:, :, None])[:, :, 0]
+            # the stencil passes of ready points wait for the chord steps of the others: one pass for them all
+            waiting = bool(np.any(live & has & ~ready)) and it < rounds - 1
+            sten = np.flatnonzero(live & (~has | (ready & ~waiting)))
+            if sten.size:
+                whole = sten.size == C
+                Js = J if whole else np.empty((sten.size, P, N, N))
+                phi, M = monodromy_pass(flat.loop(idx[sten], ki[sten]), y[sten], P, Js, differences)
+                r = relative_residual(phi, y[sten])
+                res[sten] = r
+                fin = np.all(np.isfinite(M), axis=(1, 2)) & np.isfinite(r)
+                ok = (r < tol) & fin
+                if not whole:
+                    J[sten[ok]] = Js[ok]
+                del Js
+                M_out[sten[ok]] = M[ok]
+                found[sten[ok]] = True
+                live[sten[ok]] = False
+                live[sten[~fin]] = False
+                go = ~ok & fin
+                if go.any():  # a Newton step with the exact monodromy, then chord steps with it
+                    g = sten[go]
+                    Mc[g], has[g], ready[g] = M[go], True, False
+                    y[g] -= np.linalg.solve(M[go] - eye, (phi[go] - y[g])[:, :, None])[:, :, 0]
+            if not live.any():
+                break
+    return y, M_out, J, res, found
+
+
+def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo0: np.ndarray, hi0: np.ndarray,
+                         floor: np.ndarray, ceiling: np.ndarray, newton_steps: int, orbit_tol: float,
+                         max_stages: int = 8, differences: str = "forward") -> np.ndarray:
+    """The search of ``method="relinearized"`` for cells ``idx``; returns the cells it leaves to the other method.
+
+    A model (:class:`OrbitLinearization`) proposes where to evaluate; exact evaluations (an orbit and its monodromy,
+    :func:`_orbits_with_jacobians`) decide, as in ``"orbit-per-ki"``: a cell is done when its largest K_i found
+    stable (orbit found, rho < 1) and its smallest found unstable (rho >= 1, or no orbit found) are within ``rtol``,
+    when it is unstable at the floor with no stable K_i found ("no stable K_i"), or stable at the ceiling ("no
+    upper bound").
+
+    Stage 0 takes the tick Jacobians along one period from the flatness guess at K_0, the middle of the starting
+    bracket (not an orbit: a model only), and a Newton step towards the orbit.  Each stage runs the signed search
+    of :func:`fbl.analysis.bisection.solve_signed` on the last model (from the starting bracket at stage 0, else
+    from the cell's exact bracket, widened gently) and evaluates, in one batch, ``K (1 - rtol / 4)`` and
+    ``K (1 + rtol / 4)`` about its boundary K (only the side whose exact end is not yet that near; where the model
+    and the exact bracket disagree, the bracket's geometric middle; the floor or the ceiling for the statuses).
+    The orbits evaluated give the next model: the secant between the cell's two newest orbits, or the affine model
+    of one.  Newton's method at each point starts from the cell's last orbit with K_i xi kept, with the last
+    model's monodromy as its Jacobian.
+    """
+    C, P, N = idx.size, flat.period, flat.guess.shape[1]
+    s_K, s_f = np.full(C, np.nan), np.full(C, np.nan)  # the largest K_i evaluated stable and its log rho
+    u_K, u_f = np.full(C, np.nan), np.full(C, np.nan)  # the smallest evaluated unstable (inf: no orbit)
+    K0 = 0.5 * (lo0 + hi0)
+    # stage 0: one pass from the guess (a model) and a Newton step towards the orbit
+    J = np.empty((C, P, N, N))
+    y_g = flat.guess[idx].copy()
+    phi, M = monodromy_pass(flat.loop(idx, K0), y_g, P, J, differences)
+    fin = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(phi), axis=1)
+    y_last, K_last = y_g.copy(), K0.copy()  # each cell's last orbit (or Newton point) and its K_i
+    with np.errstate(all="ignore"):
+        y_last[fin] -= np.linalg.solve(M[fin] - np.eye(N), (phi[fin] - y_g[fin])[:, :, None])[:, :, 0]
+    model = OrbitLinearization(J, K0)
+    del J, M
+    row = np.arange(C)  # each cell's row in the model
+    model_exact = np.zeros(C, bool)
+    stalled = np.zeros(C, bool)  # cells whose last stage found no orbit
+    live = np.flatnonzero(fin)
+    left = [np.flatnonzero(~fin)]
+    for stage in range(max_stages):
+        if not live.size:
+            break
+        # the model's search
+        known_s, known_u = np.isfinite(s_K[live]), np.isfinite(u_K[live])
+        ref = model.ki_ref[row[live]]
+        if stage == 0:
+            lo, hi, widen = lo0[live], hi0[live], 4.0
+        else:
+            lo = np.where(known_s, s_K[live], np.maximum(ref * (1.0 - 2.0 * rtol), floor[live]))
+            hi = np.where(known_u, u_K[live], np.minimum(ref * (1.0 + 2.0 * rtol), ceiling[live]))
+            hi = np.maximum(hi, lo * (1.0 + 4.0 * rtol))
+            widen = 1.25
+        br = solve_signed(lambda c, k, m=model, rl=row[live]: m.log_rho(rl[c], k), lo, hi, rtol, floor[live],
+                          ceiling[live], shrink=widen, grow=min(widen, 2.0))
+        out.linear += br.evaluations
+        Kh = 0.5 * (br.lower + br.upper)
+        p_s = np.where(br.status == OK, Kh * (1.0 - 0.25 * rtol), np.nan)
+        p_u = np.where(br.status == OK, Kh * (1.0 + 0.25 * rtol), np.nan)
+        p_s = np.where(br.status == NO_STABLE_VALUE, floor[live], p_s)  # an unstable floor is the status
+        p_u = np.where(br.status == NO_UNSTABLE_VALUE, ceiling[live], p_u)  # a stable ceiling too
+        p_s[known_s & (s_K[live] >= p_s)] = np.nan  # that side is already near enough
+        p_u[known_u & (u_K[live] <= p_u)] = np.nan
+        # where the model contradicts the exact bracket: its geometric middle (or a step out of the one known end)
+        lo_x = np.where(known_s, s_K[live], 0.0)
+        hi_x = np.where(known_u, u_K[live], np.inf)
+        bad = stalled[live] | ((br.status == NO_STABLE_VALUE) & known_s) | ((br.status == NO_UNSTABLE_VALUE) & known_u)
+        bad |= ~np.isfinite(p_s) & ~np.isfinite(p_u)
+        for p in (p_s, p_u):
+            bad |= np.isfinite(p) & ~((p > lo_x) & (p < hi_x)) & ~((p == floor[live]) & ~known_s) \
+                & ~((p == ceiling[live]) & ~known_u)
+        mid = np.where(known_s & known_u, np.sqrt(s_K[live] * u_K[live]),
+                       np.where(known_u, np.maximum(0.9 * u_K[live], floor[live]),
+                                np.minimum(1.1 * s_K[live], ceiling[live])))
+        p_s[bad], p_u[bad] = mid[bad], np.nan
+        cell = np.concatenate([live, live])
+        pts = np.concatenate([p_s, p_u])
+        use = np.isfinite(pts)
+        cell, pts = cell[use], pts[use]
+        # the exact evaluations, Newton's Jacobian the model's monodromy there
+        Mn, sc = model.monodromy(row[cell], pts)
+        out.linear += cell.size
+        y0 = y_last[cell].copy()
+        y0[:, XI] *= (K_last[cell] / pts)[:, None]
+        y_o, M, J, res, found = _orbits_with_jacobians(flat, idx[cell], pts, y0, Mn * np.exp(sc)[:, None, None],
+                                                       newton_steps, orbit_tol, differences)
+        out.orbits += cell.size
+        np.add.at(out.lost, idx[cell[~found]], 1)
+        np.maximum.at(out.worst, idx[cell[found]], res[found])
+        f = np.where(found, _log_rho(np.where(found[:, None, None], M, 0.0)), np.inf)
+        stable = f < 0.0
+        for j in range(cell.size):  # update the exact brackets (at most two points per cell)
+            c, k = cell[j], pts[j]
+            if stable[j] and not (s_K[c] >= k):
+                s_K[c], s_f[c] = k, f[j]
+            if not stable[j] and not (u_K[c] <= k):
+                u_K[c], u_f[c] = k, f[j]
+        # done?
+        Ls, Lu = s_K[live], u_K[live]
+        ok = np.isfinite(Ls) & np.isfinite(Lu) & (Lu > Ls) & (Lu - Ls <= rtol * Ls)
+        none = ~np.isfinite(Ls) & (Lu <= floor[live] * (1 + 1e-12))
+        cap = ~np.isfinite(Lu) & (Ls >= ceiling[live] * (1 - 1e-12))
+        for mask, code in ((ok, OK), (none, NO_STABLE_VALUE), (cap, NO_UNSTABLE_VALUE)):
+            c = live[mask]
+            out.lower[idx[c]] = np.where(np.isfinite(s_K[c]), s_K[c], floor[c])
+            out.upper[idx[c]] = np.where(np.isfinite(u_K[c]), u_K[c], 2.0 * ceiling[c])
+            out.code[idx[c]] = code
+        live = live[~(ok | none | cap)]
+        if not live.size or stage == max_stages - 1:
+            break
+        # the next model: per cell the orbit found nearest its boundary estimate, and the secant to its other orbit
+        # (this stage's other point, else the last model's orbit where that was one)
+        pick = np.full(C, -1)
+        other = np.full(C, -1)
+        for j in np.flatnonzero(found):
+            c = cell[j]
+            if pick[c] < 0:
+                pick[c] = j
+            else:
+                other[c] = j
+        keep = live[pick[live] >= 0]
+        stay = live[pick[live] < 0]  # nothing found this stage: keep the model, and bisect next
+        stalled[:] = False
+        stalled[stay] = True
+        if keep.size:
+            jp = pick[keep]
+            J_a = J[jp]
+            J_b = np.empty_like(J_a)
+            ki_b = np.full(keep.size, np.nan)
+            two = other[keep] >= 0
+            J_b[two] = J[other[keep][two]]
+            ki_b[two] = pts[other[keep][two]]
+            prev = ~two & model_exact[keep]
+            if prev.any():
+                J_b[prev] = model.J[row[keep[prev]]]
+                ki_b[prev] = model.ki_ref[row[keep[prev]]]
+            del J
+            ki_a = pts[jp]
+            if stay.size:  # cells that keep the old model (affine about its orbit): their rows appended
+                Jo = model.J[row[stay]]
+                J_a, J_b = np.concatenate([J_a, Jo]), np.concatenate([J_b, Jo])
+                ki_a = np.concatenate([ki_a, model.ki_ref[row[stay]]])
+                ki_b = np.concatenate([ki_b, np.full(stay.size, np.nan)])
+            model = OrbitLinearization(J_a, ki_a, (J_b, ki_b))
+            row = np.full(C, -1)
+            row[keep] = np.arange(keep.size)
+            row[stay] = keep.size + np.arange(stay.size)
+            model_exact[keep] = True
+            y_last[keep], K_last[keep] = y_o[jp], pts[jp]
+            del J_a, J_b
+        else:
+            del J
+    return idx[np.concatenate(left + [live])]
+
+
+#: The methods of :func:`floquet_boundaries`.
+METHODS = ("relinearized", "orbit-per-ki")
+
+
 def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: int, rtol: float = 1e-3,
                        bracket: tuple[float, float] = (0.05, 1.2), ki_floor: float = 1e-4, ki_ceiling: float = 1e3,
-                       newton_steps: int = 8, orbit_tol: float = 1e-10) -> FloquetBoundaries:
+                       newton_steps: int = 8, orbit_tol: float = 1e-10, method: str = "relinearized",
+                       chunk: int = 64, differences: str = "forward") -> FloquetBoundaries:
     """The largest K_i at which each cell's periodic orbit is stable (rho(M) < 1), for all cells at once.
 
     The search of :func:`fbl.analysis.linear_engine.ki_boundaries` (bracket, floor and ceiling as fractions of
-    K_p K_d) on ``log rho``, where every evaluation solves the orbit at that K_i (:func:`periodic_orbit`, warm
-    started from the cell's previous orbit with ``K_i xi`` kept) and takes its monodromy.  An orbit whose residual
-    stays above ``orbit_tol`` counts as unstable at that K_i and its residual is reported.
+    K_p K_d) on ``log rho``.  An orbit whose residual stays above ``orbit_tol`` counts as unstable at that K_i and
+    its residual is reported.
+
+    ``method="orbit-per-ki"``: every evaluation solves the orbit at that K_i (:func:`periodic_orbit`, warm started
+    from the cell's previous orbit with ``K_i xi`` kept) and takes its monodromy (a stencil pass per Newton step).
+    ``method="relinearized"`` (the default): a few orbits per cell, each with its tick Jacobians, and the whole search
+    on the monodromy those give at any K_i (:class:`OrbitLinearization`), re-linearised at the boundary found until
+    the model that judges the final bracket was linearised near enough to it (:func:`_search_relinearized`); a cell
+    it cannot settle (an orbit not found, too many stages) is searched by the other method.  Both give the same
+    boundaries within the search's tolerance (``tests/analysis/test_floquet.py``).
 
     Parameters
     ----------
@@ -292,64 +793,54 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         Newton updates per orbit.
     orbit_tol : float, default 1e-10
         The relative residual an orbit must reach.
+    method : str, default "relinearized"
+        :data:`METHODS`.
+    chunk : int, default 64
+        Cells searched together by ``"relinearized"`` (each evaluation holds its P tick Jacobians, P N^2 8 bytes:
+        1.3 GB at most for 64 cells at P = 1960, N = 19).
+    differences : str, default "forward"
+        The tick Jacobians of ``"relinearized"``: ``"forward"`` (N + 1 members per cell and tick) or ``"central"``
+        (2 N + 1, the stencil of ``"orbit-per-ki"``); their boundaries agree to about 1e-8 relative
+        (``tests/analysis/test_floquet.py``).
 
     Returns
     -------
     FloquetBoundaries
     """
     rtol = check_rtol(rtol)
+    check_choice("method", method, METHODS)
+    check_choice("differences", differences, ("central", "forward"))
     if settings.allocation in LAG_BASE:
         raise ParameterError("allocation", settings.allocation, "an allocation without motor-lag inversion "
                              "(the Floquet engine starts its orbits from the flatness guess)")
     if not groups:
         raise ParameterError("groups", [], "at least one group of cells")
+    if int(chunk) < 1:
+        raise ParameterError("chunk", chunk, "cells >= 1")
     period = int(period)
-    tables = _tables(settings, groups, period)
-    veh = settings.vehicle
-    hover_w = veh.rotor_speeds(np.array([veh.weight]), np.zeros((1, 3)))[0]
-    kp = np.concatenate([g.kp for g in groups])
-    kd = np.concatenate([g.kd for g in groups])
-    group = np.concatenate([np.full(g.kp.size, i) for i, g in enumerate(groups)])
-    comps = [g.compensation for g in groups for _ in range(g.kp.size)]
-    kpp = np.concatenate([np.full(g.kp.size, float(g.kp_pos)) for g in groups])
-    kdp = np.concatenate([np.full(g.kp.size, float(g.kd_pos)) for g in groups])
-    guess = np.stack([flatness_guess(settings, g.trajectory, tables[i, :1], hover_w) for i, g in enumerate(groups)])
-    last_y = guess[group].copy()
-    last_ki = np.full(kp.size, np.nan)
-    worst = np.zeros(kp.size)  # the largest residual of a converged orbit, per cell
-    lost = np.zeros(kp.size, int)  # evaluations whose orbit was not found (counted unstable)
-    count = [0]
-
-    def signed(cells: np.ndarray, ki: np.ndarray) -> np.ndarray:
-        cells = np.asarray(cells)
-        y0 = last_y[cells].copy()
-        known = np.isfinite(last_ki[cells])
-        # keep K_i xi from the cell's last orbit (every axis's K_i scales with the cell's: the yaw ratio cancels)
-        y0[known, 12:15] *= (last_ki[cells][known] / ki[known])[:, None]
-        loop = PeriodicLoop(settings, tables, group[cells], [comps[c] for c in cells], kp[cells], kd[cells],
-                            np.asarray(ki, dtype=float), kpp[cells], kdp[cells])
-        orb = periodic_orbit(loop, y0, period, newton_steps, orbit_tol, restrict=loop.restrict)
-        count[0] += cells.size
-        ok = orb.residual < orbit_tol
-        rho = orb.spectral_radius
-        rho[~ok] = np.inf
-        np.maximum.at(worst, cells[ok], orb.residual[ok])
-        np.add.at(lost, cells[~ok], 1)
-        # remember converged orbits for the next warm start (a cell evaluated twice keeps one of its two)
-        done = np.flatnonzero(ok)
-        last_y[cells[done]] = orb.y0[done]
-        last_ki[cells[done]] = np.asarray(ki, dtype=float)[done]
-        with np.errstate(divide="ignore"):
-            return np.log(rho)
-
-    kpkd = kp * kd
-    br = solve_signed(signed, bracket[0] * kpkd, bracket[1] * kpkd, rtol, ki_floor * kpkd, ki_ceiling * kpkd,
-                      shrink=4.0, grow=2.0)
-    status = np.array([STATUS_OF_CODE[s] for s in br.status], dtype=object)
-    ki = 0.5 * (br.lower + br.upper)
+    flat = _flat(settings, groups, period)
+    C = flat.kp.size
+    out = _Out(np.full(C, np.nan), np.full(C, np.nan), np.full(C, OK, dtype=object), np.zeros(C), np.zeros(C, int))
+    kpkd = flat.kp * flat.kd
+    lo, hi = bracket[0] * kpkd, bracket[1] * kpkd
+    floor, ceiling = ki_floor * kpkd, ki_ceiling * kpkd
+    rest = np.arange(C)
+    if method == "relinearized":
+        left = []
+        for start in range(0, C, int(chunk)):
+            c = np.arange(start, min(start + int(chunk), C))
+            left.append(_search_relinearized(flat, c, out, rtol, lo[c], hi[c], floor[c], ceiling[c], newton_steps,
+                                             orbit_tol, differences=differences))
+        rest = np.concatenate(left)
+    if rest.size:
+        _search_per_ki(flat, rest, out, rtol, lo[rest], hi[rest], floor[rest], ceiling[rest], newton_steps,
+                       orbit_tol)
+    status = np.array([STATUS_OF_CODE[s] for s in out.code], dtype=object)
+    ki = 0.5 * (out.lower + out.upper)
     ki[status == STATUS_NO_STABLE] = 0.0
-    ki[status == STATUS_NO_UPPER] = br.upper[status == STATUS_NO_UPPER]
-    return FloquetBoundaries(ki, br.lower, br.upper, status.astype(str), worst, lost, period, count[0])
+    ki[status == STATUS_NO_UPPER] = out.upper[status == STATUS_NO_UPPER]
+    return FloquetBoundaries(ki, out.lower, out.upper, status.astype(str), out.worst, out.lost, period, out.orbits,
+                             out.linear, int(rest.size) if method == "relinearized" else 0)
 
 
 def period_ticks(trajectory: object, rate: float) -> int:

@@ -457,7 +457,7 @@ def run_bench(settings: BenchSettings | None = None, log=None) -> dict:
     if s.floquet:
         extra |= bench_floquet(vehicle, s.rate)
         say(f"Floquet boundary on a {extra['floquet_period_ticks']}-tick figure-eight: "
-            f"{extra['floquet_cell_s']:.1f} s per cell, {extra['floquet_us_per_member_tick']:.2f} us per member-tick")
+            f"{extra['floquet_cell_s']:.1f} s per cell, {extra['floquet_us_per_cell_tick']:.0f} us per cell and tick")
     sweep_wall, sweeps = _bench_sweeps(extra, memory, s, vehicle, traj, mj, say)
     return _bench_report(t, s, sweep_wall, sweeps, memory, load0, t_start)
 
@@ -563,9 +563,9 @@ def bench_floquet(vehicle, rate: float = 1000.0, radius: float = 0.2, peak_tilt_
     Returns
     -------
     dict
-        ``floquet_cell_s`` (wall per boundary), ``floquet_period_ticks``, ``floquet_orbits_per_cell`` (orbits
-        solved), ``floquet_us_per_member_tick`` (wall per member and tick, the stencil's 2 N + 1 members per cell
-        counted, from the orbits' Newton passes being at least one period each: an upper bound).
+        ``floquet_cell_s`` (wall per boundary), ``floquet_period_ticks``, ``floquet_orbits_per_cell`` (exact orbits
+        solved), ``floquet_us_per_cell_tick`` (wall per boundary and tick of the period: a cost that does not
+        depend on how the engine spends it; two cells per call, so a batch's fixed costs are in it).
     """
     from fbl.analysis.floquet import floquet_boundaries, period_ticks
     from fbl.analysis.linear_engine import Group, LoopSettings
@@ -578,9 +578,8 @@ def bench_floquet(vehicle, rate: float = 1000.0, radius: float = 0.2, peak_tilt_
     t0 = time.perf_counter()
     fb = floquet_boundaries(settings, groups, P, rtol=1e-3)
     wall = time.perf_counter() - t0
-    members = 2 * settings.dim() + 1
     return {"floquet_cell_s": wall / 2, "floquet_period_ticks": P, "floquet_orbits_per_cell": fb.evaluations / 2,
-            "floquet_us_per_member_tick": 1e6 * wall / (fb.evaluations * P * members)}
+            "floquet_us_per_cell_tick": 1e6 * wall / (2 * P)}
 
 
 def _bench_sweeps(extra: dict, memory: dict, s: BenchSettings, vehicle, traj, mj: bool,

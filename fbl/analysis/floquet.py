@@ -45,7 +45,7 @@ from fbl.analysis.linear_engine import (
     BatchTick,
     Group,
     LoopSettings,
-    _steps,
+    fd_steps,
     flatness_guess,
     relative_residual,
     stencil_jacobians,
@@ -127,7 +127,7 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: n
             lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > _DIVERGED)
             y_t = np.where(lost[:, None], y0, y)
             if forward:
-                eps = _steps(y_t)
+                eps = fd_steps(y_t)
                 Y = np.repeat(y_t[:, None, :], N + 1, axis=1)
                 Y[:, idx, idx] += eps
                 F = step(k, Y)
@@ -620,138 +620,180 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
     of one.  Newton's method at each point starts from the cell's last orbit with K_i xi kept, with the last
     model's monodromy as its Jacobian.
     """
-    C, P, N = idx.size, flat.period, flat.guess.shape[1]
-    s_K, s_f = np.full(C, np.nan), np.full(C, np.nan)  # the largest K_i evaluated stable and its log rho
-    u_K, u_f = np.full(C, np.nan), np.full(C, np.nan)  # the smallest evaluated unstable (inf: no orbit)
+    C = idx.size
+    st = _SearchState(C)
     K0 = 0.5 * (lo0 + hi0)
-    # stage 0: one pass from the guess (a model) and a Newton step towards the orbit
-    J = np.empty((C, P, N, N))
-    y_g = flat.guess[idx].copy()
-    phi, M = monodromy_pass(flat.loop(idx, K0), y_g, P, J, differences)
-    fin = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(phi), axis=1)
-    y_last, K_last = y_g.copy(), K0.copy()  # each cell's last orbit (or Newton point) and its K_i
-    with np.errstate(all="ignore"):
-        y_last[fin] -= np.linalg.solve(M[fin] - np.eye(N), (phi[fin] - y_g[fin])[:, :, None])[:, :, 0]
-    model = OrbitLinearization(J, K0)
-    del J, M
-    row = np.arange(C)  # each cell's row in the model
-    model_exact = np.zeros(C, bool)
-    stalled = np.zeros(C, bool)  # cells whose last stage found no orbit
+    model, st.y_last, st.K_last, fin = _first_model(flat, idx, K0, differences)
+    st.row = np.arange(C)  # each cell's row in the model
     live = np.flatnonzero(fin)
     left = [np.flatnonzero(~fin)]
     for stage in range(max_stages):
         if not live.size:
             break
-        # the model's search
-        known_s, known_u = np.isfinite(s_K[live]), np.isfinite(u_K[live])
-        ref = model.ki_ref[row[live]]
-        if stage == 0:
-            lo, hi, widen = lo0[live], hi0[live], 4.0
-        else:
-            lo = np.where(known_s, s_K[live], np.maximum(ref * (1.0 - 2.0 * rtol), floor[live]))
-            hi = np.where(known_u, u_K[live], np.minimum(ref * (1.0 + 2.0 * rtol), ceiling[live]))
-            hi = np.maximum(hi, lo * (1.0 + 4.0 * rtol))
-            widen = 1.25
-        br = solve_signed(lambda c, k, m=model, rl=row[live]: m.log_rho(rl[c], k), lo, hi, rtol, floor[live],
-                          ceiling[live], shrink=widen, grow=min(widen, 2.0))
-        out.linear += br.evaluations
-        Kh = 0.5 * (br.lower + br.upper)
-        p_s = np.where(br.status == OK, Kh * (1.0 - 0.25 * rtol), np.nan)
-        p_u = np.where(br.status == OK, Kh * (1.0 + 0.25 * rtol), np.nan)
-        p_s = np.where(br.status == NO_STABLE_VALUE, floor[live], p_s)  # an unstable floor is the status
-        p_u = np.where(br.status == NO_UNSTABLE_VALUE, ceiling[live], p_u)  # a stable ceiling too
-        p_s[known_s & (s_K[live] >= p_s)] = np.nan  # that side is already near enough
-        p_u[known_u & (u_K[live] <= p_u)] = np.nan
-        # where the model contradicts the exact bracket: its geometric middle (or a step out of the one known end)
-        lo_x = np.where(known_s, s_K[live], 0.0)
-        hi_x = np.where(known_u, u_K[live], np.inf)
-        bad = stalled[live] | ((br.status == NO_STABLE_VALUE) & known_s) | ((br.status == NO_UNSTABLE_VALUE) & known_u)
-        bad |= ~np.isfinite(p_s) & ~np.isfinite(p_u)
-        for p in (p_s, p_u):
-            bad |= np.isfinite(p) & ~((p > lo_x) & (p < hi_x)) & ~((p == floor[live]) & ~known_s) \
-                & ~((p == ceiling[live]) & ~known_u)
-        mid = np.where(known_s & known_u, np.sqrt(s_K[live] * u_K[live]),
-                       np.where(known_u, np.maximum(0.9 * u_K[live], floor[live]),
-                                np.minimum(1.1 * s_K[live], ceiling[live])))
-        p_s[bad], p_u[bad] = mid[bad], np.nan
-        cell = np.concatenate([live, live])
-        pts = np.concatenate([p_s, p_u])
-        use = np.isfinite(pts)
-        cell, pts = cell[use], pts[use]
+        cell, pts = _proposals(model, st, live, stage, lo0, hi0, floor, ceiling, rtol, out)
         # the exact evaluations, Newton's Jacobian the model's monodromy there
-        Mn, sc = model.monodromy(row[cell], pts)
+        Mn, sc = model.monodromy(st.row[cell], pts)
         out.linear += cell.size
-        y0 = y_last[cell].copy()
-        y0[:, XI] *= (K_last[cell] / pts)[:, None]
+        y0 = st.y_last[cell].copy()
+        y0[:, XI] *= (st.K_last[cell] / pts)[:, None]
         y_o, M, J, res, found = _orbits_with_jacobians(flat, idx[cell], pts, y0, Mn * np.exp(sc)[:, None, None],
                                                        newton_steps, orbit_tol, differences)
         out.orbits += cell.size
         np.add.at(out.lost, idx[cell[~found]], 1)
         np.maximum.at(out.worst, idx[cell[found]], res[found])
         f = np.where(found, _log_rho(np.where(found[:, None, None], M, 0.0)), np.inf)
-        stable = f < 0.0
-        for j in range(cell.size):  # update the exact brackets (at most two points per cell)
-            c, k = cell[j], pts[j]
-            if stable[j] and not (s_K[c] >= k):
-                s_K[c], s_f[c] = k, f[j]
-            if not stable[j] and not (u_K[c] <= k):
-                u_K[c], u_f[c] = k, f[j]
-        # done?
-        Ls, Lu = s_K[live], u_K[live]
-        ok = np.isfinite(Ls) & np.isfinite(Lu) & (Lu > Ls) & (Lu - Ls <= rtol * Ls)
-        none = ~np.isfinite(Ls) & (Lu <= floor[live] * (1 + 1e-12))
-        cap = ~np.isfinite(Lu) & (Ls >= ceiling[live] * (1 - 1e-12))
-        for mask, code in ((ok, OK), (none, NO_STABLE_VALUE), (cap, NO_UNSTABLE_VALUE)):
-            c = live[mask]
-            out.lower[idx[c]] = np.where(np.isfinite(s_K[c]), s_K[c], floor[c])
-            out.upper[idx[c]] = np.where(np.isfinite(u_K[c]), u_K[c], 2.0 * ceiling[c])
-            out.code[idx[c]] = code
-        live = live[~(ok | none | cap)]
+        st.record(cell, pts, f)
+        live = _settle(st, live, idx, floor, ceiling, rtol, out)
         if not live.size or stage == max_stages - 1:
             break
-        # the next model: per cell the orbit found nearest its boundary estimate, and the secant to its other orbit
-        # (this stage's other point, else the last model's orbit where that was one)
-        pick = np.full(C, -1)
-        other = np.full(C, -1)
-        for j in np.flatnonzero(found):
-            c = cell[j]
-            if pick[c] < 0:
-                pick[c] = j
-            else:
-                other[c] = j
-        keep = live[pick[live] >= 0]
-        stay = live[pick[live] < 0]  # nothing found this stage: keep the model, and bisect next
-        stalled[:] = False
-        stalled[stay] = True
-        if keep.size:
-            jp = pick[keep]
-            J_a = J[jp]
-            J_b = np.empty_like(J_a)
-            ki_b = np.full(keep.size, np.nan)
-            two = other[keep] >= 0
-            J_b[two] = J[other[keep][two]]
-            ki_b[two] = pts[other[keep][two]]
-            prev = ~two & model_exact[keep]
-            if prev.any():
-                J_b[prev] = model.J[row[keep[prev]]]
-                ki_b[prev] = model.ki_ref[row[keep[prev]]]
-            del J
-            ki_a = pts[jp]
-            if stay.size:  # cells that keep the old model (affine about its orbit): their rows appended
-                Jo = model.J[row[stay]]
-                J_a, J_b = np.concatenate([J_a, Jo]), np.concatenate([J_b, Jo])
-                ki_a = np.concatenate([ki_a, model.ki_ref[row[stay]]])
-                ki_b = np.concatenate([ki_b, np.full(stay.size, np.nan)])
-            model = OrbitLinearization(J_a, ki_a, (J_b, ki_b))
-            row = np.full(C, -1)
-            row[keep] = np.arange(keep.size)
-            row[stay] = keep.size + np.arange(stay.size)
-            model_exact[keep] = True
-            y_last[keep], K_last[keep] = y_o[jp], pts[jp]
-            del J_a, J_b
-        else:
-            del J
+        model = _next_model(model, st, live, cell, pts, found, J, y_o)
+        del J
     return idx[np.concatenate(left + [live])]
+
+
+class _SearchState:
+    """The exact brackets of :func:`_search_relinearized`'s C cells and where their models stand."""
+
+    def __init__(self, C: int) -> None:
+        self.s_K, self.s_f = np.full(C, np.nan), np.full(C, np.nan)  # the largest K_i evaluated stable, its log rho
+        self.u_K, self.u_f = np.full(C, np.nan), np.full(C, np.nan)  # the smallest evaluated unstable (inf: no orbit)
+        self.y_last = np.empty((C, 0))  # each cell's last orbit (or Newton point) ...
+        self.K_last = np.full(C, np.nan)  # ... and its K_i
+        self.row = np.arange(C)  # each cell's row in the current model
+        self.model_exact = np.zeros(C, bool)  # the cell's model is that of an orbit
+        self.stalled = np.zeros(C, bool)  # cells whose last stage found no orbit
+
+    def record(self, cell: np.ndarray, pts: np.ndarray, f: np.ndarray) -> None:
+        """Narrow the exact brackets with the evaluations ``f`` (log rho; inf: no orbit) at ``pts`` of ``cell``
+        (at most two points per cell)."""
+        stable = f < 0.0
+        for j in range(cell.size):
+            c, k = cell[j], pts[j]
+            if stable[j] and not (self.s_K[c] >= k):
+                self.s_K[c], self.s_f[c] = k, f[j]
+            if not stable[j] and not (self.u_K[c] <= k):
+                self.u_K[c], self.u_f[c] = k, f[j]
+
+
+def _first_model(flat: _Flat, idx: np.ndarray, K0: np.ndarray, differences: str):
+    """Stage 0: the tick Jacobians along one period from the flatness guess at ``K0`` (a model, not an orbit) and
+    a Newton step towards the orbit; returns (model, the Newton points, K0, the cells whose pass stayed finite)."""
+    P, N = flat.period, flat.guess.shape[1]
+    J = np.empty((idx.size, P, N, N))
+    y_g = flat.guess[idx].copy()
+    phi, M = monodromy_pass(flat.loop(idx, K0), y_g, P, J, differences)
+    fin = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(phi), axis=1)
+    y_last = y_g.copy()
+    with np.errstate(all="ignore"):
+        y_last[fin] -= np.linalg.solve(M[fin] - np.eye(N), (phi[fin] - y_g[fin])[:, :, None])[:, :, 0]
+    return OrbitLinearization(J, K0), y_last, K0.copy(), fin
+
+
+def _proposals(model: OrbitLinearization, st: _SearchState, live: np.ndarray, stage: int, lo0: np.ndarray,
+               hi0: np.ndarray, floor: np.ndarray, ceiling: np.ndarray, rtol: float, out: _Out):
+    """Where to evaluate next: (cells, K_i), ``K (1 -+ rtol / 4)`` about the model's boundary K for each live cell
+    (the side whose exact end is not yet that near; the floor or the ceiling for the statuses; where the model and
+    the exact bracket disagree, the bracket's geometric middle or a step out of its one known end)."""
+    s_K, u_K = st.s_K, st.u_K
+    known_s, known_u = np.isfinite(s_K[live]), np.isfinite(u_K[live])
+    ref = model.ki_ref[st.row[live]]
+    if stage == 0:
+        lo, hi, widen = lo0[live], hi0[live], 4.0
+    else:
+        lo = np.where(known_s, s_K[live], np.maximum(ref * (1.0 - 2.0 * rtol), floor[live]))
+        hi = np.where(known_u, u_K[live], np.minimum(ref * (1.0 + 2.0 * rtol), ceiling[live]))
+        hi = np.maximum(hi, lo * (1.0 + 4.0 * rtol))
+        widen = 1.25
+    br = solve_signed(lambda c, k, m=model, rl=st.row[live]: m.log_rho(rl[c], k), lo, hi, rtol, floor[live],
+                      ceiling[live], shrink=widen, grow=min(widen, 2.0))
+    out.linear += br.evaluations
+    Kh = 0.5 * (br.lower + br.upper)
+    p_s = np.where(br.status == OK, Kh * (1.0 - 0.25 * rtol), np.nan)
+    p_u = np.where(br.status == OK, Kh * (1.0 + 0.25 * rtol), np.nan)
+    p_s = np.where(br.status == NO_STABLE_VALUE, floor[live], p_s)  # an unstable floor is the status
+    p_u = np.where(br.status == NO_UNSTABLE_VALUE, ceiling[live], p_u)  # a stable ceiling too
+    p_s[known_s & (s_K[live] >= p_s)] = np.nan  # that side is already near enough
+    p_u[known_u & (u_K[live] <= p_u)] = np.nan
+    # where the model contradicts the exact bracket: its geometric middle (or a step out of the one known end)
+    lo_x = np.where(known_s, s_K[live], 0.0)
+    hi_x = np.where(known_u, u_K[live], np.inf)
+    bad = st.stalled[live] | ((br.status == NO_STABLE_VALUE) & known_s) | ((br.status == NO_UNSTABLE_VALUE) & known_u)
+    bad |= ~np.isfinite(p_s) & ~np.isfinite(p_u)
+    for p in (p_s, p_u):
+        bad |= np.isfinite(p) & ~((p > lo_x) & (p < hi_x)) & ~((p == floor[live]) & ~known_s) \
+            & ~((p == ceiling[live]) & ~known_u)
+    mid = np.where(known_s & known_u, np.sqrt(s_K[live] * u_K[live]),
+                   np.where(known_u, np.maximum(0.9 * u_K[live], floor[live]),
+                            np.minimum(1.1 * s_K[live], ceiling[live])))
+    p_s[bad], p_u[bad] = mid[bad], np.nan
+    cell = np.concatenate([live, live])
+    pts = np.concatenate([p_s, p_u])
+    use = np.isfinite(pts)
+    return cell[use], pts[use]
+
+
+def _settle(st: _SearchState, live: np.ndarray, idx: np.ndarray, floor: np.ndarray, ceiling: np.ndarray,
+            rtol: float, out: _Out) -> np.ndarray:
+    """Write the cells whose exact bracket is done (within ``rtol``, unstable at the floor with no stable K_i, or
+    stable at the ceiling) into ``out``; returns the live cells left."""
+    s_K, u_K = st.s_K, st.u_K
+    Ls, Lu = s_K[live], u_K[live]
+    ok = np.isfinite(Ls) & np.isfinite(Lu) & (Lu > Ls) & (Lu - Ls <= rtol * Ls)
+    none = ~np.isfinite(Ls) & (Lu <= floor[live] * (1 + 1e-12))
+    cap = ~np.isfinite(Lu) & (Ls >= ceiling[live] * (1 - 1e-12))
+    for mask, code in ((ok, OK), (none, NO_STABLE_VALUE), (cap, NO_UNSTABLE_VALUE)):
+        c = live[mask]
+        out.lower[idx[c]] = np.where(np.isfinite(s_K[c]), s_K[c], floor[c])
+        out.upper[idx[c]] = np.where(np.isfinite(u_K[c]), u_K[c], 2.0 * ceiling[c])
+        out.code[idx[c]] = code
+    return live[~(ok | none | cap)]
+
+
+def _next_model(model: OrbitLinearization, st: _SearchState, live: np.ndarray, cell: np.ndarray, pts: np.ndarray,
+                found: np.ndarray, J: np.ndarray, y_o: np.ndarray) -> OrbitLinearization:
+    """The next model: per live cell the orbit found nearest its boundary estimate, and the secant to its other
+    orbit (this stage's other point, else the last model's orbit where that was one); a cell that found none keeps
+    its model (affine about its orbit) and bisects next."""
+    C = st.row.size
+    pick = np.full(C, -1)
+    other = np.full(C, -1)
+    for j in np.flatnonzero(found):
+        c = cell[j]
+        if pick[c] < 0:
+            pick[c] = j
+        else:
+            other[c] = j
+    keep = live[pick[live] >= 0]
+    stay = live[pick[live] < 0]  # nothing found this stage: keep the model, and bisect next
+    st.stalled[:] = False
+    st.stalled[stay] = True
+    if not keep.size:
+        return model
+    jp = pick[keep]
+    J_a = J[jp]
+    J_b = np.empty_like(J_a)
+    ki_b = np.full(keep.size, np.nan)
+    two = other[keep] >= 0
+    J_b[two] = J[other[keep][two]]
+    ki_b[two] = pts[other[keep][two]]
+    prev = ~two & st.model_exact[keep]
+    if prev.any():
+        J_b[prev] = model.J[st.row[keep[prev]]]
+        ki_b[prev] = model.ki_ref[st.row[keep[prev]]]
+    ki_a = pts[jp]
+    if stay.size:  # cells that keep the old model (affine about its orbit): their rows appended
+        Jo = model.J[st.row[stay]]
+        J_a, J_b = np.concatenate([J_a, Jo]), np.concatenate([J_b, Jo])
+        ki_a = np.concatenate([ki_a, model.ki_ref[st.row[stay]]])
+        ki_b = np.concatenate([ki_b, np.full(stay.size, np.nan)])
+    new = OrbitLinearization(J_a, ki_a, (J_b, ki_b))
+    row = np.full(C, -1)
+    row[keep] = np.arange(keep.size)
+    row[stay] = keep.size + np.arange(stay.size)
+    st.row = row
+    st.model_exact[keep] = True
+    st.y_last[keep], st.K_last[keep] = y_o[jp], pts[jp]
+    return new
 
 
 #: The methods of :func:`floquet_boundaries`.

@@ -50,8 +50,8 @@ from plants import make_plant
 from trajectories.reference import Reference, Trajectory, trajectory_name
 from trajectories.shapes import Hover
 
-__all__ = ["BatchTick", "stencil_points", "stencil_jacobians", "relative_residual", "flatness_guess", "NEWTON_TOL",
-           "LAG_BASE", "STATUS_OF_CODE", "single_gain_set", "LINEAR_PLANTS", "LoopSettings",
+__all__ = ["BatchTick", "fd_steps", "stencil_points", "stencil_jacobians", "relative_residual", "flatness_guess",
+           "NEWTON_TOL", "LAG_BASE", "STATUS_OF_CODE", "single_gain_set", "LINEAR_PLANTS", "LoopSettings",
            "check_relative_equilibrium", "is_relative_equilibrium", "TabulatedTrajectory", "Group",
            "CellLinearization", "linearize_groups", "BoundarySearch", "ki_boundaries", "STATUS_OK", "STATUS_NO_STABLE",
            "STATUS_NO_UPPER", "STATUSES", "default_linear_plant", "TorqueJacobians", "torque_jacobians"]
@@ -498,7 +498,15 @@ def relative_residual(F: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.max(np.abs(F - y) / np.maximum(np.abs(y), 1.0), axis=1)
 
 
-def _steps(y: np.ndarray) -> np.ndarray:
+def fd_steps(y: np.ndarray) -> np.ndarray:
+    """The finite-difference steps of each coordinate of ``y`` (C, N): ``1e-6 max(|y_j|, 1)`` (the engine's central
+    stencil and the Floquet engine's forward differences).
+
+    Parameters
+    ----------
+    y : ndarray, shape (C, N)
+        The cells' points.
+    """
     return _EPS * np.maximum(np.abs(y), 1.0)
 
 
@@ -512,7 +520,7 @@ def stencil_points(y: np.ndarray) -> np.ndarray:
         The cells' points.
     """
     C, N = y.shape
-    eps = _steps(y)
+    eps = fd_steps(y)
     Y = np.repeat(y[:, None, :], 2 * N, axis=1)
     idx = np.arange(N)
     Y[:, idx, idx] += eps
@@ -531,7 +539,7 @@ def stencil_jacobians(F: np.ndarray, y: np.ndarray) -> np.ndarray:
         The points.
     """
     N = y.shape[1]
-    eps = _steps(y)
+    eps = fd_steps(y)
     return np.swapaxes((F[:, :N] - F[:, N:]) / (2.0 * eps[:, :, None]), 1, 2)
 
 
@@ -936,7 +944,7 @@ def torque_jacobians(settings: LoopSettings, group: Group, ki: float, eps_torque
     rep = np.zeros(batch, dtype=np.int64)
     tick = BatchTick(settings, cells.refs0[rep], cells.refs1[rep], [mod], cells.kp[rep], np.full(batch, float(ki)),
                       cells.kd[rep], cells.kp_pos[rep], cells.kd_pos[rep])
-    eps = _steps(y[None])[0]
+    eps = fd_steps(y[None])[0]
     Y = np.repeat(y[None, :], batch, axis=0)
     D = np.zeros((batch, 3))
     idx, j3 = np.arange(N), np.arange(3)

@@ -80,4 +80,4 @@ def test_the_bench_measures_one_floquet_boundary_on_the_figure_eight_it_names():
     assert out["floquet_period_ticks"] == round(spec.period * 1000)
     assert out["floquet_orbits_per_cell"] >= 2
     assert set(out) == {"floquet_cell_s", "floquet_period_ticks", "floquet_orbits_per_cell",
-                        "floquet_us_per_member_tick"}
+                        "floquet_us_per_cell_tick"}

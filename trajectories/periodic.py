@@ -21,7 +21,7 @@ from fbl.errors import ParameterError, check_finite, check_positive
 from fbl.kernels.layout import REF_A
 from trajectories.reference import Trajectory
 
-__all__ = ["peak_tilt", "peak_acceleration", "rate_for_peak_tilt"]
+__all__ = ["rms_tilt", "peak_tilt", "peak_acceleration", "rate_for_peak_tilt"]
 
 
 def _horizontal_acceleration(trajectory: Trajectory, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -56,6 +56,27 @@ def peak_tilt(trajectory: Trajectory, period: float, gravity: float = 9.81, samp
     with np.errstate(divide="ignore", invalid="ignore"):
         vertex = np.where(curv < 0, y1 - 0.125 * (y0 - y2) ** 2 / curv, y1)
     return np.maximum(vertex, y1)
+
+
+def rms_tilt(trajectory: Trajectory, period: float, gravity: float = 9.81, samples: int = 4000) -> np.ndarray:
+    """(B,) the root-mean-square thrust tilt [rad] over one period of a tabulated trajectory (the tilt of
+    :func:`peak_tilt`, sampled evenly in time).
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        A shape of :mod:`trajectories.shapes` (anything with ``tabulate``).
+    period : float
+        Its period [s], > 0.
+    gravity : float, default 9.81
+        g [m/s^2].
+    samples : int, default 4000
+        Samples over the period (evenly spaced, the period's end left out).
+    """
+    period = float(check_positive("period", period))
+    t = np.linspace(0.0, period, int(samples) + 1)[:-1]
+    axy, az = _horizontal_acceleration(trajectory, t)
+    return np.sqrt(np.mean(np.arctan2(axy, gravity + az) ** 2, axis=0))
 
 
 def peak_acceleration(trajectory: Trajectory, period: float) -> np.ndarray:

@@ -205,26 +205,26 @@ def el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray | float,
                    float(kd_pos))
 
 
-def periodic_el_penalty(vehicle: Vehicle, kp: float, kd: float, trajectory: str = "lissajous",
+def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray | float, trajectory: str = "lissajous",
                         peak_tilts_deg: np.ndarray | float = 20.0, plant: str = "analytic-rotors", *,
                         radius: float = TrajectorySpec.radius, kp_pos: float = float(Gains.kp_pos),
                         kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0, plant_step: float = 1e-3,
                         integrator: str = "rk4", sequence: str = kin.DEFAULT_SEQUENCE, allocation: str = "auto",
                         rtol: float = 1e-3, yaw_ratio: float = 1.0) -> Penalty:
-    """E-L's penalty at one gain pair on a periodic reference, from Floquet theory (:mod:`fbl.analysis.floquet`).
+    """E-L's penalty at M gain pairs on a periodic reference, from Floquet theory (:mod:`fbl.analysis.floquet`).
 
     For each peak tilt the named reference of size ``radius`` is set by that peak tilt
     (:class:`trajectories.registry.TrajectorySpec` ``peak_tilt``, the period a whole 20 ms) and both boundaries
     are the spectral-radius boundaries of the loop's monodromy along its periodic orbit.  The same outputs as
-    :func:`el_penalty`, with ``tilts_deg`` the peak tilts.  Costly: one orbit and its monodromy per K_i
-    evaluated (docs/floquet.md: about 17 s per boundary at a 3 s period on one thread).
+    :func:`el_penalty`, with ``tilts_deg`` the peak tilts.  All pairs of a peak tilt are one batch of the engine
+    (docs/floquet.md: about 0.3-0.5 s per boundary on one thread at scale, a few seconds for a lone pair).
 
     Parameters
     ----------
     vehicle : Vehicle
         The vehicle.
-    kp, kd : float
-        One attitude gain pair [1/s^2], [1/s].
+    kp, kd : float or ndarray, shape (M,)
+        Attitude gain pairs [1/s^2], [1/s] (broadcast together).
     trajectory : str, default "lissajous"
         A periodic reference of :data:`trajectories.registry.TRAJECTORIES` (``lissajous``,
         ``circle-fixed-heading``, ``lemniscate``; the helix and circle work too, as periodic orbits).
@@ -252,13 +252,16 @@ def periodic_el_penalty(vehicle: Vehicle, kp: float, kd: float, trajectory: str 
                              "that moves; at 0 it is hover: fbl.analysis.penalty.el_penalty)")
     settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
                                sequence=sequence, allocation=allocation, yaw_ratio=yaw_ratio)
-    ki = np.zeros((tilts.size, 1, len(COMPS)))
-    status = np.empty((tilts.size, 1, len(COMPS)), dtype=object)
+    kp_a, kd_a = (a.ravel() for a in np.broadcast_arrays(np.atleast_1d(np.asarray(kp, dtype=float)),
+                                                         np.atleast_1d(np.asarray(kd, dtype=float))))
+    M = kp_a.size
+    ki = np.zeros((tilts.size, M, len(COMPS)))
+    status = np.empty((tilts.size, M, len(COMPS)), dtype=object)
     for t, tilt in enumerate(tilts):
         ref = TrajectorySpec(name=trajectory, radius=radius, peak_tilt=float(tilt)).build()
-        groups = [Group(ref, c, np.array([float(kp)]), np.array([float(kd)]), kp_pos, kd_pos)  # type: ignore[arg-type]
-                  for c in COMPS]
+        groups = [Group(ref, c, kp_a, kd_a, kp_pos, kd_pos) for c in COMPS]  # type: ignore[arg-type]
         fb = floquet_boundaries(settings, groups, period_ticks(ref, rate), rtol=rtol)
-        ki[t, 0], status[t, 0] = fb.ki, fb.status
-    return Penalty(tilts, np.array([float(kp)]), np.array([float(kd)]), ki, status.astype(str), settings,
-                   float(radius), 0.0, float(kp_pos), float(kd_pos))
+        ki[t] = fb.ki.reshape(len(COMPS), M).T
+        status[t] = fb.status.reshape(len(COMPS), M).T
+    return Penalty(tilts, kp_a, kd_a, ki, status.astype(str), settings, float(radius), 0.0, float(kp_pos),
+                   float(kd_pos))

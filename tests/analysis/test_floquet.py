@@ -270,3 +270,19 @@ def test_forward_differences_give_the_central_differences_boundary_and_both_the_
     np.testing.assert_allclose(fwd.ki, cen.ki, rtol=1e-6)
     np.testing.assert_allclose(cen.ki, old.ki, rtol=2e-6)
     np.testing.assert_allclose(fwd.ki, old.ki, rtol=2e-6)
+
+
+def test_the_periodic_penalty_of_a_batch_of_gain_pairs_is_that_of_each_pair_alone():
+    """periodic_el_penalty flies M pairs as one batch of the engine: each pair's boundaries are its own (the search
+    is per cell), and the penalty is 1 - K_i(E-L) / K_i(c-E-L) of them."""
+    from fbl.analysis.penalty import periodic_el_penalty
+
+    v = preset("paper-x")
+    kp, kd = np.array([400.0, 300.0]), np.array([40.0, 35.0])
+    both = periodic_el_penalty(v, kp, kd, "lissajous", 10.0, "analytic", radius=0.2)
+    assert both.ki.shape == (1, 2, 2) and both.penalty.shape == (1, 2)
+    for m in range(2):
+        alone = periodic_el_penalty(v, kp[m], kd[m], "lissajous", 10.0, "analytic", radius=0.2)
+        np.testing.assert_allclose(both.ki[0, m], alone.ki[0, 0], rtol=1e-9)
+        assert list(both.status[0, m]) == list(alone.status[0, 0])
+    np.testing.assert_allclose(both.penalty[0], 1.0 - both.ki[0, :, 0] / both.ki[0, :, 1], rtol=1e-12)

@@ -85,3 +85,20 @@ def test_hover_has_no_peak_tilt_and_the_range_is_checked():
         TrajectorySpec(name="lissajous", peak_tilt=95.0).build()
     with pytest.raises(ParameterError, match="size"):
         Lemniscate(-1.0)
+
+
+@pytest.mark.parametrize("name", MOVING)
+def test_the_rms_tilt_is_the_peak_tilt_where_the_tilt_is_constant_and_below_it_elsewhere(name):
+    """On the circles and the helix the tilt is constant, so its RMS is its peak; on the figure-eights it passes
+    through zero twice a period, so the RMS lies well below the peak and above zero."""
+    from trajectories.periodic import rms_tilt
+
+    spec = TrajectorySpec(name=name, radius=1.0, peak_tilt=20.0)
+    ref, T = spec.build(), spec.period
+    peak, rms = float(peak_tilt(ref, T)[0]), float(rms_tilt(ref, T)[0])
+    if name in ("helix", "circle", "circle-fixed-heading"):
+        assert rms == pytest.approx(peak, rel=1e-9)
+    else:
+        assert 0.3 * peak < rms < 0.95 * peak
+    with pytest.raises(ParameterError, match="period"):
+        rms_tilt(ref, -1.0)

@@ -357,7 +357,7 @@ class OrbitLinearization:
     """
 
     def __init__(self, jacobians: np.ndarray, ki_ref: np.ndarray,
-                 secant: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+                 secant: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.J = jacobians
         self.ki_ref = np.asarray(ki_ref, dtype=float)
         self.Z = np.ascontiguousarray(jacobians[..., XI])
@@ -704,8 +704,12 @@ def _proposals(model: OrbitLinearization, st: _SearchState, live: np.ndarray, st
         hi = np.where(known_u, u_K[live], np.minimum(ref * (1.0 + 2.0 * rtol), ceiling[live]))
         hi = np.maximum(hi, lo * (1.0 + 4.0 * rtol))
         widen = 1.25
-    br = solve_signed(lambda c, k, m=model, rl=st.row[live]: m.log_rho(rl[c], k), lo, hi, rtol, floor[live],
-                      ceiling[live], shrink=widen, grow=min(widen, 2.0))
+    rows = st.row[live]
+
+    def model_log_rho(c: np.ndarray, k: np.ndarray) -> np.ndarray:
+        return model.log_rho(rows[c], k)
+
+    br = solve_signed(model_log_rho, lo, hi, rtol, floor[live], ceiling[live], shrink=widen, grow=min(widen, 2.0))
     out.linear += br.evaluations
     Kh = 0.5 * (br.lower + br.upper)
     p_s = np.where(br.status == OK, Kh * (1.0 - 0.25 * rtol), np.nan)

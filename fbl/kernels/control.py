@@ -29,6 +29,7 @@ from fbl.kernels.algebra import (
 )
 from fbl.kernels.dynamics import _coriolis_k, _rotor_momentum_k
 from fbl.kernels.euler import (
+    Axes,
     _euler_k,
     _RW_k,
     _solve_W_k,
@@ -99,8 +100,8 @@ def _attitude_from_thrust_k(f, psi: float):
 
 
 @njit(cache=True, error_model="numpy")
-def _desired_attitude_k(a, j, s, psi: float, psi_d: float, psi_dd: float, mass: float, g: float, ax: np.ndarray,
-                        near, use_near: bool):
+def _desired_attitude_k(a, j, s, psi: float, psi_d: float, psi_dd: float, mass: float, g: float, ax: Axes,
+                        near, use_near: bool | np.bool_):
     """(T, R, eta, eta_dot, eta_ddot, omega, omega_dot) of one vehicle, as tuples (allocation-free).
 
     ``a, j, s`` are the acceleration, jerk and snap to realise (3-tuples or arrays).

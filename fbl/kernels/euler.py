@@ -3,7 +3,8 @@
 The convention (sequence, ``eta = [phi, theta, psi]``, ``R(eta) = R_{s0}(eta[2])
 R_{s1}(eta[1]) R_{s2}(eta[0])``, ``omega = W(eta) eta_dot``) is the one described in
 :mod:`fbl.dynamics.kinematics`, whose public batch-first functions wrap these kernels.
-A sequence is passed as its axis indices ``ax`` (:func:`fbl.dynamics.kinematics.axes`).
+A sequence is passed as its axis indices ``ax`` (:func:`fbl.dynamics.kinematics.axes`): an int64 array, or
+the tuple of them the fused loops and the batch wrappers hand on (:data:`Axes`; one compiled signature).
 """
 
 from __future__ import annotations
@@ -12,6 +13,10 @@ import numpy as np
 from numba import njit
 
 from fbl.kernels.algebra import _add3, _col3, _cross_k, _from_cols3, _mtv3, _neg3, _scale3, _sub3
+
+#: A sequence's axis indices as a kernel takes them: the (3,) int64 array of :func:`fbl.dynamics.kinematics.axes`,
+#: or the tuple of its three entries
+Axes = np.ndarray | tuple[int, int, int]
 
 
 @njit(cache=True, error_model="numpy")
@@ -62,7 +67,7 @@ def _rotation_cs_k(c0: float, s0: float, c1: float, s1: float, c2: float, s2: fl
 
 
 @njit(cache=True, error_model="numpy")
-def _W_cs_k(c0: float, s0: float, c1: float, s1: float, ax: np.ndarray):
+def _W_cs_k(c0: float, s0: float, c1: float, s1: float, ax: Axes):
     """W(eta) of eq. 8 (columns e_{s2}, R_{s2}^T e_{s1}, R_{s2}^T R_{s1}^T e_{s0}) from cos/sin of eta0, eta1."""
     R2 = _elementary_cs_k(ax[2], c0, s0)
     R1 = _elementary_cs_k(ax[1], c1, s1)
@@ -70,14 +75,14 @@ def _W_cs_k(c0: float, s0: float, c1: float, s1: float, ax: np.ndarray):
 
 
 @njit(cache=True, error_model="numpy")
-def _rotation_k(eta, ax: np.ndarray):
+def _rotation_k(eta, ax: Axes):
     """R(eta) = R_{s0}(eta2) R_{s1}(eta1) R_{s2}(eta0)."""
     return _rotation_cs_k(np.cos(eta[0]), np.sin(eta[0]), np.cos(eta[1]), np.sin(eta[1]), np.cos(eta[2]),
                           np.sin(eta[2]), ax)
 
 
 @njit(cache=True, error_model="numpy")
-def _W_k(eta, ax: np.ndarray):
+def _W_k(eta, ax: Axes):
     """W(eta) of eq. 8: columns e_{s2}, R_{s2}^T e_{s1}, R_{s2}^T R_{s1}^T e_{s0}."""
     return _W_cs_k(np.cos(eta[0]), np.sin(eta[0]), np.cos(eta[1]), np.sin(eta[1]), ax)
 
@@ -209,7 +214,7 @@ def _is_cyclic(i: int, j: int, k: int) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
-def _euler_k(R, ax: np.ndarray):
+def _euler_k(R, ax: Axes):
     """Inverse of :func:`_rotation_k` (see :func:`euler_from_rotation`)."""
     i, j, k = ax[0], ax[1], ax[2]
     if i != k:

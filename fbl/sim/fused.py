@@ -99,7 +99,8 @@ def _handover(controller, detector, n_ticks: int, substeps: int, record_every: i
               np.full((n_rec, Bf, veh.n_rotors), np.nan))
     outs: LoopOutputs | MujocoOutputs = (
         MujocoOutputs(*arrays, np.zeros(B, np.bool_), np.zeros(B, np.bool_)) if mujoco else LoopOutputs(*arrays))
-    gains = KernelGains(*(_plain(_twice(g, twins)) for g in cs.gains), _twice(cs.compensation, twins))
+    kp, ki, kd, kp_pos, kd_pos = (_plain(_twice(g, twins)) for g in cs.gains)
+    gains = KernelGains(kp, ki, kd, kp_pos, kd_pos, _twice(cs.compensation, twins))
     return gains, vehicle, cfg, outs
 
 

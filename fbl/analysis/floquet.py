@@ -95,6 +95,33 @@ class PeriodicOrbits:
         return rho
 
 
+def newton_steps_of(M: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The shooting Newton steps ``(M - I)^-1 r`` of C cells (M (C, N, N) a monodromy, r (C, N) the closing
+    residuals ``Phi(y) - y``); no step (0) for a cell whose ``M - I`` is singular or not finite (a far unstable K_i
+    whose model monodromy overflowed, or a Floquet multiplier exactly 1): that cell stays where it is, so its orbit
+    is not found (counted unstable, as an orbit Newton's method does not reach), and the others' steps are taken.
+
+    Parameters
+    ----------
+    M : ndarray, shape (C, N, N)
+        The cells' monodromies (or a model's).
+    r : ndarray, shape (C, N)
+        Their closing residuals.
+    """
+    A = M - np.eye(M.shape[-1])
+    out = np.zeros(r.shape)
+    ok = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(r), axis=1)
+    try:
+        out[ok] = np.linalg.solve(A[ok], r[ok][:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:  # one singular among them: cell by cell
+        for c in np.flatnonzero(ok):
+            try:
+                out[c] = np.linalg.solve(A[c], r[c])
+            except np.linalg.LinAlgError:
+                pass
+    return out
+
+
 def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: np.ndarray | None = None,
                    differences: str = "central") -> tuple[np.ndarray, np.ndarray]:
     """One period from ``y0`` (C, N): ``(Phi(y0), M)``, the state after P ticks and the monodromy along the way.
@@ -212,7 +239,7 @@ def periodic_orbit(step: PeriodicStep, y0: np.ndarray, period: int, newton_steps
         if go.size == 0 or it == newton_steps:
             break
         with np.errstate(all="ignore"):
-            dy = np.linalg.solve(M_ev[go] - np.eye(N), (phi[go] - y[ev[go]])[:, :, None])[:, :, 0]
+            dy = newton_steps_of(M_ev[go], phi[go] - y[ev[go]])
         y[ev[go]] -= dy
         live = ev[go]
     return PeriodicOrbits(y, M, res, period)
@@ -546,7 +573,6 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
     """
     C, N, P = idx.size, flat.guess.shape[1], flat.period
     y = np.array(y, dtype=float)
-    eye = np.eye(N)
     J = np.empty((C, P, N, N))
     M_out = np.full((C, N, N), np.nan)
     res = np.full(C, np.inf)
@@ -570,7 +596,7 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
                 has[cheap[slow]] = False
                 if go.size:
                     sel = np.isin(cheap, go)
-                    y[go] -= np.linalg.solve(Mc[go] - eye, (phi[sel] - y[go])[:, :, None])[:, :, 0]
+                    y[go] -= newton_steps_of(Mc[go], phi[sel] - y[go])
             # the stencil passes of ready points wait for the chord steps of the others: one pass for them all
             waiting = bool(np.any(live & has & ~ready)) and it < rounds - 1
             sten = np.flatnonzero(live & (~has | (ready & ~waiting)))
@@ -593,7 +619,7 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
                 if go.any():  # a Newton step with the exact monodromy, then chord steps with it
                     g = sten[go]
                     Mc[g], has[g], ready[g] = M[go], True, False
-                    y[g] -= np.linalg.solve(M[go] - eye, (phi[go] - y[g])[:, :, None])[:, :, 0]
+                    y[g] -= newton_steps_of(M[go], phi[go] - y[g])
             if not live.any():
                 break
     return y, M_out, J, res, found
@@ -685,7 +711,7 @@ def _first_model(flat: _Flat, idx: np.ndarray, K0: np.ndarray, differences: str)
     fin = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(phi), axis=1)
     y_last = y_g.copy()
     with np.errstate(all="ignore"):
-        y_last[fin] -= np.linalg.solve(M[fin] - np.eye(N), (phi[fin] - y_g[fin])[:, :, None])[:, :, 0]
+        y_last[fin] -= newton_steps_of(M[fin], phi[fin] - y_g[fin])
     return OrbitLinearization(J, K0), y_last, K0.copy(), fin
 
 

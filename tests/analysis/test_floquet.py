@@ -286,3 +286,20 @@ def test_the_periodic_penalty_of_a_batch_of_gain_pairs_is_that_of_each_pair_alon
         np.testing.assert_allclose(both.ki[0, m], alone.ki[0, 0], rtol=1e-9)
         assert list(both.status[0, m]) == list(alone.status[0, 0])
     np.testing.assert_allclose(both.penalty[0], 1.0 - both.ki[0, :, 0] / both.ki[0, :, 1], rtol=1e-12)
+
+
+def test_a_newton_step_is_skipped_only_for_the_cells_whose_monodromy_minus_one_cannot_be_solved():
+    """Shooting's Newton step (M - I)^-1 r per cell: a cell whose M - I is singular (a multiplier exactly 1) or not
+    finite (an overflowed model monodromy far above a boundary) takes no step, and the others take theirs (a
+    batched solve raised for all of them: the figure-eight study of the Iris stopped with LinAlgError)."""
+    from fbl.analysis.floquet import newton_steps_of
+
+    rng = np.random.default_rng(3)
+    M = rng.normal(size=(4, 5, 5))
+    M[1] = np.eye(5)  # M - I = 0
+    M[2, 0, 0] = np.inf
+    r = rng.normal(size=(4, 5))
+    d = newton_steps_of(M, r)
+    for c in (0, 3):
+        np.testing.assert_allclose((M[c] - np.eye(5)) @ d[c], r[c], rtol=1e-10, atol=1e-12)
+    assert np.all(d[1] == 0.0) and np.all(d[2] == 0.0)

@@ -96,8 +96,9 @@ def compare(vehicle: str, path: str, peak_tilt_deg: float, radius: float = 1.0, 
     -------
     dict
         ``kp``, ``kd`` (the cells), ``penalty_path``, ``penalty_helix_peak``, ``penalty_helix_rms`` (fractions, None
-        where not flyable), ``rms_tilt_deg``, ``period_s``, ``plant``, ``flyable`` cells, the ``vs_peak`` and
-        ``vs_rms`` statistics (helix minus path, percentage points) and the medians of the three penalties.
+        where there is none), ``status_path`` (the path's E-L and c-E-L boundary statuses), ``rms_tilt_deg``,
+        ``period_s``, ``plant``, ``flyable`` cells, the ``vs_peak`` and ``vs_rms`` statistics (helix minus path,
+        percentage points) and the medians of the three penalties.
     """
     v = preset(vehicle)
     plant = default_linear_plant(v)
@@ -105,7 +106,8 @@ def compare(vehicle: str, path: str, peak_tilt_deg: float, radius: float = 1.0, 
     KP, KD = (a.ravel() for a in np.meshgrid(kp, kd, indexing="ij"))
     spec = TrajectorySpec(name=path, radius=radius, peak_tilt=float(peak_tilt_deg))
     rms = float(np.degrees(rms_tilt(spec.build(), spec.period, v.gravity)[0]))
-    p_path = periodic_el_penalty(v, KP, KD, path, peak_tilt_deg, plant, radius=radius, rate=rate).penalty[0]
+    floquet = periodic_el_penalty(v, KP, KD, path, peak_tilt_deg, plant, radius=radius, rate=rate)
+    p_path = floquet.penalty[0]
     helix = el_penalty(v, KP, KD, np.array([float(peak_tilt_deg), rms]), plant, radius=radius, rate=rate).penalty
     ok = np.isfinite(p_path) & np.isfinite(helix[0]) & np.isfinite(helix[1])
     pct = 100.0 * np.stack([p_path, helix[0], helix[1]])
@@ -118,6 +120,7 @@ def compare(vehicle: str, path: str, peak_tilt_deg: float, radius: float = 1.0, 
             "kp": KP.tolist(), "kd": KD.tolist(), "flyable": int(ok.sum()), "cells": int(KP.size),
             "penalty_path": listed(p_path), "penalty_helix_peak": listed(helix[0]),
             "penalty_helix_rms": listed(helix[1]),
+            "status_path": {c: floquet.status[0, :, i].tolist() for i, c in enumerate(("el", "cel"))},
             "median_pct": {"path": _median(pct[0][ok]), "helix_peak": _median(pct[1][ok]),
                            "helix_rms": _median(pct[2][ok])},
             "vs_peak": _stats(pct[1][ok] - pct[0][ok]), "vs_rms": _stats(pct[2][ok] - pct[0][ok])}

@@ -30,6 +30,15 @@ def _horizontal_acceleration(trajectory: Trajectory, times: np.ndarray) -> tuple
     return np.hypot(a[..., 0], a[..., 1]), a[..., 2]
 
 
+def _tilts(trajectory: Trajectory, period: float, gravity: float, samples: int) -> np.ndarray:
+    """(K, B) the thrust tilt atan(|a_xy| / (g + a_z)) [rad] at ``samples`` evenly spaced times of one period (its
+    end, which repeats its start, left out)."""
+    period = float(check_positive("period", period))
+    t = np.linspace(0.0, period, int(samples))[:-1]
+    axy, az = _horizontal_acceleration(trajectory, t)
+    return np.arctan2(axy, gravity + az)
+
+
 def peak_tilt(trajectory: Trajectory, period: float, gravity: float = 9.81, samples: int = 20001) -> np.ndarray:
     """(B,) the largest thrust tilt [rad] along one period of a tabulated trajectory: the largest sample, refined
     by the parabola through it and its two neighbours (periodic).
@@ -45,10 +54,7 @@ def peak_tilt(trajectory: Trajectory, period: float, gravity: float = 9.81, samp
     samples : int, default 20001
         Samples over the period (the last one, at the period, repeats the first and is left out).
     """
-    period = float(check_positive("period", period))
-    t = np.linspace(0.0, period, int(samples))[:-1]
-    axy, az = _horizontal_acceleration(trajectory, t)
-    tilt = np.arctan2(axy, gravity + az)  # (K, B)
+    tilt = _tilts(trajectory, period, gravity, samples)  # (K, B)
     K, cols = tilt.shape[0], np.arange(tilt.shape[1])
     k = np.argmax(tilt, axis=0)
     y0, y1, y2 = tilt[(k - 1) % K, cols], tilt[k, cols], tilt[(k + 1) % K, cols]
@@ -58,25 +64,18 @@ def peak_tilt(trajectory: Trajectory, period: float, gravity: float = 9.81, samp
     return np.maximum(vertex, y1)
 
 
-def rms_tilt(trajectory: Trajectory, period: float, gravity: float = 9.81, samples: int = 4000) -> np.ndarray:
-    """(B,) the root-mean-square thrust tilt [rad] over one period of a tabulated trajectory (the tilt of
-    :func:`peak_tilt`, sampled evenly in time).
+def rms_tilt(trajectory: Trajectory, period: float, gravity: float = 9.81, samples: int = 4001) -> np.ndarray:
+    """(B,) the root-mean-square thrust tilt [rad] over one period of a tabulated trajectory: the tilt of
+    :func:`peak_tilt` at evenly spaced times.
 
     Parameters
     ----------
-    trajectory : Trajectory
-        A shape of :mod:`trajectories.shapes` (anything with ``tabulate``).
-    period : float
-        Its period [s], > 0.
-    gravity : float, default 9.81
-        g [m/s^2].
-    samples : int, default 4000
-        Samples over the period (evenly spaced, the period's end left out).
+    trajectory, period, gravity
+        As :func:`peak_tilt`.
+    samples : int, default 4001
+        Samples over the period (the last one, at the period, repeats the first and is left out).
     """
-    period = float(check_positive("period", period))
-    t = np.linspace(0.0, period, int(samples) + 1)[:-1]
-    axy, az = _horizontal_acceleration(trajectory, t)
-    return np.sqrt(np.mean(np.arctan2(axy, gravity + az) ** 2, axis=0))
+    return np.sqrt(np.mean(_tilts(trajectory, period, gravity, samples) ** 2, axis=0))
 
 
 def peak_acceleration(trajectory: Trajectory, period: float) -> np.ndarray:

@@ -141,6 +141,13 @@ class Penalty:
         return penalty_of(self.ki, self.status)
 
 
+def _gain_pairs(kp: np.ndarray | float, kd: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """The M (K_p, K_d) pairs of ``kp`` and ``kd`` broadcast together, flat (M,) each."""
+    kp_a, kd_a = np.broadcast_arrays(np.atleast_1d(np.asarray(kp, dtype=float)),
+                                     np.atleast_1d(np.asarray(kd, dtype=float)))
+    return kp_a.ravel(), kd_a.ravel()
+
+
 def el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray | float,
                tilts_deg: np.ndarray | float = 30.0, plant: str = "analytic-rotors", *,
                radius: float = TrajectorySpec.radius, climb: float = TrajectorySpec.climb,
@@ -187,22 +194,20 @@ def el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray | float,
     """
     check_choice("plant", plant, LINEAR_PLANTS)
     tilts = check_tilts_deg("tilts_deg", tilts_deg, vehicle)
-    kp_a, kd_a = np.broadcast_arrays(np.atleast_1d(np.asarray(kp, dtype=float)),
-                                     np.atleast_1d(np.asarray(kd, dtype=float)))
+    kp_a, kd_a = _gain_pairs(kp, kd)
     radius = float(radius)
     if not (np.isfinite(radius) and radius > 0):
         raise ParameterError("radius", radius, "a helix radius > 0 m")
     settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
                                sequence=sequence, allocation=allocation, yaw_ratio=yaw_ratio)
     W = helix_rate_for_tilt(np.radians(tilts), radius, vehicle.gravity)
-    groups = [Group(Helix(radius, float(w), climb), c, kp_a.ravel(), kd_a.ravel(), kp_pos, kd_pos)
+    groups = [Group(Helix(radius, float(w), climb), c, kp_a, kd_a, kp_pos, kd_pos)
               for w in W for c in COMPS]
     b = ki_boundaries(linearize_groups(settings, groups), rtol)
     shape = (tilts.size, len(COMPS), kp_a.size)
     ki = np.moveaxis(b.ki.reshape(shape), 1, -1)
     status = np.moveaxis(b.status.reshape(shape), 1, -1)
-    return Penalty(tilts, kp_a.ravel(), kd_a.ravel(), ki, status, settings, radius, float(climb), float(kp_pos),
-                   float(kd_pos))
+    return Penalty(tilts, kp_a, kd_a, ki, status, settings, radius, float(climb), float(kp_pos), float(kd_pos))
 
 
 def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray | float, trajectory: str = "lissajous",
@@ -252,8 +257,7 @@ def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray
                              "that moves; at 0 it is hover: fbl.analysis.penalty.el_penalty)")
     settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
                                sequence=sequence, allocation=allocation, yaw_ratio=yaw_ratio)
-    kp_a, kd_a = (a.ravel() for a in np.broadcast_arrays(np.atleast_1d(np.asarray(kp, dtype=float)),
-                                                         np.atleast_1d(np.asarray(kd, dtype=float))))
+    kp_a, kd_a = _gain_pairs(kp, kd)
     M = kp_a.size
     ki = np.zeros((tilts.size, M, len(COMPS)))
     status = np.empty((tilts.size, M, len(COMPS)), dtype=object)

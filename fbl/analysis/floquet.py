@@ -693,12 +693,16 @@ class _SearchState:
         """Narrow the exact brackets with the evaluations ``f`` (log rho; inf: no orbit) at ``pts`` of ``cell``
         (at most two points per cell)."""
         stable = f < 0.0
-        for j in range(cell.size):
-            c, k = cell[j], pts[j]
-            if stable[j] and not (self.s_K[c] >= k):
-                self.s_K[c], self.s_f[c] = k, f[j]
-            if not stable[j] and not (self.u_K[c] <= k):
-                self.u_K[c], self.u_f[c] = k, f[j]
+        # sign +1: the largest K_i found stable; -1: the smallest found unstable
+        for side, K, F, sign in ((stable, self.s_K, self.s_f, 1.0), (~stable, self.u_K, self.u_f, -1.0)):
+            c, k, fs = cell[side], pts[side], f[side]
+            if not c.size:
+                continue
+            order = np.lexsort((sign * k, c))  # per cell, its best point last
+            last = np.r_[c[order][1:] != c[order][:-1], True]
+            c, k, fs = c[order][last], k[order][last], fs[order][last]
+            better = ~(sign * K[c] >= sign * k)  # none yet (NaN), or beyond the one known
+            K[c[better]], F[c[better]] = k[better], fs[better]
 
 
 def _first_model(flat: _Flat, idx: np.ndarray, K0: np.ndarray, differences: str):
@@ -787,12 +791,12 @@ def _next_model(model: OrbitLinearization, st: _SearchState, live: np.ndarray, c
     C = st.row.size
     pick = np.full(C, -1)
     other = np.full(C, -1)
-    for j in np.flatnonzero(found):
-        c = cell[j]
-        if pick[c] < 0:
-            pick[c] = j
-        else:
-            other[c] = j
+    hit = np.flatnonzero(found)  # each cell's first orbit found this stage, and its second (at most two)
+    _, at = np.unique(cell[hit], return_index=True)
+    is_first = np.zeros(hit.size, bool)
+    is_first[at] = True
+    pick[cell[hit[is_first]]] = hit[is_first]
+    other[cell[hit[~is_first]]] = hit[~is_first]
     keep = live[pick[live] >= 0]
     stay = live[pick[live] < 0]  # nothing found this stage: keep the model, and bisect next
     st.stalled[:] = False

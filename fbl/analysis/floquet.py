@@ -54,7 +54,7 @@ from fbl.analysis.linear_engine import (
 from fbl.errors import ParameterError, check_choice
 
 __all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries",
-           "OrbitLinearization", "METHODS", "period_ticks", "periodic_boundary", "floquet_boundaries"]
+           "OrbitLinearization", "METHODS", "period_ticks", "periodic_boundary", "floquet_boundaries", "growth_rates"]
 
 #: A state coordinate beyond this magnitude means the orbit diverged (rotor speeds are ~1e3 rad/s, angles O(1)).
 _DIVERGED = 1e8
@@ -652,7 +652,8 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
     model, st.y_last, st.K_last, fin = _first_model(flat, idx, K0, differences)
     st.row = np.arange(C)  # each cell's row in the model
     live = np.flatnonzero(fin)
-    left = [np.flatnonzero(~fin)]
+    left = [_settle_diverged(flat, idx, np.flatnonzero(~fin), st, floor, ceiling, rtol, newton_steps, orbit_tol,
+                             out)]
     for stage in range(max_stages):
         if not live.size:
             break
@@ -675,6 +676,26 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
         model = _next_model(model, st, live, cell, pts, found, J, y_o)
         del J
     return idx[np.concatenate(left + [live])]
+
+
+def _settle_diverged(flat: _Flat, idx: np.ndarray, cells: np.ndarray, st: _SearchState, floor: np.ndarray,
+                     ceiling: np.ndarray, rtol: float, newton_steps: int, orbit_tol: float, out: _Out) -> np.ndarray:
+    """Cells ``cells`` whose first model left the numbers (so violently unstable at K_0 that one period from the
+    flatness guess overflows: E-L at high K_p and low K_d): their orbit at the floor, where an unstable one (or none
+    found) settles "no stable K_i" at once; returns the cells stable at the floor, for the other method."""
+    if not cells.size:
+        return cells
+    loop = flat.loop(idx[cells], floor[cells])
+    orb = periodic_orbit(loop, flat.guess[idx[cells]].copy(), flat.period, newton_steps, orbit_tol,
+                         restrict=loop.restrict)
+    out.orbits += cells.size
+    found = orb.residual < orbit_tol
+    np.add.at(out.lost, idx[cells[~found]], 1)
+    np.maximum.at(out.worst, idx[cells[found]], orb.residual[found])
+    unstable = ~found | ~(orb.spectral_radius < 1.0)
+    st.u_K[cells[unstable]], st.u_f[cells[unstable]] = floor[cells[unstable]], np.inf
+    _settle(st, cells[unstable], idx, floor, ceiling, rtol, out)
+    return cells[~unstable]
 
 
 class _SearchState:
@@ -757,9 +778,13 @@ def _proposals(model: OrbitLinearization, st: _SearchState, live: np.ndarray, st
         bad |= np.isfinite(p) & ~((p > lo_x) & (p < hi_x)) & ~((p == floor[live]) & ~known_s) \
             & ~((p == ceiling[live]) & ~known_u)
     mid = np.where(known_s & known_u, np.sqrt(s_K[live] * u_K[live]),
-                   np.where(known_u, np.maximum(0.9 * u_K[live], floor[live]),
+                   np.where(known_u, np.sqrt(np.maximum(u_K[live], floor[live]) * floor[live]),
                             np.minimum(1.1 * s_K[live], ceiling[live])))
     p_s[bad], p_u[bad] = mid[bad], np.nan
+    # only unstable K_i known and the model wrong: the floor too, which settles "no stable K_i" at once where it is
+    # unstable (E-L at high K_p and low K_d), and else brackets the boundary between the floor and the unstable end
+    down = bad & known_u & ~known_s & (u_K[live] > floor[live] * (1 + 1e-12))
+    p_u[down] = floor[live][down]
     cell = np.concatenate([live, live])
     pts = np.concatenate([p_s, p_u])
     use = np.isfinite(pts)
@@ -974,3 +999,41 @@ def periodic_boundary(settings: LoopSettings, trajectory: object, compensation: 
     return {"ki": float(fb.ki[0]), "status": str(fb.status[0]), "period_ticks": P,
             "orbit_residual": float(fb.residual[0]), "orbits": int(fb.evaluations),
             "orbits_not_found": int(fb.orbits_not_found[0])}
+
+
+def growth_rates(settings: LoopSettings, trajectory: object, compensation: object, kp: float, kd: float,
+                 kp_pos: float, kd_pos: float, ki: np.ndarray, orbit_tol: float = 1e-10) -> np.ndarray:
+    """The growth rate ``sigma = ln rho(M) / (P h)`` [1/s] of one cell's periodic orbit at each K_i: the mean
+    exponential rate per second at which the worst deviation from the orbit grows over a period (the periodic
+    analogue of ``ln rho(tick map) / h`` at a relative equilibrium).
+
+    Parameters
+    ----------
+    settings : LoopSettings
+        Vehicle, plant and timing.
+    trajectory : Trajectory
+        The periodic reference (:func:`period_ticks`).
+    compensation : str or callable
+        The compensation.
+    kp, kd, kp_pos, kd_pos : float
+        Attitude and position gains.
+    ki : ndarray, shape (K,)
+        Integral gains [1/s^3].
+    orbit_tol : float, default 1e-10
+        The relative residual an orbit must reach; NaN where it is not found.
+
+    Returns
+    -------
+    ndarray, shape (K,)
+    """
+    ki = np.atleast_1d(np.asarray(ki, dtype=float))
+    P = period_ticks(trajectory, settings.rate)
+    g = Group(trajectory, compensation, np.full(ki.size, float(kp)), np.full(ki.size, float(kd)),  # type: ignore[arg-type]
+              float(kp_pos), float(kd_pos))
+    flat = _flat(settings, [g], P)
+    idx = np.arange(ki.size)
+    loop = flat.loop(idx, ki)
+    orb = periodic_orbit(loop, flat.guess.copy(), P, tol=orbit_tol, restrict=loop.restrict)
+    with np.errstate(divide="ignore"):
+        sigma = np.log(orb.spectral_radius) * settings.rate / P
+    return np.where(orb.residual < orbit_tol, sigma, np.nan)

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -55,6 +56,7 @@ from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_finite
 from trajectories.registry import TrajectorySpec
+from trajectories.shapes import Helix, helix_rate_for_tilt
 
 __all__ = ["COMPS", "E_REF", "ZETA_BAND", "PUBLISHED_TUNINGS", "Atlas", "rotor_authority", "default_gain_ranges",
            "atlas", "ATLAS_SEQUENCES", "check_atlas_sequence", "published_penalties",
@@ -166,7 +168,7 @@ class Atlas:
     status : ndarray of str, shape (T, P, D, 2)
         The boundary's status (:data:`fbl.analysis.linear_engine.STATUSES`).
     radius, climb : float
-        The helix [m], [m/s].
+        The helix [m], [m/s]; on a periodic path its size [m] (the registry's radius) and 0.
     kp_pos, kd_pos : float
         Position gains.
     ranges : dict
@@ -175,6 +177,15 @@ class Atlas:
         Rotor authority [rad/s^2].
     wall_s : float
         Seconds the computation took.
+    extra : dict
+        More JSON fields (how the cells were run).
+    trajectory : str, default "helix"
+        ``"helix"`` (``tilts_deg`` are helix tilts) or a periodic reference of
+        :data:`sweeps.atlas_periodic.PERIODIC_PATHS` (``tilts_deg`` are its peak tilts; Floquet boundaries).
+    residual : ndarray, shape (T, P, D, 2), optional
+        On a periodic path: each boundary's largest periodic-orbit closing error (relative).
+    period_ticks : ndarray of int, shape (T,), optional
+        On a periodic path: control ticks per period at each peak tilt.
     """
 
     vehicle: Vehicle
@@ -192,6 +203,29 @@ class Atlas:
     alpha_max: np.ndarray
     wall_s: float
     extra: dict = field(default_factory=dict)
+    trajectory: str = "helix"
+    residual: np.ndarray | None = None
+    period_ticks: np.ndarray | None = None
+
+    @property
+    def is_helix(self) -> bool:
+        """Whether the cells are the yaw-tangent helix's (relative equilibria) rather than a periodic path's."""
+        return self.trajectory == "helix"
+
+    def reference(self, tilt_index: int) -> Any:
+        """The reference of tilt ``tilt_index``: the helix of that tilt (radius, climb), or the periodic path of that
+        peak tilt and size (:class:`trajectories.registry.TrajectorySpec` ``peak_tilt``).
+
+        Parameters
+        ----------
+        tilt_index : int
+            Index into ``tilts_deg``.
+        """
+        tilt = float(self.tilts_deg[tilt_index])
+        if self.is_helix:
+            w = float(helix_rate_for_tilt(np.radians(tilt), self.radius, self.vehicle.gravity))
+            return Helix(self.radius, w, self.climb)
+        return TrajectorySpec(name=self.trajectory, radius=self.radius, peak_tilt=tilt).build()
 
     @property
     def allocation_flown(self) -> str:
@@ -269,8 +303,17 @@ class Atlas:
             "rate_hz": self.settings.rate, "plant_step_s": self.settings.plant_step,
             "integrator": self.settings.integrator, "sequence": self.settings.sequence,
             "allocation": self.settings.allocation, "allocation_flown": self.allocation_flown,
-            "yaw_ratio": self.settings.yaw_ratio, "wall_s": self.wall_s,
-        } | self.extra
+            "yaw_ratio": self.settings.yaw_ratio, "wall_s": self.wall_s, "trajectory": self.trajectory,
+        } | self._periodic_dict() | self.extra
+
+    def _periodic_dict(self) -> dict:
+        """The periodic path's fields: its period per peak tilt and each boundary's orbit residual."""
+        if self.is_helix or self.residual is None or self.period_ticks is None:
+            return {}
+        h = 1.0 / self.settings.rate
+        return {"size_m": self.radius, "period_ticks": self.period_ticks.tolist(),
+                "period_s": (self.period_ticks * h).tolist(),
+                "orbit_residual": {c: self.residual[..., i].tolist() for i, c in enumerate(COMPS)}}
 
 
 def _check_grid(name: str, values: object, unit: str) -> np.ndarray:
@@ -308,8 +351,10 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
           kd: np.ndarray | None = None, plant: str = "analytic-rotors", radius: float = TrajectorySpec.radius,
           climb: float = TrajectorySpec.climb, kp_pos: float = float(Gains.kp_pos), kd_pos: float = float(Gains.kd_pos),
           rate: float = 1000.0, plant_step: float = 1e-3, integrator: str = "rk4",
-          sequence: str = kin.DEFAULT_SEQUENCE, allocation: str = "auto", rtol: float = 1e-4,
-          yaw_ratio: float = 1.0) -> Atlas:
+          sequence: str = kin.DEFAULT_SEQUENCE, allocation: str = "auto", rtol: float | None = None,
+          yaw_ratio: float = 1.0, trajectory: str = "helix", *, processes: int = 1, client: Any = None,
+          checkpoint: Any = None, resume: bool = False, progress: object | None = None,
+          on_chunk: Any = None, chunk_pairs: int | None = None) -> Atlas:
     """E-L and c-E-L K_i boundaries over (tilt, K_p, K_d), one batched linearisation (module docstring).
 
     Parameters
@@ -318,23 +363,44 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
         The vehicle.
     tilts_deg : array_like, default (0, 15, 30, 45)
         Helix tilts [deg], distinct, each in [0, 90) and below the vehicle's
-        :func:`~fbl.analysis.penalty.max_tilt_deg`.
+        :func:`~fbl.analysis.penalty.max_tilt_deg`; on a periodic ``trajectory`` its peak tilts, each > 0.
     kp, kd : ndarray, optional
         The gain grids [1/s^2], [1/s]; default :func:`default_gain_ranges` (32 each).
-    plant, radius, climb, kp_pos, kd_pos, rate, plant_step, integrator, sequence, allocation, rtol
-        The loop, the helix and the search, as :func:`fbl.analysis.penalty.el_penalty` takes them (the same
-        defaults; the atlas is that penalty over the grid); ``rate`` [Hz] also sets the default grids.
+    plant, radius, climb, kp_pos, kd_pos, rate, plant_step, integrator, sequence, allocation
+        The loop and the helix, as :func:`fbl.analysis.penalty.el_penalty` takes them (the same defaults; the atlas
+        is that penalty over the grid); ``rate`` [Hz] also sets the default grids.  On a periodic ``trajectory``
+        ``radius`` is its size [m] and ``climb`` is not used.
+    rtol : float, optional
+        Relative tolerance of each boundary: 1e-4 on the helix, 1e-3 on a periodic path (the Floquet search's).
     yaw_ratio : float, default 1
         The yaw loop's bandwidth relative to roll and pitch, r (yaw K_p, K_d, K_i = r^2, r, r^3 times the cell's;
         :func:`fbl.control.controller.yaw_scaled`); the grids, boundaries and flyable region are roll/pitch's.
+    trajectory : str, default "helix"
+        ``"helix"``: the yaw-tangent helix's relative equilibria (one batched linearisation); or a periodic path of
+        :data:`sweeps.atlas_periodic.PERIODIC_PATHS`: Floquet boundaries in chunks
+        (:mod:`sweeps.atlas_periodic`).
+    processes, client, checkpoint, resume, progress, on_chunk, chunk_pairs
+        A periodic path's chunks (:func:`sweeps.atlas_periodic.run_periodic_cells`): local processes, a Dask client
+        or scheduler address, the checkpoint directory, whether to reuse its chunks, progress, a callback per
+        chunk stored, gain pairs per chunk.  Not used on the helix.
 
     Returns
     -------
     Atlas
     """
+    from sweeps.atlas_periodic import check_periodic_path
+
     t0 = time.perf_counter()
-    check_atlas_sequence(sequence)
-    tilts = check_tilts_deg("tilts_deg", tilts_deg, vehicle)
+    periodic = trajectory != "helix"
+    if periodic:
+        check_periodic_path(trajectory)
+        kin.check_body_axis(sequence)
+    else:
+        check_atlas_sequence(sequence)
+    tilts = check_tilts_deg("peak_tilts_deg" if periodic else "tilts_deg", tilts_deg, vehicle)
+    if periodic and np.any(tilts <= 0):
+        raise ParameterError("peak_tilts_deg", float(tilts[tilts <= 0][0]), "peak tilts in (0, 90) deg (a path that "
+                             "moves; at 0 it is hover, the helix atlas's tilt 0)")
     if kp is None or kd is None:
         kp_d, kd_d, rule = default_gain_ranges(vehicle, rate)
         kp = kp_d if kp is None else kp
@@ -344,14 +410,48 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
     kp = _check_grid("kp", kp, "1/s^2")
     kd = _check_grid("kd", kd, "1/s")
     KP, KD = np.meshgrid(kp, kd, indexing="ij")
-    pen = el_penalty(vehicle, KP.ravel(), KD.ravel(), tilts, plant, radius=radius, climb=climb, kp_pos=kp_pos,
-                     kd_pos=kd_pos, rate=rate, plant_step=plant_step, integrator=integrator, sequence=sequence,
-                     allocation=allocation, rtol=rtol, yaw_ratio=yaw_ratio)
     shape = (tilts.size, kp.size, kd.size, len(COMPS))
-    ki, status, settings = pen.ki.reshape(shape), pen.status.reshape(shape), pen.settings
-    radius = pen.radius
-    return Atlas(vehicle, settings, tilts, kp, kd, ki, status, radius, float(climb), float(kp_pos), float(kd_pos),
-                 rule, rotor_authority(vehicle), time.perf_counter() - t0)
+    if not periodic:
+        pen = el_penalty(vehicle, KP.ravel(), KD.ravel(), tilts, plant, radius=radius, climb=climb, kp_pos=kp_pos,
+                         kd_pos=kd_pos, rate=rate, plant_step=plant_step, integrator=integrator, sequence=sequence,
+                         allocation=allocation, rtol=1e-4 if rtol is None else rtol, yaw_ratio=yaw_ratio)
+        ki, status, settings = pen.ki.reshape(shape), pen.status.reshape(shape), pen.settings
+        return Atlas(vehicle, settings, tilts, kp, kd, ki, status, pen.radius, float(climb), float(kp_pos),
+                     float(kd_pos), rule, rotor_authority(vehicle), time.perf_counter() - t0)
+    return _periodic_atlas(vehicle, tilts, kp, kd, plant, radius, kp_pos, kd_pos, rate, plant_step, integrator,
+                           sequence, allocation, 1e-3 if rtol is None else rtol, yaw_ratio, trajectory, rule, t0,
+                           dict(processes=processes, client=client, checkpoint=checkpoint, resume=resume,
+                                progress=progress, on_chunk=on_chunk), chunk_pairs)
+
+
+def _periodic_atlas(vehicle: Vehicle, tilts: np.ndarray, kp: np.ndarray, kd: np.ndarray, plant: str, radius: float,
+                    kp_pos: float, kd_pos: float, rate: float, plant_step: float, integrator: str, sequence: str,
+                    allocation: str, rtol: float, yaw_ratio: float, trajectory: str, rule: dict, t0: float,
+                    run: dict, chunk_pairs: int | None) -> Atlas:
+    """:func:`atlas` on a periodic path: the Floquet boundaries of its cells in chunks."""
+    from fbl.analysis.linear_engine import LINEAR_PLANTS
+    from fbl.errors import check_choice
+    from sweeps.atlas_periodic import DEFAULT_CHUNK_PAIRS, PeriodicAtlasJob, run_periodic_cells
+
+    check_choice("plant", plant, LINEAR_PLANTS)
+    radius = float(radius)
+    if not (np.isfinite(radius) and radius > 0):
+        raise ParameterError("radius", radius, "a path size > 0 m")
+    settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
+                               sequence=sequence, allocation=allocation, yaw_ratio=yaw_ratio)
+    KP, KD = np.meshgrid(kp, kd, indexing="ij")
+    options = (("plant", plant), ("kp_pos", float(kp_pos)), ("kd_pos", float(kd_pos)), ("rate", float(rate)),
+               ("plant_step", float(plant_step)), ("integrator", integrator), ("sequence", sequence),
+               ("allocation", allocation), ("rtol", float(rtol)), ("yaw_ratio", float(yaw_ratio)))
+    job = PeriodicAtlasJob(vehicle, trajectory, radius, tuple(float(t) for t in tilts),
+                           tuple(float(x) for x in KP.ravel()), tuple(float(x) for x in KD.ravel()), options,
+                           int(chunk_pairs) if chunk_pairs is not None else DEFAULT_CHUNK_PAIRS)
+    got = run_periodic_cells(job, **run)
+    shape = (tilts.size, kp.size, kd.size, len(COMPS))
+    return Atlas(vehicle, settings, tilts, kp, kd, got["ki"].reshape(shape), got["status"].reshape(shape), radius,
+                 0.0, float(kp_pos), float(kd_pos), rule, rotor_authority(vehicle), time.perf_counter() - t0,
+                 {"chunks": got["run"], "rtol": float(rtol)}, trajectory, got["residual"].reshape(shape),
+                 got["period_ticks"])
 
 
 def phase_margin(kp: np.ndarray, ki: np.ndarray, kd: np.ndarray, tau: float, h: float,
@@ -435,17 +535,20 @@ def rotation_rule(a: Atlas) -> np.ndarray:
     ``{1, 1, cos tilt}``: the modal angle is 0, and the rule predicts that E-L always keeps a stable K_i range
     (with a boundary lowered about cos tilt times, :func:`fbl.analysis.theory.modal_axis_boundary`).  How often the
     whole linearised loop agrees with that single-axis rule says how much of E-L's loss the modal structure explains.
+    NaN on a periodic path (the rule needs the helix's constant attitude).
 
     Parameters
     ----------
     a : Atlas
         The atlas.
     """
+    out = np.full(a.tilts_deg.size, np.nan)
+    if not a.is_helix:  # the rule is the helix's: one modal rotation at a constant attitude
+        return out
     KP, KD = np.meshgrid(a.kp, a.kd, indexing="ij")
     pm, _ = phase_margin(KP.ravel(), 1e-6 * (KP * KD).ravel(), KD.ravel(), float(a.vehicle.motor_time_constant),
                          1.0 / a.settings.rate)
     pm = pm.reshape(KP.shape)
-    out = np.full(a.tilts_deg.size, np.nan)
     for t, tilt in enumerate(a.tilts_deg):
         has = a.status[t, ..., 1] == STATUS_OK
         el_none = a.status[t, ..., 0] == STATUS_NO_STABLE
@@ -460,17 +563,20 @@ def coupled_rule(a: Atlas) -> np.ndarray:
 
     The rule for unequal loops (the atlas's yaw ratio r): at r = 1 it is :func:`rotation_rule`'s modal rule on the
     sampled loop (exact hold and motor lag instead of a half-tick delay); at r != 1 the (pitch, yaw) loops no
-    longer decompose into modes and the coupling by G decides (:mod:`fbl.analysis.coupled_axes`).
+    longer decompose into modes and the coupling by G decides (:mod:`fbl.analysis.coupled_axes`).  NaN on a
+    periodic path (G is the helix's, at a constant attitude).
 
     Parameters
     ----------
     a : Atlas
         The atlas.
     """
+    out = np.full(a.tilts_deg.size, np.nan)
+    if not a.is_helix:  # the rule is the helix's: one gain matrix G at a constant attitude
+        return out
     s = a.settings
     v = s.controller_vehicle if s.controller_vehicle is not None else s.vehicle
     KP, KD = np.meshgrid(a.kp, a.kd, indexing="ij")
-    out = np.full(a.tilts_deg.size, np.nan)
     for t, tilt in enumerate(a.tilts_deg):
         G = coupled_axes.helix_gain_matrix(np.radians(tilt), v.inertia, s.sequence)
         pred = coupled_axes.el_has_no_stable_ki(KP.ravel(), KD.ravel(), s.rate, G, float(s.vehicle.motor_time_constant),
@@ -501,7 +607,8 @@ def published_penalties(a: Atlas) -> list[dict]:
     for label, kp, kd, source in PUBLISHED_TUNINGS.get(a.vehicle.name, []):
         sub = atlas(a.vehicle, a.tilts_deg, np.array([kp]), np.array([kd]), a.settings.plant, a.radius, a.climb,
                     a.kp_pos, a.kd_pos, a.settings.rate, a.settings.plant_step, a.settings.integrator,
-                    a.settings.sequence, a.settings.allocation, yaw_ratio=a.settings.yaw_ratio)
+                    a.settings.sequence, a.settings.allocation, yaw_ratio=a.settings.yaw_ratio,
+                    trajectory=a.trajectory)
         per = []
         for t in range(a.tilts_deg.size):
             p = float(sub.penalty[t, 0, 0])

@@ -34,7 +34,7 @@ def atlas_dataset(a: Atlas, config: dict | None = None) -> Dataset:
     """
     d = a.as_dict()
     attrs = {k: v for k, v in d.items() if k not in ("tilts_deg", "kp", "kd", "ki_boundary", "status", "penalty",
-                                                      "flyable")}
+                                                      "flyable", "orbit_residual")}
     attrs |= {"vehicle_parameters": a.vehicle.as_dict(),
               "config": config or {}, "provenance": provenance(),
               "penalty_definition": "1 - ki_boundary(el) / ki_boundary(cel); NaN where c-E-L has no stable K_i",
@@ -43,6 +43,11 @@ def atlas_dataset(a: Atlas, config: dict | None = None) -> Dataset:
             "status": (("tilt", "kp", "kd", "comp"), a.status.astype("U16")),
             "penalty": (("tilt", "kp", "kd"), a.penalty),
             "flyable": (("tilt", "kp", "kd"), a.flyable)}
+    if a.residual is not None:  # a periodic path: each boundary's largest periodic-orbit closing error
+        data["orbit_residual"] = (("tilt", "kp", "kd", "comp"), a.residual)
+        attrs["orbit_residual_definition"] = ("the largest max_j |Phi_j(y0) - y0_j| / max(|y0_j|, 1) of the periodic "
+                                              "orbits the boundary's search found (fbl.analysis.floquet)")
+        attrs["tilt_definition"] = "the path's peak tilt [deg], max over the reference of atan(|a_xy| / (g + a_z))"
     coords = {"tilt": a.tilts_deg, "kp": a.kp, "kd": a.kd, "comp": np.array(COMPS)}
     return Dataset(data, coords, attrs)
 
@@ -149,7 +154,7 @@ def plot_atlas(a: Atlas, marks: list[dict] | None = None, reference: list[dict |
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("K_d [1/s]")
-        ax.set_title(f"tilt {a.tilts_deg[t]:g} deg", fontsize=10)
+        ax.set_title(f"{'tilt' if a.is_helix else 'peak tilt'} {a.tilts_deg[t]:g} deg", fontsize=10)
     axes[0].set_ylabel("K_p [1/s^2]")
     handles = [Line2D([], [], color="tab:green", lw=1.8), Patch(facecolor="0.85", hatch="////", edgecolor="k"),
                Patch(facecolor="white", hatch="..", edgecolor="k")]
@@ -176,7 +181,8 @@ def plot_atlas(a: Atlas, marks: list[dict] | None = None, reference: list[dict |
     cb.set_ticks(ticks)
     cb.set_ticklabels(tick_labels)
     cb.ax.tick_params(labelsize=7)
-    fig.suptitle(f"{a.vehicle.name}: E-L's loss of stable K_i ({a.settings.plant} plant, motor lag "
+    path = "yaw-tangent helix" if a.is_helix else f"{a.trajectory} of size {a.radius:g} m, Floquet theory"
+    fig.suptitle(f"{a.vehicle.name}, {path}: E-L's loss of stable K_i ({a.settings.plant} plant, motor lag "
                  f"{1e3 * a.vehicle.motor_time_constant:g} ms, {a.settings.rate:g} Hz, Euler sequence "
                  f"{a.settings.sequence})", fontsize=11)
     return fig

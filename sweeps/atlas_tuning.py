@@ -24,6 +24,14 @@ The atlas's grid is not used: two atlases of the same vehicle, plant and helix g
 grids.  The rule applied is decided the same way: the main rule where some zeta of the band has a K_p that meets
 it, else the largest phase margin; where no zeta of the band has a flyable K_p at all, the band is widened to
 [0.05, 10] (said in the rule).  Cost: about 3 000 linearised cells for four tilts (the default atlas has 8 192).
+
+**On a periodic path** (an atlas of ``trajectory`` lissajous, circle-fixed-heading or lemniscate) the tuning is
+the vehicle's on the yaw-tangent helix of the same tilt and size: the rule's c-E-L boundaries are the helix's,
+where the search's thousands of candidates cost one batched linearisation and not thousands of Floquet
+boundaries (c-E-L equals N-E, and its boundary moves little with the path: 16 255 on the 2 s figure-eight at 20
+deg against 16 256 at hover for paper-x 400/40, docs/floquet.md), while E-L's penalty at the tuning is the path's,
+from Floquet theory (:func:`fbl.analysis.penalty.periodic_el_penalty`).  The grid's pick (``grid_cell``) is the
+path's own atlas's.
 """
 
 from __future__ import annotations
@@ -31,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from fbl.analysis.linear_engine import STATUS_OK, Group, ki_boundaries, linearize_groups
-from fbl.analysis.penalty import el_penalty
+from fbl.analysis.penalty import el_penalty, periodic_el_penalty
 from sweeps.atlas import E_REF, ZETA_BAND, Atlas, default_gain_ranges, phase_margin
 from trajectories.shapes import Helix, helix_rate_for_tilt
 
@@ -121,6 +129,7 @@ def cel_boundary(a: Atlas, tilt_index: np.ndarray | int, kp: np.ndarray, kd: np.
     for t in np.unique(tix):
         idx = np.flatnonzero(tix == t)
         w = float(helix_rate_for_tilt(np.radians(a.tilts_deg[t]), a.radius, a.vehicle.gravity))
+        # a periodic path's atlas: the helix of the same tilt and size (module docstring)
         groups.append(Group(Helix(a.radius, w, a.climb), "cel", kp[idx], kd[idx], a.kp_pos, a.kd_pos))
         order.append(idx)
     b = ki_boundaries(linearize_groups(a.settings, groups), rtol)
@@ -352,10 +361,17 @@ def _refined(a: Atlas, grid: list[dict | None], min_pm_deg: float) -> list[dict 
         if r is None:
             out.append(g)
             continue
-        p = el_penalty(a.vehicle, r["kp"], r["kd"], float(a.tilts_deg[t]), a.settings.plant, radius=a.radius,
-                       climb=a.climb, kp_pos=a.kp_pos, kd_pos=a.kd_pos, rate=a.settings.rate,
-                       plant_step=a.settings.plant_step, integrator=a.settings.integrator,
-                       sequence=a.settings.sequence, allocation=a.settings.allocation)
+        s = a.settings
+        common = {"kp_pos": a.kp_pos, "kd_pos": a.kd_pos, "rate": s.rate, "plant_step": s.plant_step,
+                  "integrator": s.integrator, "sequence": s.sequence, "allocation": s.allocation,
+                  "yaw_ratio": s.yaw_ratio}
+        if a.is_helix:
+            p = el_penalty(a.vehicle, r["kp"], r["kd"], float(a.tilts_deg[t]), s.plant, radius=a.radius,
+                           climb=a.climb, **common)
+        else:  # E-L's penalty at the tuning on the path itself
+            p = periodic_el_penalty(a.vehicle, r["kp"], r["kd"], a.trajectory, float(a.tilts_deg[t]), s.plant,
+                                    radius=a.radius, rtol=float(a.extra.get("rtol", 1e-3)), **common)
         out.append(r | {"penalty": float(p.penalty.ravel()[0]), "refined": True, "grid": f"{a.kp.size} x {a.kd.size}",
-                        "grid_cell": None if g is None else g["grid_cell"] | {"rule": g["rule"]}})
+                        "grid_cell": None if g is None else g["grid_cell"] | {"rule": g["rule"]},
+                        "tuned_on": "helix" if a.is_helix else "the helix of the same tilt and size"})
     return out

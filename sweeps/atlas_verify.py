@@ -16,9 +16,9 @@ from fbl.analysis.linear_engine import STATUS_OK
 from fbl.analysis.penalty import COMPS
 from fbl.errors import ParameterError
 from sweeps.atlas import Atlas
-from trajectories.shapes import Helix, helix_rate_for_tilt
 
-__all__ = ["Verification", "draw_cells", "verify_cells", "DETECTOR_GROWTH", "MAX_VERIFY_DURATION", "VERIFY_KICK"]
+__all__ = ["Verification", "draw_cells", "verify_cells", "DETECTOR_GROWTH", "MAX_VERIFY_DURATION", "VERIFY_KICK",
+           "VERIFY_PERIODS"]
 
 
 @dataclass
@@ -141,6 +141,22 @@ MAX_VERIFY_DURATION = 300.0
 #: c-E-L loop (179/11.9) grows at 0.002 rad where it decays at 0.0002 rad and in the linearisation (K_i 0.6 %
 #: below the boundary: +0.028 1/s, -0.033 1/s and -0.024 1/s).
 VERIFY_KICK = 2e-4
+#: The fewest periods a periodic path's check flights span (each horizon a whole number of periods).
+VERIFY_PERIODS = 4
+
+
+def _growth_rates(a: Atlas, traj: object, comp: str, kp: float, kd: float) -> Any:
+    """``sigma(ki)`` [1/s] of one cell of the atlas: ``ln rho / h`` of the tick map at the helix's relative
+    equilibrium, or ``ln rho(M) / (P h)`` of the monodromy along a periodic path's orbit."""
+    from fbl.analysis.floquet import growth_rates
+    from fbl.analysis.linear_engine import Group, linearize_groups
+
+    s = a.settings
+    if not a.is_helix:
+        return lambda ki: growth_rates(s, traj, comp, kp, kd, a.kp_pos, a.kd_pos, ki)
+    cell = linearize_groups(s, [Group(traj, comp, np.array([kp]), np.array([kd]), a.kp_pos, a.kd_pos)])  # type: ignore[arg-type]
+    h = 1.0 / s.rate
+    return lambda ki: np.log(cell.spectral_radius(np.asarray(ki, float), np.zeros(np.size(ki), int))) / h
 
 
 def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, tolerance: float = 0.01,
@@ -149,7 +165,8 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     """Check the atlas by simulated bisection at ``n`` cells (:func:`draw_cells`) on the atlas's plant.
 
     Each cell is ``fbl boundary`` on it: :func:`fbl.analysis.boundary.simulated_boundary` with the flight setup
-    of the atlas (vehicle, plant, helix, rate, step, integrator, sequence, allocation, yaw ratio), relative tolerance
+    of the atlas (vehicle, plant, helix or periodic path, rate, step, integrator, sequence, allocation, yaw ratio),
+    relative tolerance
     ``tolerance / 4``, its horizon check on, the bracket starting at [0.8, 1.25] times the atlas's value (and
     widening from there), and a small-signal kick (:data:`VERIFY_KICK`).  **Horizon.**  The detector resolves a
     growth rate of about ``2 DETECTOR_GROWTH / T`` on flights of T seconds.  The horizon check flies
@@ -160,7 +177,9 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     cell's linearisation,
     which sets only the experiment's resolution; at most :data:`MAX_VERIFY_DURATION`).  Each row also gives the
     linearised growth rate at the simulated boundary (``sigma_at_simulated``): the disagreement in the detector's
-    own units.
+    own units.  **On a periodic path** the flights are the path's (its periodic orbit is the steady response the
+    detector's unkicked twin flies), each horizon a whole number of periods and at least :data:`VERIFY_PERIODS`,
+    and the growth rate is the monodromy's, ``ln rho(M) / (P h)`` (:func:`fbl.analysis.floquet.growth_rates`).
 
     Parameters
     ----------
@@ -186,7 +205,6 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     Verification
     """
     from fbl.analysis.boundary import simulated_boundary
-    from fbl.analysis.linear_engine import Group, linearize_groups
     from fbl.sim.detector import DetectorSettings
     from fbl.sim.setup import FlightSetup
 
@@ -194,17 +212,20 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
     rtol = tolerance / 4  # the simulated bisection's: a quarter of the agreement asked for
     rows = []
     for t, i, j, c, why in (cells if cells is not None else draw_cells(a, n, seed)):
-        w = float(helix_rate_for_tilt(np.radians(a.tilts_deg[t]), a.radius, a.vehicle.gravity))
-        traj = Helix(a.radius, w, a.climb)
+        traj = a.reference(t)
         kp, kd, comp = float(a.kp[i]), float(a.kd[j]), COMPS[c]
         lin = float(a.ki[t, i, j, c])
-        cell = linearize_groups(s, [Group(traj, comp, np.array([kp]), np.array([kd]), a.kp_pos, a.kd_pos)])
-        h = 1.0 / s.rate
-        sig = np.log(cell.spectral_radius(np.array([lin, lin * 1.001]), np.array([0, 0]))) / h  # the cell twice
-        slope = max((sig[1] - sig[0]) / np.log(1.001), 1e-12)  # d sigma / d ln K_i [1/s]
+        sigma = _growth_rates(a, traj, comp, kp, kd)
+        sig = sigma(np.array([lin, lin * 1.001]))  # the cell twice
+        slope = max((sig[1] - sig[0]) / np.log(1.001), 1e-12) if np.all(np.isfinite(sig)) else 1e-12
+        # d sigma / d ln K_i [1/s]; on a periodic path the monodromy's mean rate over a period
         # the horizon check flies K_i = b (1 -+ rtol / 2) for 2 T: their growth rates +-slope rtol / 2 must exceed the
         # detector's resolution there, 2 DETECTOR_GROWTH / (2 T), twice over; the bias is then under rtol / 4
-        dur = float(min(max(duration, 4 * DETECTOR_GROWTH / (slope * rtol)), MAX_VERIFY_DURATION))
+        dur = max(duration, 4 * DETECTOR_GROWTH / (slope * rtol))
+        if not a.is_helix:  # a periodic path: whole periods, at least VERIFY_PERIODS of them
+            period = float(a.period_ticks[t]) / s.rate if a.period_ticks is not None else float(traj.period)
+            dur = period * max(VERIFY_PERIODS, np.ceil(dur / period))
+        dur = float(min(dur, MAX_VERIFY_DURATION))
         # the detector calls a growth rate up to sigma_tol stable, which biases the simulated boundary up by
         # sigma_tol / slope in ln K_i: where that exceeds rtol / 4 (E-L next to its no-stable-K_i region, slope
         # ~0.1 1/s: a 1 % bias at the default 1e-3 1/s) the cell's threshold is lowered to slope rtol / 4
@@ -219,7 +240,8 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
                                yaw_ratio=s.yaw_ratio)
         sim = float(r.ki_boundary)
         diff = sim / lin - 1.0 if (sim > 0 and lin > 0) else None  # also where the horizon was not confirmed
-        sig_sim = float(np.log(cell.spectral_radius(sim)[0]) / h) if sim > 0 else None
+        sig_sim = float(sigma(np.array([sim]))[0]) if sim > 0 else None
+        sig_sim = sig_sim if sig_sim is None or np.isfinite(sig_sim) else None
         row = {"tilt_deg": float(a.tilts_deg[t]), "kp": kp, "kd": kd, "comp": comp, "atlas": lin, "simulated": sim,
                "status": r.status, "difference": diff, "why": why, "duration_s": dur,
                "dsigma_dlnki": float(slope), "sigma_at_simulated": sig_sim,

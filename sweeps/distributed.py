@@ -230,7 +230,7 @@ def run_chunks(task: Callable[[Any, int], dict[str, np.ndarray]], payload: Any, 
                config: dict, client: Any = None, checkpoint: str | Path | None = None, resume: bool = False,
                on_chunk: Callable[[int, dict[str, np.ndarray]], None] | None = None,
                threads: int | None = None, progress: object | None = None, chunk_units: int = 1,
-               wait_for_workers: float = 60.0) -> ChunkRun:
+               wait_for_workers: float = 60.0, processes: int = 1) -> ChunkRun:
     """Run chunks ``0 .. n_chunks - 1`` of a sweep; results in chunk order.
 
     ``config`` is everything that determines the chunks' results (its hash names
@@ -245,6 +245,9 @@ def run_chunks(task: Callable[[Any, int], dict[str, np.ndarray]], payload: Any, 
     it runs here (``task(payload, i, progress=progress)``), and advanced by
     ``chunk_units`` per chunk reused or finished on Dask.
     ``wait_for_workers`` [s] is how long to wait for a first Dask worker.
+    ``processes``: without a client, the chunks run on that many local processes (spawned, each given
+    ``threads`` numba threads and one BLAS thread; for tasks that use one core, such as the Floquet engine's); the
+    results are the same as in this process, chunk by chunk, and in chunk order.
     """
     if not (isinstance(n_chunks, int) and n_chunks >= 1):
         raise ParameterError("n_chunks", n_chunks, "an integer >= 1")
@@ -279,7 +282,11 @@ def run_chunks(task: Callable[[Any, int], dict[str, np.ndarray]], payload: Any, 
         if on_chunk is not None:
             on_chunk(i, arrays)
 
-    if client is None:
+    if not (isinstance(processes, int) and processes >= 1):
+        raise ParameterError("processes", processes, "an integer >= 1")
+    if client is None and processes > 1 and len(missing) > 1:
+        _run_local_processes(task, payload, missing, threads, processes, finished, here, progress, chunk_units)
+    elif client is None:
         for i in missing:
             finished(i, _call(task, payload, i, threads, progress), here)
     elif missing:
@@ -319,6 +326,47 @@ def run_chunks(task: Callable[[Any, int], dict[str, np.ndarray]], payload: Any, 
     run.results = results  # type: ignore[assignment]
     run.chunk_commits = sorted({str(c) for c in commits if c is not None})
     return run
+
+
+#: The environment of spawned local workers: one BLAS thread each (the processes are the parallelism).
+_WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def _run_local_processes(task: Callable, payload: Any, missing: list[int], threads: int | None, processes: int,
+                         finished: Callable[[int, dict[str, np.ndarray], Any], None], here: Any,
+                         progress: object | None, chunk_units: int) -> None:
+    """The missing chunks on ``processes`` spawned local processes, each stored as it finishes; Ctrl-C cancels
+    the chunks not started and stops the workers."""
+    import multiprocessing
+    import os
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    saved = {k: os.environ.get(k) for k in _WORKER_ENV}
+    os.environ.update(_WORKER_ENV)  # read by the spawned interpreters when they import numpy
+    try:
+        pool = ProcessPoolExecutor(max_workers=min(processes, len(missing)),
+                                   mp_context=multiprocessing.get_context("spawn"))
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    try:
+        pending = {pool.submit(_call, task, payload, i, threads): i for i in missing}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in sorted(done, key=lambda f: pending[f]):
+                i = pending.pop(fut)
+                finished(i, fut.result(), here)
+                if progress is not None and hasattr(progress, "update"):
+                    progress.update(chunk_units)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.terminate()
+        raise
+    pool.shutdown(wait=True)
 
 
 def _common_commit(workers: dict) -> str | None:

@@ -122,6 +122,11 @@ class Penalty:
         The helix [m], [m/s].
     kp_pos, kd_pos : float
         Position gains [1/s^2], [1/s].
+    residual : ndarray, shape (T, M, 2), optional
+        On a periodic reference (:func:`periodic_el_penalty`): the largest relative closing error of the periodic
+        orbits each boundary's search found (:class:`fbl.analysis.floquet.FloquetBoundaries` ``residual``).
+    period_ticks : ndarray of int, shape (T,), optional
+        On a periodic reference: the control ticks of one period at each peak tilt.
     """
 
     tilts_deg: np.ndarray
@@ -134,6 +139,8 @@ class Penalty:
     climb: float
     kp_pos: float
     kd_pos: float
+    residual: np.ndarray | None = None
+    period_ticks: np.ndarray | None = None
 
     @property
     def penalty(self) -> np.ndarray:
@@ -260,12 +267,16 @@ def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray
     kp_a, kd_a = _gain_pairs(kp, kd)
     M = kp_a.size
     ki = np.zeros((tilts.size, M, len(COMPS)))
+    residual = np.zeros((tilts.size, M, len(COMPS)))
     status = np.empty((tilts.size, M, len(COMPS)), dtype=object)
+    periods = np.zeros(tilts.size, dtype=int)
     for t, tilt in enumerate(tilts):
         ref = TrajectorySpec(name=trajectory, radius=radius, peak_tilt=float(tilt)).build()
         groups = [Group(ref, c, kp_a, kd_a, kp_pos, kd_pos) for c in COMPS]  # type: ignore[arg-type]
-        fb = floquet_boundaries(settings, groups, period_ticks(ref, rate), rtol=rtol)
+        periods[t] = period_ticks(ref, rate)
+        fb = floquet_boundaries(settings, groups, int(periods[t]), rtol=rtol)
         ki[t] = fb.ki.reshape(len(COMPS), M).T
+        residual[t] = fb.residual.reshape(len(COMPS), M).T
         status[t] = fb.status.reshape(len(COMPS), M).T
     return Penalty(tilts, kp_a, kd_a, ki, status.astype(str), settings, float(radius), 0.0, float(kp_pos),
-                   float(kd_pos))
+                   float(kd_pos), residual, periods)

@@ -74,6 +74,9 @@ def interrupted_message(args: argparse.Namespace) -> str:
     if args.command == "sweep" and out and (Path(out) / "chunks" / "manifest.json").exists():
         return (f"fbl sweep: interrupted: {out} holds a resumable checkpoint (the chunks finished so far, no partial "
                 f"result file); continue with: fbl sweep --resume {out}")
+    if args.command == "atlas" and out and (Path(out) / "chunks" / "manifest.json").exists():
+        return (f"fbl atlas: interrupted: {out}/chunks holds the chunks finished so far (no partial result file); "
+                f"continue with the same command and --resume --out {out}")
     return (f"fbl {args.command}: interrupted: nothing partial was kept{where} (result files are written whole, "
             "at the end; earlier results are untouched); run the same command again to redo it")
 

@@ -1,7 +1,9 @@
-"""``fbl atlas``: E-L's penalty over the (K_p, K_d) plane and helix tilt (linear theory).
+"""``fbl atlas``: E-L's penalty over the (K_p, K_d) plane and helix tilt, or a periodic path's peak tilt.
 
 For every (tilt, K_p, K_d), the K_i boundary of E-L and of c-E-L from the sampled closed loop linearised at the
 yaw-tangent helix's relative equilibrium (one batched linearisation), and the penalty 1 - K_i,EL / K_i,cEL.
+With --trajectory lissajous|circle-fixed-heading|lemniscate and --peak-tilts, the same on that periodic path from
+Floquet theory (the monodromy along the loop's periodic orbit), in chunks on local processes or Dask, resumable.
 Default gain ranges from the vehicle's rotor authority, motor lag and the sampling.
 
 E-L's penalty over a vehicle's whole (K_p, K_d) plane and helix tilt, from linear theory.
@@ -13,9 +15,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -23,6 +27,7 @@ import numpy as np
 from fbl.cli import common
 from fbl.cli.common import OutputSpec, emit_json, output_dir, scalar_gains
 from fbl.control.controller import ALLOCATIONS, Gains, check_yaw_ratio
+from fbl.dynamics import kinematics as kin
 from fbl.dynamics.integrators import INTEGRATORS
 from fbl.errors import ParameterError
 from fbl.sim.setup import FlightSetup
@@ -32,6 +37,10 @@ from trajectories.registry import TrajectorySpec
 ATLAS_PLANTS = ("analytic", "analytic-rotors")
 #: The plant the atlas linearises by default.
 DEFAULT_PLANT = "analytic-rotors"
+#: The peak tilts [deg] of a periodic path's atlas by default.
+DEFAULT_PEAK_TILTS = (10.0, 20.0, 30.0)
+#: A periodic path's size [m] by default (the registry's radius; the helix's default is 5 m).
+DEFAULT_PATH_SIZE = 1.0
 #: The most cells one atlas may have (tilts x K_p x K_d x 2 compensations): each cell holds two (N, N) Jacobians
 #: (~8 kB); 2^20 cells are ~9 GB.
 MAX_CELLS = 1 << 20
@@ -44,7 +53,9 @@ class AtlasSpec:
     tilt's helix has), tilts [deg], the K_p and K_d grids as (min, max, n) log ranges (None: the vehicle's
     defaults), the position ``gains`` (K_p, K_i and K_d are the grids), the yaw-to-roll/pitch bandwidth ratio
     ``yaw_ratio`` [-], and ``verify`` cells checked by simulated bisection (``verify_duration`` [s] flights, draw
-    ``seed``).  The allocation is ``setup.allocation``."""
+    ``seed``).  The allocation is ``setup.allocation``.  On a periodic ``trajectory`` the tilts are its peak tilts,
+    ``helix.radius`` its size, and its chunks (``chunk_pairs`` gain pairs each) run on ``processes`` local processes
+    or the Dask ``scheduler`` (``scheduler_file``), stored in OUT/chunks and reused with ``resume``."""
 
     setup: FlightSetup
     helix: TrajectorySpec = TrajectorySpec()
@@ -58,12 +69,28 @@ class AtlasSpec:
     seed: int = 0
     formats: tuple[str, ...] = ("png",)
     output: OutputSpec = field(default_factory=OutputSpec)
+    trajectory: str = "helix"
+    processes: int = 1
+    chunk_pairs: int | None = None
+    scheduler: str | None = None
+    scheduler_file: Path | None = None
+    resume: bool = False
 
 
 def register(sub: Any) -> None:
     p = common.add_command(sub, __doc__, spec_from_args, run)
     common.add_vehicle_option(p)
-    p.add_argument("--tilts", type=float, nargs="+", default=list(AtlasSpec.tilts), help="helix tilts [deg]")
+    from sweeps.atlas_periodic import PERIODIC_PATHS
+
+    p.add_argument("--trajectory", default="helix", choices=("helix", *PERIODIC_PATHS),
+                   help="helix: the yaw-tangent helix (relative equilibria); or a periodic path whose tilt and "
+                        "heading change along it (Floquet theory; its size is --radius, default "
+                        f"{DEFAULT_PATH_SIZE:g} m)")
+    p.add_argument("--tilts", type=float, nargs="+", default=None,
+                   help=f"helix tilts [deg] (default {' '.join(f'{t:g}' for t in AtlasSpec.tilts)})")
+    p.add_argument("--peak-tilts", type=float, nargs="+", default=None, metavar="DEG",
+                   help="a periodic path's peak tilts [deg], each > 0 (default "
+                        f"{' '.join(f'{t:g}' for t in DEFAULT_PEAK_TILTS)})")
     p.add_argument("--kp-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
                    help="log-spaced K_p grid [1/s^2] (default: from the vehicle, said in the output)")
     p.add_argument("--kd-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
@@ -77,6 +104,7 @@ def register(sub: Any) -> None:
                    help="yaw loop bandwidth relative to roll/pitch: yaw flies R^2 K_p, R K_d, R^3 K_i (default 1: "
                         "the same gains on every axis)")
     common.add_trajectory_options(p, choices=(), helix=("radius", "climb"), yaw=False)
+    p.set_defaults(radius=None)  # the helix's 5 m, a periodic path's DEFAULT_PATH_SIZE (spec_from_args)
     common.add_gain_options(p, ("kp_pos", "kd_pos"))
     common.add_rate_option(p)
     common.add_field_options(p, FlightSetup, ("plant_step", "integrator", "sequence"),
@@ -90,6 +118,16 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the verification draw")
     p.add_argument("--pdf", action="store_true", help="also write the figure as PDF")
     common.add_output_options(p)
+    d = p.group("a periodic path's chunks: processes, Dask and resuming")
+    d.add_argument("--processes", type=int, default=None, metavar="N",
+                   help="local processes the chunks run on (default: the CPU count; the Floquet engine uses one "
+                        "core each)")
+    d.add_argument("--chunk-pairs", type=int, default=None, metavar="M",
+                   help="gain pairs per chunk (one peak tilt, both compensations; default 32)")
+    common.add_scheduler_options(d)
+    d.add_argument("--resume", action="store_true",
+                   help="reuse the chunks already stored in OUT/chunks by the same configuration (an interrupted "
+                        "run); needs --out")
 
 
 def _range(name: str, r: list[float] | None) -> tuple[float, float, int] | None:
@@ -105,15 +143,40 @@ def _range(name: str, r: list[float] | None) -> tuple[float, float, int] | None:
 
 def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
     """The :class:`AtlasSpec` of the parsed options (checked before any work)."""
+    from sweeps.atlas import check_atlas_sequence
     from sweeps.tilt import check_tilts
 
-    check_tilts("--tilts", args.tilts)
+    periodic = args.trajectory != "helix"
+    tilts_name = "--peak-tilts" if periodic else "--tilts"
+    if periodic and args.tilts is not None:
+        raise ParameterError("--tilts", " ".join(f"{t:g}" for t in args.tilts),
+                             f"--peak-tilts with --trajectory {args.trajectory} (--tilts are the helix's)")
+    if not periodic and args.peak_tilts is not None:
+        raise ParameterError("--peak-tilts", " ".join(f"{t:g}" for t in args.peak_tilts),
+                             "--tilts on the helix, or a periodic --trajectory (lissajous, circle-fixed-heading, "
+                             "lemniscate)")
+    if periodic:
+        tilts = list(DEFAULT_PEAK_TILTS) if args.peak_tilts is None else args.peak_tilts
+        bad = [t for t in tilts if not t > 0]
+        if bad:
+            raise ParameterError("--peak-tilts", f"{bad[0]:g}", "peak tilts in (0, 90) deg (at 0 the path is hover)")
+    else:
+        tilts = list(AtlasSpec.tilts) if args.tilts is None else args.tilts
+        for name in ("processes", "chunk_pairs", "scheduler", "scheduler_file"):
+            if getattr(args, name) is not None:
+                raise ParameterError("--" + name.replace("_", "-"), getattr(args, name),
+                                     "a periodic --trajectory (the helix atlas is one batched linearisation)")
+        if args.resume:
+            raise ParameterError("--resume", True, "a periodic --trajectory (the helix atlas has no chunks)")
+    if args.radius is None:
+        args.radius = DEFAULT_PATH_SIZE if periodic else TrajectorySpec.radius
+    check_tilts(tilts_name, tilts)
     kp_range, kd_range = _range("--kp-range", args.kp_range), _range("--kd-range", args.kd_range)
     n_kp = kp_range[2] if kp_range else 32
     n_kd = kd_range[2] if kd_range else 32
-    cells = len(args.tilts) * n_kp * n_kd * 2
+    cells = len(tilts) * n_kp * n_kd * 2
     if cells > MAX_CELLS:
-        raise ParameterError("--tilts x --kp-range N x --kd-range N", cells,
+        raise ParameterError(f"{tilts_name} x --kp-range N x --kd-range N", cells,
                              f"at most {MAX_CELLS} cells (x 2 compensations); lower N or the number of tilts")
     for name, v in (("--radius", args.radius), ("--rate", args.rate), ("--plant-step", args.plant_step),
                     ("--verify-duration", args.verify_duration)):
@@ -122,14 +185,33 @@ def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
     check_yaw_ratio(args.yaw_ratio, "--yaw-ratio")
     if not (0 <= args.verify <= 1000):
         raise ParameterError("--verify", args.verify, "a number of cells in [0, 1000]")
+    processes = (os.cpu_count() or 1) if args.processes is None else args.processes
+    if not 1 <= processes <= 256:
+        raise ParameterError("--processes", processes, "a number of local processes in [1, 256]")
+    if args.chunk_pairs is not None and not 1 <= args.chunk_pairs <= 4096:
+        raise ParameterError("--chunk-pairs", args.chunk_pairs, "gain pairs per chunk in [1, 4096]")
+    if args.resume and (args.no_files or args.out is None):
+        raise ParameterError("--resume", True, "--out DIR, the output directory of the run to resume (its chunks "
+                             "are in DIR/chunks)")
+    if args.resume and not (args.out / "chunks").is_dir():
+        raise ParameterError("--resume", str(args.out), "an output directory holding chunks/ (an interrupted run "
+                             "with the same options)")
+    if args.scheduler_file is not None and args.scheduler is not None:
+        raise ParameterError("--scheduler-file", str(args.scheduler_file), "given without --scheduler")
     helix = common.trajectory_spec_from_args(args)
     setup = common.setup_from_args(args, helix)
-    check_tilts("--tilts", args.tilts, setup.vehicle)  # and below the tilt the vehicle's thrust can hold
-    return AtlasSpec(setup=setup, helix=helix, tilts=tuple(args.tilts),
+    if periodic:
+        kin.check_body_axis(setup.sequence)
+    else:
+        check_atlas_sequence(setup.sequence)
+    check_tilts(tilts_name, tilts, setup.vehicle)  # and below the tilt the vehicle's thrust can hold
+    return AtlasSpec(setup=setup, helix=helix, tilts=tuple(tilts),
                      kp_range=kp_range, kd_range=kd_range, gains=common.gains_from_args(args), verify=args.verify,
                      yaw_ratio=float(args.yaw_ratio),
                      verify_duration=args.verify_duration, seed=args.seed,
-                     formats=("png", "pdf") if args.pdf else ("png",), output=common.output_from_args(args))
+                     formats=("png", "pdf") if args.pdf else ("png",), output=common.output_from_args(args),
+                     trajectory=args.trajectory, processes=processes, chunk_pairs=args.chunk_pairs,
+                     scheduler=args.scheduler, scheduler_file=args.scheduler_file, resume=bool(args.resume))
 
 
 def _grid(r: tuple[float, float, int] | None) -> np.ndarray | None:
@@ -161,9 +243,30 @@ def summary_of(a, ref, pub, ver) -> dict:
                           "verification": None if ver is None else ver.as_dict()}
 
 
+def _compute(spec: AtlasSpec, out: Path | None, g: dict):
+    """The atlas of the spec; a periodic path's chunks stored in OUT/chunks as they finish."""
+    from sweeps.atlas import atlas
+
+    setup, o = spec.setup, spec.output
+    args = (spec.tilts, _grid(spec.kp_range), _grid(spec.kd_range), setup.plant_name, spec.helix.radius,
+            spec.helix.climb, g["kp_pos"], g["kd_pos"], setup.rate, setup.plant_step, setup.integrator,
+            setup.sequence, setup.allocation)
+    if spec.trajectory == "helix":
+        return atlas(setup.vehicle, *args, yaw_ratio=spec.yaw_ratio)
+    checkpoint = None if out is None else out / "chunks"
+    client = common.scheduler_from(spec.scheduler, spec.scheduler_file, o.quiet or o.json, "atlas")
+    try:  # Ctrl-C keeps the stored chunks (fbl.cli.app.interrupted_message says how to resume)
+        return atlas(setup.vehicle, *args, yaw_ratio=spec.yaw_ratio, trajectory=spec.trajectory,
+                     processes=spec.processes, client=client, checkpoint=checkpoint, resume=spec.resume,
+                     chunk_pairs=spec.chunk_pairs)
+    finally:
+        if hasattr(client, "close"):  # a Client made from --scheduler-file
+            client.close()
+
+
 def run(spec: AtlasSpec) -> int:
     """Compute the atlas, write it, report; returns the exit status (1 if a verification fails)."""
-    from sweeps.atlas import atlas, published_penalties
+    from sweeps.atlas import published_penalties
     from sweeps.atlas_outputs import write_atlas
     from sweeps.atlas_tuning import reference_tuning
     from sweeps.atlas_verify import verify_cells
@@ -174,9 +277,7 @@ def run(spec: AtlasSpec) -> int:
     vehicle = setup.vehicle
     with output_dir(o, "atlas") as out:
         common.netcdf_notice(o, "atlas.nc")  # before the work: the netCDF copy needs xarray
-        a = atlas(vehicle, spec.tilts, _grid(spec.kp_range), _grid(spec.kd_range), setup.plant_name, spec.helix.radius,
-                  spec.helix.climb, g["kp_pos"], g["kd_pos"], setup.rate, setup.plant_step, setup.integrator,
-                  setup.sequence, setup.allocation, yaw_ratio=spec.yaw_ratio)
+        a = _compute(spec, out, g)
         ref = reference_tuning(a)
         pub = published_penalties(a)
         ver = None

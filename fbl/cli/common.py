@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -172,6 +173,37 @@ def add_output_options(p: CommandParser) -> None:
     o.add_argument("--no-files", action="store_true", help="write no files (with --json, print only)")
     o.add_argument("--json", action="store_true", help="print exactly one JSON object on stdout")
     o.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def add_scheduler_options(d: Any) -> None:
+    """``--scheduler`` and ``--scheduler-file``: where a chunked command's chunks run (:func:`scheduler_from`)."""
+    d.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run the chunks as Dask tasks on this scheduler instead of here (needs the dask extra); "
+                        "default: $DASK_SCHEDULER_ADDRESS if set, else here; 'local' runs here regardless")
+    d.add_argument("--scheduler-file", type=Path, default=None, metavar="FILE.json",
+                   help="the Dask scheduler's address from the file that 'dask scheduler --scheduler-file' "
+                        "(or dask-jobqueue) wrote")
+
+
+def scheduler_from(scheduler: str | None, scheduler_file: Path | None, quiet: bool, command: str) -> Any:
+    """Where a chunked command's chunks run: None (here), a scheduler address, or a Dask Client from
+    ``scheduler_file``; without either, ``$DASK_SCHEDULER_ADDRESS`` if set (said on stderr unless ``quiet``), and
+    ``"local"`` runs them here regardless."""
+    if scheduler_file is not None:
+        if scheduler is not None:
+            raise ParameterError("--scheduler-file", str(scheduler_file), "given without --scheduler")
+        from sweeps.distributed import connect_scheduler_file
+
+        return connect_scheduler_file(scheduler_file)
+    if scheduler == "local":
+        return None
+    if scheduler is None and os.environ.get("DASK_SCHEDULER_ADDRESS"):
+        address = os.environ["DASK_SCHEDULER_ADDRESS"]
+        if not quiet:
+            print(f"fbl {command}: note: running the chunks on the Dask scheduler {address} "
+                  "(DASK_SCHEDULER_ADDRESS; --scheduler local runs them here)", file=sys.stderr)
+        return address
+    return scheduler
 
 
 def _field(cls: type, name: str) -> Field[Any]:

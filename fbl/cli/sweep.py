@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,12 +91,7 @@ def register(sub: Any) -> None:
     d.add_argument("--chunk-size", type=int, default=None,
                    help="runs per chunk: one batched flight, one Dask task, one checkpoint file (default "
                         f"{DEFAULT_CHUNK_SIZE}, or {MUJOCO_CHUNK_SIZE} when a MuJoCo plant is swept)")
-    d.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="run the chunks as Dask tasks on this scheduler instead of here (needs the dask extra); "
-                        "default: $DASK_SCHEDULER_ADDRESS if set, else here; 'local' runs here regardless")
-    d.add_argument("--scheduler-file", type=Path, default=None, metavar="FILE.json",
-                   help="the Dask scheduler's address from the file that 'dask scheduler --scheduler-file' "
-                        "(or dask-jobqueue) wrote")
+    common.add_scheduler_options(d)
     d.add_argument("--resume", type=Path, default=None, metavar="DIR",
                    help="continue the interrupted sweep in DIR (its --out) with the options stored there; "
                         "recompute only the missing chunks")
@@ -161,22 +155,9 @@ def _same(a, b) -> bool:
 
 
 def scheduler_of(spec: SweepCommandSpec) -> Any:
-    """Where the chunks run: None (here), an address, or a Dask Client from ``scheduler_file``."""
-    if spec.scheduler_file is not None:
-        if spec.scheduler is not None:
-            raise ParameterError("--scheduler-file", str(spec.scheduler_file), "given without --scheduler")
-        from sweeps.distributed import connect_scheduler_file
-
-        return connect_scheduler_file(spec.scheduler_file)
-    if spec.scheduler == "local":
-        return None
-    if spec.scheduler is None and os.environ.get("DASK_SCHEDULER_ADDRESS"):
-        address = os.environ["DASK_SCHEDULER_ADDRESS"]
-        if not spec.output.quiet:
-            print(f"fbl sweep: note: running the chunks on the Dask scheduler {address} (DASK_SCHEDULER_ADDRESS; "
-                  "--scheduler local runs them here)", file=sys.stderr)
-        return address
-    return spec.scheduler
+    """Where the chunks run: None (here), an address, or a Dask Client from ``scheduler_file``
+    (:func:`fbl.cli.common.scheduler_from`)."""
+    return common.scheduler_from(spec.scheduler, spec.scheduler_file, spec.output.quiet, "sweep")
 
 
 def spec_from_args(args: argparse.Namespace) -> SweepCommandSpec:

@@ -51,10 +51,13 @@ from fbl.analysis.linear_engine import (
     stencil_jacobians,
     stencil_points,
 )
+from fbl.control.feasibility import rotor_demand
 from fbl.errors import ParameterError, check_choice
+from trajectories.reference import trajectory_name
 
 __all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries",
-           "OrbitLinearization", "METHODS", "period_ticks", "periodic_boundary", "floquet_boundaries"]
+           "OrbitLinearization", "METHODS", "period_ticks", "periodic_boundary", "floquet_boundaries",
+           "check_flyable_tables"]
 
 #: A state coordinate beyond this magnitude means the orbit diverged (rotor speeds are ~1e3 rad/s, angles O(1)).
 _DIVERGED = 1e8
@@ -503,8 +506,39 @@ class _Flat:
                             self.kd[idx], np.asarray(ki, dtype=float), self.kpp[idx], self.kdp[idx])
 
 
+def check_flyable_tables(settings: LoopSettings, groups: Sequence[Group], tables: np.ndarray) -> None:
+    """:class:`ParameterError` naming ``trajectory`` where a group's reference asks the vehicle's rotors for speeds
+    the controller clips at some tick of the period (:func:`fbl.control.feasibility.rotor_demand`): the reference is
+    then no orbit of the loop, and the monodromy along whatever orbit the clipped loop has is no K_i boundary of
+    the reference (a lemniscate flown nose first too small for the yaw's drag torque: docs/floquet.md).
+
+    Parameters
+    ----------
+    settings : LoopSettings
+        Vehicle, plant and timing.
+    groups : sequence of Group
+        The cells' groups.
+    tables : ndarray, shape (G, P + 1, 18)
+        Each group's reference rows at the ticks of one period and the next tick.
+    """
+    veh = settings.vehicle
+    seen: set[int] = set()
+    for g, table in zip(groups, tables, strict=True):
+        if id(g.trajectory) in seen:
+            continue
+        seen.add(id(g.trajectory))
+        demand = rotor_demand(veh, table[:-1], settings.sequence)
+        if not demand.flyable:
+            name = trajectory_name(g.trajectory)
+            raise ParameterError("trajectory", name, f"a reference {veh.name}'s rotors can fly at every tick (a "
+                                 "larger or gentler path: fbl.control.feasibility.check_flyable gives the range)",
+                                 f"along its period the {name} " + demand.describe(veh) + "; the reference is no "
+                                 "orbit of the loop and Floquet theory has nothing to linearise about")
+
+
 def _flat(settings: LoopSettings, groups: Sequence[Group], period: int) -> _Flat:
     tables = _tables(settings, groups, period)
+    check_flyable_tables(settings, groups, tables)
     veh = settings.vehicle
     hover_w = veh.rotor_speeds(np.array([veh.weight]), np.zeros((1, 3)))[0]
     group = np.concatenate([np.full(g.kp.size, i) for i, g in enumerate(groups)])

@@ -16,6 +16,7 @@ import numpy as np
 from fbl.analysis.linear_engine import LINEAR_PLANTS, STATUS_OK, Group, LoopSettings, ki_boundaries, linearize_groups
 from fbl.control.compensation import CompensationName
 from fbl.control.controller import Gains
+from fbl.control.feasibility import check_flyable
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_choice, check_finite
@@ -234,7 +235,10 @@ def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray
         A periodic reference of :data:`trajectories.registry.TRAJECTORIES` (``lissajous``,
         ``circle-fixed-heading``, ``lemniscate``; the helix and circle work too, as periodic orbits).
     peak_tilts_deg : float or ndarray, default 20
-        Peak tilts [deg], distinct, each in (0, 90) and below the vehicle's :func:`max_tilt_deg`.
+        Peak tilts [deg], distinct, each in (0, 90) and below the vehicle's :func:`max_tilt_deg`, and each a
+        reference the rotors can fly at every tick (:func:`fbl.control.feasibility.check_flyable`: else
+        :class:`ParameterError` naming ``peak_tilt_deg``, with the largest peak tilt and the smallest radius that
+        fit; the nose-first lemniscate's yaw asks the most of the drag torque).
     plant : {"analytic", "analytic-rotors"}, default "analytic-rotors"
         The plant linearised.
     radius : float, default 5
@@ -261,8 +265,11 @@ def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray
     M = kp_a.size
     ki = np.zeros((tilts.size, M, len(COMPS)))
     status = np.empty((tilts.size, M, len(COMPS)), dtype=object)
-    for t, tilt in enumerate(tilts):
-        ref = TrajectorySpec(name=trajectory, radius=radius, peak_tilt=float(tilt)).build()
+    specs = [TrajectorySpec(name=trajectory, radius=radius, peak_tilt=float(tilt)) for tilt in tilts]
+    for spec in specs:  # up front: a reference the rotors cannot fly has no orbit to linearise about
+        check_flyable(vehicle, spec, rate, sequence)
+    for t, spec in enumerate(specs):
+        ref = spec.build()
         groups = [Group(ref, c, kp_a, kd_a, kp_pos, kd_pos) for c in COMPS]  # type: ignore[arg-type]
         fb = floquet_boundaries(settings, groups, period_ticks(ref, rate), rtol=rtol)
         ki[t] = fb.ki.reshape(len(COMPS), M).T

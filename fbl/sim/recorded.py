@@ -15,6 +15,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from fbl.control.controller import Gains
+from fbl.control.feasibility import reference_rows, rotor_demand
 from fbl.errors import FblError, ParameterError
 from fbl.io.results import to_jsonable
 from fbl.sim.closed_loop import FlightResult
@@ -132,12 +133,24 @@ class Flight:
                 "within": bool(np.isfinite(peak) and peak <= limit)}
 
     def warnings(self) -> list[str]:
-        """What the verdict does not say: commanded rotor speeds outside the physical range."""
+        """What the verdict does not say: commanded rotor speeds outside the physical range, and a reference whose
+        flatness rotor speeds the controller clips (:func:`fbl.control.feasibility.rotor_demand`: then any
+        clipping is the reference's, not the gains')."""
+        out = []
         rs = self.rotor_speed_range()
-        if rs["within"] or rs["max_commanded_rad_s"] is None:
-            return []
-        return [f"commanded rotor speeds reached {rs['max_commanded_rad_s']:.6g} rad/s, above {rs['limit_rad_s']:.6g} "
-                f"rad/s = {rs['limit']}: no real vehicle flies this, whatever the verdict"]
+        if not (rs["within"] or rs["max_commanded_rad_s"] is None):
+            out.append(f"commanded rotor speeds reached {rs['max_commanded_rad_s']:.6g} rad/s, above "
+                       f"{rs['limit_rad_s']:.6g} rad/s = {rs['limit']}: no real vehicle flies this, whatever the "
+                       "verdict")
+        rows = reference_rows(self.setup.trajectory, self.setup.rate) if hasattr(self.setup.trajectory,
+                                                                                  "tabulate") else None
+        if rows is not None and getattr(self.setup.trajectory, "batch_size", 1) == 1:
+            demand = rotor_demand(self.setup.vehicle, rows, self.setup.sequence)
+            if not demand.flyable:
+                out.append(f"the reference is one the rotors cannot fly: {demand.describe(self.setup.vehicle)} "
+                           "even on the reference itself (a larger or gentler path fits: "
+                           "fbl.control.feasibility.check_flyable)")
+        return out
 
     def summary(self) -> dict:
         """The JSON summary of the flight (verdict, errors, gains, plant, rotor-speed range and warnings)."""

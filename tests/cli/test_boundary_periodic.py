@@ -49,3 +49,27 @@ def test_a_period_that_is_not_whole_ticks_is_named_not_hidden(capsys):
     assert main(argv) == 0
     th = json.loads(capsys.readouterr().out)["theories"]
     assert th["linearized"] is None and "whole number of control ticks" in th["linearized_error"]
+
+
+def test_a_lemniscate_the_rotors_cannot_fly_gets_no_floquet_number_and_its_flight_a_warning(capsys):
+    """X500, 1 m at 20 deg peak tilt: the nose-first heading's yaw asks for drag torques the rotors cannot make
+    (fbl.control.feasibility).  ``fbl boundary``'s Floquet theory is refused naming the trajectory (it returned "no
+    stable K_i" before: the reference is no orbit of the clipped loop); ``fbl fly`` flies it and warns that the
+    clipping is the reference's.  At 5 m it fits: no warning."""
+    from fbl.cli.boundary import linearized_theory
+    from fbl.dynamics.presets import preset
+    from fbl.sim.setup import FlightSetup
+
+    v = preset("x500")
+    ref = TrajectorySpec(name="lemniscate", radius=1.0, peak_tilt=20.0).build()
+    th = linearized_theory(FlightSetup(v, ref, plant_name="analytic", rate=500.0), "cel", 285.6, 34.5, 4.0, 4.0,
+                           "analytic", 1.0, 0.0)
+    assert th["linearized_method"] == "floquet" and th["linearized"] is None
+    assert th["linearized_error"].startswith("trajectory = 'lemniscate' is invalid")
+    base = ["fly", "--vehicle", "x500", "--trajectory", "lemniscate", "--peak-tilt", "20", "--plant", "analytic",
+            "--rate", "500", "--duration", "0.2", "--kick", "0", "0", "0", "--no-files", "--json", "--quiet"]
+    assert main(base + ["--radius", "1"]) == 0
+    warned = json.loads(capsys.readouterr().out)["warnings"]
+    assert any("the rotors cannot fly" in w and "max_rotor_speed 1000" in w for w in warned)
+    assert main(base + ["--radius", "5"]) == 0
+    assert json.loads(capsys.readouterr().out)["warnings"] == []

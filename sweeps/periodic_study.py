@@ -27,6 +27,7 @@ import numpy as np
 
 from fbl.analysis.linear_engine import default_linear_plant
 from fbl.analysis.penalty import el_penalty, periodic_el_penalty
+from fbl.control.feasibility import check_flyable
 from fbl.dynamics.presets import preset
 from fbl.errors import FblError, ParameterError, check_choice
 from sweeps.atlas import default_gain_ranges
@@ -98,7 +99,8 @@ def compare(vehicle: str, path: str, peak_tilt_deg: float, radius: float = 1.0, 
         ``kp``, ``kd`` (the cells), ``penalty_path``, ``penalty_helix_peak``, ``penalty_helix_rms`` (fractions, None
         where there is none), ``status_path`` (the path's E-L and c-E-L boundary statuses), ``rms_tilt_deg``,
         ``period_s``, ``plant``, ``flyable`` cells, the ``vs_peak`` and ``vs_rms`` statistics (helix minus path,
-        percentage points) and the medians of the three penalties.
+        percentage points) and the medians of the three penalties; ``refused``: None, or why the path is one the
+        vehicle's rotors cannot fly (:func:`fbl.control.feasibility.check_flyable`; its cells ``"not flyable"``).
     """
     v = preset(vehicle)
     plant = default_linear_plant(v)
@@ -106,8 +108,18 @@ def compare(vehicle: str, path: str, peak_tilt_deg: float, radius: float = 1.0, 
     KP, KD = (a.ravel() for a in np.meshgrid(kp, kd, indexing="ij"))
     spec = TrajectorySpec(name=path, radius=radius, peak_tilt=float(peak_tilt_deg))
     rms = float(np.degrees(rms_tilt(spec.build(), spec.period, v.gravity)[0]))
-    floquet = periodic_el_penalty(v, KP, KD, path, peak_tilt_deg, plant, radius=radius, rate=rate)
-    p_path = floquet.penalty[0]
+    try:  # a path the rotors cannot fly (the nose-first lemniscate too small for the yaw) has no orbit: a row saying so
+        check_flyable(v, spec, rate)
+        refused = None
+    except ParameterError as exc:
+        refused = str(exc)
+    if refused is None:
+        floquet = periodic_el_penalty(v, KP, KD, path, peak_tilt_deg, plant, radius=radius, rate=rate)
+        p_path = floquet.penalty[0]
+        status_path = {c: floquet.status[0, :, i].tolist() for i, c in enumerate(("el", "cel"))}
+    else:
+        p_path = np.full(KP.size, np.nan)
+        status_path = {c: ["not flyable"] * KP.size for c in ("el", "cel")}
     helix = el_penalty(v, KP, KD, np.array([float(peak_tilt_deg), rms]), plant, radius=radius, rate=rate).penalty
     ok = np.isfinite(p_path) & np.isfinite(helix[0]) & np.isfinite(helix[1])
     pct = 100.0 * np.stack([p_path, helix[0], helix[1]])
@@ -120,7 +132,7 @@ def compare(vehicle: str, path: str, peak_tilt_deg: float, radius: float = 1.0, 
             "kp": KP.tolist(), "kd": KD.tolist(), "flyable": int(ok.sum()), "cells": int(KP.size),
             "penalty_path": listed(p_path), "penalty_helix_peak": listed(helix[0]),
             "penalty_helix_rms": listed(helix[1]),
-            "status_path": {c: floquet.status[0, :, i].tolist() for i, c in enumerate(("el", "cel"))},
+            "status_path": status_path, "refused": refused,
             "median_pct": {"path": _median(pct[0][ok]), "helix_peak": _median(pct[1][ok]),
                            "helix_rms": _median(pct[2][ok])},
             "vs_peak": _stats(pct[1][ok] - pct[0][ok]), "vs_rms": _stats(pct[2][ok] - pct[0][ok])}

@@ -30,3 +30,13 @@ def test_on_the_fixed_heading_circle_the_helix_at_the_rms_tilt_is_the_helix_at_t
 def test_a_bad_study_is_refused_naming_the_parameter(kwargs, name):
     with pytest.raises(ParameterError, match=name):
         StudySpec(**kwargs)
+
+
+def test_a_path_the_rotors_cannot_fly_is_a_row_saying_so_not_a_map_of_no_stable_ki():
+    """The X500's 1 m nose-first lemniscate at 20 deg asks for yaw drag torques its rotors cannot make: the row
+    names why (the peak tilt, the radius that fits) and its cells are "not flyable"; the helix side is still there."""
+    row = compare("x500", "lemniscate", 20.0, 1.0, n=2)
+    assert row["refused"] is not None and "peak_tilt_deg = 20" in row["refused"] and "radius >= about" in row["refused"]
+    assert row["flyable"] == 0 and row["penalty_path"] == [None] * 4
+    assert set(row["status_path"]["cel"]) == {"not flyable"}
+    assert compare("crazyflie-brushless", "lemniscate", 20.0, 1.0, n=2)["refused"] is None

@@ -365,7 +365,8 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
         Helix tilts [deg], distinct, each in [0, 90) and below the vehicle's
         :func:`~fbl.analysis.penalty.max_tilt_deg`; on a periodic ``trajectory`` its peak tilts, each > 0.
     kp, kd : ndarray, optional
-        The gain grids [1/s^2], [1/s]; default :func:`default_gain_ranges` (32 each).
+        The gain grids [1/s^2], [1/s]; default :func:`default_gain_ranges` (32 each on the helix,
+        :data:`sweeps.atlas_periodic.PERIODIC_GRID` on a periodic path).
     plant, radius, climb, kp_pos, kd_pos, rate, plant_step, integrator, sequence, allocation
         The loop and the helix, as :func:`fbl.analysis.penalty.el_penalty` takes them (the same defaults; the atlas
         is that penalty over the grid); ``rate`` [Hz] also sets the default grids.  On a periodic ``trajectory``
@@ -388,7 +389,7 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
     -------
     Atlas
     """
-    from sweeps.atlas_periodic import check_periodic_path
+    from sweeps.atlas_periodic import PERIODIC_GRID, check_periodic_path
 
     t0 = time.perf_counter()
     periodic = trajectory != "helix"
@@ -401,8 +402,9 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
     if periodic and np.any(tilts <= 0):
         raise ParameterError("peak_tilts_deg", float(tilts[tilts <= 0][0]), "peak tilts in (0, 90) deg (a path that "
                              "moves; at 0 it is hover, the helix atlas's tilt 0)")
-    if kp is None or kd is None:
-        kp_d, kd_d, rule = default_gain_ranges(vehicle, rate)
+    if kp is None or kd is None:  # a periodic path's cells cost ~100 helix cells each: 16 x 16 there
+        n = PERIODIC_GRID if periodic else 32
+        kp_d, kd_d, rule = default_gain_ranges(vehicle, rate, n, n)
         kp = kp_d if kp is None else kp
         kd = kd_d if kd is None else kd
     else:
@@ -430,6 +432,7 @@ def _periodic_atlas(vehicle: Vehicle, tilts: np.ndarray, kp: np.ndarray, kd: np.
                     run: dict, chunk_pairs: int | None) -> Atlas:
     """:func:`atlas` on a periodic path: the Floquet boundaries of its cells in chunks."""
     from fbl.analysis.linear_engine import LINEAR_PLANTS
+    from fbl.control.feasibility import check_flyable
     from fbl.errors import check_choice
     from sweeps.atlas_periodic import DEFAULT_CHUNK_PAIRS, PeriodicAtlasJob, run_periodic_cells
 
@@ -437,6 +440,9 @@ def _periodic_atlas(vehicle: Vehicle, tilts: np.ndarray, kp: np.ndarray, kd: np.
     radius = float(radius)
     if not (np.isfinite(radius) and radius > 0):
         raise ParameterError("radius", radius, "a path size > 0 m")
+    for tilt in tilts:  # before any chunk: a path the rotors cannot fly has no orbit to linearise about
+        check_flyable(vehicle, TrajectorySpec(name=trajectory, radius=radius, peak_tilt=float(tilt)), rate, sequence,
+                      tilt_name="peak_tilts_deg")
     settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
                                sequence=sequence, allocation=allocation, yaw_ratio=yaw_ratio)
     KP, KD = np.meshgrid(kp, kd, indexing="ij")

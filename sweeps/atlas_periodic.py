@@ -24,10 +24,12 @@ from fbl.analysis.linear_engine import STATUSES
 from fbl.dynamics.vehicle import Vehicle
 
 __all__ = ["PeriodicAtlasJob", "chunk_task", "run_periodic_cells", "DEFAULT_CHUNK_PAIRS", "PERIODIC_PATHS",
-           "check_periodic_path"]
+           "check_periodic_path", "PERIODIC_GRID"]
 
 #: Gain pairs per chunk (x 2 compensations: 64 cells, one batch of the Floquet engine's search).
 DEFAULT_CHUNK_PAIRS = 32
+#: K_p and K_d points of a periodic path's default grid (the helix's is 32 x 32).
+PERIODIC_GRID = 16
 #: The periodic references the atlas maps (names of :data:`trajectories.registry.TRAJECTORIES`): tilt and heading
 #: change along them, and each is set by its peak tilt and size.
 PERIODIC_PATHS = ("lissajous", "circle-fixed-heading", "lemniscate")

@@ -92,7 +92,8 @@ def register(sub: Any) -> None:
                    help="a periodic path's peak tilts [deg], each > 0 (default "
                         f"{' '.join(f'{t:g}' for t in DEFAULT_PEAK_TILTS)})")
     p.add_argument("--kp-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
-                   help="log-spaced K_p grid [1/s^2] (default: from the vehicle, said in the output)")
+                   help="log-spaced K_p grid [1/s^2] (default: from the vehicle, said in the output; 32 points on the "
+                        "helix, 16 on a periodic path)")
     p.add_argument("--kd-range", type=float, nargs=3, default=None, metavar=("MIN", "MAX", "N"),
                    help="log-spaced K_d grid [1/s] (default: from the vehicle)")
     common.add_field_options(p, FlightSetup, ("plant_name", "allocation"), defaults={"plant_name": DEFAULT_PLANT},
@@ -144,6 +145,7 @@ def _range(name: str, r: list[float] | None) -> tuple[float, float, int] | None:
 def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
     """The :class:`AtlasSpec` of the parsed options (checked before any work)."""
     from sweeps.atlas import check_atlas_sequence
+    from sweeps.atlas_periodic import PERIODIC_GRID
     from sweeps.tilt import check_tilts
 
     periodic = args.trajectory != "helix"
@@ -172,8 +174,9 @@ def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
         args.radius = DEFAULT_PATH_SIZE if periodic else TrajectorySpec.radius
     check_tilts(tilts_name, tilts)
     kp_range, kd_range = _range("--kp-range", args.kp_range), _range("--kd-range", args.kd_range)
-    n_kp = kp_range[2] if kp_range else 32
-    n_kd = kd_range[2] if kd_range else 32
+    n = PERIODIC_GRID if periodic else 32
+    n_kp = kp_range[2] if kp_range else n
+    n_kd = kd_range[2] if kd_range else n
     cells = len(tilts) * n_kp * n_kd * 2
     if cells > MAX_CELLS:
         raise ParameterError(f"{tilts_name} x --kp-range N x --kd-range N", cells,
@@ -205,6 +208,12 @@ def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
     else:
         check_atlas_sequence(setup.sequence)
     check_tilts(tilts_name, tilts, setup.vehicle)  # and below the tilt the vehicle's thrust can hold
+    if periodic:  # and a path whose rotor demand the vehicle can meet (fbl.control.feasibility)
+        from fbl.control.feasibility import check_flyable
+
+        for t in tilts:
+            check_flyable(setup.vehicle, TrajectorySpec(name=args.trajectory, radius=args.radius, peak_tilt=t),
+                          setup.rate, setup.sequence, tilt_name="--peak-tilts")
     return AtlasSpec(setup=setup, helix=helix, tilts=tuple(tilts),
                      kp_range=kp_range, kd_range=kd_range, gains=common.gains_from_args(args), verify=args.verify,
                      yaw_ratio=float(args.yaw_ratio),

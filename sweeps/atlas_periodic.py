@@ -108,7 +108,7 @@ class PeriodicAtlasJob:
 
 def chunk_task(job: PeriodicAtlasJob, i: int, progress: object | None = None) -> dict[str, np.ndarray]:
     """Chunk i of the job: ``ki`` (m, 2) [1/s^3], ``status`` (m, 2) as indices into
-    :data:`fbl.analysis.linear_engine.STATUSES`, ``residual`` (m, 2) and ``period_ticks`` (1,)."""
+    :data:`fbl.analysis.linear_engine.STATUSES`, ``residual`` (m, 2) and ``period_ticks`` (m,), the same for all."""
     from fbl.analysis.penalty import periodic_el_penalty
 
     t, sl = job.pairs(i)
@@ -118,7 +118,8 @@ def chunk_task(job: PeriodicAtlasJob, i: int, progress: object | None = None) ->
     code = np.vectorize(STATUSES.index, otypes=[np.int8])(p.status[0])
     if progress is not None and hasattr(progress, "update"):
         progress.update(1)
-    return {"ki": p.ki[0], "status": code, "residual": p.residual[0], "period_ticks": p.period_ticks.astype(np.int64)}
+    period = np.full(p.ki.shape[1], p.period_ticks[0], dtype=np.int64)  # per pair: a checkpoint's arrays share
+    return {"ki": p.ki[0], "status": code, "residual": p.residual[0], "period_ticks": period}  # their length
 
 
 def run_periodic_cells(job: PeriodicAtlasJob, *, client: Any = None, checkpoint: Any = None, resume: bool = False,

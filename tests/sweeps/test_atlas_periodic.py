@@ -68,13 +68,15 @@ def test_periodic_atlas_does_not_depend_on_its_chunks_or_where_they_ran(vehicle,
 
 
 def test_interrupted_periodic_atlas_resumes_with_exactly_the_missing_chunks(vehicle, reference, tmp_path):
-    first = atlas(vehicle, [10.0], KP, KD, chunk_pairs=1, checkpoint=tmp_path, **PATH)
+    kp = np.array([300.0, 600.0, 450.0])  # chunks of two pairs and of one
+    first = atlas(vehicle, [10.0], kp, KD, chunk_pairs=2, checkpoint=tmp_path, **PATH)
     chunks = sorted(tmp_path.glob("chunk-*.npz"))
     assert len(chunks) == 2
     chunks[1].unlink()  # as if stopped after the first chunk
-    again = atlas(vehicle, [10.0], KP, KD, chunk_pairs=1, checkpoint=tmp_path, resume=True, **PATH)
+    again = atlas(vehicle, [10.0], kp, KD, chunk_pairs=2, checkpoint=tmp_path, resume=True, **PATH)
     assert again.extra["chunks"]["chunks_reused"] == 1 and again.extra["chunks"]["chunks_computed"] == 1
-    assert np.array_equal(again.ki, first.ki) and np.array_equal(again.ki, reference.ki)
+    assert np.array_equal(again.ki, first.ki) and np.array_equal(again.ki[:, :2], reference.ki)
+    assert np.array_equal(again.period_ticks, reference.period_ticks)
 
 
 def test_periodic_atlas_on_dask_equals_the_local_run(vehicle, reference):

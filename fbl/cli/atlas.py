@@ -262,13 +262,21 @@ def _compute(spec: AtlasSpec, out: Path | None, g: dict):
             setup.sequence, setup.allocation)
     if spec.trajectory == "helix":
         return atlas(setup.vehicle, *args, yaw_ratio=spec.yaw_ratio)
+    from sweeps.atlas_periodic import DEFAULT_CHUNK_PAIRS, PERIODIC_GRID
+
     checkpoint = None if out is None else out / "chunks"
     client = common.scheduler_from(spec.scheduler, spec.scheduler_file, o.quiet or o.json, "atlas")
+    pairs = (spec.kp_range[2] if spec.kp_range else PERIODIC_GRID) * (spec.kd_range[2] if spec.kd_range
+                                                                        else PERIODIC_GRID)
+    bar = common.progress_bar(o, len(spec.tilts) * math.ceil(pairs / (spec.chunk_pairs or DEFAULT_CHUNK_PAIRS)),
+                              f"atlas on the {spec.trajectory}", unit="chunk")
     try:  # Ctrl-C keeps the stored chunks (fbl.cli.app.interrupted_message says how to resume)
         return atlas(setup.vehicle, *args, yaw_ratio=spec.yaw_ratio, trajectory=spec.trajectory,
                      processes=spec.processes, client=client, checkpoint=checkpoint, resume=spec.resume,
-                     chunk_pairs=spec.chunk_pairs)
+                     chunk_pairs=spec.chunk_pairs, progress=bar)
     finally:
+        if bar is not None:
+            bar.close()
         if hasattr(client, "close"):  # a Client made from --scheduler-file
             client.close()
 

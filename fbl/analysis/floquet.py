@@ -1043,14 +1043,8 @@ def growth_rates(settings: LoopSettings, trajectory: object, compensation: objec
 
     Parameters
     ----------
-    settings : LoopSettings
-        Vehicle, plant and timing.
-    trajectory : Trajectory
-        The periodic reference (:func:`period_ticks`).
-    compensation : str or callable
-        The compensation.
-    kp, kd, kp_pos, kd_pos : float
-        Attitude and position gains.
+    settings, trajectory, compensation, kp, kd, kp_pos, kd_pos
+        The cell, as :func:`periodic_boundary` takes it.
     ki : ndarray, shape (K,)
         Integral gains [1/s^3].
     orbit_tol : float, default 1e-10

@@ -124,3 +124,27 @@ def test_atlas_command_on_a_path_reports_its_period_residuals_and_tuning(capsys)
     assert row["el_no_stable_where_pd_margin_below_tilt"] is None  # the helix's rule, not defined on a path
     tuning = row["reference_tuning"]
     assert tuning["tuned_on"] == "the helix of the same tilt and size" and tuning["penalty"] is not None
+
+
+def test_ctrl_c_keeps_the_chunks_and_resume_finishes_the_atlas(capsys, monkeypatch, tmp_path):
+    import sweeps.atlas_periodic as ap
+
+    real = ap.chunk_task
+
+    def stop_at_second(job, i, progress=None):
+        if i == 1:
+            raise KeyboardInterrupt
+        return real(job, i, progress)
+
+    args = ["--trajectory", "lissajous", "--peak-tilts", "10", "--radius", "0.2", "--kp-range", "300", "600", "2",
+            "--kd-range", "30", "30", "1", "--chunk-pairs", "1", "--processes", "1", "--out", str(tmp_path), "--json"]
+    monkeypatch.setattr(ap, "chunk_task", stop_at_second)
+    code, out = _cli(capsys, *args)
+    assert code == 130 and "--resume" in out.err, out.err
+    assert len(list((tmp_path / "chunks").glob("chunk-*.npz"))) == 1 and not (tmp_path / "summary.json").exists()
+    monkeypatch.setattr(ap, "chunk_task", real)
+    code, out = _cli(capsys, *args, "--resume")
+    assert code == 0, out.err
+    d = json.loads(out.out)
+    assert d["chunks"]["chunks_reused"] == 1 and d["chunks"]["chunks_computed"] == 1
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "atlas.npz").exists()

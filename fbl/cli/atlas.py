@@ -106,6 +106,10 @@ def register(sub: Any) -> None:
                         "the same gains on every axis)")
     common.add_trajectory_options(p, choices=(), helix=("radius", "climb"), yaw=False)
     p.set_defaults(radius=None)  # the helix's 5 m, a periodic path's DEFAULT_PATH_SIZE (spec_from_args)
+    for action in p.options:
+        if action.dest == "radius":
+            action.help = (f"helix radius, or a periodic path's size (the registry's radius) [m] (default "
+                           f"{TrajectorySpec.radius:g} on the helix, {DEFAULT_PATH_SIZE:g} on a path)")
     common.add_gain_options(p, ("kp_pos", "kd_pos"))
     common.add_rate_option(p)
     common.add_field_options(p, FlightSetup, ("plant_step", "integrator", "sequence"),

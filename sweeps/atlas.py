@@ -50,7 +50,7 @@ import numpy as np
 
 from fbl.analysis import coupled_axes, theory
 from fbl.analysis.linear_engine import STATUS_NO_STABLE, STATUS_OK, LoopSettings
-from fbl.analysis.penalty import COMPS, check_tilts_deg, el_penalty, penalty_of
+from fbl.analysis.penalty import COMPS, check_peak_tilts_deg, check_tilts_deg, el_penalty, penalty_of
 from fbl.control.controller import Gains, resolve_allocation
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
@@ -221,11 +221,24 @@ class Atlas:
         tilt_index : int
             Index into ``tilts_deg``.
         """
-        tilt = float(self.tilts_deg[tilt_index])
         if self.is_helix:
-            w = float(helix_rate_for_tilt(np.radians(tilt), self.radius, self.vehicle.gravity))
-            return Helix(self.radius, w, self.climb)
-        return TrajectorySpec(name=self.trajectory, radius=self.radius, peak_tilt=tilt).build()
+            return self.helix(tilt_index)
+        return TrajectorySpec(name=self.trajectory, radius=self.radius, peak_tilt=float(self.tilts_deg[tilt_index])
+                              ).build()
+
+    def helix(self, tilt_index: int) -> Helix:
+        """The yaw-tangent helix of tilt ``tilts_deg[tilt_index]``, radius ``radius`` and climb ``climb``: the
+        atlas's reference on the helix, and on a periodic path the helix of the same tilt and size its reference
+        tuning is found on (:mod:`sweeps.atlas_tuning`).
+
+        Parameters
+        ----------
+        tilt_index : int
+            Index into ``tilts_deg``.
+        """
+        w = float(helix_rate_for_tilt(np.radians(float(self.tilts_deg[tilt_index])), self.radius,
+                                      self.vehicle.gravity))
+        return Helix(self.radius, w, self.climb)
 
     @property
     def allocation_flown(self) -> str:
@@ -398,10 +411,8 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
         kin.check_body_axis(sequence)
     else:
         check_atlas_sequence(sequence)
-    tilts = check_tilts_deg("peak_tilts_deg" if periodic else "tilts_deg", tilts_deg, vehicle)
-    if periodic and np.any(tilts <= 0):
-        raise ParameterError("peak_tilts_deg", float(tilts[tilts <= 0][0]), "peak tilts in (0, 90) deg (a path that "
-                             "moves; at 0 it is hover, the helix atlas's tilt 0)")
+    tilts = (check_peak_tilts_deg("peak_tilts_deg", tilts_deg, vehicle) if periodic
+             else check_tilts_deg("tilts_deg", tilts_deg, vehicle))
     if kp is None or kd is None:  # a periodic path's cells cost ~100 helix cells each: 16 x 16 there
         n = PERIODIC_GRID if periodic else 32
         kp_d, kd_d, rule = default_gain_ranges(vehicle, rate, n, n)

@@ -41,7 +41,6 @@ import numpy as np
 from fbl.analysis.linear_engine import STATUS_OK, Group, ki_boundaries, linearize_groups
 from fbl.analysis.penalty import el_penalty, periodic_el_penalty
 from sweeps.atlas import E_REF, ZETA_BAND, Atlas, default_gain_ranges, phase_margin
-from trajectories.shapes import Helix, helix_rate_for_tilt
 
 __all__ = ["KP_TOL", "ZETA_TOL", "N_ZETA", "reference_tuning", "refine", "exact_phase_margin", "cel_boundary"]
 
@@ -128,9 +127,8 @@ def cel_boundary(a: Atlas, tilt_index: np.ndarray | int, kp: np.ndarray, kd: np.
     groups, order = [], []
     for t in np.unique(tix):
         idx = np.flatnonzero(tix == t)
-        w = float(helix_rate_for_tilt(np.radians(a.tilts_deg[t]), a.radius, a.vehicle.gravity))
-        # a periodic path's atlas: the helix of the same tilt and size (module docstring)
-        groups.append(Group(Helix(a.radius, w, a.climb), "cel", kp[idx], kd[idx], a.kp_pos, a.kd_pos))
+        # on a periodic path's atlas too: the helix of the same tilt and size (module docstring)
+        groups.append(Group(a.helix(int(t)), "cel", kp[idx], kd[idx], a.kp_pos, a.kd_pos))
         order.append(idx)
     b = ki_boundaries(linearize_groups(a.settings, groups), rtol)
     perm = np.concatenate(order)

@@ -23,7 +23,8 @@ from fbl.errors import ParameterError, check_choice, check_finite
 from trajectories.registry import TrajectorySpec
 from trajectories.shapes import Helix, helix_rate_for_tilt
 
-__all__ = ["periodic_el_penalty", "COMPS", "Penalty", "el_penalty", "penalty_of", "check_tilts_deg", "max_tilt_deg"]
+__all__ = ["periodic_el_penalty", "check_peak_tilts_deg",
+           "COMPS", "Penalty", "el_penalty", "penalty_of", "check_tilts_deg", "max_tilt_deg"]
 
 #: The two compensations compared, in the order of the last axis of :attr:`Penalty.ki`.
 COMPS = (CompensationName.EL.value, CompensationName.CEL.value)
@@ -84,6 +85,27 @@ def check_tilts_deg(name: str, tilts: object, vehicle: Vehicle | None = None, to
     values, counts = np.unique(arr, return_counts=True)
     if np.any(counts > 1):
         raise ParameterError(name, float(values[counts > 1][0]), "distinct tilts [deg] (this one is given twice)")
+    return arr
+
+
+def check_peak_tilts_deg(name: str, tilts: object, vehicle: Vehicle | None = None) -> np.ndarray:
+    """A periodic path's peak tilts [deg]: :func:`check_tilts_deg`'s rule, and each > 0 (a path that moves; at 0
+    it is hover); else :class:`ParameterError` naming ``name``.  The rule the periodic penalty, the periodic atlas
+    and its command share.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name in the message.
+    tilts : float or array_like
+        Peak tilts [deg].
+    vehicle : Vehicle, optional
+        The vehicle whose thrust limit bounds the tilts.
+    """
+    arr = check_tilts_deg(name, tilts, vehicle)
+    if np.any(arr <= 0):
+        raise ParameterError(name, float(arr[arr <= 0][0]), "peak tilts in (0, 90) deg (a path that moves; at 0 it "
+                             "is hover: the helix's tilt 0, fbl.analysis.penalty.el_penalty)")
     return arr
 
 
@@ -262,10 +284,7 @@ def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray
     from fbl.analysis.floquet import floquet_boundaries, period_ticks
 
     check_choice("plant", plant, LINEAR_PLANTS)
-    tilts = check_tilts_deg("peak_tilt_deg", peak_tilts_deg, vehicle)
-    if np.any(tilts <= 0):
-        raise ParameterError("peak_tilt_deg", float(tilts[tilts <= 0][0]), "peak tilts in (0, 90) deg (a path "
-                             "that moves; at 0 it is hover: fbl.analysis.penalty.el_penalty)")
+    tilts = check_peak_tilts_deg("peak_tilt_deg", peak_tilts_deg, vehicle)
     settings = LoopSettings.of(vehicle, plant_name=plant, rate=rate, plant_step=plant_step, integrator=integrator,
                                sequence=sequence, allocation=allocation, yaw_ratio=yaw_ratio)
     kp_a, kd_a = _gain_pairs(kp, kd)

@@ -148,6 +148,7 @@ def _range(name: str, r: list[float] | None) -> tuple[float, float, int] | None:
 
 def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
     """The :class:`AtlasSpec` of the parsed options (checked before any work)."""
+    from fbl.analysis.penalty import check_peak_tilts_deg
     from sweeps.atlas import check_atlas_sequence
     from sweeps.atlas_periodic import PERIODIC_GRID
     from sweeps.tilt import check_tilts
@@ -163,9 +164,7 @@ def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
                              "lemniscate)")
     if periodic:
         tilts = list(DEFAULT_PEAK_TILTS) if args.peak_tilts is None else args.peak_tilts
-        bad = [t for t in tilts if not t > 0]
-        if bad:
-            raise ParameterError("--peak-tilts", f"{bad[0]:g}", "peak tilts in (0, 90) deg (at 0 the path is hover)")
+        check_peak_tilts_deg("--peak-tilts", tilts)
     else:
         tilts = list(AtlasSpec.tilts) if args.tilts is None else args.tilts
         for name in ("processes", "chunk_pairs", "scheduler", "scheduler_file"):

@@ -95,12 +95,8 @@ def check_peak_tilts_deg(name: str, tilts: object, vehicle: Vehicle | None = Non
 
     Parameters
     ----------
-    name : str
-        The parameter's name in the message.
-    tilts : float or array_like
-        Peak tilts [deg].
-    vehicle : Vehicle, optional
-        The vehicle whose thrust limit bounds the tilts.
+    name, tilts, vehicle
+        As :func:`check_tilts_deg` takes them, ``tilts`` the peak tilts [deg].
     """
     arr = check_tilts_deg(name, tilts, vehicle)
     if np.any(arr <= 0):

@@ -53,6 +53,7 @@ from fbl.analysis.linear_engine import (
 )
 from fbl.control.feasibility import rotor_demand
 from fbl.errors import ParameterError, check_choice
+from fbl.kernels.tick_map import CENTRAL, DIVERGED, FORWARD, ORBIT, _periodic_pass
 from trajectories.reference import trajectory_name
 
 __all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries",
@@ -60,7 +61,7 @@ __all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "
            "check_flyable_tables", "growth_rates"]
 
 #: A state coordinate beyond this magnitude means the orbit diverged (rotor speeds are ~1e3 rad/s, angles O(1)).
-_DIVERGED = 1e8
+_DIVERGED = DIVERGED
 
 #: A periodic map: ``step(k, Y)`` maps the members Y (C, m, N) of C cells at tick k to tick k + 1.
 PeriodicStep = Callable[[int, np.ndarray], np.ndarray]
@@ -147,6 +148,11 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: n
         steps, one side; ``step`` then gets Y (C, N + 1, N)).
     """
     forward = check_choice("differences", differences, ("central", "forward")) == "forward"
+    compiled = getattr(step, "periodic_pass", None)
+    if compiled is not None:
+        got = compiled(y0, period, jacobians, differences)
+        if got is not None:
+            return got
     C, N = y0.shape
     idx = np.arange(N)
     M = np.broadcast_to(np.eye(N), (C, N, N)).copy()
@@ -186,6 +192,11 @@ def orbit_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> np.ndarray:
     period : int
         Ticks P.
     """
+    compiled = getattr(step, "periodic_pass", None)
+    if compiled is not None:
+        got = compiled(y0, period, None, None)
+        if got is not None:
+            return got[0]
     y = y0
     lost = np.zeros(y0.shape[0], bool)
     with np.errstate(all="ignore"):
@@ -199,8 +210,8 @@ def orbit_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> np.ndarray:
 
 
 def periodic_orbit(step: PeriodicStep, y0: np.ndarray, period: int, newton_steps: int = 8,
-                   tol: float = NEWTON_TOL, restrict: Callable[[np.ndarray], PeriodicStep] | None = None
-                   ) -> PeriodicOrbits:
+                   tol: float = NEWTON_TOL, restrict: Callable[[np.ndarray], PeriodicStep] | None = None,
+                   differences: str = "central") -> PeriodicOrbits:
     """Newton's method on ``Phi(y) = y`` for C cells at once, the monodromy matrix as Phi's Jacobian.
 
     Cells whose relative residual is below ``tol`` stop; the others take ``y -= (M - I)^-1 (Phi(y) - y)``.  The
@@ -221,6 +232,8 @@ def periodic_orbit(step: PeriodicStep, y0: np.ndarray, period: int, newton_steps
     restrict : callable, optional
         ``restrict(cells)``: ``step`` for a subset of the cells (indices), so that converged cells stop costing
         ticks; without it every cell is evaluated until all have converged.
+    differences : str, default "central"
+        The monodromy's stencil, as :func:`monodromy_pass`.
     """
     period = int(period)
     if period < 1:
@@ -233,7 +246,7 @@ def periodic_orbit(step: PeriodicStep, y0: np.ndarray, period: int, newton_steps
     for it in range(newton_steps + 1):
         sub = step if (restrict is None or live.size == C) else restrict(live)
         ev = live if restrict is not None else np.arange(C)
-        phi, M_ev = monodromy_pass(sub, y[ev], period)
+        phi, M_ev = monodromy_pass(sub, y[ev], period, differences=differences)
         with np.errstate(all="ignore"):
             r_ev = relative_residual(phi, y[ev])
         upd = np.isin(ev, live)
@@ -273,6 +286,9 @@ class PeriodicLoop:
         self.N = settings.dim()
         self._tick: BatchTick | None = None
         self._m = 0
+        self._tables: np.ndarray | None = None
+        self._kernel: tuple | None = None  # the compiled tick map's bundles (:meth:`periodic_pass`), () for none
+        self._group64 = np.ascontiguousarray(self.group, dtype=np.int64)
 
     def restrict(self, cells: np.ndarray) -> PeriodicLoop:
         """The same loop for ``cells`` only.
@@ -293,6 +309,41 @@ class PeriodicLoop:
         rows = self.tables[self.group[rep], 0]
         return BatchTick(self.settings, rows, rows, [comps[0]] if same else [comps[i] for i in rep], self.kp[rep],
                           self.ki[rep], self.kd[rep], self.kp_pos[rep], self.kd_pos[rep])
+
+    def periodic_pass(self, y0: np.ndarray, period: int, jacobians: np.ndarray | None = None,
+                      differences: str | None = "central") -> tuple[np.ndarray, np.ndarray] | None:
+        """One period of every cell from ``y0`` (C, N) in one compiled call
+        (:func:`fbl.kernels.tick_map._periodic_pass`): ``(Phi(y0), M)`` as :func:`monodromy_pass` gives them
+        (``differences`` None: the nominal members only, as :func:`orbit_pass`, M None); None where a cell's
+        compensation is a user callable (the tick is then Python's, :meth:`__call__`).
+
+        Parameters
+        ----------
+        y0 : ndarray, shape (C, N)
+            Start points, one per cell.
+        period : int
+            Ticks P (at most the tables' length).
+        jacobians : ndarray, shape (C, P, N, N), optional
+            Filled with every tick's Jacobian (C-contiguous float).
+        differences : {"central", "forward"} or None
+            The stencil.
+        """
+        if self._kernel is None:
+            self._kernel = self._build(1).kernel_bundles() or ()
+        if not self._kernel:
+            return None
+        C, N = y0.shape
+        stencil = ORBIT if differences is None else (CENTRAL if differences == "central" else FORWARD)
+        if self._tables is None or self._tables.shape[1] != period + 1:
+            self._tables = np.ascontiguousarray(self.tables[:, :period + 1], dtype=float)
+        jac = np.empty((0, 0, 0, 0)) if jacobians is None else jacobians
+        if jac.size and not (jac.shape == (C, period, N, N) and jac.flags.c_contiguous and jac.flags.writeable):
+            raise ParameterError("jacobians", jac.shape, f"a writable C-contiguous array of shape {(C, period, N, N)}")
+        phi = np.empty((C, N))
+        M = np.empty((C, N, N) if stencil != ORBIT else (0, 0, 0))
+        _periodic_pass(np.ascontiguousarray(y0, dtype=float), self._tables, self._group64, stencil, jac, M, phi,
+                       *self._kernel)
+        return phi, (M if stencil != ORBIT else None)
 
     def __call__(self, k: int, Y: np.ndarray) -> np.ndarray:
         C, m, N = Y.shape
@@ -687,7 +738,7 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
     st.row = np.arange(C)  # each cell's row in the model
     live = np.flatnonzero(fin)
     left = [_settle_diverged(flat, idx, np.flatnonzero(~fin), st, floor, ceiling, rtol, newton_steps, orbit_tol,
-                             out)]
+                             out, differences)]
     for stage in range(max_stages):
         if not live.size:
             break
@@ -713,15 +764,17 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
 
 
 def _settle_diverged(flat: _Flat, idx: np.ndarray, cells: np.ndarray, st: _SearchState, floor: np.ndarray,
-                     ceiling: np.ndarray, rtol: float, newton_steps: int, orbit_tol: float, out: _Out) -> np.ndarray:
+                     ceiling: np.ndarray, rtol: float, newton_steps: int, orbit_tol: float, out: _Out,
+                     differences: str) -> np.ndarray:
     """Cells ``cells`` whose first model left the numbers (so violently unstable at K_0 that one period from the
-    flatness guess overflows: E-L at high K_p and low K_d): their orbit at the floor, where an unstable one (or none
-    found) settles "no stable K_i" at once; returns the cells stable at the floor, for the other method."""
+    flatness guess overflows: E-L at high K_p and low K_d): their orbit at the floor (the search's stencil), where
+    an unstable one (or none found) settles "no stable K_i" at once; returns the cells stable at the floor, for the
+    other method."""
     if not cells.size:
         return cells
     loop = flat.loop(idx[cells], floor[cells])
     orb = periodic_orbit(loop, flat.guess[idx[cells]].copy(), flat.period, newton_steps, orbit_tol,
-                         restrict=loop.restrict)
+                         restrict=loop.restrict, differences=differences)
     out.orbits += cells.size
     found = orb.residual < orbit_tol
     np.add.at(out.lost, idx[cells[~found]], 1)

@@ -43,6 +43,7 @@ from fbl.control.controller import Controller, Gains, check_yaw_ratio, yaw_scale
 from fbl.dynamics import kinematics as kin
 from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_choice
+from fbl.kernels.handover import ActuatorConstants, KernelGains, PlantModel, RotorConfig, TickConfig
 from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, Q_P, Q_P_DOT, REF_P, REF_PSI, REF_PSI_DDOT, REF_PSI_DOT, REF_V
 from fbl.sim.closed_loop import initial_state
 from fbl.sim.setup import FlightSetup
@@ -395,9 +396,31 @@ class BatchTick:
         self.h = self.controller.period
         self.n = s.vehicle.n_rotors
         self.rotors = s.rotor_states
+        self._settings, self._cv = s, cv
         self.ref0 = Reference.from_packed(refs0)
         self.frame0 = self._frame(refs0)
         self.frame1 = self._frame(refs1)
+
+    def kernel_bundles(self) -> tuple | None:
+        """``(gains, vehicle, tick, rotors, plant)``: this batch as the compiled tick map takes it
+        (:func:`fbl.kernels.tick_map._periodic_pass`, the same kernels in the same order as :meth:`__call__`: the
+        same numbers, bit for bit, ``tests/analysis/test_floquet.py``); None where a member's compensation is a user
+        callable (only the Python composition of :meth:`__call__` can tick it)."""
+        ctrl = self.controller
+        if np.any(ctrl.compensation_ids < 0):
+            return None
+        s, cv = self._settings, self._cv
+        loop = self.plant.fused_loop(self.h)
+        ks = ctrl.kernel_state()
+        if loop.rotors is None:
+            rot = RotorConfig(False, np.eye(3), 1.0, 0.0, True)  # unused by the kernel
+        else:
+            Ja, tau_r, u_max, ideal = loop.rotors
+            rot = RotorConfig(True, np.array(Ja, dtype=float, order="C"), float(tau_r), float(u_max), bool(ideal))
+        tick = TickConfig(float(self.h), int(loop.substeps), ks.lo, ks.hi, ks.limit, ActuatorConstants(*ks.actuator),
+                          cv.kernel_arrays())
+        return (KernelGains(*ks.gains, ctrl.compensation_ids), s.vehicle.kernel_arrays(), tick, rot,
+                PlantModel(int(loop.method), int(loop.model), kin.axes(s.sequence)))
 
     @staticmethod
     def _frame(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

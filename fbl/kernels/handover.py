@@ -12,7 +12,8 @@ and an ``IntEnum`` member as its integer, so the kernels read ``cfg.h`` and ``St
 * :class:`MethodId`: the fixed-step integrators (indices into :data:`fbl.kernels.integrate.INTEGRATORS`);
 * :class:`EarlyConstants`, :class:`ActuatorConstants`, :class:`LoopConfig`, :class:`KernelGains`,
   :class:`LoopState`, :class:`PlantModel`, :class:`RotorConfig`, :class:`LoopOutputs`, :class:`MujocoOutputs`,
-  :class:`MujocoHandover`, :class:`FlightShare`: the fused loops' arguments.
+  :class:`MujocoHandover`, :class:`FlightShare`: the fused loops' arguments; :class:`TickConfig`: the tick map's
+  (:mod:`fbl.kernels.tick_map`).
 
 A kernel that Python calls takes these bundles (and :class:`fbl.kernels.layout.VehicleArrays`), at most 12
 positional arguments (tests/test_kernel_arity.py); kernels called only from other kernels may take their fields
@@ -26,8 +27,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fbl.kernels.layout import VehicleArrays
+
 __all__ = ["Status", "ModelId", "MethodId", "EarlyConstants", "ActuatorConstants", "LoopConfig", "KernelGains",
-           "LoopState", "PlantModel", "RotorConfig", "LoopOutputs", "MujocoOutputs", "MujocoHandover", "FlightShare"]
+           "LoopState", "PlantModel", "RotorConfig", "TickConfig", "LoopOutputs", "MujocoOutputs", "MujocoHandover",
+           "FlightShare"]
 
 
 class Status(IntEnum):
@@ -215,6 +219,18 @@ class RotorConfig(NamedTuple):
     tau_r: float  #: [s] rotor servo time constant
     u_max: float  #: [N m] servo torque limit (0: none)
     ideal: bool  #: ideal motor (thrust of the commanded speed)
+
+
+class TickConfig(NamedTuple):
+    """The controller's scalars of one tick of the tick map (:mod:`fbl.kernels.tick_map`)."""
+
+    h: float  #: [s] control period
+    substeps: int  #: plant steps per control period
+    lo: float  #: [rad/s] rotor speed limits ...
+    hi: float
+    limit: bool  #: ... and whether they apply
+    actuator: ActuatorConstants  #: the allocation constants
+    vehicle: VehicleArrays  #: the controller's model of the vehicle (the plant's may differ)
 
 
 class LoopOutputs(NamedTuple):

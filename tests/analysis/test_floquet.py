@@ -303,3 +303,68 @@ def test_a_newton_step_is_skipped_only_for_the_cells_whose_monodromy_minus_one_c
     for c in (0, 3):
         np.testing.assert_allclose((M[c] - np.eye(5)) @ d[c], r[c], rtol=1e-10, atol=1e-12)
     assert np.all(d[1] == 0.0) and np.all(d[2] == 0.0)
+
+
+PASS_CASES = [("paper-x", "analytic", "auto", 1.0, False, 1000, 0.021),
+              ("x500", "analytic-rotors", "auto", 0.5, False, 2000, 0.084),
+              ("crazyflie", "analytic-rotors", "static", 1.0, True, 1000, 0.01),
+              ("paper-x", "analytic-rotors", "reaction", 1.0, True, 1000, 0.021)]
+
+
+@pytest.mark.parametrize(("vehicle", "plant", "allocation", "yaw_ratio", "mismatch", "P", "amplitude"), PASS_CASES)
+def test_the_compiled_pass_over_a_period_is_the_tick_by_tick_composition_bit_for_bit(vehicle, plant, allocation,
+                                                                                        yaw_ratio, mismatch, P,
+                                                                                        amplitude):
+    """The compiled pass (fbl.kernels.tick_map) runs the controller's and the plant's kernels in the order
+    BatchTick composes them tick by tick: the same state after a period, the same tick Jacobians and monodromy
+    (forward and central stencils) and the same nominal orbit pass, to the last bit, for both plants, the
+    allocations, a yaw ratio and a controller whose vehicle model is not the plant's (20 % heavier)."""
+    from fbl.analysis import floquet as fq
+
+    v = preset(vehicle)
+    cv = v.replace(mass=1.2 * v.mass) if mismatch else None
+    s = LoopSettings.of(v, controller_vehicle=cv, plant_name=plant, allocation=allocation, yaw_ratio=yaw_ratio)
+    kp, kd = (400.0, 40.0) if vehicle == "paper-x" else (150.0, 25.0)
+    groups = [Group(_figure_eight(P, amplitude), c, np.array([kp, 0.7 * kp]), np.array([kd, 1.3 * kd]))
+              for c in ("el", "cel")]
+    flat = fq._flat(s, groups, P)
+    idx = np.arange(flat.kp.size)
+    loop = flat.loop(idx, 0.4 * flat.kp * flat.kd)
+    y0 = flat.guess + 1e-3 * np.random.default_rng(1).normal(size=flat.guess.shape) * np.maximum(
+        np.abs(flat.guess), 1.0)
+    N = y0.shape[1]
+    for differences in ("forward", "central"):
+        J_c, J_p = np.empty((idx.size, P, N, N)), np.empty((idx.size, P, N, N))
+        phi_c, M_c = loop.periodic_pass(y0, P, J_c, differences)
+        python = fq.PeriodicLoop(s, flat.tables, flat.group, flat.comps, flat.kp, flat.kd, loop.ki, flat.kpp,
+                                 flat.kdp)
+        python.periodic_pass = None  # the generic engine ticks it through __call__
+        phi_p, M_p = monodromy_pass(python, y0, P, J_p, differences)
+        assert np.isfinite(M_p).all() and np.abs(M_p - np.eye(N)).max() > 1e-3
+        np.testing.assert_array_equal(phi_c, phi_p)
+        np.testing.assert_array_equal(J_c, J_p)
+        np.testing.assert_array_equal(M_c, M_p)
+    np.testing.assert_array_equal(loop.periodic_pass(y0, P, None, None)[0], fq.orbit_pass(python, y0, P))
+
+
+def test_a_user_compensation_is_ticked_by_the_python_composition():
+    """The compiled pass runs the built-in compensations only: a loop with a user callable gives None there and
+    the engine ticks it tick by tick: the monodromy of the built-in it copies, to the rounding of two float paths
+    through finite differences of step 1e-6 over 1 000 ticks (measured 9e-9 of the largest entry)."""
+    from fbl.analysis import floquet as fq
+    from fbl.control.compensation import COMPENSATIONS
+
+    cel = COMPENSATIONS["cel"]
+
+    def my_cel(ctx, v):
+        return cel(ctx, v)
+
+    s = LoopSettings.of(preset("paper-x"), plant_name="analytic")
+    P = 1000
+    groups = [Group(_figure_eight(P, 0.021), c, np.array([400.0]), np.array([40.0])) for c in ("cel", my_cel)]
+    flat = fq._flat(s, groups, P)
+    loop = flat.loop(np.arange(2), np.full(2, 8000.0))
+    assert loop.restrict(np.array([1])).periodic_pass(flat.guess[1:], P) is None
+    phi, M = monodromy_pass(loop, flat.guess, P)
+    np.testing.assert_allclose(M[1], M[0], rtol=0, atol=1e-7 * np.abs(M[0]).max())
+    assert np.abs(M[0] - np.eye(M.shape[1])).max() > 1e-3

@@ -1,0 +1,198 @@
+"""The sampled closed loop's tick map in the linear engines' coordinates, and passes of it along a reference.
+
+One control tick of controller + analytic plant (with or without rotor states) for one member, from the tick-map
+coordinates ``y`` at the start of a tick to those at its end (:class:`fbl.analysis.linear_engine.BatchTick` names
+them: position and velocity errors in the reference's heading frame, eta with ``eta_2 - psi_ref``, the integral
+state xi, the controller's previous rotor speeds and, with rotor states, the actual ones):
+
+    y  -> q, xi, w_prev, w_act  (the frame of the tick's first reference row)
+       -> plant state x (eqs. 9-10), the controller's tick (:func:`fbl.kernels.control._control_k`)
+       -> the plant over the tick (:func:`fbl.kernels.integrate._advance_into_k` or
+          :func:`fbl.kernels.rotors._advance_rotor_k`)
+       -> q, xi, w, w_act -> y  (the frame of the tick's last reference row).
+
+The kernels the step-by-step controller and plants run, in the same order: the same numbers as the Python
+composition of :class:`fbl.control.controller.Controller` and the plants up to the rounding of the frame rotations.
+
+:func:`_periodic_pass` takes cells through P ticks of a periodic reference in one call (the Floquet engine's passes,
+:mod:`fbl.analysis.floquet`): the nominal member alone, or with its forward or central finite-difference stencil at
+every tick, the tick Jacobians ``J_k`` (kept where asked) and their product, the monodromy ``M = J_{P-1} ... J_0``.
+The Python composition (:meth:`fbl.analysis.linear_engine.BatchTick.__call__`) ticks one batch per call: the
+relative-equilibrium engine's single Jacobian per cell, and the same numbers (``tests/analysis/test_floquet.py``
+checks them bit for bit); the pass saves its per-tick overhead over the thousands of ticks of a period.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fbl.kernels.algebra import _m3
+from fbl.kernels.control import _control_k
+from fbl.kernels.dynamics import _from_generalized_t, _to_generalized_t
+from fbl.kernels.euler import _wrap_k
+from fbl.kernels.handover import KernelGains, PlantModel, RotorConfig, TickConfig
+from fbl.kernels.integrate import _advance_into_k
+from fbl.kernels.layout import Q_ETA0, REF_P0, REF_PSI, REF_V0, STATE_SIZE, VehicleArrays
+from fbl.kernels.rotors import _advance_rotor_k
+
+__all__ = ["ORBIT", "FORWARD", "CENTRAL", "FD_EPS", "DIVERGED"]
+
+#: :func:`_periodic_pass`'s stencils: the nominal member only, forward differences (N + 1 members), central (2 N + 1)
+ORBIT, FORWARD, CENTRAL = 0, 1, 2
+
+#: The finite-difference step of coordinate j at y: ``FD_EPS max(|y_j|, 1)``.
+FD_EPS = 1e-6
+
+#: A coordinate beyond this magnitude means the member diverged (rotor speeds are ~1e3 rad/s, angles O(1)).
+DIVERGED = 1e8
+
+
+@njit(cache=True, error_model="numpy")
+def _tick_k(y: np.ndarray, out: np.ndarray, ref0: np.ndarray, ref1: np.ndarray, kp, ki, kd, kp_pos, kd_pos,
+            comp: int, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig, method: int, model: int, axt,
+            q: np.ndarray, x: np.ndarray, xi: np.ndarray, lw: np.ndarray, w: np.ndarray, e: np.ndarray,
+            v: np.ndarray, kbuf: np.ndarray, xs: np.ndarray, w_sim: np.ndarray) -> None:
+    """One tick of one member: ``out`` (N,) the tick-map coordinates at the tick's end of ``y`` (N,) at its start,
+    the reference rows ``ref0``, ``ref1`` (18,) at the two ends; gains per axis (3,), the compensation code;
+    ``q`` (12,), ``x`` (12 [+ n],), ``xi`` (3,), ``lw``, ``w`` (n,), ``e``, ``v`` (3,), ``kbuf`` (4, 13 + n),
+    ``xs`` (12 + n,), ``w_sim`` (n,) scratch; ``veh`` the plant's vehicle, ``tick.vehicle`` the controller's."""
+    n = lw.shape[0]
+    dirs = veh.dirs
+    # the state in the frame of ref0: p = p_r + R_z(psi) y_p, p_dot = v_r + R_z(psi) y_v, eta_2 + psi
+    c, s = np.cos(ref0[REF_PSI]), np.sin(ref0[REF_PSI])
+    for o, r in ((0, REF_P0), (3, REF_V0)):
+        q[o] = ref0[r] + (c * y[o] - s * y[o + 1])
+        q[o + 1] = ref0[r + 1] + (s * y[o] + c * y[o + 1])
+        q[o + 2] = ref0[r + 2] + y[o + 2]
+    for i in range(6, STATE_SIZE):
+        q[i] = y[i]
+    q[Q_ETA0 + 2] += ref0[REF_PSI]
+    for i in range(3):
+        xi[i] = y[12 + i]
+    for i in range(n):
+        lw[i] = y[15 + i]
+    # the plant reset at q (its N-E state, eqs. 9-10), the rotors at their actual speeds
+    x0 = _from_generalized_t(model, q, axt)
+    for i in range(STATE_SIZE):
+        x[i] = x0[i]
+    if rot.rotors:
+        for i in range(n):
+            x[STATE_SIZE + i] = y[15 + n + i] * dirs[i]
+    # the controller's tick (advances xi and lw) and the plant through it, the command held
+    cv = tick.vehicle
+    _control_k(q, ref0, kp, ki, kd, kp_pos, kd_pos, xi, lw, comp, tick.h, cv.mass, cv.gravity, cv.J, cv.A_pinv,
+               cv.j_r, cv.dirs, axt, tick.lo, tick.hi, tick.limit, tick.actuator, w, e, v)
+    hs = tick.h / tick.substeps
+    if rot.rotors:
+        _advance_rotor_k(method, x, w, hs, tick.substeps, rot.ideal, veh.mass, veh.gravity, _m3(veh.J), _m3(rot.Ja),
+                         veh.A, veh.j_r, dirs, rot.tau_r, rot.u_max, axt, kbuf, xs, w_sim)
+    else:
+        _advance_into_k(method, model, x, w, hs, tick.substeps, veh.mass, veh.gravity, veh.J, veh.A, veh.j_r, dirs,
+                        axt)
+    # observed, in the frame of ref1
+    q1 = _to_generalized_t(model, x, axt)
+    c, s = np.cos(ref1[REF_PSI]), np.sin(ref1[REF_PSI])
+    for o, r in ((0, REF_P0), (3, REF_V0)):
+        d0, d1, d2 = q1[o] - ref1[r], q1[o + 1] - ref1[r + 1], q1[o + 2] - ref1[r + 2]
+        out[o] = c * d0 + s * d1
+        out[o + 1] = -s * d0 + c * d1
+        out[o + 2] = d2
+    for i in range(6, STATE_SIZE):
+        out[i] = q1[i]
+    out[Q_ETA0 + 2] = _wrap_k(q1[Q_ETA0 + 2] - ref1[REF_PSI])
+    for i in range(3):
+        out[12 + i] = xi[i]
+    for i in range(n):
+        out[15 + i] = lw[i]
+    if rot.rotors:
+        for i in range(n):
+            out[15 + n + i] = x[STATE_SIZE + i] * dirs[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _scratch(n: int, rotors: bool):
+    """The scratch arrays of :func:`_tick_k` for a vehicle of n rotors."""
+    m = STATE_SIZE + (n if rotors else 0)
+    return (np.empty(STATE_SIZE), np.empty(m), np.empty(3), np.empty(n), np.empty(n),
+            np.empty(3), np.empty(3), np.zeros((4, STATE_SIZE + n + 1)), np.empty(STATE_SIZE + n), np.empty(n))
+
+
+@njit(cache=True, error_model="numpy")
+def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, jac: np.ndarray,
+               M_out: np.ndarray, phi_out: np.ndarray, gains: KernelGains, veh: VehicleArrays, tick: TickConfig,
+               rot: RotorConfig, method: int, model: int, axt) -> None:
+    """:func:`_periodic_pass` for cell c."""
+    N = y0.shape[1]
+    P = tables.shape[1] - 1
+    g = group[c]
+    keep = jac.shape[0] > 0
+    kp, ki, kd, kpp, kdp, comp = gains.kp[c], gains.ki[c], gains.kd[c], gains.kp_pos[c], gains.kd_pos[c], gains.comp[c]
+    q, x, xi, lw, w, e, v, kbuf, xs, w_sim = _scratch(veh.dirs.shape[0], rot.rotors)
+    y = y0[c].copy()
+    yt = np.empty(N)
+    F0 = np.empty(N)
+    Fp = np.empty(N)
+    Fm = np.empty(N)
+    Yp = np.empty(N)
+    J = np.empty((N, N))
+    M = np.eye(N)
+    lost = False
+    for k in range(P):
+        r0, r1 = tables[g, k], tables[g, k + 1]
+        for j in range(N):
+            if not (abs(y[j]) <= DIVERGED):  # NaN or beyond: ticked from y0 from here on (the plant refuses NaN)
+                lost = True
+        for j in range(N):
+            yt[j] = y0[c, j] if lost else y[j]
+        _tick_k(yt, F0, r0, r1, kp, ki, kd, kpp, kdp, comp, veh, tick, rot, method, model, axt, q, x, xi, lw, w, e,
+                v, kbuf, xs, w_sim)
+        if stencil != ORBIT:
+            for j in range(N):
+                eps = FD_EPS * max(abs(yt[j]), 1.0)
+                for i in range(N):
+                    Yp[i] = yt[i]
+                Yp[j] = yt[j] + eps
+                _tick_k(Yp, Fp, r0, r1, kp, ki, kd, kpp, kdp, comp, veh, tick, rot, method, model, axt, q, x, xi,
+                        lw, w, e, v, kbuf, xs, w_sim)
+                if stencil == CENTRAL:
+                    Yp[j] = yt[j] - eps
+                    _tick_k(Yp, Fm, r0, r1, kp, ki, kd, kpp, kdp, comp, veh, tick, rot, method, model, axt, q, x,
+                            xi, lw, w, e, v, kbuf, xs, w_sim)
+                    for i in range(N):
+                        J[i, j] = (Fp[i] - Fm[i]) / (2.0 * eps)
+                else:
+                    for i in range(N):
+                        J[i, j] = (Fp[i] - F0[i]) / eps
+            if keep:
+                jac[c, k] = J
+            M = J @ M
+        for j in range(N):
+            y[j] = F0[j]
+    for j in range(N):
+        if not np.isfinite(y[j]):
+            lost = True
+    if lost:
+        y[:] = np.nan
+        M[:] = np.nan
+    phi_out[c] = y
+    if stencil != ORBIT:
+        M_out[c] = M
+
+
+@njit(cache=True, error_model="numpy")
+def _periodic_pass(y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, jac: np.ndarray,
+                   M_out: np.ndarray, phi_out: np.ndarray, gains: KernelGains, veh: VehicleArrays, tick: TickConfig,
+                   rot: RotorConfig, plant: PlantModel) -> None:
+    """One period of C cells from ``y0`` (C, N), one after the other (the atlas runs chunks of cells on processes):
+    ``phi_out`` (C, N) the state after
+    P = ``tables.shape[1] - 1`` ticks (NaN where it diverged), cell c ticking from row k to row k + 1 of
+    ``tables[group[c]]`` (G, P + 1, 18) at tick k; with ``stencil`` :data:`FORWARD` or :data:`CENTRAL` also the
+    monodromy ``M_out`` (C, N, N) and, where ``jac`` is (C, P, N, N) (not (0, 0, 0, 0)), every tick's Jacobian.
+    ``gains`` (:class:`~fbl.kernels.handover.KernelGains`, each (C, 3)) per cell; the vehicle ``veh``, the controller's
+    scalars ``tick`` (:class:`~fbl.kernels.handover.TickConfig`), the rotor physics ``rot`` and the plant's
+    integrator, model and axes ``plant``."""
+    method, model = plant.method, plant.model
+    axt = (plant.ax[0], plant.ax[1], plant.ax[2])
+    for c in range(y0.shape[0]):
+        _pass_cell(c, y0, tables, group, stencil, jac, M_out, phi_out, gains, veh, tick, rot, method, model, axt)

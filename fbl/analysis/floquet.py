@@ -53,7 +53,8 @@ from fbl.analysis.linear_engine import (
 )
 from fbl.control.feasibility import rotor_demand
 from fbl.errors import ParameterError, check_choice
-from fbl.kernels.tick_map import CENTRAL, DIVERGED, FORWARD, ORBIT, _periodic_pass
+from fbl.kernels.handover import PassOutputs
+from fbl.kernels.tick_map import CENTRAL, DIVERGED, FORWARD, ORBIT, _model_monodromy, _periodic_pass
 from trajectories.reference import trajectory_name
 
 __all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries",
@@ -127,7 +128,7 @@ def newton_steps_of(M: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: np.ndarray | None = None,
-                   differences: str = "central") -> tuple[np.ndarray, np.ndarray]:
+                   differences: str = "central", rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One period from ``y0`` (C, N): ``(Phi(y0), M)``, the state after P ticks and the monodromy along the way.
 
     Each tick evaluates the nominal member and its central-difference stencil (2 N + 1 members per cell) in one
@@ -141,19 +142,23 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: n
         Start points.
     period : int
         Ticks P.
-    jacobians : ndarray, shape (C, P, N, N), optional
-        Filled with every tick's Jacobian ``J_k`` along the way (:class:`OrbitLinearization`).
+    jacobians : ndarray, shape (R, P, N, N), optional
+        Filled with every tick's Jacobian ``J_k`` along the way (:class:`OrbitLinearization`), cell c's in row
+        ``rows[c]`` (default: row c).
     differences : str, default "central"
         ``"central"`` (2 N + 1 members per cell, the engine's stencil) or ``"forward"`` (N + 1 members: the same
         steps, one side; ``step`` then gets Y (C, N + 1, N)).
+    rows : ndarray of int, shape (C,), optional
+        The cells' rows of ``jacobians``.
     """
     forward = check_choice("differences", differences, ("central", "forward")) == "forward"
     compiled = getattr(step, "periodic_pass", None)
     if compiled is not None:
-        got = compiled(y0, period, jacobians, differences)
+        got = compiled(y0, period, jacobians, differences, rows)
         if got is not None:
             return got
     C, N = y0.shape
+    rows = np.arange(C) if rows is None else np.asarray(rows)
     idx = np.arange(N)
     M = np.broadcast_to(np.eye(N), (C, N, N)).copy()
     y = y0
@@ -172,7 +177,7 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: n
                 F = step(k, np.concatenate([stencil_points(y_t), y_t[:, None, :]], axis=1))
                 J = stencil_jacobians(F[:, :-1], y_t)
             if jacobians is not None:
-                jacobians[:, k] = J
+                jacobians[rows, k] = J
             M = J @ M
             y = F[:, -1]
     lost |= ~np.all(np.isfinite(y), axis=1)
@@ -311,7 +316,8 @@ class PeriodicLoop:
                           self.ki[rep], self.kd[rep], self.kp_pos[rep], self.kd_pos[rep])
 
     def periodic_pass(self, y0: np.ndarray, period: int, jacobians: np.ndarray | None = None,
-                      differences: str | None = "central") -> tuple[np.ndarray, np.ndarray] | None:
+                      differences: str | None = "central", rows: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray] | None:
         """One period of every cell from ``y0`` (C, N) in one compiled call
         (:func:`fbl.kernels.tick_map._periodic_pass`): ``(Phi(y0), M)`` as :func:`monodromy_pass` gives them
         (``differences`` None: the nominal members only, as :func:`orbit_pass`, M None); None where a cell's
@@ -323,10 +329,12 @@ class PeriodicLoop:
             Start points, one per cell.
         period : int
             Ticks P (at most the tables' length).
-        jacobians : ndarray, shape (C, P, N, N), optional
-            Filled with every tick's Jacobian (C-contiguous float).
+        jacobians : ndarray, shape (R, P, N, N), optional
+            Filled with every tick's Jacobian (C-contiguous float), cell c's in row ``rows[c]``.
         differences : {"central", "forward"} or None
             The stencil.
+        rows : ndarray of int, shape (C,), optional
+            Each cell's row of ``jacobians`` (default ``0 .. C - 1``).
         """
         if self._kernel is None:
             self._kernel = self._build(1).kernel_bundles() or ()
@@ -336,13 +344,16 @@ class PeriodicLoop:
         stencil = ORBIT if differences is None else (CENTRAL if differences == "central" else FORWARD)
         if self._tables is None or self._tables.shape[1] != period + 1:
             self._tables = np.ascontiguousarray(self.tables[:, :period + 1], dtype=float)
-        jac = np.empty((0, 0, 0, 0)) if jacobians is None else jacobians
-        if jac.size and not (jac.shape == (C, period, N, N) and jac.flags.c_contiguous and jac.flags.writeable):
-            raise ParameterError("jacobians", jac.shape, f"a writable C-contiguous array of shape {(C, period, N, N)}")
+        jac = _NO_JACOBIANS if jacobians is None else jacobians
+        rows = np.arange(C) if rows is None else np.asarray(rows, dtype=np.int64)
+        if jac.size and not (jac.shape[1:] == (period, N, N) and jac.flags.c_contiguous and jac.flags.writeable
+                             and rows.shape == (C,) and np.all((rows >= 0) & (rows < jac.shape[0]))):
+            raise ParameterError("jacobians", jac.shape, f"a writable C-contiguous array of shape (R, {period}, {N}, "
+                                 f"{N}) with a row for each of the {C} cells")
         phi = np.empty((C, N))
         M = np.empty((C, N, N) if stencil != ORBIT else (0, 0, 0))
-        _periodic_pass(np.ascontiguousarray(y0, dtype=float), self._tables, self._group64, stencil, jac, M, phi,
-                       *self._kernel)
+        _periodic_pass(np.ascontiguousarray(y0, dtype=float), self._tables, self._group64, stencil,
+                       PassOutputs(phi, M, jac, rows), *self._kernel)
         return phi, (M if stencil != ORBIT else None)
 
     def __call__(self, k: int, Y: np.ndarray) -> np.ndarray:
@@ -402,6 +413,9 @@ XI = slice(12, 15)
 #: Ticks between rescalings of a product of tick Jacobians (a far unstable K_i would overflow it).
 _RESCALE = 32
 
+#: No tick Jacobians (the compiled kernels' empty array).
+_NO_JACOBIANS = np.empty((0, 0, 0, 0))
+
 
 class OrbitLinearization:
     """The tick Jacobians of C cells along their periodic orbits at ``ki_ref``, and the monodromy they give at any K_i.
@@ -439,17 +453,15 @@ class OrbitLinearization:
 
     def __init__(self, jacobians: np.ndarray, ki_ref: np.ndarray,
                  secant: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-        self.J = jacobians
+        self.J = np.ascontiguousarray(jacobians, dtype=float)
         self.ki_ref = np.asarray(ki_ref, dtype=float)
-        self.Z = np.ascontiguousarray(jacobians[..., XI])
-        self.Z[:, :, XI, :] = 0.0
         self.secant = None
         if secant is not None:
             J_b, ki_b = secant
             ki_b = np.asarray(ki_b, dtype=float)
             has = np.isfinite(ki_b) & (np.abs(ki_b / self.ki_ref - 1.0) > 1e-9)
             if has.any():
-                self.secant = (J_b, np.where(has, ki_b, np.nan))
+                self.secant = (np.ascontiguousarray(J_b, dtype=float), np.where(has, ki_b, np.nan))
         self.evaluations = 0
 
     def _at(self, k: int, cells: np.ndarray | None, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -479,7 +491,9 @@ class OrbitLinearization:
         """
         Jk, r = self._at(k, None, np.asarray(ki, dtype=float))
         X = self.J[:, k, XI, :]
-        return Jk + r[:, None, None] * (self.Z[:, k] @ X)
+        Z = self.J[:, k, :, XI].copy()
+        Z[:, XI, :] = 0.0  # xi's own rows [h de/dq, I, 0] do not move with K_i
+        return Jk + r[:, None, None] * (Z @ X)
 
     def monodromy(self, cells: np.ndarray, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(M, log_scale)``: the model's monodromy at ``ki`` for ``cells`` (indices, repeats allowed) as
@@ -492,27 +506,23 @@ class OrbitLinearization:
         ki : ndarray, shape (m,)
             K_i [1/s^3] per entry.
         """
-        cells = np.asarray(cells)
+        cells = np.asarray(cells, dtype=np.int64)
         ki = np.asarray(ki, dtype=float)
-        m, P, N = cells.size, self.J.shape[1], self.J.shape[2]
-        whole = m == self.J.shape[0] and np.array_equal(cells, np.arange(m))
-        sel = None if whole else cells
-        M = np.broadcast_to(np.eye(N), (m, N, N)).copy()
-        log_scale = np.zeros(m)
+        m, N = cells.size, self.J.shape[2]
+        ref = self.ki_ref[cells]
+        r = ki / ref - 1.0
+        t = np.zeros(m)
+        Jb = _NO_JACOBIANS
+        if self.secant is not None:
+            Jb, ki_b = self.secant
+            kb = ki_b[cells]
+            sec = np.isfinite(kb)
+            t = np.where(sec, (ki - ref) / np.where(sec, kb - ref, 1.0), 0.0)
+            r = np.where(sec, 0.0, r)
+        M = np.empty((m, N, N))
+        log_scale = np.empty(m)
         self.evaluations += m
-        with np.errstate(all="ignore"):
-            for k in range(P):
-                Jk, r = self._at(k, sel, ki)
-                X = self.J[:, k, XI, :] if whole else self.J[cells, k, XI, :]
-                Zk = self.Z[:, k] if whole else self.Z[cells, k]
-                T = X @ M
-                M = Jk @ M
-                M += r[:, None, None] * (Zk @ T)
-                if k % _RESCALE == _RESCALE - 1 or k == P - 1:
-                    sc = np.max(np.abs(M), axis=(1, 2))
-                    sc = np.where(np.isfinite(sc) & (sc > 0), sc, 1.0)
-                    M /= sc[:, None, None]
-                    log_scale += np.log(sc)
+        _model_monodromy(self.J, Jb, cells, t, r, M, log_scale, _RESCALE)
         return M, log_scale
 
     def log_rho(self, cells: np.ndarray, ki: np.ndarray) -> np.ndarray:
@@ -686,16 +696,13 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
             waiting = bool(np.any(live & has & ~ready)) and it < rounds - 1
             sten = np.flatnonzero(live & (~has | (ready & ~waiting)))
             if sten.size:
-                whole = sten.size == C
-                Js = J if whole else np.empty((sten.size, P, N, N))
-                phi, M = monodromy_pass(flat.loop(idx[sten], ki[sten]), y[sten], P, Js, differences)
+                # each cell's tick Jacobians straight into its row of J (a cell not yet on its orbit is written
+                # over by its next pass; one whose orbit is not found is not read)
+                phi, M = monodromy_pass(flat.loop(idx[sten], ki[sten]), y[sten], P, J, differences, rows=sten)
                 r = relative_residual(phi, y[sten])
                 res[sten] = r
                 fin = np.all(np.isfinite(M), axis=(1, 2)) & np.isfinite(r)
                 ok = (r < tol) & fin
-                if not whole:
-                    J[sten[ok]] = Js[ok]
-                del Js
                 M_out[sten[ok]] = M[ok]
                 found[sten[ok]] = True
                 live[sten[ok]] = False

@@ -12,8 +12,8 @@ and an ``IntEnum`` member as its integer, so the kernels read ``cfg.h`` and ``St
 * :class:`MethodId`: the fixed-step integrators (indices into :data:`fbl.kernels.integrate.INTEGRATORS`);
 * :class:`EarlyConstants`, :class:`ActuatorConstants`, :class:`LoopConfig`, :class:`KernelGains`,
   :class:`LoopState`, :class:`PlantModel`, :class:`RotorConfig`, :class:`LoopOutputs`, :class:`MujocoOutputs`,
-  :class:`MujocoHandover`, :class:`FlightShare`: the fused loops' arguments; :class:`TickConfig`: the tick map's
-  (:mod:`fbl.kernels.tick_map`).
+  :class:`MujocoHandover`, :class:`FlightShare`: the fused loops' arguments; :class:`TickConfig`,
+  :class:`PassOutputs`: the tick map's (:mod:`fbl.kernels.tick_map`).
 
 A kernel that Python calls takes these bundles (and :class:`fbl.kernels.layout.VehicleArrays`), at most 12
 positional arguments (tests/test_kernel_arity.py); kernels called only from other kernels may take their fields
@@ -30,8 +30,8 @@ import numpy as np
 from fbl.kernels.layout import VehicleArrays
 
 __all__ = ["Status", "ModelId", "MethodId", "EarlyConstants", "ActuatorConstants", "LoopConfig", "KernelGains",
-           "LoopState", "PlantModel", "RotorConfig", "TickConfig", "LoopOutputs", "MujocoOutputs", "MujocoHandover",
-           "FlightShare"]
+           "LoopState", "PlantModel", "RotorConfig", "TickConfig", "PassOutputs", "LoopOutputs", "MujocoOutputs",
+           "MujocoHandover", "FlightShare"]
 
 
 class Status(IntEnum):
@@ -231,6 +231,15 @@ class TickConfig(NamedTuple):
     limit: bool  #: ... and whether they apply
     actuator: ActuatorConstants  #: the allocation constants
     vehicle: VehicleArrays  #: the controller's model of the vehicle (the plant's may differ)
+
+
+class PassOutputs(NamedTuple):
+    """What a pass over a period writes (:func:`fbl.kernels.tick_map._periodic_pass`), C cells."""
+
+    phi: np.ndarray  #: (C, N) the state after the period (NaN where it diverged)
+    M: np.ndarray  #: (C, N, N) the monodromy ((0, 0, 0) for a pass of the nominal members only)
+    jacobians: np.ndarray  #: (R, P, N, N) every tick's Jacobian, cell c's in row ``rows[c]``; (0, 0, 0, 0): none
+    rows: np.ndarray  #: (C,) int64 each cell's row of ``jacobians``
 
 
 class LoopOutputs(NamedTuple):

@@ -31,7 +31,7 @@ from fbl.kernels.algebra import _m3
 from fbl.kernels.control import _control_k
 from fbl.kernels.dynamics import _from_generalized_t, _to_generalized_t
 from fbl.kernels.euler import _wrap_k
-from fbl.kernels.handover import KernelGains, PlantModel, RotorConfig, TickConfig
+from fbl.kernels.handover import KernelGains, PassOutputs, PlantModel, RotorConfig, TickConfig
 from fbl.kernels.integrate import _advance_into_k
 from fbl.kernels.layout import Q_ETA0, REF_P0, REF_PSI, REF_V0, STATE_SIZE, VehicleArrays
 from fbl.kernels.rotors import _advance_rotor_k
@@ -119,14 +119,16 @@ def _scratch(n: int, rotors: bool):
 
 
 @njit(cache=True, error_model="numpy")
-def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, jac: np.ndarray,
-               M_out: np.ndarray, phi_out: np.ndarray, gains: KernelGains, veh: VehicleArrays, tick: TickConfig,
-               rot: RotorConfig, method: int, model: int, axt) -> None:
+def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, out: PassOutputs,
+               gains: KernelGains, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig, method: int, model: int,
+               axt) -> None:
     """:func:`_periodic_pass` for cell c."""
     N = y0.shape[1]
     P = tables.shape[1] - 1
     g = group[c]
+    jac, M_out, phi_out = out.jacobians, out.M, out.phi
     keep = jac.shape[0] > 0
+    row = out.rows[c] if keep else 0
     kp, ki, kd, kpp, kdp, comp = gains.kp[c], gains.ki[c], gains.kd[c], gains.kp_pos[c], gains.kd_pos[c], gains.comp[c]
     q, x, xi, lw, w, e, v, kbuf, xs, w_sim = _scratch(veh.dirs.shape[0], rot.rotors)
     y = y0[c].copy()
@@ -165,7 +167,7 @@ def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, st
                     for i in range(N):
                         J[i, j] = (Fp[i] - F0[i]) / eps
             if keep:
-                jac[c, k] = J
+                jac[row, k] = J
             M = J @ M
         for j in range(N):
             y[j] = F0[j]
@@ -181,18 +183,79 @@ def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, st
 
 
 @njit(cache=True, error_model="numpy")
-def _periodic_pass(y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, jac: np.ndarray,
-                   M_out: np.ndarray, phi_out: np.ndarray, gains: KernelGains, veh: VehicleArrays, tick: TickConfig,
-                   rot: RotorConfig, plant: PlantModel) -> None:
+def _periodic_pass(y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, out: PassOutputs,
+                   gains: KernelGains, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig,
+                   plant: PlantModel) -> None:
     """One period of C cells from ``y0`` (C, N), one after the other (the atlas runs chunks of cells on processes):
-    ``phi_out`` (C, N) the state after
-    P = ``tables.shape[1] - 1`` ticks (NaN where it diverged), cell c ticking from row k to row k + 1 of
-    ``tables[group[c]]`` (G, P + 1, 18) at tick k; with ``stencil`` :data:`FORWARD` or :data:`CENTRAL` also the
-    monodromy ``M_out`` (C, N, N) and, where ``jac`` is (C, P, N, N) (not (0, 0, 0, 0)), every tick's Jacobian.
-    ``gains`` (:class:`~fbl.kernels.handover.KernelGains`, each (C, 3)) per cell; the vehicle ``veh``, the controller's
-    scalars ``tick`` (:class:`~fbl.kernels.handover.TickConfig`), the rotor physics ``rot`` and the plant's
-    integrator, model and axes ``plant``."""
+    ``out.phi`` (C, N) the state after P = ``tables.shape[1] - 1`` ticks (NaN where it diverged), cell c ticking
+    from row k to row k + 1 of ``tables[group[c]]`` (G, P + 1, 18) at tick k; with ``stencil`` :data:`FORWARD` or
+    :data:`CENTRAL` also the monodromy ``out.M`` (C, N, N) and, where ``out.jacobians`` is not (0, 0, 0, 0), every
+    tick's Jacobian, cell c's into its row ``out.rows[c]`` (:class:`~fbl.kernels.handover.PassOutputs`).
+    ``gains`` (:class:`~fbl.kernels.handover.KernelGains`, each (C, 3)) per cell; the vehicle ``veh``, the
+    controller's scalars ``tick`` (:class:`~fbl.kernels.handover.TickConfig`), the rotor physics ``rot`` and the
+    plant's integrator, model and axes ``plant``."""
     method, model = plant.method, plant.model
     axt = (plant.ax[0], plant.ax[1], plant.ax[2])
     for c in range(y0.shape[0]):
-        _pass_cell(c, y0, tables, group, stencil, jac, M_out, phi_out, gains, veh, tick, rot, method, model, axt)
+        _pass_cell(c, y0, tables, group, stencil, out, gains, veh, tick, rot, method, model, axt)
+
+
+@njit(cache=True, error_model="numpy")
+def _model_monodromy(J: np.ndarray, Jb: np.ndarray, rows: np.ndarray, t: np.ndarray, r: np.ndarray,
+                     M_out: np.ndarray, log_scale: np.ndarray, rescale: int) -> None:
+    """The monodromy of :class:`fbl.analysis.floquet.OrbitLinearization` for m entries: entry e from the tick
+    Jacobians ``J[rows[e]]`` (C, P, N, N) along its cell's orbit, each tick's
+
+        ``J_k(K_i) = J_k + t_e (J'_k - J_k) + r_e Z_k X_k``
+
+    (``Jb`` the secant's J' (C, P, N, N), or (0, 0, 0, 0) for none; ``X_k`` the rows 12-14 of J_k, xi's;
+    ``Z_k`` its columns 12-14 with those rows zeroed) multiplied onto the product, which is rescaled by its largest
+    entry every ``rescale`` ticks and at the last: ``M_out[e]`` (m, N, N) times ``exp(log_scale[e])``."""
+    P, N = J.shape[1], J.shape[2]
+    secant = Jb.shape[0] > 0
+    Jk = np.empty((N, N))
+    T = np.empty((3, N))
+    for e in range(rows.shape[0]):
+        c = rows[e]
+        M = np.eye(N)
+        ls = 0.0
+        for k in range(P):
+            if secant:
+                for i in range(N):
+                    for j in range(N):
+                        Jk[i, j] = J[c, k, i, j] + t[e] * (Jb[c, k, i, j] - J[c, k, i, j])
+            else:
+                Jk[:, :] = J[c, k]
+            for a in range(3):
+                for j in range(N):
+                    acc = 0.0
+                    for l in range(N):
+                        acc += J[c, k, 12 + a, l] * M[l, j]
+                    T[a, j] = acc
+            M = Jk @ M
+            for i in range(N):
+                if 12 <= i < 15:
+                    continue
+                for j in range(N):
+                    acc = 0.0
+                    for a in range(3):
+                        acc += J[c, k, i, 12 + a] * T[a, j]
+                    M[i, j] += r[e] * acc
+            if k % rescale == rescale - 1 or k == P - 1:
+                sc = 0.0
+                bad = False
+                for i in range(N):
+                    for j in range(N):
+                        a = abs(M[i, j])
+                        if a > sc:
+                            sc = a
+                        elif not (a <= sc):  # NaN
+                            bad = True
+                if bad or not (np.isfinite(sc) and sc > 0.0):
+                    sc = 1.0
+                for i in range(N):
+                    for j in range(N):
+                        M[i, j] /= sc
+                ls += np.log(sc)
+        M_out[e] = M
+        log_scale[e] = ls

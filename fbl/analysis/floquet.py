@@ -155,8 +155,8 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: n
     compiled = getattr(step, "periodic_pass", None)
     if compiled is not None:
         got = compiled(y0, period, jacobians, differences, rows)
-        if got is not None:
-            return got
+        if got is not None and got[1] is not None:
+            return got[0], got[1]
     C, N = y0.shape
     rows = np.arange(C) if rows is None else np.asarray(rows)
     idx = np.arange(N)
@@ -317,7 +317,7 @@ class PeriodicLoop:
 
     def periodic_pass(self, y0: np.ndarray, period: int, jacobians: np.ndarray | None = None,
                       differences: str | None = "central", rows: np.ndarray | None = None
-                      ) -> tuple[np.ndarray, np.ndarray] | None:
+                      ) -> tuple[np.ndarray, np.ndarray | None] | None:
         """One period of every cell from ``y0`` (C, N) in one compiled call
         (:func:`fbl.kernels.tick_map._periodic_pass`): ``(Phi(y0), M)`` as :func:`monodromy_pass` gives them
         (``differences`` None: the nominal members only, as :func:`orbit_pass`, M None); None where a cell's

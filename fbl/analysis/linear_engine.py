@@ -419,7 +419,8 @@ class BatchTick:
             rot = RotorConfig(True, np.array(Ja, dtype=float, order="C"), float(tau_r), float(u_max), bool(ideal))
         tick = TickConfig(float(self.h), int(loop.substeps), ks.lo, ks.hi, ks.limit, ActuatorConstants(*ks.actuator),
                           cv.kernel_arrays())
-        return (KernelGains(*ks.gains, ctrl.compensation_ids), s.vehicle.kernel_arrays(), tick, rot,
+        kp, ki, kd, kp_pos, kd_pos = ks.gains
+        return (KernelGains(kp, ki, kd, kp_pos, kd_pos, ctrl.compensation_ids), s.vehicle.kernel_arrays(), tick, rot,
                 PlantModel(int(loop.method), int(loop.model), kin.axes(s.sequence)))
 
     @staticmethod

@@ -624,8 +624,10 @@ class _Out:
 
 
 def _search_per_ki(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo: np.ndarray, hi: np.ndarray,
-                   floor: np.ndarray, ceiling: np.ndarray, newton_steps: int, orbit_tol: float) -> None:
-    """The search with an orbit and a monodromy pass per (cell, K_i) evaluated (``method="orbit-per-ki"``)."""
+                   floor: np.ndarray, ceiling: np.ndarray, newton_steps: int, orbit_tol: float,
+                   differences: str = "central") -> None:
+    """The search with an orbit and a monodromy pass per (cell, K_i) evaluated (``method="orbit-per-ki"``, its
+    monodromies with the stencil ``differences``)."""
     last_y = flat.guess[idx].copy()
     last_ki = np.full(idx.size, np.nan)
 
@@ -637,7 +639,8 @@ def _search_per_ki(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo: np.
         # keep K_i xi from the cell's last orbit (every axis's K_i scales with the cell's: the yaw ratio cancels)
         y0[known, XI] *= (last_ki[cells][known] / ki[known])[:, None]
         loop = flat.loop(idx[cells], ki)
-        orb = periodic_orbit(loop, y0, flat.period, newton_steps, orbit_tol, restrict=loop.restrict)
+        orb = periodic_orbit(loop, y0, flat.period, newton_steps, orbit_tol, restrict=loop.restrict,
+                             differences=differences)
         out.orbits += cells.size
         ok = orb.residual < orbit_tol
         rho = orb.spectral_radius
@@ -729,7 +732,9 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
     upper bound").
 
     Stage 0 takes the tick Jacobians along one period from the flatness guess at K_0, the middle of the starting
-    bracket (not an orbit: a model only), and a Newton step towards the orbit.  Each stage runs the signed search
+    bracket (not an orbit: a model only), and a Newton step towards the orbit; a cell whose pass left the numbers
+    takes its orbit at the floor instead (:func:`_settle_diverged`: "no stable K_i" where that is unstable, else
+    its model and the stable end of its bracket).  Each stage runs the signed search
     of :func:`fbl.analysis.bisection.solve_signed` on the last model (from the starting bracket at stage 0, else
     from the cell's exact bracket, widened gently) and evaluates, in one batch, ``K (1 - rtol / 4)`` and
     ``K (1 + rtol / 4)`` about its boundary K (only the side whose exact end is not yet that near; where the model
@@ -743,9 +748,9 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
     K0 = 0.5 * (lo0 + hi0)
     model, st.y_last, st.K_last, fin = _first_model(flat, idx, K0, differences)
     st.row = np.arange(C)  # each cell's row in the model
-    live = np.flatnonzero(fin)
-    left = [_settle_diverged(flat, idx, np.flatnonzero(~fin), st, floor, ceiling, rtol, newton_steps, orbit_tol,
-                             out, differences)]
+    joined = _settle_diverged(flat, idx, np.flatnonzero(~fin), st, model, floor, ceiling, rtol, newton_steps,
+                              orbit_tol, out, differences)
+    live = np.union1d(np.flatnonzero(fin), joined)
     for stage in range(max_stages):
         if not live.size:
             break
@@ -767,29 +772,35 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
             break
         model = _next_model(model, st, live, cell, pts, found, J, y_o)
         del J
-    return idx[np.concatenate(left + [live])]
+    return idx[live]
 
 
-def _settle_diverged(flat: _Flat, idx: np.ndarray, cells: np.ndarray, st: _SearchState, floor: np.ndarray,
-                     ceiling: np.ndarray, rtol: float, newton_steps: int, orbit_tol: float, out: _Out,
-                     differences: str) -> np.ndarray:
+def _settle_diverged(flat: _Flat, idx: np.ndarray, cells: np.ndarray, st: _SearchState, model: OrbitLinearization,
+                     floor: np.ndarray, ceiling: np.ndarray, rtol: float, newton_steps: int, orbit_tol: float,
+                     out: _Out, differences: str) -> np.ndarray:
     """Cells ``cells`` whose first model left the numbers (so violently unstable at K_0 that one period from the
-    flatness guess overflows: E-L at high K_p and low K_d): their orbit at the floor (the search's stencil), where
-    an unstable one (or none found) settles "no stable K_i" at once; returns the cells stable at the floor, for the
-    other method."""
+    flatness guess overflows: E-L at high K_p and low K_d): their orbit at the floor and its tick Jacobians (the
+    search's stencil).  An unstable one (or none found) settles "no stable K_i" at once; a stable one becomes the
+    cell's model (its rows of ``model`` taken over, its exact bracket's stable end the floor) and the cell joins the
+    search, whose live cells it returns."""
     if not cells.size:
         return cells
-    loop = flat.loop(idx[cells], floor[cells])
-    orb = periodic_orbit(loop, flat.guess[idx[cells]].copy(), flat.period, newton_steps, orbit_tol,
-                         restrict=loop.restrict, differences=differences)
+    y, M, J, res, found = _orbits_with_jacobians(flat, idx[cells], floor[cells], flat.guess[idx[cells]].copy(), None,
+                                                 newton_steps, orbit_tol, differences)
     out.orbits += cells.size
-    found = orb.residual < orbit_tol
     np.add.at(out.lost, idx[cells[~found]], 1)
-    np.maximum.at(out.worst, idx[cells[found]], orb.residual[found])
-    unstable = ~found | ~(orb.spectral_radius < 1.0)
-    st.u_K[cells[unstable]], st.u_f[cells[unstable]] = floor[cells[unstable]], np.inf
-    _settle(st, cells[unstable], idx, floor, ceiling, rtol, out)
-    return cells[~unstable]
+    np.maximum.at(out.worst, idx[cells[found]], res[found])
+    f = np.where(found, _log_rho(np.where(found[:, None, None], M, 0.0)), np.inf)
+    stable = f < 0.0
+    st.u_K[cells[~stable]], st.u_f[cells[~stable]] = floor[cells[~stable]], np.inf
+    _settle(st, cells[~stable], idx, floor, ceiling, rtol, out)
+    join = cells[stable]
+    model.J[join] = J[stable]
+    model.ki_ref[join] = floor[join]
+    st.y_last[join], st.K_last[join] = y[stable], floor[join]
+    st.s_K[join], st.s_f[join] = floor[join], f[stable]
+    st.model_exact[join] = True
+    return join
 
 
 class _SearchState:
@@ -968,8 +979,8 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
     ``method="relinearized"`` (the default): a few orbits per cell, each with its tick Jacobians, and the whole search
     on the monodromy those give at any K_i (:class:`OrbitLinearization`), re-linearised at the boundary found until
     the model that judges the final bracket was linearised near enough to it (:func:`_search_relinearized`); a cell
-    it cannot settle (an orbit not found, too many stages) is searched by the other method.  Both give the same
-    boundaries within the search's tolerance (``tests/analysis/test_floquet.py``).
+    it cannot settle (an orbit not found, too many stages) is searched by the other method, with the same stencil.
+    Both give the same boundaries within the search's tolerance (``tests/analysis/test_floquet.py``).
 
     Parameters
     ----------
@@ -994,9 +1005,9 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         Cells searched together by ``"relinearized"`` (each evaluation holds its P tick Jacobians, P N^2 8 bytes:
         1.3 GB at most for 64 cells at P = 1960, N = 19).
     differences : str, default "forward"
-        The tick Jacobians of ``"relinearized"``: ``"forward"`` (N + 1 members per cell and tick) or ``"central"``
-        (2 N + 1, the stencil of ``"orbit-per-ki"``); their boundaries agree to about 1e-8 relative
-        (``tests/analysis/test_floquet.py``).
+        The tick Jacobians of ``"relinearized"`` (and of the cells it leaves to the other method):
+        ``"forward"`` (N + 1 members per cell and tick) or ``"central"`` (2 N + 1, the stencil of
+        ``method="orbit-per-ki"``); their boundaries agree to about 1e-8 relative (``tests/analysis/test_floquet.py``).
 
     Returns
     -------
@@ -1027,9 +1038,9 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
             left.append(_search_relinearized(flat, c, out, rtol, lo[c], hi[c], floor[c], ceiling[c], newton_steps,
                                              orbit_tol, differences=differences))
         rest = np.concatenate(left)
-    if rest.size:
+    if rest.size:  # the cells the relinearized search left, with its stencil; the method itself, central
         _search_per_ki(flat, rest, out, rtol, lo[rest], hi[rest], floor[rest], ceiling[rest], newton_steps,
-                       orbit_tol)
+                       orbit_tol, differences if method == "relinearized" else "central")
     status = np.array([STATUS_OF_CODE[s] for s in out.code], dtype=object)
     ki = 0.5 * (out.lower + out.upper)
     ki[status == STATUS_NO_STABLE] = 0.0

@@ -18,7 +18,9 @@ import the ``_``-names below from here (and only from here).
 * :mod:`fbl.kernels.loop`: the fused closed loop (controller, analytic plant and detector in one kernel);
 * :mod:`fbl.kernels.rotors`: the analytic plant with rotor dynamics, one vehicle at a time (its step and the fused
   loop's);
-* :mod:`fbl.kernels.mujoco_loop`: the compiled MuJoCo closed loop (MuJoCo's ``mj_step`` called from the tick).
+* :mod:`fbl.kernels.mujoco_loop`: the compiled MuJoCo closed loop (MuJoCo's ``mj_step`` called from the tick);
+* :mod:`fbl.kernels.tick_map`: the sampled loop's tick map in the linear engines' coordinates, the Floquet engine's
+  passes over a period (the stencil, the tick Jacobians, the monodromy) and its model's monodromy.
 
 What does not belong here: validation, Python objects and anything a user calls (the wrappers above), and
 anything that imports a layer above this one.

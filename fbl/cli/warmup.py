@@ -34,6 +34,9 @@ STEPS: dict[str, tuple[str, list[str]]] = {
               ["atlas", "--kp-range", "300", "400", "2", "--kd-range", "30", "40", "2", "--tilts", "15",
                "--verify-duration", "0.2", *_TINY]),
     "margins": ("fbl margins", ["margins", *_TINY]),
+    "atlas-path": ("fbl atlas --trajectory (the Floquet engine's compiled pass over a period)",
+                   ["atlas", "--trajectory", "lissajous", "--peak-tilts", "20", "--radius", "0.3", "--kp-range", "300",
+                    "400", "2", "--kd-range", "30", "40", "2", "--processes", "1", *_TINY]),
 }
 
 

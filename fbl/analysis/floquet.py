@@ -61,9 +61,6 @@ __all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "
            "OrbitLinearization", "METHODS", "period_ticks", "periodic_boundary", "floquet_boundaries",
            "check_flyable_tables", "growth_rates"]
 
-#: A state coordinate beyond this magnitude means the orbit diverged (rotor speeds are ~1e3 rad/s, angles O(1)).
-_DIVERGED = DIVERGED
-
 #: A periodic map: ``step(k, Y)`` maps the members Y (C, m, N) of C cells at tick k to tick k + 1.
 PeriodicStep = Callable[[int, np.ndarray], np.ndarray]
 
@@ -165,7 +162,7 @@ def monodromy_pass(step: PeriodicStep, y0: np.ndarray, period: int, jacobians: n
     lost = np.zeros(C, bool)  # cells whose orbit left the numbers: ticked from y0 (the plant refuses NaN), then NaN
     with np.errstate(all="ignore"):
         for k in range(period):
-            lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > _DIVERGED)
+            lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > DIVERGED)
             y_t = np.where(lost[:, None], y0, y)
             if forward:
                 eps = fd_steps(y_t)
@@ -206,7 +203,7 @@ def orbit_pass(step: PeriodicStep, y0: np.ndarray, period: int) -> np.ndarray:
     lost = np.zeros(y0.shape[0], bool)
     with np.errstate(all="ignore"):
         for k in range(period):
-            lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > _DIVERGED)
+            lost |= ~np.all(np.isfinite(y), axis=1) | (np.max(np.abs(y), axis=1) > DIVERGED)
             y = step(k, np.where(lost[:, None], y0, y)[:, None, :])[:, 0]
     lost |= ~np.all(np.isfinite(y), axis=1)
     y = y.copy()
@@ -464,20 +461,17 @@ class OrbitLinearization:
                 self.secant = (np.ascontiguousarray(J_b, dtype=float), np.where(has, ki_b, np.nan))
         self.evaluations = 0
 
-    def _at(self, k: int, cells: np.ndarray | None, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(J_k + t (J'_k - J_k), r)`` for ``cells`` (all where None): the secant's Jacobian (t = 0 for a cell
-        without one) and the factor r of the affine part ``r Z_k X_k`` (0 for a cell with a secant)."""
-        Jk = self.J[:, k] if cells is None else self.J[cells, k]
-        ref = self.ki_ref if cells is None else self.ki_ref[cells]
+    def _factors(self, cells: np.ndarray, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(t, r)`` of entries at ``ki`` of ``cells``: the secant's factor t (0 for a cell without one) and the
+        factor r of the affine part ``r Z_k X_k`` (0 for a cell with a secant)."""
+        ref = self.ki_ref[cells]
         r = ki / ref - 1.0
         if self.secant is None:
-            return Jk, r
-        J_b, ki_b = self.secant
-        kb = ki_b if cells is None else ki_b[cells]
+            return np.zeros(r.shape), r
+        kb = self.secant[1][cells]
         sec = np.isfinite(kb)
         t = np.where(sec, (ki - ref) / np.where(sec, kb - ref, 1.0), 0.0)
-        Jb = J_b[:, k] if cells is None else J_b[cells, k]
-        return Jk + t[:, None, None] * (Jb - Jk), np.where(sec, 0.0, r)
+        return t, np.where(sec, 0.0, r)
 
     def jacobian(self, k: int, ki: np.ndarray) -> np.ndarray:
         """(C, N, N) the model's tick Jacobian ``J_k(K_i)`` at tick k and each cell's K_i.
@@ -489,7 +483,10 @@ class OrbitLinearization:
         ki : ndarray, shape (C,)
             K_i [1/s^3].
         """
-        Jk, r = self._at(k, None, np.asarray(ki, dtype=float))
+        t, r = self._factors(np.arange(self.J.shape[0]), np.asarray(ki, dtype=float))
+        Jk = self.J[:, k]
+        if self.secant is not None:
+            Jk = Jk + t[:, None, None] * (self.secant[0][:, k] - Jk)
         X = self.J[:, k, XI, :]
         Z = self.J[:, k, :, XI].copy()
         Z[:, XI, :] = 0.0  # xi's own rows [h de/dq, I, 0] do not move with K_i
@@ -509,16 +506,8 @@ class OrbitLinearization:
         cells = np.asarray(cells, dtype=np.int64)
         ki = np.asarray(ki, dtype=float)
         m, N = cells.size, self.J.shape[2]
-        ref = self.ki_ref[cells]
-        r = ki / ref - 1.0
-        t = np.zeros(m)
-        Jb = _NO_JACOBIANS
-        if self.secant is not None:
-            Jb, ki_b = self.secant
-            kb = ki_b[cells]
-            sec = np.isfinite(kb)
-            t = np.where(sec, (ki - ref) / np.where(sec, kb - ref, 1.0), 0.0)
-            r = np.where(sec, 0.0, r)
+        t, r = self._factors(cells, ki)
+        Jb = _NO_JACOBIANS if self.secant is None else self.secant[0]
         M = np.empty((m, N, N))
         log_scale = np.empty(m)
         self.evaluations += m

@@ -45,6 +45,7 @@ from fbl.dynamics.vehicle import Vehicle
 from fbl.errors import ParameterError, check_choice
 from fbl.kernels.handover import ActuatorConstants, KernelGains, PlantModel, RotorConfig, TickConfig
 from fbl.kernels.layout import Q_ETA, Q_ETA_DOT, Q_P, Q_P_DOT, REF_P, REF_PSI, REF_PSI_DDOT, REF_PSI_DOT, REF_V
+from fbl.kernels.tick_map import FD_EPS
 from fbl.sim.closed_loop import initial_state
 from fbl.sim.setup import FlightSetup
 from plants import make_plant
@@ -125,8 +126,8 @@ STATUS_OF_CODE = {OK: STATUS_OK, NO_STABLE_VALUE: STATUS_NO_STABLE, NO_UNSTABLE_
 #: The allocations whose motor-lag lead needs a Newton start from their base allocation's equilibrium.
 LAG_BASE = {"reaction-lag": "reaction", "static-lag": "static"}
 
-#: Central-difference steps, relative to max(|y|, 1).
-_EPS = 1e-6
+#: Finite-difference steps, relative to max(|y|, 1) (the compiled pass's, :data:`fbl.kernels.tick_map.FD_EPS`).
+_EPS = FD_EPS
 #: Newton stops when the relative residual max |F(y) - y| / max(|y|, 1) is below this (the theory module's
 #: absolute 1e-12, relative to the scale of each coordinate).
 NEWTON_TOL = 1e-13

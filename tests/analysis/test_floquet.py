@@ -350,7 +350,8 @@ def test_the_compiled_pass_over_a_period_is_the_tick_by_tick_composition_bit_for
 def test_a_user_compensation_is_ticked_by_the_python_composition():
     """The compiled pass runs the built-in compensations only: a loop with a user callable gives None there and
     the engine ticks it tick by tick: the monodromy of the built-in it copies, to the rounding of two float paths
-    through finite differences of step 1e-6 over 1 000 ticks (measured 9e-9 of the largest entry)."""
+    (u = 1.1e-16 per tick map) divided by the finite-difference step (1e-6) and added over P = 1 000 ticks:
+    u / 1e-6 * P = 1.1e-7 of the largest entry (measured 9e-9)."""
     from fbl.analysis import floquet as fq
     from fbl.control.compensation import COMPENSATIONS
 

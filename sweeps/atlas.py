@@ -367,7 +367,7 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
           sequence: str = kin.DEFAULT_SEQUENCE, allocation: str = "auto", rtol: float | None = None,
           yaw_ratio: float = 1.0, trajectory: str = "helix", *, processes: int = 1, client: Any = None,
           checkpoint: Any = None, resume: bool = False, progress: object | None = None,
-          on_chunk: Any = None, chunk_pairs: int | None = None) -> Atlas:
+          on_chunk: Any = None, chunk_pairs: int | None = None, jacobian_stride: int | None = None) -> Atlas:
     """E-L and c-E-L K_i boundaries over (tilt, K_p, K_d), one batched linearisation (module docstring).
 
     Parameters
@@ -397,14 +397,19 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
         A periodic path's chunks (:func:`sweeps.atlas_periodic.run_periodic_cells`): local processes, a Dask client
         or scheduler address, the checkpoint directory, whether to reuse its chunks, progress, a callback per
         chunk stored, gain pairs per chunk.  Not used on the helix.
+    jacobian_stride : int, optional
+        A periodic path's tick Jacobians by finite differences every this many ticks, the others interpolated
+        (:func:`fbl.analysis.floquet.floquet_boundaries`; default :data:`fbl.analysis.floquet.JACOBIAN_STRIDE`).
 
     Returns
     -------
     Atlas
     """
+    from fbl.analysis.floquet import JACOBIAN_STRIDE, check_stride
     from sweeps.atlas_periodic import PERIODIC_GRID, check_periodic_path
 
     t0 = time.perf_counter()
+    stride = check_stride(JACOBIAN_STRIDE if jacobian_stride is None else jacobian_stride)
     periodic = trajectory != "helix"
     if periodic:
         check_periodic_path(trajectory)
@@ -434,13 +439,13 @@ def atlas(vehicle: Vehicle, tilts_deg: np.ndarray | tuple = (0.0, 15.0, 30.0, 45
     return _periodic_atlas(vehicle, tilts, kp, kd, plant, radius, kp_pos, kd_pos, rate, plant_step, integrator,
                            sequence, allocation, 1e-3 if rtol is None else rtol, yaw_ratio, trajectory, rule, t0,
                            dict(processes=processes, client=client, checkpoint=checkpoint, resume=resume,
-                                progress=progress, on_chunk=on_chunk), chunk_pairs)
+                                progress=progress, on_chunk=on_chunk), chunk_pairs, stride)
 
 
 def _periodic_atlas(vehicle: Vehicle, tilts: np.ndarray, kp: np.ndarray, kd: np.ndarray, plant: str, radius: float,
                     kp_pos: float, kd_pos: float, rate: float, plant_step: float, integrator: str, sequence: str,
                     allocation: str, rtol: float, yaw_ratio: float, trajectory: str, rule: dict, t0: float,
-                    run: dict, chunk_pairs: int | None) -> Atlas:
+                    run: dict, chunk_pairs: int | None, stride: int) -> Atlas:
     """:func:`atlas` on a periodic path: the Floquet boundaries of its cells in chunks."""
     from fbl.analysis.linear_engine import LINEAR_PLANTS
     from fbl.control.feasibility import check_flyable
@@ -459,7 +464,8 @@ def _periodic_atlas(vehicle: Vehicle, tilts: np.ndarray, kp: np.ndarray, kd: np.
     KP, KD = np.meshgrid(kp, kd, indexing="ij")
     options = (("plant", plant), ("kp_pos", float(kp_pos)), ("kd_pos", float(kd_pos)), ("rate", float(rate)),
                ("plant_step", float(plant_step)), ("integrator", integrator), ("sequence", sequence),
-               ("allocation", allocation), ("rtol", float(rtol)), ("yaw_ratio", float(yaw_ratio)))
+               ("allocation", allocation), ("rtol", float(rtol)), ("yaw_ratio", float(yaw_ratio)),
+               ("jacobian_stride", stride))
     job = PeriodicAtlasJob(vehicle, trajectory, radius, tuple(float(t) for t in tilts),
                            tuple(float(x) for x in KP.ravel()), tuple(float(x) for x in KD.ravel()), options,
                            int(chunk_pairs) if chunk_pairs is not None else DEFAULT_CHUNK_PAIRS)
@@ -467,7 +473,8 @@ def _periodic_atlas(vehicle: Vehicle, tilts: np.ndarray, kp: np.ndarray, kd: np.
     shape = (tilts.size, kp.size, kd.size, len(COMPS))
     return Atlas(vehicle, settings, tilts, kp, kd, got["ki"].reshape(shape), got["status"].reshape(shape), radius,
                  0.0, float(kp_pos), float(kd_pos), rule, rotor_authority(vehicle), time.perf_counter() - t0,
-                 {"chunks": got["run"], "rtol": float(rtol)}, trajectory, got["residual"].reshape(shape),
+                 {"chunks": got["run"], "rtol": float(rtol), "jacobian_stride": stride}, trajectory,
+                 got["residual"].reshape(shape),
                  got["period_ticks"])
 
 

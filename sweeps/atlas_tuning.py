@@ -368,7 +368,8 @@ def _refined(a: Atlas, grid: list[dict | None], min_pm_deg: float) -> list[dict 
                            climb=a.climb, **common)
         else:  # E-L's penalty at the tuning on the path itself
             p = periodic_el_penalty(a.vehicle, r["kp"], r["kd"], a.trajectory, float(a.tilts_deg[t]), s.plant,
-                                    radius=a.radius, rtol=float(a.extra.get("rtol", 1e-3)), **common)
+                                    radius=a.radius, rtol=float(a.extra.get("rtol", 1e-3)),
+                                    jacobian_stride=a.extra.get("jacobian_stride"), **common)
         out.append(r | {"penalty": float(p.penalty.ravel()[0]), "refined": True, "grid": f"{a.kp.size} x {a.kd.size}",
                         "grid_cell": None if g is None else g["grid_cell"] | {"rule": g["rule"]},
                         "tuned_on": "helix" if a.is_helix else "the helix of the same tilt and size"})

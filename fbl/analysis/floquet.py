@@ -59,7 +59,20 @@ from trajectories.reference import trajectory_name
 
 __all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries",
            "OrbitLinearization", "METHODS", "period_ticks", "periodic_boundary", "floquet_boundaries",
-           "check_flyable_tables", "growth_rates"]
+           "check_flyable_tables", "growth_rates", "JACOBIAN_STRIDE", "check_stride"]
+
+#: The search's tick Jacobians by the stencil at every 16th tick, the others interpolated (:class:`PeriodicLoop`):
+#: ln rho(M) within 4e-6 of every tick's at the boundaries of paper-x and the X500 on the figure-eight
+#: (``tests/analysis/test_floquet.py``), K_i within about 3e-7 relative against the search's 1e-3.
+JACOBIAN_STRIDE = 16
+
+
+def check_stride(stride: object) -> int:
+    """``stride`` as an int >= 1, else :class:`ParameterError` naming ``jacobian_stride``."""
+    if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or int(stride) < 1:
+        raise ParameterError("jacobian_stride", stride, "an integer >= 1 (ticks between stencil Jacobians)")
+    return int(stride)
+
 
 #: A periodic map: ``step(k, Y)`` maps the members Y (C, m, N) of C cells at tick k to tick k + 1.
 PeriodicStep = Callable[[int, np.ndarray], np.ndarray]
@@ -278,11 +291,18 @@ class PeriodicLoop:
         Each cell's compensation.
     kp_pos, kd_pos : ndarray, shape (C,)
         Position gains.
+    stride : int, default 1
+        The compiled pass's tick Jacobians by the stencil at every tick (1) or at every ``stride``-th tick, the
+        others interpolated by cubics through four of them (:func:`fbl.kernels.tick_map._sampled_ticks`; the
+        intervals near a tick whose rotors clipped are taken at every tick).  The Python composition of a user
+        compensation takes every tick's.
     """
 
     def __init__(self, settings: LoopSettings, tables: np.ndarray, group: np.ndarray, comps: Sequence,
-                 kp: np.ndarray, kd: np.ndarray, ki: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray) -> None:
+                 kp: np.ndarray, kd: np.ndarray, ki: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray,
+                 stride: int = 1) -> None:
         self.settings, self.tables, self.group = settings, tables, np.asarray(group)
+        self.stride = check_stride(stride)
         self.comps, self.kp, self.kd, self.ki = list(comps), kp, kd, ki
         self.kp_pos, self.kd_pos = kp_pos, kd_pos
         self.N = settings.dim()
@@ -302,7 +322,7 @@ class PeriodicLoop:
         """
         c = np.asarray(cells)
         return PeriodicLoop(self.settings, self.tables, self.group[c], [self.comps[i] for i in c], self.kp[c],
-                            self.kd[c], self.ki[c], self.kp_pos[c], self.kd_pos[c])
+                            self.kd[c], self.ki[c], self.kp_pos[c], self.kd_pos[c], self.stride)
 
     def _build(self, m: int) -> BatchTick:
         rep = np.repeat(np.arange(self.kp.size), m)
@@ -349,7 +369,7 @@ class PeriodicLoop:
                                  f"{N}) with a row for each of the {C} cells")
         phi = np.empty((C, N))
         M = np.empty((C, N, N) if stencil != ORBIT else (0, 0, 0))
-        _periodic_pass(np.ascontiguousarray(y0, dtype=float), self._tables, self._group64, stencil,
+        _periodic_pass(np.ascontiguousarray(y0, dtype=float), self._tables, self._group64, stencil, self.stride,
                        PassOutputs(phi, M, jac, rows), *self._kernel)
         return phi, (M if stencil != ORBIT else None)
 
@@ -550,10 +570,11 @@ class _Flat:
     kdp: np.ndarray
     guess: np.ndarray
     period: int
+    stride: int = 1
 
     def loop(self, idx: np.ndarray, ki: np.ndarray) -> PeriodicLoop:
         return PeriodicLoop(self.settings, self.tables, self.group[idx], [self.comps[c] for c in idx], self.kp[idx],
-                            self.kd[idx], np.asarray(ki, dtype=float), self.kpp[idx], self.kdp[idx])
+                            self.kd[idx], np.asarray(ki, dtype=float), self.kpp[idx], self.kdp[idx], self.stride)
 
 
 def check_flyable_tables(settings: LoopSettings, groups: Sequence[Group], tables: np.ndarray) -> None:
@@ -586,7 +607,7 @@ def check_flyable_tables(settings: LoopSettings, groups: Sequence[Group], tables
                                  "orbit of the loop and Floquet theory has nothing to linearise about")
 
 
-def _flat(settings: LoopSettings, groups: Sequence[Group], period: int) -> _Flat:
+def _flat(settings: LoopSettings, groups: Sequence[Group], period: int, stride: int = 1) -> _Flat:
     tables = _tables(settings, groups, period)
     check_flyable_tables(settings, groups, tables)
     veh = settings.vehicle
@@ -596,7 +617,8 @@ def _flat(settings: LoopSettings, groups: Sequence[Group], period: int) -> _Flat
     return _Flat(settings, tables, group, [g.compensation for g in groups for _ in range(g.kp.size)],
                  np.concatenate([g.kp for g in groups]), np.concatenate([g.kd for g in groups]),
                  np.concatenate([np.full(g.kp.size, float(g.kp_pos)) for g in groups]),
-                 np.concatenate([np.full(g.kp.size, float(g.kd_pos)) for g in groups]), guess[group].copy(), period)
+                 np.concatenate([np.full(g.kp.size, float(g.kd_pos)) for g in groups]), guess[group].copy(), period,
+                 stride)
 
 
 @dataclass
@@ -655,8 +677,8 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
     Newton's method on ``Phi(y) = y`` whose Jacobian is, where ``M_chord`` gives one (a model's monodromy at this
     K_i, :class:`OrbitLinearization`), that fixed matrix (chord steps: one nominal member per cell and tick), else
     the monodromy of a stencil pass; once a point's residual is below ``tol`` a stencil pass at it gives the exact
-    monodromy and the tick Jacobians (the same nominal member: the same residual).  Returns ``(y0, M, J, residual,
-    found)``.
+    monodromy and the tick Jacobians (the same nominal member: the same residual).  A point whose stencil pass
+    leaves the numbers starts again, once, from the flatness guess.  Returns ``(y0, M, J, residual, found)``.
     """
     C, N, P = idx.size, flat.guess.shape[1], flat.period
     y = np.array(y, dtype=float)
@@ -668,6 +690,7 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
     has = np.zeros(C, bool) if M_chord is None else np.all(np.isfinite(M_chord), axis=(1, 2))
     Mc = np.full((C, N, N), np.nan) if M_chord is None else np.array(M_chord, dtype=float)
     ready = np.zeros(C, bool)  # a point whose residual is below tol: its stencil pass is due
+    restarted = np.zeros(C, bool)
     with np.errstate(all="ignore"):
         rounds = 2 * steps + 2
         for it in range(rounds):
@@ -698,7 +721,11 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
                 M_out[sten[ok]] = M[ok]
                 found[sten[ok]] = True
                 live[sten[ok]] = False
-                live[sten[~fin]] = False
+                # a point whose period left the numbers starts again from the flatness guess, once: a warm start
+                # (the cell's last Newton point, far from this K_i's orbit) may lie outside its basin
+                again = sten[~fin & ~restarted[sten]]
+                y[again], restarted[again] = flat.guess[idx[again]], True
+                live[sten[~fin & ~np.isin(sten, again)]] = False
                 go = ~ok & fin
                 if go.any():  # a Newton step with the exact monodromy, then chord steps with it
                     g = sten[go]
@@ -956,7 +983,8 @@ METHODS = ("relinearized", "orbit-per-ki")
 def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: int, rtol: float = 1e-3,
                        bracket: tuple[float, float] = (0.05, 1.2), ki_floor: float = 1e-4, ki_ceiling: float = 1e3,
                        newton_steps: int = 8, orbit_tol: float = 1e-10, method: str = "relinearized",
-                       chunk: int = 64, differences: str = "forward") -> FloquetBoundaries:
+                       chunk: int = 64, differences: str = "forward",
+                       jacobian_stride: int = JACOBIAN_STRIDE) -> FloquetBoundaries:
     """The largest K_i at which each cell's periodic orbit is stable (rho(M) < 1), for all cells at once.
 
     The search of :func:`fbl.analysis.linear_engine.ki_boundaries` (bracket, floor and ceiling as fractions of
@@ -997,6 +1025,9 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         The tick Jacobians of ``"relinearized"`` (and of the cells it leaves to the other method):
         ``"forward"`` (N + 1 members per cell and tick) or ``"central"`` (2 N + 1, the stencil of
         ``method="orbit-per-ki"``); their boundaries agree to about 1e-8 relative (``tests/analysis/test_floquet.py``).
+    jacobian_stride : int, default :data:`JACOBIAN_STRIDE`
+        Tick Jacobians by the stencil at every ``jacobian_stride``-th tick, the others interpolated
+        (:class:`PeriodicLoop`'s ``stride``; 1: every tick's).
 
     Returns
     -------
@@ -1013,7 +1044,7 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
     if int(chunk) < 1:
         raise ParameterError("chunk", chunk, "cells >= 1")
     period = int(period)
-    flat = _flat(settings, groups, period)
+    flat = _flat(settings, groups, period, check_stride(jacobian_stride))
     C = flat.kp.size
     out = _Out(np.full(C, np.nan), np.full(C, np.nan), np.full(C, OK, dtype=object), np.zeros(C), np.zeros(C, int))
     kpkd = flat.kp * flat.kd

@@ -241,7 +241,7 @@ def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray
                         radius: float = TrajectorySpec.radius, kp_pos: float = float(Gains.kp_pos),
                         kd_pos: float = float(Gains.kd_pos), rate: float = 1000.0, plant_step: float = 1e-3,
                         integrator: str = "rk4", sequence: str = kin.DEFAULT_SEQUENCE, allocation: str = "auto",
-                        rtol: float = 1e-3, yaw_ratio: float = 1.0) -> Penalty:
+                        rtol: float = 1e-3, yaw_ratio: float = 1.0, jacobian_stride: int | None = None) -> Penalty:
     """E-L's penalty at M gain pairs on a periodic reference, from Floquet theory (:mod:`fbl.analysis.floquet`).
 
     For each peak tilt the named reference of size ``radius`` is set by that peak tilt
@@ -272,12 +272,18 @@ def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray
         As :func:`el_penalty`.
     rtol : float, default 1e-3
         Relative tolerance of each boundary.
+    jacobian_stride : int, optional
+        Ticks between the tick Jacobians taken by finite differences, the others interpolated
+        (:func:`fbl.analysis.floquet.floquet_boundaries`; default :data:`fbl.analysis.floquet.JACOBIAN_STRIDE`,
+        1 for every tick's).
 
     Returns
     -------
     Penalty
     """
-    from fbl.analysis.floquet import floquet_boundaries, period_ticks
+    from fbl.analysis.floquet import JACOBIAN_STRIDE, check_stride, floquet_boundaries, period_ticks
+
+    stride = check_stride(JACOBIAN_STRIDE if jacobian_stride is None else jacobian_stride)
 
     check_choice("plant", plant, LINEAR_PLANTS)
     tilts = check_peak_tilts_deg("peak_tilt_deg", peak_tilts_deg, vehicle)
@@ -296,7 +302,7 @@ def periodic_el_penalty(vehicle: Vehicle, kp: np.ndarray | float, kd: np.ndarray
         ref = spec.build()
         groups = [Group(ref, c, kp_a, kd_a, kp_pos, kd_pos) for c in COMPS]  # type: ignore[arg-type]
         periods[t] = period_ticks(ref, rate)
-        fb = floquet_boundaries(settings, groups, int(periods[t]), rtol=rtol)
+        fb = floquet_boundaries(settings, groups, int(periods[t]), rtol=rtol, jacobian_stride=stride)
         ki[t] = fb.ki.reshape(len(COMPS), M).T
         residual[t] = fb.residual.reshape(len(COMPS), M).T
         status[t] = fb.status.reshape(len(COMPS), M).T

@@ -75,6 +75,7 @@ class AtlasSpec:
     scheduler: str | None = None
     scheduler_file: Path | None = None
     resume: bool = False
+    jacobian_stride: int | None = None
 
 
 def register(sub: Any) -> None:
@@ -129,6 +130,9 @@ def register(sub: Any) -> None:
                         "core each)")
     d.add_argument("--chunk-pairs", type=int, default=None, metavar="M",
                    help="gain pairs per chunk (one peak tilt, both compensations; default 32)")
+    d.add_argument("--jacobian-stride", type=int, default=None, metavar="S",
+                   help="ticks between the tick Jacobians taken by finite differences, the others interpolated by "
+                        "cubics (default 16; 1: every tick's, the exact ablation, about 2.5x slower)")
     common.add_scheduler_options(d)
     d.add_argument("--resume", action="store_true",
                    help="reuse the chunks already stored in OUT/chunks by the same configuration (an interrupted "
@@ -167,7 +171,7 @@ def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
         check_peak_tilts_deg("--peak-tilts", tilts)
     else:
         tilts = list(AtlasSpec.tilts) if args.tilts is None else args.tilts
-        for name in ("processes", "chunk_pairs", "scheduler", "scheduler_file"):
+        for name in ("processes", "chunk_pairs", "scheduler", "scheduler_file", "jacobian_stride"):
             if getattr(args, name) is not None:
                 raise ParameterError("--" + name.replace("_", "-"), getattr(args, name),
                                      "a periodic --trajectory (the helix atlas is one batched linearisation)")
@@ -194,6 +198,8 @@ def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
     processes = (os.cpu_count() or 1) if args.processes is None else args.processes
     if not 1 <= processes <= 256:
         raise ParameterError("--processes", processes, "a number of local processes in [1, 256]")
+    if args.jacobian_stride is not None and not 1 <= args.jacobian_stride <= 1000:
+        raise ParameterError("--jacobian-stride", args.jacobian_stride, "ticks in [1, 1000]")
     if args.chunk_pairs is not None and not 1 <= args.chunk_pairs <= 4096:
         raise ParameterError("--chunk-pairs", args.chunk_pairs, "gain pairs per chunk in [1, 4096]")
     if args.resume and (args.no_files or args.out is None):
@@ -223,7 +229,8 @@ def spec_from_args(args: argparse.Namespace) -> AtlasSpec:
                      verify_duration=args.verify_duration, seed=args.seed,
                      formats=("png", "pdf") if args.pdf else ("png",), output=common.output_from_args(args),
                      trajectory=args.trajectory, processes=processes, chunk_pairs=args.chunk_pairs,
-                     scheduler=args.scheduler, scheduler_file=args.scheduler_file, resume=bool(args.resume))
+                     scheduler=args.scheduler, scheduler_file=args.scheduler_file, resume=bool(args.resume),
+                     jacobian_stride=args.jacobian_stride)
 
 
 def _grid(r: tuple[float, float, int] | None) -> np.ndarray | None:
@@ -276,7 +283,7 @@ def _compute(spec: AtlasSpec, out: Path | None, g: dict):
     try:  # Ctrl-C keeps the stored chunks (fbl.cli.app.interrupted_message says how to resume)
         return atlas(setup.vehicle, *args, yaw_ratio=spec.yaw_ratio, trajectory=spec.trajectory,
                      processes=spec.processes, client=client, checkpoint=checkpoint, resume=spec.resume,
-                     chunk_pairs=spec.chunk_pairs, progress=bar)
+                     chunk_pairs=spec.chunk_pairs, progress=bar, jacobian_stride=spec.jacobian_stride)
     finally:
         if bar is not None:
             bar.close()

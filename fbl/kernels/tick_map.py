@@ -52,11 +52,12 @@ DIVERGED = 1e8
 def _tick_k(y: np.ndarray, out: np.ndarray, ref0: np.ndarray, ref1: np.ndarray, kp, ki, kd, kp_pos, kd_pos,
             comp: int, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig, method: int, model: int, axt,
             q: np.ndarray, x: np.ndarray, xi: np.ndarray, lw: np.ndarray, w: np.ndarray, e: np.ndarray,
-            v: np.ndarray, kbuf: np.ndarray, xs: np.ndarray, w_sim: np.ndarray) -> None:
+            v: np.ndarray, kbuf: np.ndarray, xs: np.ndarray, w_sim: np.ndarray) -> bool:
     """One tick of one member: ``out`` (N,) the tick-map coordinates at the tick's end of ``y`` (N,) at its start,
     the reference rows ``ref0``, ``ref1`` (18,) at the two ends; gains per axis (3,), the compensation code;
     ``q`` (12,), ``x`` (12 [+ n],), ``xi`` (3,), ``lw``, ``w`` (n,), ``e``, ``v`` (3,), ``kbuf`` (4, 13 + n),
-    ``xs`` (12 + n,), ``w_sim`` (n,) scratch; ``veh`` the plant's vehicle, ``tick.vehicle`` the controller's."""
+    ``xs`` (12 + n,), ``w_sim`` (n,) scratch; ``veh`` the plant's vehicle, ``tick.vehicle`` the controller's.
+    Returns whether the tick clipped: a rotor command at its limit, or a servo torque at ``u_max``."""
     n = lw.shape[0]
     dirs = veh.dirs
     # the state in the frame of ref0: p = p_r + R_z(psi) y_p, p_dot = v_r + R_z(psi) y_v, eta_2 + psi
@@ -81,12 +82,13 @@ def _tick_k(y: np.ndarray, out: np.ndarray, ref0: np.ndarray, ref1: np.ndarray, 
             x[STATE_SIZE + i] = y[15 + n + i] * dirs[i]
     # the controller's tick (advances xi and lw) and the plant through it, the command held
     cv = tick.vehicle
-    _control_k(q, ref0, kp, ki, kd, kp_pos, kd_pos, xi, lw, comp, tick.h, cv.mass, cv.gravity, cv.J, cv.A_pinv,
-               cv.j_r, cv.dirs, axt, tick.lo, tick.hi, tick.limit, tick.actuator, w, e, v)
+    _, clip = _control_k(q, ref0, kp, ki, kd, kp_pos, kd_pos, xi, lw, comp, tick.h, cv.mass, cv.gravity, cv.J,
+                         cv.A_pinv, cv.j_r, cv.dirs, axt, tick.lo, tick.hi, tick.limit, tick.actuator, w, e, v)
     hs = tick.h / tick.substeps
     if rot.rotors:
-        _advance_rotor_k(method, x, w, hs, tick.substeps, rot.ideal, veh.mass, veh.gravity, _m3(veh.J), _m3(rot.Ja),
-                         veh.A, veh.j_r, dirs, rot.tau_r, rot.u_max, axt, kbuf, xs, w_sim)
+        sat = _advance_rotor_k(method, x, w, hs, tick.substeps, rot.ideal, veh.mass, veh.gravity, _m3(veh.J),
+                               _m3(rot.Ja), veh.A, veh.j_r, dirs, rot.tau_r, rot.u_max, axt, kbuf, xs, w_sim)
+        clip = clip or sat
     else:
         _advance_into_k(method, model, x, w, hs, tick.substeps, veh.mass, veh.gravity, veh.J, veh.A, veh.j_r, dirs,
                         axt)
@@ -108,6 +110,7 @@ def _tick_k(y: np.ndarray, out: np.ndarray, ref0: np.ndarray, ref1: np.ndarray, 
     if rot.rotors:
         for i in range(n):
             out[15 + n + i] = x[STATE_SIZE + i] * dirs[i]
+    return clip
 
 
 @njit(cache=True, error_model="numpy")
@@ -119,85 +122,171 @@ def _scratch(n: int, rotors: bool):
 
 
 @njit(cache=True, error_model="numpy")
-def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, out: PassOutputs,
-               gains: KernelGains, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig, method: int, model: int,
-               axt) -> None:
-    """:func:`_periodic_pass` for cell c."""
+def _stencil_jacobian_k(yt: np.ndarray, F0: np.ndarray, J: np.ndarray, stencil: int, r0: np.ndarray,
+                        r1: np.ndarray, kp, ki, kd, kpp, kdp, comp: int, veh: VehicleArrays, tick: TickConfig,
+                        rot: RotorConfig, method: int, model: int, axt, scratch, Yp: np.ndarray, Fp: np.ndarray,
+                        Fm: np.ndarray) -> None:
+    """``J`` (N, N): the tick map's Jacobian at ``yt`` by the forward (``F0`` its image) or central stencil, the
+    step of coordinate j ``FD_EPS max(|yt_j|, 1)``."""
+    N = yt.shape[0]
+    q, x, xi, lw, w, e, v, kbuf, xs, w_sim = scratch
+    for j in range(N):
+        eps = FD_EPS * max(abs(yt[j]), 1.0)
+        for i in range(N):
+            Yp[i] = yt[i]
+        Yp[j] = yt[j] + eps
+        _tick_k(Yp, Fp, r0, r1, kp, ki, kd, kpp, kdp, comp, veh, tick, rot, method, model, axt, q, x, xi, lw, w, e,
+                v, kbuf, xs, w_sim)
+        if stencil == CENTRAL:
+            Yp[j] = yt[j] - eps
+            _tick_k(Yp, Fm, r0, r1, kp, ki, kd, kpp, kdp, comp, veh, tick, rot, method, model, axt, q, x, xi, lw,
+                    w, e, v, kbuf, xs, w_sim)
+            for i in range(N):
+                J[i, j] = (Fp[i] - Fm[i]) / (2.0 * eps)
+        else:
+            for i in range(N):
+                J[i, j] = (Fp[i] - F0[i]) / eps
+
+
+@njit(cache=True, error_model="numpy")
+def _sampled_ticks(P: int, stride: int, clipped: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which ticks' Jacobians a pass of ``stride`` > 1 takes by the stencil, and the interpolation's nodes.
+
+    The nodes are the ticks ``0, stride, 2 stride, ...`` and ``P - 1``.  Tick k between nodes ``s_i < k < s_{i+1}``
+    is interpolated by the cubic through the four nodes ``s_l .. s_{l+3}``, ``l = min(max(i - 1, 0), n - 4)``,
+    unless one of the ticks ``s_l .. s_{l+3}`` ``clipped`` (a rotor command at its limit, a servo torque at
+    ``u_max``: the tick map is not smooth there), when every tick of the interval is taken by the stencil; so is
+    every tick where there are fewer than four nodes.  Returns ``exact`` (P,) bool, ``left`` (P,) int64 (the
+    interpolated tick's first node index l, -1 where exact) and the nodes."""
+    exact = np.zeros(P, np.bool_)
+    left = np.full(P, -1, np.int64)
+    nodes = np.empty(P // max(stride, 1) + 2, np.int64)
+    n = 0
+    for k in range(0, P, stride):
+        nodes[n] = k
+        n += 1
+    if nodes[n - 1] != P - 1:
+        nodes[n] = P - 1
+        n += 1
+    if stride <= 1 or n < 4:
+        exact[:] = True
+        return exact, left, nodes[:n].copy()
+    for i in range(n):
+        exact[nodes[i]] = True
+    for i in range(n - 1):
+        lo = min(max(i - 1, 0), n - 4)
+        smooth = True
+        for k in range(nodes[lo], nodes[lo + 3] + 1):
+            if clipped[k]:
+                smooth = False
+        for k in range(nodes[i] + 1, nodes[i + 1]):
+            if smooth:
+                left[k] = lo
+            else:
+                exact[k] = True
+    return exact, left, nodes[:n].copy()
+
+
+@njit(cache=True, error_model="numpy")
+def _interpolate_jacobian(J: np.ndarray, k: int, nodes: np.ndarray, lo: int, out: np.ndarray) -> None:
+    """``out`` (N, N): tick k's Jacobian from ``J`` (P, N, N) at the four nodes ``nodes[lo .. lo + 3]``, by the
+    cubic Lagrange polynomial in k through them (:func:`_sampled_ticks`)."""
+    N = out.shape[0]
+    wts = np.empty(4)
+    for a in range(4):
+        w = 1.0
+        for b in range(4):
+            if b != a:
+                w *= (k - nodes[lo + b]) / (nodes[lo + a] - nodes[lo + b])
+        wts[a] = w
+    for i in range(N):
+        for j in range(N):
+            acc = 0.0
+            for a in range(4):
+                acc += wts[a] * J[nodes[lo + a], i, j]
+            out[i, j] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, stride: int,
+               out: PassOutputs, gains: KernelGains, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig,
+               method: int, model: int, axt) -> None:
+    """:func:`_periodic_pass` for cell c: the nominal ticks first (their start points and images kept), then the
+    tick Jacobians (every tick's, or with ``stride`` > 1 those :func:`_sampled_ticks` names, the others
+    interpolated), then their product."""
     N = y0.shape[1]
     P = tables.shape[1] - 1
     g = group[c]
     jac, M_out, phi_out = out.jacobians, out.M, out.phi
     keep = jac.shape[0] > 0
-    row = out.rows[c] if keep else 0
     kp, ki, kd, kpp, kdp, comp = gains.kp[c], gains.ki[c], gains.kd[c], gains.kp_pos[c], gains.kd_pos[c], gains.comp[c]
-    q, x, xi, lw, w, e, v, kbuf, xs, w_sim = _scratch(veh.dirs.shape[0], rot.rotors)
+    scratch = _scratch(veh.dirs.shape[0], rot.rotors)
+    q, x, xi, lw, w, e, v, kbuf, xs, w_sim = scratch
+    linear = stencil != ORBIT
+    Yt = np.empty((P if linear else 1, N))  # each tick's start point and image (the stencil's)
+    F = np.empty((P if linear else 1, N))
+    clipped = np.zeros(P if linear else 1, np.bool_)
     y = y0[c].copy()
     yt = np.empty(N)
     F0 = np.empty(N)
-    Fp = np.empty(N)
-    Fm = np.empty(N)
-    Yp = np.empty(N)
-    J = np.empty((N, N))
-    M = np.eye(N)
     lost = False
     for k in range(P):
-        r0, r1 = tables[g, k], tables[g, k + 1]
         for j in range(N):
             if not (abs(y[j]) <= DIVERGED):  # NaN or beyond: ticked from y0 from here on (the plant refuses NaN)
                 lost = True
         for j in range(N):
             yt[j] = y0[c, j] if lost else y[j]
-        _tick_k(yt, F0, r0, r1, kp, ki, kd, kpp, kdp, comp, veh, tick, rot, method, model, axt, q, x, xi, lw, w, e,
-                v, kbuf, xs, w_sim)
-        if stencil != ORBIT:
-            for j in range(N):
-                eps = FD_EPS * max(abs(yt[j]), 1.0)
-                for i in range(N):
-                    Yp[i] = yt[i]
-                Yp[j] = yt[j] + eps
-                _tick_k(Yp, Fp, r0, r1, kp, ki, kd, kpp, kdp, comp, veh, tick, rot, method, model, axt, q, x, xi,
-                        lw, w, e, v, kbuf, xs, w_sim)
-                if stencil == CENTRAL:
-                    Yp[j] = yt[j] - eps
-                    _tick_k(Yp, Fm, r0, r1, kp, ki, kd, kpp, kdp, comp, veh, tick, rot, method, model, axt, q, x,
-                            xi, lw, w, e, v, kbuf, xs, w_sim)
-                    for i in range(N):
-                        J[i, j] = (Fp[i] - Fm[i]) / (2.0 * eps)
-                else:
-                    for i in range(N):
-                        J[i, j] = (Fp[i] - F0[i]) / eps
-            if keep:
-                jac[row, k] = J
-            M = J @ M
+        clip = _tick_k(yt, F0, tables[g, k], tables[g, k + 1], kp, ki, kd, kpp, kdp, comp, veh, tick, rot, method,
+                       model, axt, q, x, xi, lw, w, e, v, kbuf, xs, w_sim)
+        if linear:
+            Yt[k] = yt
+            F[k] = F0
+            clipped[k] = clip
         for j in range(N):
             y[j] = F0[j]
     for j in range(N):
         if not np.isfinite(y[j]):
             lost = True
-    if lost:
-        y[:] = np.nan
-        M[:] = np.nan
     phi_out[c] = y
-    if stencil != ORBIT:
-        M_out[c] = M
+    if not linear:
+        if lost:
+            phi_out[c] = np.nan
+        return
+    Js = jac[out.rows[c]] if keep else np.empty((P, N, N))
+    exact, left, nodes = _sampled_ticks(P, stride, clipped)
+    Yp, Fp, Fm = np.empty(N), np.empty(N), np.empty(N)
+    for k in range(P):
+        if exact[k]:
+            _stencil_jacobian_k(Yt[k], F[k], Js[k], stencil, tables[g, k], tables[g, k + 1], kp, ki, kd, kpp, kdp,
+                                comp, veh, tick, rot, method, model, axt, scratch, Yp, Fp, Fm)
+    M = np.eye(N)
+    for k in range(P):
+        if not exact[k]:
+            _interpolate_jacobian(Js, k, nodes, left[k], Js[k])
+        M = Js[k] @ M
+    if lost:
+        phi_out[c] = np.nan
+        M[:] = np.nan
+    M_out[c] = M
 
 
 @njit(cache=True, error_model="numpy")
-def _periodic_pass(y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, out: PassOutputs,
-                   gains: KernelGains, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig,
+def _periodic_pass(y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, stride: int,
+                   out: PassOutputs, gains: KernelGains, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig,
                    plant: PlantModel) -> None:
     """One period of C cells from ``y0`` (C, N), one after the other (the atlas runs chunks of cells on processes):
     ``out.phi`` (C, N) the state after P = ``tables.shape[1] - 1`` ticks (NaN where it diverged), cell c ticking
     from row k to row k + 1 of ``tables[group[c]]`` (G, P + 1, 18) at tick k; with ``stencil`` :data:`FORWARD` or
     :data:`CENTRAL` also the monodromy ``out.M`` (C, N, N) and, where ``out.jacobians`` is not (0, 0, 0, 0), every
-    tick's Jacobian, cell c's into its row ``out.rows[c]`` (:class:`~fbl.kernels.handover.PassOutputs`).
-    ``gains`` (:class:`~fbl.kernels.handover.KernelGains`, each (C, 3)) per cell; the vehicle ``veh``, the
-    controller's scalars ``tick`` (:class:`~fbl.kernels.handover.TickConfig`), the rotor physics ``rot`` and the
-    plant's integrator, model and axes ``plant``."""
+    tick's Jacobian, cell c's into its row ``out.rows[c]`` (:class:`~fbl.kernels.handover.PassOutputs`): by the
+    stencil at every tick for ``stride`` 1, at every ``stride``-th tick and the others interpolated for more
+    (:func:`_sampled_ticks`).  ``gains`` (:class:`~fbl.kernels.handover.KernelGains`, each (C, 3)) per cell; the
+    vehicle ``veh``, the controller's scalars ``tick`` (:class:`~fbl.kernels.handover.TickConfig`), the rotor
+    physics ``rot`` and the plant's integrator, model and axes ``plant``."""
     method, model = plant.method, plant.model
     axt = (plant.ax[0], plant.ax[1], plant.ax[2])
     for c in range(y0.shape[0]):
-        _pass_cell(c, y0, tables, group, stencil, out, gains, veh, tick, rot, method, model, axt)
+        _pass_cell(c, y0, tables, group, stencil, stride, out, gains, veh, tick, rot, method, model, axt)
 
 
 @njit(cache=True, error_model="numpy")

@@ -369,3 +369,26 @@ def test_a_user_compensation_is_ticked_by_the_python_composition():
     phi, M = monodromy_pass(loop, flat.guess, P)
     np.testing.assert_allclose(M[1], M[0], rtol=0, atol=1e-7 * np.abs(M[0]).max())
     assert np.abs(M[0] - np.eye(M.shape[1])).max() > 1e-3
+
+
+@pytest.mark.parametrize("stride", [1, 16])
+def test_a_warm_start_outside_the_orbits_basin_is_not_called_no_stable_ki(stride):
+    """paper-x with its motors, the 1 m figure-eight at 20 deg, E-L at K_p = 4271, K_d = 17.2 (a lightly damped
+    cell of the default 16 x 16 grid): the search's first model comes from a violently unstable period at K_0, and
+    its Newton point led every later orbit off to overflow, so the cell was called "no stable K_i". The orbit solved
+    afresh from the flatness guess (fbl.analysis.floquet.growth_rates, central differences) decays 5 % below the
+    boundary the search now finds and grows 5 % above it: a stable window the old search missed."""
+    from fbl.analysis.floquet import growth_rates, period_ticks, periodic_boundary
+    from fbl.control.controller import Gains
+    from trajectories.registry import TrajectorySpec
+
+    s = LoopSettings.of(preset("paper-x"), plant_name="analytic-rotors")
+    ref = TrajectorySpec(name="lissajous", radius=1.0, peak_tilt=20.0).build()
+    assert period_ticks(ref, s.rate) == 3060
+    kp, kd, kpp, kdp = 4271.39159559, 17.153917971817886, float(Gains.kp_pos), float(Gains.kd_pos)
+    b = floquet_boundaries(s, [Group(ref, "el", np.array([kp]), np.array([kd]), kpp, kdp)], 3060,
+                           jacobian_stride=stride)
+    assert b.status[0] == "ok", b.status
+    sigma = growth_rates(s, ref, "el", kp, kd, kpp, kdp, b.ki[0] * np.array([0.95, 1.05]))
+    assert sigma[0] < 0 < sigma[1], sigma
+    assert periodic_boundary(s, ref, "el", kp, kd, kpp, kdp)["status"] == "ok"

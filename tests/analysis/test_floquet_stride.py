@@ -15,7 +15,7 @@ from fbl.analysis import floquet as fq
 from fbl.analysis.linear_engine import Group, LoopSettings
 from fbl.dynamics.presets import preset
 from fbl.errors import ParameterError
-from fbl.kernels.tick_map import _interpolate_jacobian, _sampled_ticks
+from fbl.kernels.tick_map import INTERPOLATION_RTOL, _interpolate_jacobian, _rough_intervals, _sampled_ticks
 from trajectories.shapes import Lissajous
 
 H = 1e-3
@@ -133,3 +133,46 @@ def test_the_search_with_stride_16_gives_every_ticks_statuses_and_boundaries_wit
 def test_a_stride_that_is_not_a_positive_integer_is_refused_naming_it(bad):
     with pytest.raises(ParameterError, match="jacobian_stride"):
         fq.check_stride(bad)
+
+
+def test_the_fourth_difference_marks_the_intervals_where_the_cubic_would_err():
+    """A Jacobian cubic in the tick has no fourth difference: no interval is rough. One that oscillates with a
+    period of 4 strides (the cubic through four nodes cannot follow it) at 100 INTERPOLATION_RTOL of its largest
+    entry is rough where it oscillates and nowhere else; at 1e-3 INTERPOLATION_RTOL nowhere."""
+    rng = np.random.default_rng(2)
+    P, N, s = 1600, 4, 16
+    k = np.arange(P, dtype=float)[:, None, None]
+    A, B, C = (rng.normal(size=(N, N)) for _ in range(3))
+    smooth = 10.0 + A + B * (k / P) + C * (k / P) ** 3
+    exact, _, nodes = _sampled_ticks(P, s, np.zeros(P, np.bool_))
+    assert not _rough_intervals(smooth, nodes, exact).any()
+    burst = ((k > 600) & (k < 900)) * np.sin(2 * np.pi * k / (4 * s)) * np.ones((1, N, N))
+    for amplitude, want in ((100 * INTERPOLATION_RTOL, True), (1e-3 * INTERPOLATION_RTOL, False)):
+        J = smooth + amplitude * np.abs(smooth).max() * burst
+        rough = _rough_intervals(J, nodes, exact)
+        assert rough.any() == want
+        mid = 0.5 * (nodes[:-1] + nodes[1:])
+        assert not rough[(mid < 500) | (mid > 1000)].any()
+
+
+def test_a_lightly_damped_orbit_is_linearised_at_every_tick_where_the_cubic_would_err():
+    """paper-x with its motors, the 1 m figure-eight at 30 deg, E-L at K_p 933, K_d 6.8 (damping ratio 0.11) near
+    its boundary (K_i 40.9): the orbit rings at the attitude loop's natural frequency, about 30 rad/s, a period of
+    13 strides, and the cubic through the nodes erred by 8.8e-4 in ln rho (the boundary by 0.3 %) before the
+    fourth-difference guard; now within 1e-5 of every tick's ln rho, as on the smooth orbits."""
+    from trajectories.registry import TrajectorySpec
+
+    s = LoopSettings.of(preset("paper-x"), plant_name="analytic-rotors")
+    ref = TrajectorySpec(name="lissajous", radius=1.0, peak_tilt=30.0).build()
+    P = fq.period_ticks(ref, s.rate)
+    g = Group(ref, "el", np.array([933.2622966281409]), np.array([6.829097747667202]))
+    lr = []
+    for stride in (1, 16):
+        flat = fq._flat(s, [g], P, stride)
+        loop = flat.loop(np.arange(1), np.array([40.87]))
+        if stride == 1:
+            orb = fq.periodic_orbit(loop, flat.guess.copy(), P, restrict=loop.restrict, differences="forward")
+            assert orb.residual[0] < 1e-10
+        _, M = fq.monodromy_pass(loop, orb.y0, P, None, "forward")
+        lr.append(np.log(np.abs(np.linalg.eigvals(M[0])).max()))
+    assert abs(lr[1] - lr[0]) < 1e-5, lr

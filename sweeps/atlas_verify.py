@@ -17,8 +17,8 @@ from fbl.analysis.penalty import COMPS
 from fbl.errors import ParameterError
 from sweeps.atlas import Atlas
 
-__all__ = ["Verification", "draw_cells", "verify_cells", "DETECTOR_GROWTH", "MAX_VERIFY_DURATION", "VERIFY_KICK",
-           "VERIFY_PERIODS"]
+__all__ = ["Verification", "draw_cells", "verify_cells", "miss_reason", "DETECTOR_GROWTH", "MAX_VERIFY_DURATION",
+           "VERIFY_KICK", "VERIFY_PERIODS", "BOUNDED_EFOLDS"]
 
 
 @dataclass
@@ -32,7 +32,9 @@ class Verification:
         (the simulation's: "ok", or why its bracket is not confirmed), ``difference`` (simulated / atlas - 1, also
         where the status is not "ok"; None where either is 0), ``why`` (how the cell was drawn), ``duration_s``
         (the first horizon flown), ``dsigma_dlnki`` [1/s] and ``sigma_at_simulated`` [1/s] (the linearised growth
-        rate's slope in ln K_i, and its value at the simulated boundary).
+        rate's slope in ln K_i, and its value at the simulated boundary), ``efolds_at_simulated`` (that value times
+        the horizon), ``multiplier_at_simulated`` ([re, im] of the dominant Floquet multiplier there, on a
+        periodic path where the check misses) and ``miss`` (:func:`miss_reason`).
     tolerance : float
         The agreement asked for (relative).
     duration : float
@@ -159,6 +161,40 @@ def _growth_rates(a: Atlas, traj: object, comp: str, kp: float, kd: float) -> An
     return lambda ki: np.log(cell.spectral_radius(np.asarray(ki, float), np.zeros(np.size(ki), int))) / h
 
 
+#: e-folds of the linearised growth over a check's flight beyond which a flight that stayed bounded cannot be the
+#: orbit's linear response (e^3 = 20 times the kick): it left the unstable orbit for another bounded response.
+BOUNDED_EFOLDS = 3.0
+
+
+def miss_reason(row: dict, tolerance: float) -> str | None:
+    """Why a check's simulated boundary is not within ``tolerance`` of the atlas's, from its row's own numbers
+    (:func:`verify_cells`); None where it agrees.
+
+    - "saturated": the flights clipped their rotors (the linear theory knows no clipping);
+    - the simulated boundary lies above the atlas's and the orbit there grows by at least :data:`BOUNDED_EFOLDS`
+      e-folds over the flight, yet the flight was judged bounded: it left the unstable orbit for a bounded response
+      about it, a torus where the dominant Floquet multiplier is one of a complex pair (a supercritical
+      Neimark-Sacker bifurcation), else another orbit;
+    - the growth at the simulated boundary is under one e-fold over the flight: too slow for the flights to see;
+    - otherwise "not explained".
+    """
+    d = row.get("difference")
+    if row.get("status") in ("ok", "horizon not resolved") and d is not None and abs(d) <= tolerance:
+        return None
+    if row.get("status") == "saturated":
+        return "saturated: the simulated flights clipped their rotors"
+    ef, lam = row.get("efolds_at_simulated"), row.get("multiplier_at_simulated")
+    if d is not None and d > tolerance and ef is not None and ef >= BOUNDED_EFOLDS:
+        kind = "another bounded response"
+        if lam is not None and abs(lam[1]) > 1e-9 * abs(complex(*lam)):
+            kind = (f"a torus (a complex pair of Floquet multipliers, |lambda| {abs(complex(*lam)):.3g} at "
+                    f"{np.degrees(abs(np.angle(complex(*lam)))):.3g} deg: Neimark-Sacker)")
+        return f"bounded past the orbit's loss of stability: {ef:.3g} e-folds over the flight, on {kind}"
+    if ef is not None and abs(ef) < 1.0:
+        return f"the growth at the simulated boundary is {ef:.2g} e-folds over the flight: below what it resolves"
+    return "not explained"
+
+
 def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, tolerance: float = 0.01,
                  cells: list[tuple[int, int, int, int, str]] | None = None, progress: Any = None,
                  kick: float = VERIFY_KICK) -> Verification:
@@ -245,7 +281,14 @@ def verify_cells(a: Atlas, n: int = 24, seed: int = 0, duration: float = 8.0, to
         row = {"tilt_deg": float(a.tilts_deg[t]), "kp": kp, "kd": kd, "comp": comp, "atlas": lin, "simulated": sim,
                "status": r.status, "difference": diff, "why": why, "duration_s": dur,
                "dsigma_dlnki": float(slope), "sigma_at_simulated": sig_sim,
+               "efolds_at_simulated": None if sig_sim is None else sig_sim * dur, "multiplier_at_simulated": None,
                "penalty": None if not np.isfinite(a.penalty[t, i, j]) else float(a.penalty[t, i, j])}
+        if not a.is_helix and sim > 0 and not (diff is not None and abs(diff) <= tolerance):
+            from fbl.analysis.floquet import floquet_multipliers
+
+            lam = complex(floquet_multipliers(s, traj, comp, kp, kd, a.kp_pos, a.kd_pos, np.array([sim]))[0])
+            row["multiplier_at_simulated"] = None if not np.isfinite(lam) else [lam.real, lam.imag]
+        row["miss"] = miss_reason(row, tolerance)
         rows.append(row)
         if progress is not None:
             progress(row)

@@ -59,7 +59,7 @@ from trajectories.reference import trajectory_name
 
 __all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "PeriodicLoop", "FloquetBoundaries",
            "OrbitLinearization", "METHODS", "period_ticks", "periodic_boundary", "floquet_boundaries",
-           "check_flyable_tables", "growth_rates", "JACOBIAN_STRIDE", "check_stride"]
+           "check_flyable_tables", "growth_rates", "floquet_multipliers", "JACOBIAN_STRIDE", "check_stride"]
 
 #: The search's tick Jacobians by the stencil at every 16th tick, the others interpolated (:class:`PeriodicLoop`):
 #: ln rho(M) within 4e-6 of every tick's at the boundaries of paper-x and the X500 on the figure-eight
@@ -1145,14 +1145,31 @@ def growth_rates(settings: LoopSettings, trajectory: object, compensation: objec
     -------
     ndarray, shape (K,)
     """
+    orb = _cell_orbits(settings, trajectory, compensation, kp, kd, kp_pos, kd_pos, ki, orbit_tol)
+    with np.errstate(divide="ignore"):
+        sigma = np.log(orb.spectral_radius) * settings.rate / orb.period
+    return np.where(orb.residual < orbit_tol, sigma, np.nan)
+
+
+def floquet_multipliers(settings: LoopSettings, trajectory: object, compensation: object, kp: float, kd: float,
+                        kp_pos: float, kd_pos: float, ki: np.ndarray, orbit_tol: float = 1e-10) -> np.ndarray:
+    """The dominant Floquet multiplier (the monodromy's eigenvalue of largest modulus, ``exp(sigma P h)`` in
+    modulus) of one cell's periodic orbit at each K_i: where it leaves the unit circle says how the orbit loses
+    stability (a complex pair: a Neimark-Sacker bifurcation, a torus about the orbit; real +1: a fold; real -1:
+    period doubling).  Arguments as :func:`growth_rates`; complex (K,), NaN where the orbit is not found."""
+    orb = _cell_orbits(settings, trajectory, compensation, kp, kd, kp_pos, kd_pos, ki, orbit_tol)
+    ev = np.linalg.eigvals(np.where(np.isfinite(orb.monodromy), orb.monodromy, 0.0))
+    lam = ev[np.arange(ev.shape[0]), np.argmax(np.abs(ev), axis=1)]
+    return np.where(orb.residual < orbit_tol, lam, np.nan + 0j)
+
+
+def _cell_orbits(settings: LoopSettings, trajectory: object, compensation: object, kp: float, kd: float,
+                 kp_pos: float, kd_pos: float, ki: np.ndarray, orbit_tol: float) -> PeriodicOrbits:
+    """One cell's periodic orbits at each K_i, from the flatness guess, central differences at every tick."""
     ki = np.atleast_1d(np.asarray(ki, dtype=float))
     P = period_ticks(trajectory, settings.rate)
     g = Group(trajectory, compensation, np.full(ki.size, float(kp)), np.full(ki.size, float(kd)),  # type: ignore[arg-type]
               float(kp_pos), float(kd_pos))
     flat = _flat(settings, [g], P)
-    idx = np.arange(ki.size)
-    loop = flat.loop(idx, ki)
-    orb = periodic_orbit(loop, flat.guess.copy(), P, tol=orbit_tol, restrict=loop.restrict)
-    with np.errstate(divide="ignore"):
-        sigma = np.log(orb.spectral_radius) * settings.rate / P
-    return np.where(orb.residual < orbit_tol, sigma, np.nan)
+    loop = flat.loop(np.arange(ki.size), ki)
+    return periodic_orbit(loop, flat.guess.copy(), P, tol=orbit_tol, restrict=loop.restrict)

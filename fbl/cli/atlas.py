@@ -317,6 +317,8 @@ def run(spec: AtlasSpec) -> int:
                           + (f"{100 * d:+6.2f}%" if d is not None else "") + ("" if row["status"] == "ok"
                                                                               else f" ({row['status']})"),
                           file=sys.stderr, flush=True)
+                    if row.get("miss") and row["status"] != "saturated":
+                        print(f"    miss: {row['miss']}", file=sys.stderr, flush=True)
 
             ver = verify_cells(a, spec.verify, spec.seed, spec.verify_duration, progress=show)
         summary = summary_of(a, ref, pub, ver) | {"command_wall_s": time.perf_counter() - t0}

@@ -188,28 +188,29 @@ def _sampled_ticks(P: int, stride: int, clipped: np.ndarray) -> tuple[np.ndarray
 
 
 #: The largest interpolation error of a tick Jacobian, relative to its largest entry, that :func:`_pass_cell`
-#: accepts (estimated by :func:`_rough_intervals`).  ln rho(M) then moves by about as much (measured 4e-7 to 1e-5
-#: at 0.8e-6 to 3e-5 on the figure-eight, tests/analysis/test_floquet_stride.py): a boundary within 1e-5 over
-#: d ln rho / d ln K_i, under a quarter of the search's 1e-3 wherever that slope exceeds 0.04 per period.
+#: accepts (estimated by :func:`_interpolation_errors`; an interval beyond it takes nodes every quarter stride
+#: where that brings the estimate, 256 times smaller, within it, else every tick).  ln rho(M) then moves by
+#: about as much or less (tests/analysis/test_floquet_stride.py): a boundary within 1e-5 over d ln rho / d ln K_i,
+#: under a quarter of the search's 1e-3 wherever that slope exceeds 0.04 per period.
 INTERPOLATION_RTOL = 1e-5
 
 
 @njit(cache=True, error_model="numpy")
-def _rough_intervals(J: np.ndarray, nodes: np.ndarray, exact: np.ndarray) -> np.ndarray:
-    """Per interval between nodes, whether the cubic through four nodes would err by more than
-    :data:`INTERPOLATION_RTOL` of the largest entry: the error of cubic interpolation at an interval's middle is
-    about ``|Delta^4 J| 9 / 384`` (``(3/2)(1/2)(1/2)(3/2) / 4!`` times the fourth difference of the nodes about
-    it), the largest over the entries, taken about each of the interval's two nodes (the nearest five nodes at the
-    ends).  Intervals already taken at every tick (``exact`` at their first inner tick) are not rough; with fewer
-    than five nodes every interval is (their cubic has no error estimate)."""
+def _interpolation_errors(J: np.ndarray, nodes: np.ndarray, exact: np.ndarray) -> np.ndarray:
+    """Per interval between nodes, the cubic's error estimated relative to the Jacobian's largest entry: the error
+    of cubic interpolation at an interval's middle is about ``|Delta^4 J| 9 / 384`` (``(3/2)(1/2)(1/2)(3/2) / 4!``
+    times the fourth difference of the nodes about it), the largest over the entries, taken about each of the
+    interval's two nodes (the nearest five nodes at the ends).  0 for an interval already taken at every tick
+    (``exact`` at its first inner tick) or without inner ticks; inf where there are fewer than five nodes (no
+    estimate)."""
     n = nodes.shape[0]
     N = J.shape[1]
-    rough = np.zeros(max(n - 1, 0), np.bool_)
+    err = np.zeros(max(n - 1, 0))
     for i in range(n - 1):
         if nodes[i + 1] - nodes[i] < 2 or exact[nodes[i] + 1]:
             continue
         if n < 5:
-            rough[i] = True
+            err[i] = np.inf
             continue
         worst = 0.0
         scale = 0.0
@@ -221,9 +222,9 @@ def _rough_intervals(J: np.ndarray, nodes: np.ndarray, exact: np.ndarray) -> np.
                           - 4.0 * J[nodes[m + 1], a, b] + J[nodes[m + 2], a, b])
                     worst = max(worst, abs(d4))
                     scale = max(scale, abs(J[nodes[m], a, b]))
-        if not (worst * (9.0 / 384.0) <= INTERPOLATION_RTOL * scale):  # NaN too
-            rough[i] = True
-    return rough
+        e = worst * (9.0 / 384.0) / scale if scale > 0.0 else np.inf
+        err[i] = e if e == e else np.inf  # NaN: no estimate
+    return err
 
 
 @njit(cache=True, error_model="numpy")
@@ -298,13 +299,28 @@ def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, st
         if exact[k]:
             _stencil_jacobian_k(Yt[k], F[k], Js[k], stencil, tables[g, k], tables[g, k + 1], kp, ki, kd, kpp, kdp,
                                 comp, veh, tick, rot, method, model, axt, scratch, Yp, Fp, Fm)
-    rough = _rough_intervals(Js, nodes, exact)
-    for i in range(nodes.shape[0] - 1):  # where the cubic would err: every tick by the stencil
-        if rough[i]:
-            for k in range(nodes[i] + 1, nodes[i + 1]):
+    err = _interpolation_errors(Js, nodes, exact)
+    sub = max(stride // 4, 1)
+    gain = (stride / sub) ** 4  # the cubic's error at a quarter of the stride
+    refined = False
+    for i in range(nodes.shape[0] - 1):  # where the cubic would err: nodes every sub ticks, or every tick
+        if not (err[i] <= INTERPOLATION_RTOL):
+            refined = True
+            step = sub if (sub > 1 and err[i] <= INTERPOLATION_RTOL * gain) else 1
+            for k in range(nodes[i] + step, nodes[i + 1], step):
                 exact[k] = True
                 _stencil_jacobian_k(Yt[k], F[k], Js[k], stencil, tables[g, k], tables[g, k + 1], kp, ki, kd, kpp,
                                     kdp, comp, veh, tick, rot, method, model, axt, scratch, Yp, Fp, Fm)
+    if refined:  # the interpolated ticks from the four nearest of all the ticks taken
+        nodes = np.flatnonzero(exact)
+        n = nodes.shape[0]
+        i = 0
+        for k in range(P):
+            if exact[k]:
+                continue
+            while nodes[i + 1] < k:
+                i += 1
+            left[k] = min(max(i - 1, 0), n - 4)
     M = np.eye(N)
     for k in range(P):
         if not exact[k]:

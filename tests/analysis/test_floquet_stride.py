@@ -15,7 +15,7 @@ from fbl.analysis import floquet as fq
 from fbl.analysis.linear_engine import Group, LoopSettings
 from fbl.dynamics.presets import preset
 from fbl.errors import ParameterError
-from fbl.kernels.tick_map import INTERPOLATION_RTOL, _interpolate_jacobian, _rough_intervals, _sampled_ticks
+from fbl.kernels.tick_map import INTERPOLATION_RTOL, _interpolate_jacobian, _interpolation_errors, _sampled_ticks
 from trajectories.shapes import Lissajous
 
 H = 1e-3
@@ -145,11 +145,11 @@ def test_the_fourth_difference_marks_the_intervals_where_the_cubic_would_err():
     A, B, C = (rng.normal(size=(N, N)) for _ in range(3))
     smooth = 10.0 + A + B * (k / P) + C * (k / P) ** 3
     exact, _, nodes = _sampled_ticks(P, s, np.zeros(P, np.bool_))
-    assert not _rough_intervals(smooth, nodes, exact).any()
+    assert not (_interpolation_errors(smooth, nodes, exact) > INTERPOLATION_RTOL).any()
     burst = ((k > 600) & (k < 900)) * np.sin(2 * np.pi * k / (4 * s)) * np.ones((1, N, N))
     for amplitude, want in ((100 * INTERPOLATION_RTOL, True), (1e-3 * INTERPOLATION_RTOL, False)):
         J = smooth + amplitude * np.abs(smooth).max() * burst
-        rough = _rough_intervals(J, nodes, exact)
+        rough = _interpolation_errors(J, nodes, exact) > INTERPOLATION_RTOL
         assert rough.any() == want
         mid = 0.5 * (nodes[:-1] + nodes[1:])
         assert not rough[(mid < 500) | (mid > 1000)].any()

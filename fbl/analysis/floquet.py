@@ -68,7 +68,13 @@ JACOBIAN_STRIDE = 16
 
 
 def check_stride(stride: object) -> int:
-    """``stride`` as an int >= 1, else :class:`ParameterError` naming ``jacobian_stride``."""
+    """``stride`` as an int >= 1, else :class:`ParameterError` naming ``jacobian_stride``.
+
+    Parameters
+    ----------
+    stride : int
+        Ticks between the tick Jacobians taken by finite differences (:class:`PeriodicLoop`).
+    """
     if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or int(stride) < 1:
         raise ParameterError("jacobian_stride", stride, "an integer >= 1 (ticks between stencil Jacobians)")
     return int(stride)
@@ -1156,7 +1162,21 @@ def floquet_multipliers(settings: LoopSettings, trajectory: object, compensation
     """The dominant Floquet multiplier (the monodromy's eigenvalue of largest modulus, ``exp(sigma P h)`` in
     modulus) of one cell's periodic orbit at each K_i: where it leaves the unit circle says how the orbit loses
     stability (a complex pair: a Neimark-Sacker bifurcation, a torus about the orbit; real +1: a fold; real -1:
-    period doubling).  Arguments as :func:`growth_rates`; complex (K,), NaN where the orbit is not found."""
+    period doubling).
+
+    Parameters
+    ----------
+    settings, trajectory, compensation, kp, kd, kp_pos, kd_pos
+        The cell, as :func:`periodic_boundary` takes it.
+    ki : ndarray, shape (K,)
+        Integral gains [1/s^3].
+    orbit_tol : float, default 1e-10
+        The relative residual an orbit must reach; NaN where it is not found.
+
+    Returns
+    -------
+    ndarray of complex, shape (K,)
+    """
     orb = _cell_orbits(settings, trajectory, compensation, kp, kd, kp_pos, kd_pos, ki, orbit_tol)
     ev = np.linalg.eigvals(np.where(np.isfinite(orb.monodromy), orb.monodromy, 0.0))
     lam = ev[np.arange(ev.shape[0]), np.argmax(np.abs(ev), axis=1)]

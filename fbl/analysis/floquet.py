@@ -62,8 +62,8 @@ __all__ = ["PeriodicOrbits", "monodromy_pass", "orbit_pass", "periodic_orbit", "
            "check_flyable_tables", "growth_rates", "floquet_multipliers", "JACOBIAN_STRIDE", "check_stride"]
 
 #: The search's tick Jacobians by the stencil at every 16th tick, the others interpolated (:class:`PeriodicLoop`):
-#: ln rho(M) within 4e-6 of every tick's at the boundaries of paper-x and the X500 on the figure-eight
-#: (``tests/analysis/test_floquet.py``), K_i within about 3e-7 relative against the search's 1e-3.
+#: ln rho(M) within about 1e-5 of every tick's (:data:`fbl.kernels.tick_map.INTERPOLATION_RTOL`;
+#: ``tests/analysis/test_floquet_stride.py``), a boundary within 1e-5 over d ln rho / d ln K_i.
 JACOBIAN_STRIDE = 16
 
 
@@ -300,8 +300,9 @@ class PeriodicLoop:
     stride : int, default 1
         The compiled pass's tick Jacobians by the stencil at every tick (1) or at every ``stride``-th tick, the
         others interpolated by cubics through four of them (:func:`fbl.kernels.tick_map._sampled_ticks`; the
-        intervals near a tick whose rotors clipped are taken at every tick).  The Python composition of a user
-        compensation takes every tick's.
+        intervals near a tick whose rotors clipped are taken at every tick, those where the cubic would err beyond
+        :data:`fbl.kernels.tick_map.INTERPOLATION_RTOL` at a quarter stride or every tick).  The Python
+        composition of a user compensation takes every tick's.
     """
 
     def __init__(self, settings: LoopSettings, tables: np.ndarray, group: np.ndarray, comps: Sequence,

@@ -342,9 +342,10 @@ def _periodic_pass(y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stenci
     :data:`CENTRAL` also the monodromy ``out.M`` (C, N, N) and, where ``out.jacobians`` is not (0, 0, 0, 0), every
     tick's Jacobian, cell c's into its row ``out.rows[c]`` (:class:`~fbl.kernels.handover.PassOutputs`): by the
     stencil at every tick for ``stride`` 1, at every ``stride``-th tick and the others interpolated for more
-    (:func:`_sampled_ticks`).  ``gains`` (:class:`~fbl.kernels.handover.KernelGains`, each (C, 3)) per cell; the
-    vehicle ``veh``, the controller's scalars ``tick`` (:class:`~fbl.kernels.handover.TickConfig`), the rotor
-    physics ``rot`` and the plant's integrator, model and axes ``plant``."""
+    (:func:`_sampled_ticks`; denser where :func:`_interpolation_errors` says the cubic would err).  ``gains``
+    (:class:`~fbl.kernels.handover.KernelGains`, each (C, 3)) per cell; the vehicle ``veh``, the controller's
+    scalars ``tick`` (:class:`~fbl.kernels.handover.TickConfig`), the rotor physics ``rot`` and the plant's
+    integrator, model and axes ``plant``."""
     method, model = plant.method, plant.model
     axt = (plant.ax[0], plant.ax[1], plant.ax[2])
     for c in range(y0.shape[0]):

@@ -1,7 +1,8 @@
 """No numba kernel that Python calls takes more than :data:`MAX_POSITIONAL` positional arguments (issue 29, item 3:
 "kernels take named bundles").
 
-A kernel is a function decorated with numba's ``njit`` or ``jit``.  It is *Python-called* when its name is read
+A kernel is a function decorated with numba's ``njit`` or ``jit`` (or ``fbl.kernels.jit.compiled_only``).  It is
+*Python-called* when its name is read
 (an ``ast.Name`` or an attribute, in Load context) inside the body of a function of the packages that is not itself
 a kernel: a direct call (``_control_b(...)``), a kernel handed on (``FusedLoop(_run_block, ...)``) or picked
 (``return _run_block_serial if ... else _run_block``).  Such a kernel takes its arrays and constants in the named
@@ -25,10 +26,11 @@ MAX_POSITIONAL = 12
 
 
 def _is_jit(decorator: ast.expr) -> bool:
-    """Whether ``decorator`` is numba's ``njit`` / ``jit`` (bare, called, or as ``numba.njit``)."""
+    """Whether ``decorator`` is numba's ``njit`` / ``jit`` or :func:`fbl.kernels.jit.compiled_only` (bare, called,
+    or as an attribute such as ``numba.njit``)."""
     d = decorator.func if isinstance(decorator, ast.Call) else decorator
     name = d.id if isinstance(d, ast.Name) else d.attr if isinstance(d, ast.Attribute) else ""
-    return name in ("njit", "jit")
+    return name in ("njit", "jit", "compiled_only")
 
 
 def _positional(node: ast.FunctionDef) -> int | None:

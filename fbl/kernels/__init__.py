@@ -7,6 +7,8 @@ modules; the layers above (:mod:`fbl.dynamics`, :mod:`fbl.control`, :mod:`plants
 :mod:`fbl.sim`) wrap these kernels in their public, batch-first Python API and may
 import the ``_``-names below from here (and only from here).
 
+* :mod:`fbl.kernels.jit`: :func:`~fbl.kernels.jit.compiled_only`, the kernels only other kernels call (compiled
+  without numba's CPython wrapper);
 * :mod:`fbl.kernels.layout`: the packed layouts (state, reference row, desired attitude, vehicle arrays), named once;
 * :mod:`fbl.kernels.algebra`: 3-vectors, 3 x 3 matrices and 12-entry states as tuples;
 * :mod:`fbl.kernels.euler`: R(eta), W(eta) and their derivatives, solves and inverse (eqs. 8-10);

@@ -41,6 +41,7 @@ from fbl.kernels.euler import (
     _wrap_k,
 )
 from fbl.kernels.handover import ModelId
+from fbl.kernels.jit import compiled_only
 from fbl.kernels.layout import (
     DA_ETA,
     DA_ETA_DDOT,
@@ -64,7 +65,7 @@ from fbl.kernels.layout import (
 )
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _torque_k(comp: int, Wm, C_eta_dot, tau_g, J, v, ax):
     """Body torque M of compensation ``comp`` (:class:`fbl.kernels.handover.ModelId`: ``EL``, ``CEL`` or
     ``INERTIA``, the compensation "inertia") for desired eta_ddot v (one vehicle).
@@ -86,7 +87,7 @@ def _torque_k(comp: int, Wm, C_eta_dot, tau_g, J, v, ax):
     return _sub3(rhs, tau_g)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _attitude_from_thrust_k(f, psi: float):
     """|f| and R_d = [x_b, y_b, z_b] (row tuples) with z_b along f and heading psi."""
     T = np.sqrt(_dot3(f, f))
@@ -99,7 +100,7 @@ def _attitude_from_thrust_k(f, psi: float):
     return T, _from_cols3(x_b, y_b, z_b)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _desired_attitude_k(a, j, s, psi: float, psi_d: float, psi_dd: float, mass: float, g: float, ax: Axes,
                         near, use_near: bool | np.bool_):
     """(T, R, eta, eta_dot, eta_ddot, omega, omega_dot) of one vehicle, as tuples (allocation-free).
@@ -142,7 +143,7 @@ def _desired_attitude_k(a, j, s, psi: float, psi_d: float, psi_dd: float, mass: 
     return T, R, eta, eta_dot, eta_ddot, omega, omega_dot
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _pack_desired_k(d, out: np.ndarray) -> None:
     """The tuple of :func:`_desired_attitude_k` in the packed layout
     [T, eta(3), eta_dot(3), eta_ddot(3), omega(3), omega_dot(3), R (9, row-major)] (25,)."""
@@ -188,7 +189,7 @@ def _command_rw_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np
                                ax, eta, np.bool_(True))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _command_k(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.ndarray, mass: float, g: float,
                ax: np.ndarray):
     """Outer loop of one vehicle: the desired-attitude tuple of :func:`fbl.kernels.control._desired_attitude_k`

@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from fbl.kernels.handover import EarlyConstants
+from fbl.kernels.jit import compiled_only
 
 # what _pairwise_k sums: the entries of a row of the fit (zero where a window is not used)
 _T, _Y, _SXY, _SXX, _RES = range(5)
@@ -21,7 +22,7 @@ _T, _Y, _SXY, _SXX, _RES = range(5)
 _PW_BLOCK = 128
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _entry_k(kind: int, env: np.ndarray, w: int, start: int, window: float, tm: float, ym: float,
              slope: float) -> float:
     """Entry w of the fit's row ``kind`` (``_T`` mid times [s], ``_Y`` log envelope, ``_SXY``, ``_SXX``, ``_RES``
@@ -44,7 +45,7 @@ def _entry_k(kind: int, env: np.ndarray, w: int, start: int, window: float, tm: 
     return r * r if use else 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _block_sum_k(kind: int, env: np.ndarray, lo: int, n: int, start: int, window: float, tm: float, ym: float,
                  slope: float) -> float:
     """numpy's sum of a block of n <= ``_PW_BLOCK`` entries: sequential below 8, else 8 accumulators."""
@@ -79,14 +80,14 @@ def _block_sum_k(kind: int, env: np.ndarray, lo: int, n: int, start: int, window
     return s
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _half_k(n: int) -> int:
     """Where numpy splits n > ``_PW_BLOCK`` entries: half, rounded down to a multiple of 8."""
     n2 = n // 2
     return n2 - n2 % 8
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _pairwise_k(kind: int, env: np.ndarray, lo: int, n: int, start: int, window: float, tm: float, ym: float,
                 slope: float) -> float:
     """The sum of entries lo .. lo + n - 1 of row ``kind`` in numpy's pairwise order (``np.add.reduce``):
@@ -165,7 +166,7 @@ def _growth_rates_b(env: np.ndarray, window: float, fit_from: float, out: np.nda
         out[r] = _log_fit_k(row, _fit_start_k(n_valid, fit_from), row.shape[0], window)[0]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _early_k(env: np.ndarray, n: int, window: float, c: EarlyConstants) -> int:
     """The early decision for one member: 0 fly on, 1 certainly stable, 2 certainly unstable.
 

@@ -30,10 +30,11 @@ from fbl.kernels.algebra import (
 )
 from fbl.kernels.euler import _dW_k, _RW_k, _solve_W_k, _W0T_k, _W_dot_cols_k
 from fbl.kernels.handover import ModelId
+from fbl.kernels.jit import compiled_only
 from fbl.kernels.layout import Q_ETA0, Q_ETA_DOT0, Q_P0, Q_P_DOT0, X_ETA0, X_OMEGA0, X_P0, X_V0
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _coriolis_k(Wm, eta_dot, J):
     """C eta_dot from the Lagrangian, for W = Wm (eq. 14 with dJ_R/dt); all arguments 3-tuples / row tuples.
 
@@ -74,7 +75,7 @@ def _rotor_momentum_k(j_r: float, dirs: np.ndarray, w: np.ndarray):
     return (0.0, 0.0, j_r * acc)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _rhs_ne_t(x, R, Wm, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool):
     """dx/dt (12-tuple) of the N-E model (eqs. 2-3, state [p, v_body, eta, omega]); see :func:`_rhs_rw_t`.
 
@@ -93,7 +94,7 @@ def _rhs_ne_t(x, R, Wm, T: float, M, h_r, mass: float, g: float, J, ax, correcte
     return _join12(p_dot, v_dot, eta_dot, omega_dot)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _rhs_el_t(x, R, Wm, T: float, M, h_r, mass: float, g: float, J, ax, corrected: bool):
     """dx/dt (12-tuple) of the E-L models (state [p, p_dot, eta, eta_dot]); see :func:`_rhs_rw_t`.
 
@@ -128,14 +129,14 @@ def _rhs_rw_t(model: int, x, R, Wm, T: float, M, h_r, mass: float, g: float, J, 
     return _rhs_el_t(x, R, Wm, T, M, h_r, mass, g, J, ax, model == ModelId.CEL)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _rhs_t(model: int, x, T: float, M, h_r, mass: float, g: float, J, ax):
     """:func:`_rhs_rw_t` with R and W evaluated from x's attitude and the sequence's axes ``ax``."""
     R, Wm = _RW_k(_at3(x, X_ETA0), ax)
     return _rhs_rw_t(model, x, R, Wm, T, M, h_r, mass, g, J, ax)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _rhs_into_k(model: int, x, w: np.ndarray, mass: float, g: float, J: np.ndarray, A: np.ndarray, j_r: float,
                 dirs: np.ndarray, ax, dx: np.ndarray) -> None:
     """:func:`_rhs_t` for rotor speeds w (n,), written into dx (12,)."""
@@ -143,7 +144,7 @@ def _rhs_into_k(model: int, x, w: np.ndarray, mass: float, g: float, J: np.ndarr
     _store12(dx, _rhs_t(model, x, T, M, _rotor_momentum_k(j_r, dirs, w), mass, g, _m3(J), ax))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _rhs_k(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: np.ndarray,
            A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
     """dx/dt of one vehicle for model 0 (N-E), 1 (E-L) or 2 (c-E-L) as a new (12,) array (see :func:`_rhs_t`)."""
@@ -152,7 +153,7 @@ def _rhs_k(model: int, x: np.ndarray, w: np.ndarray, mass: float, g: float, J: n
     return dx
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _to_generalized_rw_t(model: int, x, R, Wm, ax):
     """q = [p, p_dot, eta, eta_dot] (12-tuple) of the model state x, given R and W of its attitude."""
     if model != ModelId.NE:
@@ -162,7 +163,7 @@ def _to_generalized_rw_t(model: int, x, R, Wm, ax):
     return _join12(_at3(x, X_P0), p_dot, _at3(x, X_ETA0), eta_dot)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _to_generalized_t(model: int, x, ax):
     """q = [p, p_dot, eta, eta_dot] (12-tuple) of the model state x (eqs. 9-10: p_dot = R v, eta_dot = W^-1 omega)."""
     if model != ModelId.NE:
@@ -171,7 +172,7 @@ def _to_generalized_t(model: int, x, ax):
     return _to_generalized_rw_t(model, x, R, Wm, ax)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _from_generalized_t(model: int, q, ax):
     """The model state x (12-tuple) of q = [p, p_dot, eta, eta_dot]."""
     if model != ModelId.NE:

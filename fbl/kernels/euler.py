@@ -13,13 +13,14 @@ import numpy as np
 from numba import njit
 
 from fbl.kernels.algebra import _add3, _col3, _cross_k, _from_cols3, _mtv3, _neg3, _scale3, _sub3
+from fbl.kernels.jit import compiled_only
 
 #: A sequence's axis indices as a kernel takes them: the (3,) int64 array of :func:`fbl.dynamics.kinematics.axes`,
 #: or the tuple of its three entries
 Axes = np.ndarray | tuple[int, int, int]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _unit_k(axis: int):
     """e_axis."""
     if axis == 0:
@@ -29,7 +30,7 @@ def _unit_k(axis: int):
     return (0.0, 0.0, 1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _elementary_cs_k(axis: int, c: float, s: float):
     """R_axis(angle), 3 x 3, from c = cos(angle), s = sin(angle)."""
     if axis == 0:
@@ -39,13 +40,13 @@ def _elementary_cs_k(axis: int, c: float, s: float):
     return ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _elementary_k(axis: int, angle: float):
     """R_axis(angle), 3 x 3."""
     return _elementary_cs_k(axis, np.cos(angle), np.sin(angle))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _rotate_rows_k(axis: int, c: float, s: float, M):
     """R_axis(angle) M (c, s the cosine and sine of the angle), touching only the two rows the rotation mixes.
 
@@ -60,13 +61,13 @@ def _rotate_rows_k(axis: int, c: float, s: float, M):
     return _sub3(_scale3(c, r0), _scale3(s, r1)), _add3(_scale3(s, r0), _scale3(c, r1)), r2
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _rotation_cs_k(c0: float, s0: float, c1: float, s1: float, c2: float, s2: float, ax):
     """R(eta) = R_{s0}(eta2) R_{s1}(eta1) R_{s2}(eta0) from the cosines and sines of eta0, eta1, eta2."""
     return _rotate_rows_k(ax[0], c2, s2, _rotate_rows_k(ax[1], c1, s1, _elementary_cs_k(ax[2], c0, s0)))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _W_cs_k(c0: float, s0: float, c1: float, s1: float, ax: Axes):
     """W(eta) of eq. 8 (columns e_{s2}, R_{s2}^T e_{s1}, R_{s2}^T R_{s1}^T e_{s0}) from cos/sin of eta0, eta1."""
     R2 = _elementary_cs_k(ax[2], c0, s0)
@@ -74,27 +75,27 @@ def _W_cs_k(c0: float, s0: float, c1: float, s1: float, ax: Axes):
     return _from_cols3(_unit_k(ax[2]), R2[ax[1]], _mtv3(R2, R1[ax[0]]))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _rotation_k(eta, ax: Axes):
     """R(eta) = R_{s0}(eta2) R_{s1}(eta1) R_{s2}(eta0)."""
     return _rotation_cs_k(np.cos(eta[0]), np.sin(eta[0]), np.cos(eta[1]), np.sin(eta[1]), np.cos(eta[2]),
                           np.sin(eta[2]), ax)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _W_k(eta, ax: Axes):
     """W(eta) of eq. 8: columns e_{s2}, R_{s2}^T e_{s1}, R_{s2}^T R_{s1}^T e_{s0}."""
     return _W_cs_k(np.cos(eta[0]), np.sin(eta[0]), np.cos(eta[1]), np.sin(eta[1]), ax)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _RW_k(eta, ax):
     """(R(eta), W(eta)) sharing the trigonometry."""
     c0, s0, c1, s1 = np.cos(eta[0]), np.sin(eta[0]), np.cos(eta[1]), np.sin(eta[1])
     return _rotation_cs_k(c0, s0, c1, s1, np.cos(eta[2]), np.sin(eta[2]), ax), _W_cs_k(c0, s0, c1, s1, ax)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _dW_k(Wm):
     """The non-zero columns of dW/d eta_k, from the columns c0, c1, c2 of W: (dc1/deta0, dc2/deta0, dc2/deta1).
 
@@ -105,7 +106,7 @@ def _dW_k(Wm):
     return _neg3(_cross_k(c0, c1)), _neg3(_cross_k(c0, c2)), _neg3(_cross_k(c1, c2))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _W_dot_cols_k(dW, eta_dot):
     """dW/dt = sum_k dW/d eta_k eta_dot_k from the columns of :func:`_dW_k` (column 0 is constant)."""
     d01, d02, d12 = dW
@@ -113,13 +114,13 @@ def _W_dot_cols_k(dW, eta_dot):
                        _add3(_scale3(eta_dot[0], d02), _scale3(eta_dot[1], d12)))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _W_dot_k(Wm, eta_dot):
     """dW/dt = sum_k dW/d eta_k eta_dot_k."""
     return _W_dot_cols_k(_dW_k(Wm), eta_dot)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _W_minor_k(Wm, ax):
     """(k, r, s, D) of W = W(eta) for :func:`_solve_W_k` / :func:`_solve_WT_k`: k = ax[2] the row of
     column 0's unit entry, r < s the other two rows, D = W[r][1] W[s][2] - W[s][1] W[r][2] (det W = (-1)^k D)."""
@@ -164,7 +165,7 @@ def _solve_WT_k(Wm, b, ax):
     return (yr, ys, yk)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _pick3_k(a, i: int) -> float:
     """a[i] of a 3-vector (tuple or array) for a run-time index i in {0, 1, 2}."""
     if i == 0:
@@ -174,7 +175,7 @@ def _pick3_k(a, i: int) -> float:
     return a[2]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _W0T_k(M, ax):
     """W(0)^T M: the body torque M in eta's order, the generalized force of the literature E-L model (eq. 12).
 
@@ -188,7 +189,7 @@ def _W0T_k(M, ax):
     return (_pick3_k(M, ax[2]), _pick3_k(M, ax[1]), _pick3_k(M, ax[0]))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _W0_k(y, ax):
     """W(0) y = W(0)^-T y (W(0) a permutation, :func:`_W0T_k`): eta-ordered y back to body axes,
     ``M[s_{2-k}] = y_k``.  The identity for ZYX."""
@@ -198,7 +199,7 @@ def _W0_k(y, ax):
     return (m0, m1, m2)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _wrap_k(a: float) -> float:
     """``(a + pi) % (2 pi) - pi`` with Python's float modulo, skipping the fmod call when a + pi is already in
     [0, 2 pi) (where the modulo returns its argument unchanged), so the result is bit-identical."""
@@ -208,12 +209,12 @@ def _wrap_k(a: float) -> float:
     return y - np.pi
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _is_cyclic(i: int, j: int, k: int) -> bool:
     return (i == 0 and j == 1 and k == 2) or (i == 1 and j == 2 and k == 0) or (i == 2 and j == 0 and k == 1)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _euler_k(R, ax: Axes):
     """Inverse of :func:`_rotation_k` (see :func:`euler_from_rotation`)."""
     i, j, k = ax[0], ax[1], ax[2]
@@ -237,7 +238,7 @@ def _euler_k(R, ax: Axes):
     return (c, b, a)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _unwrap_near_k(eta, near):
     """eta with its first and last angles moved by multiples of 2 pi to within pi of ``near``."""
     return (near[0] + _wrap_k(eta[0] - near[0]), eta[1], near[2] + _wrap_k(eta[2] - near[2]))

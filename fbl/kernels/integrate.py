@@ -18,6 +18,7 @@ from fbl.kernels.algebra import _at3, _axpy12, _load12, _m3, _store12
 from fbl.kernels.dynamics import _rhs_rw_t, _rhs_t, _rotor_momentum_k, _wrench_k
 from fbl.kernels.euler import _RW_k
 from fbl.kernels.handover import MethodId
+from fbl.kernels.jit import compiled_only
 from fbl.kernels.layout import X_ETA0
 
 
@@ -136,7 +137,7 @@ def _advance_into_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: fl
     _advance_rw_into_k(method, model, x, R, Wm, w, h, n, mass, g, J, A, j_r, dirs, ax)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _model_step_k(method: int, model: int, x: np.ndarray, w: np.ndarray, h: float, mass: float, g: float,
                   J: np.ndarray, A: np.ndarray, j_r: float, dirs: np.ndarray, ax: np.ndarray) -> np.ndarray:
     """One step of integrator ``method`` for one vehicle as a new array (x is left unchanged)."""

@@ -33,11 +33,12 @@ from fbl.kernels.handover import (
     Status,
 )
 from fbl.kernels.integrate import _advance_rw_into_k
+from fbl.kernels.jit import compiled_only
 from fbl.kernels.layout import Q_ETA0, REF_P0, STATE_SIZE, X_ETA0
 from fbl.kernels.rotors import _advance_rotor_k
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _finite12(q) -> bool:
     ok = True
     for i in range(STATE_SIZE):
@@ -169,7 +170,7 @@ def _stop_k(b: int, k: int, status_b: int, value: float, e: np.ndarray, outs) ->
         outs.final_error[b] = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax, method: int, model: int,
                   gains: KernelGains, veh, cfg: LoopConfig, rot: RotorConfig, outs: LoopOutputs, mode: int,
                   steady: np.ndarray) -> None:
@@ -258,7 +259,7 @@ def _member_ticks(b: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopSt
             _advance_rw_into_k(method, model, xb, R, Wm, w, hs, nsub, mass, g, J, A, j_r, dirs, axt)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _run_pair(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState,
               ax: np.ndarray | tuple[int, int, int], method: int, model: int, gains, veh, cfg, rot, outs) -> None:
     """Flight p through the block: alone (``n_flights`` = the batch: no twins), or after its twin
@@ -326,7 +327,7 @@ def _run_block_serial(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState,
 # picks it), so a command that flies the default never compiles the generic copy, and the reverse.
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _run_pair_default(p: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, gains, veh,
                       cfg, rot, outs) -> None:
     """:func:`_run_pair` with RK4, model 0 and ZYX as literals (here, not in the parallel loop's body: the parfor

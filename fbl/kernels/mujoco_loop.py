@@ -38,6 +38,7 @@ from fbl.kernels.handover import (
     MujocoOutputs,
     Status,
 )
+from fbl.kernels.jit import compiled_only
 from fbl.kernels.layout import Q_ETA, Q_ETA0, Q_ETA_DOT0, Q_P0, Q_P_DOT0, STATE_SIZE
 from fbl.kernels.loop import (
     PAIRED,
@@ -119,7 +120,7 @@ def _call_mds(typingctx, fn, m, d, state, spec):
     return types.void(types.int64, types.int64, types.int64, types.int64, types.int64), codegen
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _finite(a: np.ndarray) -> bool:
     ok = True
     for i in range(a.shape[0]):
@@ -127,7 +128,7 @@ def _finite(a: np.ndarray) -> bool:
     return ok
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _matrix_from_quat_k(qw: float, qx: float, qy: float, qz: float):
     """R (row tuples) of the quaternion (w, x, y, z), normalised first."""
     n = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
@@ -137,7 +138,7 @@ def _matrix_from_quat_k(qw: float, qx: float, qy: float, qz: float):
             (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _observe_k(qpos: np.ndarray, qvel: np.ndarray, near: np.ndarray, ax, det_eps: float, q: np.ndarray) -> None:
     """q (12,) = [p, p_dot, eta, eta_dot] from MuJoCo's free joint of one simulation (qpos, qvel).
 
@@ -160,7 +161,7 @@ def _observe_k(qpos: np.ndarray, qvel: np.ndarray, near: np.ndarray, ax, det_eps
         q[Q_ETA_DOT0 + j] = eta_dot[j]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _mj_member_ticks(b: int, slot: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray,
                      gains: KernelGains, veh, cfg: LoopConfig, mj: MujocoHandover, outs: MujocoOutputs, mode: int,
                      steady: np.ndarray) -> None:
@@ -274,7 +275,7 @@ def _mj_member_ticks(b: int, slot: int, k0: int, n_ticks: int, refs: np.ndarray,
     _call_mds(fns[2], m_addr, d, st_addr, spec)  # and back
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _mj_step_k(w: np.ndarray, dirs: np.ndarray, k_f: float, spin: bool, lumped: bool, set_act: bool,
                force_limit: float, nstep: int, step_fn: int, m_addr: int, d: int, warn_addr: int, warn: np.ndarray,
                wb: np.ndarray, ctrl: np.ndarray, act: np.ndarray, qpos: np.ndarray, qvel: np.ndarray,
@@ -329,30 +330,6 @@ _COMPLETED = int(Status.COMPLETED)
 _EARLY = int(Status.EARLY)
 
 
-@njit(cache=True, error_model="numpy")
-def _mj_run_pair(p: int, slot: int, n_flights: int, k0: int, n_ticks: int, refs: np.ndarray, state: LoopState,
-                 ax: np.ndarray, gains, veh, cfg, mj, mj_twin, outs) -> None:
-    """Flight p through the block, alone or after its twin ``n_flights + p`` (on the state rows of ``mj_twin``), as
-    :func:`fbl.kernels.loop._run_pair`, on the ``mjData`` of row ``slot``."""
-    status = outs.status
-    steady = np.full((refs.shape[0], 3), np.nan)
-    zero = p - p  # the modes as run-time int64 (not Literal[int]): one compiled copy of the tick for all three
-    mode = RAW + zero
-    if n_flights == state.x.shape[0]:
-        if status[p] == _COMPLETED:
-            _mj_member_ticks(p, slot, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, mode, steady)
-        return
-    t = n_flights + p
-    mode = TWIN + zero
-    if status[t] == _COMPLETED:
-        _mj_member_ticks(t, slot, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj_twin, outs, mode, steady)
-    mode = PAIRED + zero
-    if status[p] == _COMPLETED:
-        _mj_member_ticks(p, slot, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, mode, steady)
-    if status[p] != _COMPLETED and status[t] == _COMPLETED:
-        status[t] = _EARLY
-
-
 @njit(cache=True, error_model="numpy", nogil=True)
 def _mj_run_share(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax: np.ndarray, gains, veh, cfg, mj,
                   mj_twin, outs, share: FlightShare) -> None:
@@ -366,6 +343,25 @@ def _mj_run_share(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, ax:
     (:class:`~fbl.kernels.layout.VehicleArrays`), ``cfg`` (:class:`~fbl.kernels.handover.LoopConfig`), ``mj`` and
     ``mj_twin`` (:class:`~fbl.kernels.handover.MujocoHandover`, the twins' on their own state rows), ``outs``
     (:class:`~fbl.kernels.handover.MujocoOutputs`), ``share`` (:class:`~fbl.kernels.handover.FlightShare`)."""
+    status = outs.status
+    n_flights = share.n_flights
+    zero = share.lo - share.lo  # the modes as run-time int64 (not Literal[int]): one compiled copy of the tick
     for p in range(share.lo, share.hi):
-        _mj_run_pair(p, share.slot, share.n_flights, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, mj_twin,
-                     outs)
+        # flight p alone, or after its twin n_flights + p (on the state rows of mj_twin), as
+        # fbl.kernels.loop._run_pair (written out here: a kernel between this one and the member's ticks would
+        # compile and optimise the whole loop once more on a first run, issue 30)
+        steady = np.full((refs.shape[0], 3), np.nan)
+        if n_flights == state.x.shape[0]:
+            if status[p] == _COMPLETED:
+                _mj_member_ticks(p, share.slot, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, RAW + zero,
+                                 steady)
+            continue
+        t = n_flights + p
+        if status[t] == _COMPLETED:
+            _mj_member_ticks(t, share.slot, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj_twin, outs, TWIN + zero,
+                             steady)
+        if status[p] == _COMPLETED:
+            _mj_member_ticks(p, share.slot, k0, n_ticks, refs, state, ax, gains, veh, cfg, mj, outs, PAIRED + zero,
+                             steady)
+        if status[p] != _COMPLETED and status[t] == _COMPLETED:
+            status[t] = _EARLY

@@ -10,16 +10,16 @@ ticks, so the two give the same numbers bit for bit.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from fbl.kernels.algebra import _add3, _at3, _cross_k, _mv3, _solve3_k, _sub3
 from fbl.kernels.dynamics import _wrench_k
 from fbl.kernels.euler import _RW_k, _solve_W_k
 from fbl.kernels.integrate import _A_ALL, _B_ALL, _S_ALL
+from fbl.kernels.jit import compiled_only
 from fbl.kernels.layout import X_ETA0, X_OMEGA0, X_P0, X_ROTOR0, X_V0
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: float, J, Ja, A: np.ndarray,
                  j_r: float, dirs: np.ndarray, tau_r: float, u_max: float, ax, w_sim: np.ndarray,
                  dx: np.ndarray) -> None:
@@ -70,7 +70,7 @@ def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: 
     dx[X_OMEGA0], dx[X_OMEGA0 + 1], dx[X_OMEGA0 + 2] = omega_dot
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _advance_rotor_k(method: int, xb: np.ndarray, w: np.ndarray, h: float, nsub: int, ideal: bool, mass: float,
                      g: float, Jt, Jat, A: np.ndarray, j_r: float, dirs: np.ndarray, tau_r: float, u_max: float,
                      axt, k: np.ndarray, xs: np.ndarray, w_sim: np.ndarray) -> bool:

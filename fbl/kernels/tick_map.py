@@ -33,6 +33,7 @@ from fbl.kernels.dynamics import _from_generalized_t, _to_generalized_t
 from fbl.kernels.euler import _wrap_k
 from fbl.kernels.handover import KernelGains, PassOutputs, PlantModel, RotorConfig, TickConfig
 from fbl.kernels.integrate import _advance_into_k
+from fbl.kernels.jit import compiled_only
 from fbl.kernels.layout import Q_ETA0, REF_P0, REF_PSI, REF_V0, STATE_SIZE, VehicleArrays
 from fbl.kernels.rotors import _advance_rotor_k
 
@@ -48,7 +49,7 @@ FD_EPS = 1e-6
 DIVERGED = 1e8
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _tick_k(y: np.ndarray, out: np.ndarray, ref0: np.ndarray, ref1: np.ndarray, kp, ki, kd, kp_pos, kd_pos,
             comp: int, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig, method: int, model: int, axt,
             q: np.ndarray, x: np.ndarray, xi: np.ndarray, lw: np.ndarray, w: np.ndarray, e: np.ndarray,
@@ -113,7 +114,7 @@ def _tick_k(y: np.ndarray, out: np.ndarray, ref0: np.ndarray, ref1: np.ndarray, 
     return clip
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _scratch(n: int, rotors: bool):
     """The scratch arrays of :func:`_tick_k` for a vehicle of n rotors."""
     m = STATE_SIZE + (n if rotors else 0)
@@ -121,7 +122,7 @@ def _scratch(n: int, rotors: bool):
             np.empty(3), np.empty(3), np.zeros((4, STATE_SIZE + n + 1)), np.empty(STATE_SIZE + n), np.empty(n))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _stencil_jacobian_k(yt: np.ndarray, F0: np.ndarray, J: np.ndarray, stencil: int, r0: np.ndarray,
                         r1: np.ndarray, kp, ki, kd, kpp, kdp, comp: int, veh: VehicleArrays, tick: TickConfig,
                         rot: RotorConfig, method: int, model: int, axt, scratch, Yp: np.ndarray, Fp: np.ndarray,
@@ -247,7 +248,7 @@ def _interpolate_jacobian(J: np.ndarray, k: int, nodes: np.ndarray, lo: int, out
             out[i, j] = acc
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_only(cache=True, error_model="numpy")
 def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stencil: int, stride: int,
                out: PassOutputs, gains: KernelGains, veh: VehicleArrays, tick: TickConfig, rot: RotorConfig,
                method: int, model: int, axt) -> None:

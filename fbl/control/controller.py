@@ -318,8 +318,8 @@ def _command_b(q: np.ndarray, ref: np.ndarray, kp_pos: np.ndarray, kd_pos: np.nd
     out = np.empty((q.shape[0], DA_SIZE))
     axt = (ax[0], ax[1], ax[2])
     for b in range(q.shape[0]):
-        # the kernel takes the axes as a tuple of ints (as every kernel does); its annotation says ndarray
-        _pack_desired_k(_command_k(q[b], ref[b], kp_pos[b], kd_pos[b], mass, g, axt), out[b])  # type: ignore[arg-type]
+        # the kernel takes the axes as a tuple of ints (as every kernel does)
+        _pack_desired_k(_command_k(q[b], ref[b], kp_pos[b], kd_pos[b], mass, g, axt), out[b])
     return out
 
 

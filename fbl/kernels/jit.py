@@ -17,6 +17,9 @@ from typing import Any
 from numba import njit
 from numba.core.registry import CPUDispatcher
 
+#: numba's njit, untyped here: its stubs do not name the ``no_cpython_wrapper`` option
+_njit: Any = njit
+
 
 class CompiledOnly(CPUDispatcher):
     """numba's CPU dispatcher of a kernel compiled without its CPython wrapper: compiled callers call it as any
@@ -41,7 +44,7 @@ def compiled_only(**options: Any) -> Any:
         raise ValueError(f"compiled_only takes no inline or parallel option, got {sorted(options)}")
 
     def decorate(f: Any) -> CompiledOnly:
-        dispatcher = njit(no_cpython_wrapper=True, **options)(f)
+        dispatcher = _njit(no_cpython_wrapper=True, **options)(f)
         dispatcher.__class__ = CompiledOnly  # same layout: numba's CPUDispatcher with a refusing __call__
         return dispatcher
 

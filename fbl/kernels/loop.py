@@ -308,8 +308,7 @@ def _run_block(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState, plant_
     ax, method, model = plant_model.ax, plant_model.method, plant_model.model
     for p in prange(n_flights):
         # p as int64 (int(p) stays unsigned): the parfor makes its index unsigned, which compiles the loop twice
-        _run_pair(np.int64(p), n_flights, k0, n_ticks, refs, state, ax, method, model,  # type: ignore[arg-type]
-                  gains, veh, cfg, rot, outs)
+        _run_pair(np.int64(p), n_flights, k0, n_ticks, refs, state, ax, method, model, gains, veh, cfg, rot, outs)
 
 
 @njit(cache=True, error_model="numpy")
@@ -342,8 +341,7 @@ def _run_block_default(k0: int, n_ticks: int, refs: np.ndarray, state: LoopState
                        veh, cfg, rot, outs, n_flights: int) -> None:
     """:func:`_run_block` for RK4, model 0 and ZYX (``plant_model`` must be those; the copy does not read it)."""
     for p in prange(n_flights):
-        _run_pair_default(np.int64(p), n_flights, k0, n_ticks, refs, state,  # type: ignore[arg-type]
-                          gains, veh, cfg, rot, outs)
+        _run_pair_default(np.int64(p), n_flights, k0, n_ticks, refs, state, gains, veh, cfg, rot, outs)
 
 
 @njit(cache=True, error_model="numpy")

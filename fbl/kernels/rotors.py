@@ -10,6 +10,7 @@ ticks, so the two give the same numbers bit for bit.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from fbl.kernels.algebra import _add3, _at3, _cross_k, _mv3, _solve3_k, _sub3
 from fbl.kernels.dynamics import _wrench_k
@@ -19,13 +20,17 @@ from fbl.kernels.jit import compiled_only
 from fbl.kernels.layout import X_ETA0, X_OMEGA0, X_P0, X_ROTOR0, X_V0
 
 
-@compiled_only(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: float, J, Ja, A: np.ndarray,
                  j_r: float, dirs: np.ndarray, tau_r: float, u_max: float, ax, w_sim: np.ndarray,
                  dx: np.ndarray) -> None:
     """dx/dt of one member (see the module docstring) written into dx (12 + n); ``dx[X_ROTOR0 + n]`` is set to 1 where
     a servo torque is limited to ``u_max``.  ``w_sim`` (n,) is scratch space for the simulated rotor speeds
-    (a lagged motor's thrust and drag follow them)."""
+    (a lagged motor's thrust and drag follow them).
+
+    Inlined (numba's ``inline="always"``) into the stage loop of :func:`_advance_rotor_k`: as a call, numba
+    reference-counts the seven arrays it is handed and builds the view ``k[st]`` at every stage; the fused loop of
+    this plant ran at 0.38-0.45 of the N-E loop's speed as a call (issue 30; docs/bench.md)."""
     n = dirs.shape[0]
     eta = _at3(x, X_ETA0)
     v = _at3(x, X_V0)

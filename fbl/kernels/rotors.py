@@ -30,7 +30,7 @@ def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: 
 
     Inlined (numba's ``inline="always"``) into the stage loop of :func:`_advance_rotor_k`: as a call, numba
     reference-counts the seven arrays it is handed and builds the view ``k[st]`` at every stage; the fused loop of
-    this plant ran at 0.38-0.45 of the N-E loop's speed as a call (issue 30; docs/bench.md)."""
+    this plant ran at 0.39-0.46 of the N-E loop's speed as a call (issue 30; docs/bench.md)."""
     n = dirs.shape[0]
     eta = _at3(x, X_ETA0)
     v = _at3(x, X_V0)

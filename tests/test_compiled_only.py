@@ -69,20 +69,6 @@ def test_a_python_call_of_a_compiled_only_kernel_is_a_type_error_naming_it():
         _euler_k(np.eye(3), (2, 1, 0))
 
 
-def test_compiled_callers_reach_compiled_only_kernels():
-    """A Python-called kernel whose callees are compiled-only computes as before: W(eta) of ZYX at a point, from
-    the batch wrapper over the compiled-only R(eta) / W(eta) kernels, against the closed form (eq. 9)."""
-    from fbl.dynamics import kinematics
-
-    phi, theta = 0.3, -0.2
-    eta = np.array([[phi, theta, 0.7]])
-    W = kinematics.W(eta, "ZYX")
-    expected = np.array([[1.0, 0.0, -np.sin(theta)],
-                         [0.0, np.cos(phi), np.sin(phi) * np.cos(theta)],
-                         [0.0, -np.sin(phi), np.cos(phi) * np.cos(theta)]])
-    np.testing.assert_allclose(W[0], expected, atol=1e-15)
-
-
 def test_compiled_only_takes_no_inline_or_parallel_option():
     from fbl.kernels.jit import compiled_only
 

@@ -437,8 +437,89 @@ XI = slice(12, 15)
 #: Ticks between rescalings of a product of tick Jacobians (a far unstable K_i would overflow it).
 _RESCALE = 32
 
+#: The process's rows of tick Jacobians (:func:`_jacobian_rows`): at most one pool, that of the last search.
+_POOL: list[_JacobianRows] = []
+
+
+def _jacobian_rows(capacity: int, period: int, n: int) -> _JacobianRows:
+    """Free rows for a search, (capacity, period, n, n): the last search's pool where it has that shape and room,
+    so that consecutive searches (an atlas's chunks, one after the other in a worker process) write the same pages,
+    else a new pool (the old one released)."""
+    if _POOL:
+        pool = _POOL[0]
+        R, P, N, _ = pool.J.shape
+        if (P, N) == (period, n) and R >= capacity:
+            pool.keep_only(np.empty(0, np.int64))
+            return pool
+        _POOL.clear()
+    pool = _JacobianRows(capacity, period, n)
+    _POOL.append(pool)
+    return pool
+
+
 #: No tick Jacobians (the compiled kernels' empty array).
 _NO_JACOBIANS = np.empty((0, 0, 0, 0))
+
+
+class _JacobianRows:
+    """The tick Jacobians of one search, rows of one (R, P, N, N) array handed out and given back.
+
+    A row holds the P tick Jacobians of one orbit (P N^2 8 bytes: 13 MB at P = 3060, N = 23).  The search keeps a
+    model's rows and writes each stage's orbits into free ones, so the memory is written once and reused: a fresh
+    array per stage (and a copy per model) made the kernel zero new pages, about a fifth of a periodic map's time
+    (docs/floquet.md, "The pages of the tick Jacobians").  Rows are handed out lowest first, so only the rows in
+    use at the search's busiest stage are ever touched.
+
+    Parameters
+    ----------
+    capacity : int
+        Rows R; :meth:`take` refuses more at once than are free.
+    period : int
+        Ticks P.
+    n : int
+        State dimension N.
+    """
+
+    def __init__(self, capacity: int, period: int, n: int) -> None:
+        self.J = np.empty((int(capacity), int(period), int(n), int(n)))
+        self._free = np.ones(int(capacity), bool)
+
+    def take(self, count: int) -> np.ndarray:
+        """(count,) free rows, now in use (the lowest free ones).
+
+        Parameters
+        ----------
+        count : int
+            Rows wanted.
+        """
+        rows = np.flatnonzero(self._free)[:count]
+        if rows.size < count:
+            raise RuntimeError(f"_JacobianRows: {count} rows asked, {rows.size} free of {self._free.size}")
+        self._free[rows] = False
+        return rows
+
+    def give(self, rows: np.ndarray) -> None:
+        """Rows no longer read (negative entries ignored).
+
+        Parameters
+        ----------
+        rows : ndarray of int
+            Rows from :meth:`take`.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        self._free[rows[rows >= 0]] = True
+
+    def keep_only(self, rows: np.ndarray) -> None:
+        """Give back every row but ``rows`` (negative entries ignored).
+
+        Parameters
+        ----------
+        rows : ndarray of int
+            The rows still read.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        self._free[:] = True
+        self._free[rows[rows >= 0]] = False
 
 
 class OrbitLinearization:
@@ -467,7 +548,7 @@ class OrbitLinearization:
     Parameters
     ----------
     jacobians : ndarray, shape (C, P, N, N)
-        ``J_k`` along each orbit (:func:`monodromy_pass`), taken over (not copied).
+        ``J_k`` along each orbit (:func:`monodromy_pass`), taken over (not copied) where there is no secant.
     ki_ref : ndarray, shape (C,)
         The K_i [1/s^3] of the orbits.
     secant : (ndarray, ndarray), optional
@@ -477,26 +558,59 @@ class OrbitLinearization:
 
     def __init__(self, jacobians: np.ndarray, ki_ref: np.ndarray,
                  secant: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-        self.J = np.ascontiguousarray(jacobians, dtype=float)
-        self.ki_ref = np.asarray(ki_ref, dtype=float)
-        self.secant = None
+        J = np.ascontiguousarray(jacobians, dtype=float)
+        C = J.shape[0]
+        row_b, ki_b = np.full(C, -1), np.full(C, np.nan)
         if secant is not None:
-            J_b, ki_b = secant
-            ki_b = np.asarray(ki_b, dtype=float)
-            has = np.isfinite(ki_b) & (np.abs(ki_b / self.ki_ref - 1.0) > 1e-9)
-            if has.any():
-                self.secant = (np.ascontiguousarray(J_b, dtype=float), np.where(has, ki_b, np.nan))
+            J = np.concatenate([J, np.asarray(secant[0], dtype=float)])
+            row_b, ki_b = C + np.arange(C), np.asarray(secant[1], dtype=float)
+        self._set(J, np.arange(C), ki_ref, row_b, ki_b)
+
+    @classmethod
+    def on_rows(cls, J: np.ndarray, row: np.ndarray, ki_ref: np.ndarray, row_b: np.ndarray,
+                ki_b: np.ndarray) -> OrbitLinearization:
+        """The model of C cells whose Jacobians are rows of ``J`` (:class:`_JacobianRows`), none copied.
+
+        Parameters
+        ----------
+        J : ndarray, shape (R, P, N, N)
+            The rows.
+        row : ndarray of int, shape (C,)
+            Each cell's orbit (-1: a cell the model does not hold).
+        ki_ref : ndarray, shape (C,)
+            Its K_i [1/s^3].
+        row_b : ndarray of int, shape (C,)
+            Each cell's second orbit, the secant's (-1: none, the affine model).
+        ki_b : ndarray, shape (C,)
+            Its K_i [1/s^3] (NaN: none).
+        """
+        model = cls.__new__(cls)
+        model._set(J, row, ki_ref, row_b, ki_b)
+        return model
+
+    def _set(self, J: np.ndarray, row: np.ndarray, ki_ref: np.ndarray, row_b: np.ndarray, ki_b: np.ndarray) -> None:
+        self.J = J
+        self.row = np.asarray(row, dtype=np.int64).copy()
+        self.ki_ref = np.asarray(ki_ref, dtype=float).copy()
+        ki_b = np.asarray(ki_b, dtype=float)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            has = (np.asarray(row_b) >= 0) & np.isfinite(ki_b) & (np.abs(ki_b / self.ki_ref - 1.0) > 1e-9)
+        self.row_b = np.where(has, row_b, -1).astype(np.int64)
+        self.ki_b = np.where(has, ki_b, np.nan)
         self.evaluations = 0
+
+    @property
+    def rows_in_use(self) -> np.ndarray:
+        """The rows of J the model reads (its orbits and its secants')."""
+        return np.concatenate([self.row[self.row >= 0], self.row_b[self.row_b >= 0]])
 
     def _factors(self, cells: np.ndarray, ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(t, r)`` of entries at ``ki`` of ``cells``: the secant's factor t (0 for a cell without one) and the
         factor r of the affine part ``r Z_k X_k`` (0 for a cell with a secant)."""
         ref = self.ki_ref[cells]
         r = ki / ref - 1.0
-        if self.secant is None:
-            return np.zeros(r.shape), r
-        kb = self.secant[1][cells]
-        sec = np.isfinite(kb)
+        sec = self.row_b[cells] >= 0
+        kb = self.ki_b[cells]
         t = np.where(sec, (ki - ref) / np.where(sec, kb - ref, 1.0), 0.0)
         return t, np.where(sec, 0.0, r)
 
@@ -510,12 +624,13 @@ class OrbitLinearization:
         ki : ndarray, shape (C,)
             K_i [1/s^3].
         """
-        t, r = self._factors(np.arange(self.J.shape[0]), np.asarray(ki, dtype=float))
-        Jk = self.J[:, k]
-        if self.secant is not None:
-            Jk = Jk + t[:, None, None] * (self.secant[0][:, k] - Jk)
-        X = self.J[:, k, XI, :]
-        Z = self.J[:, k, :, XI].copy()
+        t, r = self._factors(np.arange(self.row.size), np.asarray(ki, dtype=float))
+        Jk = self.J[self.row, k]
+        sec = self.row_b >= 0
+        Jk[sec] += t[sec, None, None] * (self.J[self.row_b[sec], k] - Jk[sec])
+        J_a = self.J[self.row, k]
+        X = J_a[:, XI, :]
+        Z = J_a[:, :, XI].copy()
         Z[:, XI, :] = 0.0  # xi's own rows [h de/dq, I, 0] do not move with K_i
         return Jk + r[:, None, None] * (Z @ X)
 
@@ -534,11 +649,10 @@ class OrbitLinearization:
         ki = np.asarray(ki, dtype=float)
         m, N = cells.size, self.J.shape[2]
         t, r = self._factors(cells, ki)
-        Jb = _NO_JACOBIANS if self.secant is None else self.secant[0]
         M = np.empty((m, N, N))
         log_scale = np.empty(m)
         self.evaluations += m
-        _model_monodromy(self.J, Jb, cells, t, r, M, log_scale, _RESCALE)
+        _model_monodromy(self.J, self.row[cells], self.row_b[cells], t, r, M, log_scale, _RESCALE)
         return M, log_scale
 
     def log_rho(self, cells: np.ndarray, ki: np.ndarray) -> np.ndarray:
@@ -677,19 +791,20 @@ def _search_per_ki(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo: np.
 
 
 def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.ndarray, M_chord: np.ndarray | None,
-                           steps: int, tol: float, differences: str = "central"
+                           steps: int, tol: float, differences: str, store: _JacobianRows
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The periodic orbits of cells ``idx`` at ``ki`` and the tick Jacobians along them.
 
     Newton's method on ``Phi(y) = y`` whose Jacobian is, where ``M_chord`` gives one (a model's monodromy at this
     K_i, :class:`OrbitLinearization`), that fixed matrix (chord steps: one nominal member per cell and tick), else
     the monodromy of a stencil pass; once a point's residual is below ``tol`` a stencil pass at it gives the exact
-    monodromy and the tick Jacobians (the same nominal member: the same residual).  A point whose stencil pass
-    leaves the numbers starts again, once, from the flatness guess.  Returns ``(y0, M, J, residual, found)``.
+    monodromy and the tick Jacobians (the same nominal member: the same residual), each cell's into its own row of
+    ``store``.  A point whose stencil pass leaves the numbers starts again, once, from the flatness guess.  Returns
+    ``(y0, M, rows, residual, found)``, ``rows`` (C,) the cells' rows of ``store`` (the caller gives them back).
     """
     C, N, P = idx.size, flat.guess.shape[1], flat.period
     y = np.array(y, dtype=float)
-    J = np.empty((C, P, N, N))
+    rows = store.take(C)
     M_out = np.full((C, N, N), np.nan)
     res = np.full(C, np.inf)
     found = np.zeros(C, bool)
@@ -718,9 +833,10 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
             waiting = bool(np.any(live & has & ~ready)) and it < rounds - 1
             sten = np.flatnonzero(live & (~has | (ready & ~waiting)))
             if sten.size:
-                # each cell's tick Jacobians straight into its row of J (a cell not yet on its orbit is written
-                # over by its next pass; one whose orbit is not found is not read)
-                phi, M = monodromy_pass(flat.loop(idx[sten], ki[sten]), y[sten], P, J, differences, rows=sten)
+                # each cell's tick Jacobians straight into its row (a cell not yet on its orbit is written over by
+                # its next pass; one whose orbit is not found is not read)
+                phi, M = monodromy_pass(flat.loop(idx[sten], ki[sten]), y[sten], P, store.J, differences,
+                                        rows=rows[sten])
                 r = relative_residual(phi, y[sten])
                 res[sten] = r
                 fin = np.all(np.isfinite(M), axis=(1, 2)) & np.isfinite(r)
@@ -740,12 +856,12 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
                     y[g] -= newton_steps_of(M[go], phi[go] - y[g])
             if not live.any():
                 break
-    return y, M_out, J, res, found
+    return y, M_out, rows, res, found
 
 
 def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo0: np.ndarray, hi0: np.ndarray,
                          floor: np.ndarray, ceiling: np.ndarray, newton_steps: int, orbit_tol: float,
-                         max_stages: int = 8, differences: str = "forward") -> np.ndarray:
+                         store: _JacobianRows, max_stages: int = 8, differences: str = "forward") -> np.ndarray:
     """The search of ``method="relinearized"`` for cells ``idx``; returns the cells it leaves to the other method.
 
     A model (:class:`OrbitLinearization`) proposes where to evaluate; exact evaluations (an orbit and its monodromy,
@@ -769,22 +885,21 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
     C = idx.size
     st = _SearchState(C)
     K0 = 0.5 * (lo0 + hi0)
-    model, st.y_last, st.K_last, fin = _first_model(flat, idx, K0, differences)
-    st.row = np.arange(C)  # each cell's row in the model
+    model, st.y_last, st.K_last, fin = _first_model(flat, idx, K0, differences, store)
     joined = _settle_diverged(flat, idx, np.flatnonzero(~fin), st, model, floor, ceiling, rtol, newton_steps,
-                              orbit_tol, out, differences)
+                              orbit_tol, out, differences, store)
     live = np.union1d(np.flatnonzero(fin), joined)
     for stage in range(max_stages):
         if not live.size:
             break
         cell, pts = _proposals(model, st, live, stage, lo0, hi0, floor, ceiling, rtol, out)
         # the exact evaluations, Newton's Jacobian the model's monodromy there
-        Mn, sc = model.monodromy(st.row[cell], pts)
+        Mn, sc = model.monodromy(cell, pts)
         out.linear += cell.size
         y0 = st.y_last[cell].copy()
         y0[:, XI] *= (st.K_last[cell] / pts)[:, None]
-        y_o, M, J, res, found = _orbits_with_jacobians(flat, idx[cell], pts, y0, Mn * np.exp(sc)[:, None, None],
-                                                       newton_steps, orbit_tol, differences)
+        y_o, M, rows, res, found = _orbits_with_jacobians(flat, idx[cell], pts, y0, Mn * np.exp(sc)[:, None, None],
+                                                          newton_steps, orbit_tol, differences, store)
         out.orbits += cell.size
         np.add.at(out.lost, idx[cell[~found]], 1)
         np.maximum.at(out.worst, idx[cell[found]], res[found])
@@ -793,14 +908,14 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
         live = _settle(st, live, idx, floor, ceiling, rtol, out)
         if not live.size or stage == max_stages - 1:
             break
-        model = _next_model(model, st, live, cell, pts, found, J, y_o)
-        del J
+        model = _next_model(model, st, live, cell, pts, found, rows, y_o, store)
+    store.keep_only(np.empty(0, np.int64))
     return idx[live]
 
 
 def _settle_diverged(flat: _Flat, idx: np.ndarray, cells: np.ndarray, st: _SearchState, model: OrbitLinearization,
                      floor: np.ndarray, ceiling: np.ndarray, rtol: float, newton_steps: int, orbit_tol: float,
-                     out: _Out, differences: str) -> np.ndarray:
+                     out: _Out, differences: str, store: _JacobianRows) -> np.ndarray:
     """Cells ``cells`` whose first model left the numbers (so violently unstable at K_0 that one period from the
     flatness guess overflows: E-L at high K_p and low K_d): their orbit at the floor and its tick Jacobians (the
     search's stencil).  An unstable one (or none found) settles "no stable K_i" at once; a stable one becomes the
@@ -808,8 +923,8 @@ def _settle_diverged(flat: _Flat, idx: np.ndarray, cells: np.ndarray, st: _Searc
     search, whose live cells it returns."""
     if not cells.size:
         return cells
-    y, M, J, res, found = _orbits_with_jacobians(flat, idx[cells], floor[cells], flat.guess[idx[cells]].copy(), None,
-                                                 newton_steps, orbit_tol, differences)
+    y, M, rows, res, found = _orbits_with_jacobians(flat, idx[cells], floor[cells], flat.guess[idx[cells]].copy(),
+                                                    None, newton_steps, orbit_tol, differences, store)
     out.orbits += cells.size
     np.add.at(out.lost, idx[cells[~found]], 1)
     np.maximum.at(out.worst, idx[cells[found]], res[found])
@@ -818,7 +933,8 @@ def _settle_diverged(flat: _Flat, idx: np.ndarray, cells: np.ndarray, st: _Searc
     st.u_K[cells[~stable]], st.u_f[cells[~stable]] = floor[cells[~stable]], np.inf
     _settle(st, cells[~stable], idx, floor, ceiling, rtol, out)
     join = cells[stable]
-    model.J[join] = J[stable]
+    store.give(np.concatenate([model.row[join], rows[~stable]]))
+    model.row[join] = rows[stable]
     model.ki_ref[join] = floor[join]
     st.y_last[join], st.K_last[join] = y[stable], floor[join]
     st.s_K[join], st.s_f[join] = floor[join], f[stable]
@@ -834,7 +950,6 @@ class _SearchState:
         self.u_K, self.u_f = np.full(C, np.nan), np.full(C, np.nan)  # the smallest evaluated unstable (inf: no orbit)
         self.y_last = np.empty((C, 0))  # each cell's last orbit (or Newton point) ...
         self.K_last = np.full(C, np.nan)  # ... and its K_i
-        self.row = np.arange(C)  # each cell's row in the current model
         self.model_exact = np.zeros(C, bool)  # the cell's model is that of an orbit
         self.stalled = np.zeros(C, bool)  # cells whose last stage found no orbit
 
@@ -854,18 +969,19 @@ class _SearchState:
             K[c[better]], F[c[better]] = k[better], fs[better]
 
 
-def _first_model(flat: _Flat, idx: np.ndarray, K0: np.ndarray, differences: str):
+def _first_model(flat: _Flat, idx: np.ndarray, K0: np.ndarray, differences: str, store: _JacobianRows):
     """Stage 0: the tick Jacobians along one period from the flatness guess at ``K0`` (a model, not an orbit) and
     a Newton step towards the orbit; returns (model, the Newton points, K0, the cells whose pass stayed finite)."""
-    P, N = flat.period, flat.guess.shape[1]
-    J = np.empty((idx.size, P, N, N))
+    P = flat.period
+    rows = store.take(idx.size)
     y_g = flat.guess[idx].copy()
-    phi, M = monodromy_pass(flat.loop(idx, K0), y_g, P, J, differences)
+    phi, M = monodromy_pass(flat.loop(idx, K0), y_g, P, store.J, differences, rows=rows)
     fin = np.all(np.isfinite(M), axis=(1, 2)) & np.all(np.isfinite(phi), axis=1)
     y_last = y_g.copy()
     with np.errstate(all="ignore"):
         y_last[fin] -= newton_steps_of(M[fin], phi[fin] - y_g[fin])
-    return OrbitLinearization(J, K0), y_last, K0.copy(), fin
+    model = OrbitLinearization.on_rows(store.J, rows, K0, np.full(idx.size, -1), np.full(idx.size, np.nan))
+    return model, y_last, K0.copy(), fin
 
 
 def _proposals(model: OrbitLinearization, st: _SearchState, live: np.ndarray, stage: int, lo0: np.ndarray,
@@ -875,7 +991,7 @@ def _proposals(model: OrbitLinearization, st: _SearchState, live: np.ndarray, st
     the exact bracket disagree, the bracket's geometric middle or a step out of its one known end)."""
     s_K, u_K = st.s_K, st.u_K
     known_s, known_u = np.isfinite(s_K[live]), np.isfinite(u_K[live])
-    ref = model.ki_ref[st.row[live]]
+    ref = model.ki_ref[live]
     if stage == 0:
         lo, hi, widen = lo0[live], hi0[live], 4.0
     else:
@@ -883,10 +999,8 @@ def _proposals(model: OrbitLinearization, st: _SearchState, live: np.ndarray, st
         hi = np.where(known_u, u_K[live], np.minimum(ref * (1.0 + 2.0 * rtol), ceiling[live]))
         hi = np.maximum(hi, lo * (1.0 + 4.0 * rtol))
         widen = 1.25
-    rows = st.row[live]
-
     def model_log_rho(c: np.ndarray, k: np.ndarray) -> np.ndarray:
-        return model.log_rho(rows[c], k)
+        return model.log_rho(live[c], k)
 
     br = solve_signed(model_log_rho, lo, hi, rtol, floor[live], ceiling[live], shrink=widen, grow=min(widen, 2.0))
     out.linear += br.evaluations
@@ -937,11 +1051,12 @@ def _settle(st: _SearchState, live: np.ndarray, idx: np.ndarray, floor: np.ndarr
 
 
 def _next_model(model: OrbitLinearization, st: _SearchState, live: np.ndarray, cell: np.ndarray, pts: np.ndarray,
-                found: np.ndarray, J: np.ndarray, y_o: np.ndarray) -> OrbitLinearization:
+                found: np.ndarray, rows: np.ndarray, y_o: np.ndarray, store: _JacobianRows) -> OrbitLinearization:
     """The next model: per live cell the orbit found nearest its boundary estimate, and the secant to its other
     orbit (this stage's other point, else the last model's orbit where that was one); a cell that found none keeps
-    its model (affine about its orbit) and bisects next."""
-    C = st.row.size
+    its model (affine about its orbit) and bisects next.  ``rows`` are this stage's rows of ``store`` (per entry of
+    ``cell``); every row the new model does not read is given back."""
+    C = model.row.size
     pick = np.full(C, -1)
     other = np.full(C, -1)
     hit = np.flatnonzero(found)  # each cell's first orbit found this stage, and its second (at most two)
@@ -955,29 +1070,19 @@ def _next_model(model: OrbitLinearization, st: _SearchState, live: np.ndarray, c
     st.stalled[:] = False
     st.stalled[stay] = True
     if not keep.size:
+        store.give(rows)
         return model
+    row, ki_a = np.full(C, -1), np.full(C, np.nan)
+    row_b, ki_b = np.full(C, -1), np.full(C, np.nan)
     jp = pick[keep]
-    J_a = J[jp]
-    J_b = np.empty_like(J_a)
-    ki_b = np.full(keep.size, np.nan)
+    row[keep], ki_a[keep] = rows[jp], pts[jp]
     two = other[keep] >= 0
-    J_b[two] = J[other[keep][two]]
-    ki_b[two] = pts[other[keep][two]]
-    prev = ~two & st.model_exact[keep]
-    if prev.any():
-        J_b[prev] = model.J[st.row[keep[prev]]]
-        ki_b[prev] = model.ki_ref[st.row[keep[prev]]]
-    ki_a = pts[jp]
-    if stay.size:  # cells that keep the old model (affine about its orbit): their rows appended
-        Jo = model.J[st.row[stay]]
-        J_a, J_b = np.concatenate([J_a, Jo]), np.concatenate([J_b, Jo])
-        ki_a = np.concatenate([ki_a, model.ki_ref[st.row[stay]]])
-        ki_b = np.concatenate([ki_b, np.full(stay.size, np.nan)])
-    new = OrbitLinearization(J_a, ki_a, (J_b, ki_b))
-    row = np.full(C, -1)
-    row[keep] = np.arange(keep.size)
-    row[stay] = keep.size + np.arange(stay.size)
-    st.row = row
+    row_b[keep[two]], ki_b[keep[two]] = rows[other[keep][two]], pts[other[keep][two]]
+    prev = keep[~two & st.model_exact[keep]]
+    row_b[prev], ki_b[prev] = model.row[prev], model.ki_ref[prev]
+    row[stay], ki_a[stay] = model.row[stay], model.ki_ref[stay]  # the old model, affine about its orbit
+    new = OrbitLinearization.on_rows(store.J, row, ki_a, row_b, ki_b)
+    store.keep_only(new.rows_in_use)
     st.model_exact[keep] = True
     st.y_last[keep], st.K_last[keep] = y_o[jp], pts[jp]
     return new
@@ -990,7 +1095,7 @@ METHODS = ("relinearized", "orbit-per-ki")
 def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: int, rtol: float = 1e-3,
                        bracket: tuple[float, float] = (0.05, 1.2), ki_floor: float = 1e-4, ki_ceiling: float = 1e3,
                        newton_steps: int = 8, orbit_tol: float = 1e-10, method: str = "relinearized",
-                       chunk: int = 64, differences: str = "forward",
+                       chunk: int = 16, differences: str = "forward",
                        jacobian_stride: int = JACOBIAN_STRIDE) -> FloquetBoundaries:
     """The largest K_i at which each cell's periodic orbit is stable (rho(M) < 1), for all cells at once.
 
@@ -1025,9 +1130,11 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         The relative residual an orbit must reach.
     method : str, default "relinearized"
         :data:`METHODS`.
-    chunk : int, default 64
-        Cells searched together by ``"relinearized"`` (each evaluation holds its P tick Jacobians, P N^2 8 bytes:
-        1.3 GB at most for 64 cells at P = 1960, N = 19).
+    chunk : int, default 16
+        Cells searched together by ``"relinearized"``.  Each orbit's P tick Jacobians (P N^2 8 bytes: 13 MB at
+        P = 3060, N = 23) are kept in rows of the process's pool (:class:`_JacobianRows`, four per cell of a chunk:
+        830 MB there), reused by the next chunk and the next search of the same shape; the boundaries do not
+        depend on the chunk (``tests/analysis/test_jacobian_rows.py``).
     differences : str, default "forward"
         The tick Jacobians of ``"relinearized"`` (and of the cells it leaves to the other method):
         ``"forward"`` (N + 1 members per cell and tick) or ``"central"`` (2 N + 1, the stencil of
@@ -1060,10 +1167,12 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
     rest = np.arange(C)
     if method == "relinearized":
         left = []
+        # each chunk's model holds at most two orbits per cell and a stage evaluates at most two points per cell
+        store = _jacobian_rows(4 * min(int(chunk), C), period, flat.guess.shape[1])
         for start in range(0, C, int(chunk)):
             c = np.arange(start, min(start + int(chunk), C))
             left.append(_search_relinearized(flat, c, out, rtol, lo[c], hi[c], floor[c], ceiling[c], newton_steps,
-                                             orbit_tol, differences=differences))
+                                             orbit_tol, store, differences=differences))
         rest = np.concatenate(left)
     if rest.size:  # the cells the relinearized search left, with its stencil; the method itself, central
         _search_per_ki(flat, rest, out, rtol, lo[rest], hi[rest], floor[rest], ceiling[rest], newton_steps,

@@ -323,10 +323,12 @@ def _pass_cell(c: int, y0: np.ndarray, tables: np.ndarray, group: np.ndarray, st
                 i += 1
             left[k] = min(max(i - 1, 0), n - 4)
     M = np.eye(N)
+    M_next = np.empty((N, N))
     for k in range(P):
         if not exact[k]:
             _interpolate_jacobian(Js, k, nodes, left[k], Js[k])
-        M = Js[k] @ M
+        np.dot(Js[k], M, M_next)  # the product into the other buffer: no array per tick
+        M, M_next = M_next, M
     if lost:
         phi_out[c] = np.nan
         M[:] = np.nan
@@ -354,52 +356,49 @@ def _periodic_pass(y0: np.ndarray, tables: np.ndarray, group: np.ndarray, stenci
 
 
 @njit(cache=True, error_model="numpy")
-def _model_monodromy(J: np.ndarray, Jb: np.ndarray, rows: np.ndarray, t: np.ndarray, r: np.ndarray,
+def _model_monodromy(J: np.ndarray, row_a: np.ndarray, row_b: np.ndarray, t: np.ndarray, r: np.ndarray,
                      M_out: np.ndarray, log_scale: np.ndarray, rescale: int) -> None:
     """The monodromy of :class:`fbl.analysis.floquet.OrbitLinearization` for m entries: entry e from the tick
-    Jacobians ``J[rows[e]]`` (C, P, N, N) along its cell's orbit, each tick's
+    Jacobians ``J[row_a[e]]`` (rows of (R, P, N, N)) along its cell's orbit, each tick's
 
         ``J_k(K_i) = J_k + t_e (J'_k - J_k) + r_e Z_k X_k``
 
-    (``Jb`` the secant's J' (C, P, N, N), or (0, 0, 0, 0) for none; ``X_k`` the rows 12-14 of J_k, xi's;
-    ``Z_k`` its columns 12-14 with those rows zeroed) multiplied onto the product, which is rescaled by its largest
-    entry every ``rescale`` ticks and at the last: ``M_out[e]`` (m, N, N) times ``exp(log_scale[e])``."""
+    (``J'_k`` the secant's, row ``row_b[e]`` of J, or none where that is negative; ``X_k`` the rows 12-14 of J_k,
+    xi's; ``Z_k`` its columns 12-14 with those rows zeroed) formed and multiplied onto the product (one matrix
+    product per tick, into the other of two buffers), which is rescaled by its largest entry every ``rescale`` ticks
+    and at the last: ``M_out[e]`` (m, N, N) times ``exp(log_scale[e])``."""
     P, N = J.shape[1], J.shape[2]
-    secant = Jb.shape[0] > 0
     Jk = np.empty((N, N))
-    T = np.empty((3, N))
-    for e in range(rows.shape[0]):
-        c = rows[e]
-        M = np.eye(N)
+    A = np.empty((N, N))
+    B = np.empty((N, N))
+    for e in range(row_a.shape[0]):
+        c, b, te, re = row_a[e], row_b[e], t[e], r[e]
+        A[:, :] = 0.0
+        for i in range(N):
+            A[i, i] = 1.0
         ls = 0.0
         for k in range(P):
-            if secant:
+            if b >= 0:
                 for i in range(N):
                     for j in range(N):
-                        Jk[i, j] = J[c, k, i, j] + t[e] * (Jb[c, k, i, j] - J[c, k, i, j])
+                        Jk[i, j] = J[c, k, i, j] + te * (J[b, k, i, j] - J[c, k, i, j])
             else:
                 Jk[:, :] = J[c, k]
-            for a in range(3):
-                for j in range(N):
-                    acc = 0.0
-                    for l in range(N):
-                        acc += J[c, k, 12 + a, l] * M[l, j]
-                    T[a, j] = acc
-            M = Jk @ M
-            for i in range(N):
-                if 12 <= i < 15:
-                    continue
-                for j in range(N):
-                    acc = 0.0
-                    for a in range(3):
-                        acc += J[c, k, i, 12 + a] * T[a, j]
-                    M[i, j] += r[e] * acc
+            if re != 0.0:
+                for i in range(N):
+                    if 12 <= i < 15:
+                        continue
+                    z0, z1, z2 = re * J[c, k, i, 12], re * J[c, k, i, 13], re * J[c, k, i, 14]
+                    for j in range(N):
+                        Jk[i, j] += z0 * J[c, k, 12, j] + z1 * J[c, k, 13, j] + z2 * J[c, k, 14, j]
+            np.dot(Jk, A, B)
+            A, B = B, A
             if k % rescale == rescale - 1 or k == P - 1:
                 sc = 0.0
                 bad = False
                 for i in range(N):
                     for j in range(N):
-                        a = abs(M[i, j])
+                        a = abs(A[i, j])
                         if a > sc:
                             sc = a
                         elif not (a <= sc):  # NaN
@@ -408,7 +407,7 @@ def _model_monodromy(J: np.ndarray, Jb: np.ndarray, rows: np.ndarray, t: np.ndar
                     sc = 1.0
                 for i in range(N):
                     for j in range(N):
-                        M[i, j] /= sc
+                        A[i, j] /= sc
                 ls += np.log(sc)
-        M_out[e] = M
+        M_out[e] = A
         log_scale[e] = ls

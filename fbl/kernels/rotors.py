@@ -23,14 +23,15 @@ from fbl.kernels.layout import X_ETA0, X_OMEGA0, X_P0, X_ROTOR0, X_V0
 @njit(cache=True, error_model="numpy", inline="always")
 def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: float, J, Ja, A: np.ndarray,
                  j_r: float, dirs: np.ndarray, tau_r: float, u_max: float, ax, w_sim: np.ndarray,
-                 dx: np.ndarray) -> None:
-    """dx/dt of one member (see the module docstring) written into dx (12 + n); ``dx[X_ROTOR0 + n]`` is set to 1 where
-    a servo torque is limited to ``u_max``.  ``w_sim`` (n,) is scratch space for the simulated rotor speeds
-    (a lagged motor's thrust and drag follow them).
+                 k: np.ndarray, st: int) -> None:
+    """dx/dt of one member (see the module docstring) written into row ``st`` of k (stages, 13 + n);
+    ``k[st, X_ROTOR0 + n]`` is set to 1 where a servo torque is limited to ``u_max``.  ``w_sim`` (n,) is scratch
+    space for the simulated rotor speeds (a lagged motor's thrust and drag follow them).
 
     Inlined (numba's ``inline="always"``) into the stage loop of :func:`_advance_rotor_k`: as a call, numba
-    reference-counts the seven arrays it is handed and builds the view ``k[st]`` at every stage; the fused loop of
-    this plant ran at 0.39-0.46 of the N-E loop's speed as a call (issue 30; docs/bench.md)."""
+    reference-counts the seven arrays it is handed at every stage; the fused loop of this plant ran at 0.39-0.46 of
+    the N-E loop's speed as a call (issue 30; docs/bench.md).  It writes the stage's row of k by index, not through
+    the view ``k[st]``, whose reference count numba would also take and give back at every stage."""
     n = dirs.shape[0]
     eta = _at3(x, X_ETA0)
     v = _at3(x, X_V0)
@@ -54,25 +55,25 @@ def _rhs_rotor_k(x: np.ndarray, w_cmd: np.ndarray, ideal: bool, mass: float, g: 
             u = kv * (dirs[i] * w_cmd[i] - x[X_ROTOR0 + i])
             if u_max > 0.0 and abs(u) > u_max:
                 u = u_max if u > 0.0 else -u_max
-                dx[X_ROTOR0 + n] = 1.0  # saturation flag (not a state)
-            dx[X_ROTOR0 + i] = u / j_r
+                k[st, X_ROTOR0 + n] = 1.0  # saturation flag (not a state)
+            k[st, X_ROTOR0 + i] = u / j_r
             Q += u
         omega_dot = _solve3_k(Ja, (torque[0], torque[1], torque[2] - Q))
         for i in range(n):
-            dx[X_ROTOR0 + i] -= omega_dot[2]
+            k[st, X_ROTOR0 + i] -= omega_dot[2]
     else:
         omega_dot = _solve3_k(J, torque)
         for i in range(n):
-            dx[X_ROTOR0 + i] = (dirs[i] * w_cmd[i] - x[X_ROTOR0 + i]) / tau_r
+            k[st, X_ROTOR0 + i] = (dirs[i] * w_cmd[i] - x[X_ROTOR0 + i]) / tau_r
     p_dot = _mv3(R, v)
     ov = _cross_k(omega, v)
     eta_dot = _solve_W_k(Wm, omega, ax)
-    dx[X_P0], dx[X_P0 + 1], dx[X_P0 + 2] = p_dot
-    dx[X_V0] = -ov[0] - g * R[2][0]
-    dx[X_V0 + 1] = -ov[1] - g * R[2][1]
-    dx[X_V0 + 2] = (-ov[2] - g * R[2][2]) + T / mass
-    dx[X_ETA0], dx[X_ETA0 + 1], dx[X_ETA0 + 2] = eta_dot
-    dx[X_OMEGA0], dx[X_OMEGA0 + 1], dx[X_OMEGA0 + 2] = omega_dot
+    k[st, X_P0], k[st, X_P0 + 1], k[st, X_P0 + 2] = p_dot
+    k[st, X_V0] = -ov[0] - g * R[2][0]
+    k[st, X_V0 + 1] = -ov[1] - g * R[2][1]
+    k[st, X_V0 + 2] = (-ov[2] - g * R[2][2]) + T / mass
+    k[st, X_ETA0], k[st, X_ETA0 + 1], k[st, X_ETA0 + 2] = eta_dot
+    k[st, X_OMEGA0], k[st, X_OMEGA0 + 1], k[st, X_OMEGA0 + 2] = omega_dot
 
 
 @compiled_only(cache=True, error_model="numpy")
@@ -103,7 +104,7 @@ def _advance_rotor_k(method: int, xb: np.ndarray, w: np.ndarray, h: float, nsub:
                         acc += h * a_rows[st][r] * k[r, j]
                 xs[j] = acc
             k[st, m] = 0.0
-            _rhs_rotor_k(xs, w, ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max, axt, w_sim, k[st])
+            _rhs_rotor_k(xs, w, ideal, mass, g, Jt, Jat, A, j_r, dirs, tau_r, u_max, axt, w_sim, k, st)
             if k[st, m] != 0.0:
                 saturated = True
         for j in range(m):

@@ -30,6 +30,7 @@ monodromy is known in closed form.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -437,23 +438,24 @@ XI = slice(12, 15)
 #: Ticks between rescalings of a product of tick Jacobians (a far unstable K_i would overflow it).
 _RESCALE = 32
 
-#: The process's rows of tick Jacobians (:func:`_jacobian_rows`): at most one pool, that of the last search.
-_POOL: list[_JacobianRows] = []
+#: Each thread's rows of tick Jacobians (:func:`_jacobian_rows`): at most one pool per thread, that of its last
+#: search (a Dask worker may run two chunks at once, in two threads).
+_POOLS = threading.local()
 
 
 def _jacobian_rows(capacity: int, period: int, n: int) -> _JacobianRows:
-    """Free rows for a search, (capacity, period, n, n): the last search's pool where it has that shape and room,
+    """Free rows for a search, (capacity, period, n, n): this thread's last pool where it has that shape and room,
     so that consecutive searches (an atlas's chunks, one after the other in a worker process) write the same pages,
     else a new pool (the old one released)."""
-    if _POOL:
-        pool = _POOL[0]
+    pool = getattr(_POOLS, "pool", None)
+    if pool is not None:
         R, P, N, _ = pool.J.shape
         if (P, N) == (period, n) and R >= capacity:
             pool.keep_only(np.empty(0, np.int64))
             return pool
-        _POOL.clear()
+        _POOLS.pool = None
     pool = _JacobianRows(capacity, period, n)
-    _POOL.append(pool)
+    _POOLS.pool = pool
     return pool
 
 

@@ -95,12 +95,27 @@ def test_the_boundaries_do_not_depend_on_the_chunk_nor_on_what_the_rows_held():
     tr = _figure_eight(P, 0.021)
     kp, kd = np.array([300.0, 400.0, 900.0, 2000.0]), np.array([30.0, 40.0, 15.0, 60.0])
     groups = [Group(tr, c, kp, kd) for c in ("el", "cel")]
-    fq._POOL.clear()
+    fq._POOLS.pool = None
     runs = [fq.floquet_boundaries(s, groups, P, chunk=chunk) for chunk in (16, 1, 3, 16)]
-    assert fq._POOL and fq._POOL[0]._free.all()
+    assert fq._POOLS.pool._free.all()
     ref = runs[0]
     assert (ref.status == "ok").sum() >= 6
     for fb in runs[1:]:
         for name in ("ki", "lower", "upper", "residual"):
             np.testing.assert_array_equal(getattr(fb, name), getattr(ref, name))
         assert list(fb.status) == list(ref.status)
+
+
+def test_each_thread_searches_on_its_own_pool():
+    """Two searches at once in one process (a Dask worker with two threads) must not hand out each other's rows:
+    the pool is per thread, and a thread's next search of the same shape gets its pool back."""
+    import threading
+
+    mine = fq._jacobian_rows(8, 5, 3)
+    assert fq._jacobian_rows(8, 5, 3) is mine
+    got = []
+    t = threading.Thread(target=lambda: got.append(fq._jacobian_rows(8, 5, 3)))
+    t.start()
+    t.join()
+    assert got[0] is not mine
+    assert fq._jacobian_rows(8, 6, 3) is not mine  # another shape: a new pool

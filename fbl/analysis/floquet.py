@@ -1134,9 +1134,10 @@ def floquet_boundaries(settings: LoopSettings, groups: Sequence[Group], period: 
         :data:`METHODS`.
     chunk : int, default 16
         Cells searched together by ``"relinearized"``.  Each orbit's P tick Jacobians (P N^2 8 bytes: 13 MB at
-        P = 3060, N = 23) are kept in rows of the process's pool (:class:`_JacobianRows`, four per cell of a chunk:
-        830 MB there), reused by the next chunk and the next search of the same shape; the boundaries do not
-        depend on the chunk (``tests/analysis/test_jacobian_rows.py``).
+        P = 3060, N = 23) are kept in rows of the thread's pool (:class:`_JacobianRows`, four per cell of a chunk:
+        830 MB there), reused by the next chunk and the next search of the same shape, and held until a search of
+        another shape replaces it or the thread ends; the boundaries do not depend on the chunk
+        (``tests/analysis/test_jacobian_rows.py``).
     differences : str, default "forward"
         The tick Jacobians of ``"relinearized"`` (and of the cells it leaves to the other method):
         ``"forward"`` (N + 1 members per cell and tick) or ``"central"`` (2 N + 1, the stencil of

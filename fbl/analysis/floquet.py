@@ -627,10 +627,10 @@ class OrbitLinearization:
             K_i [1/s^3].
         """
         t, r = self._factors(np.arange(self.row.size), np.asarray(ki, dtype=float))
-        Jk = self.J[self.row, k]
+        J_a = self.J[self.row, k]
+        Jk = J_a.copy()
         sec = self.row_b >= 0
         Jk[sec] += t[sec, None, None] * (self.J[self.row_b[sec], k] - Jk[sec])
-        J_a = self.J[self.row, k]
         X = J_a[:, XI, :]
         Z = J_a[:, :, XI].copy()
         Z[:, XI, :] = 0.0  # xi's own rows [h de/dq, I, 0] do not move with K_i

@@ -793,7 +793,7 @@ def _search_per_ki(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, lo: np.
 
 
 def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.ndarray, M_chord: np.ndarray | None,
-                           steps: int, tol: float, differences: str, store: _JacobianRows
+                           steps: int, tol: float, differences: str, store: _JacobianRows, retry: bool = True
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The periodic orbits of cells ``idx`` at ``ki`` and the tick Jacobians along them.
 
@@ -801,11 +801,13 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
     K_i, :class:`OrbitLinearization`), that fixed matrix (chord steps: one nominal member per cell and tick), else
     the monodromy of a stencil pass; once a point's residual is below ``tol`` a stencil pass at it gives the exact
     monodromy and the tick Jacobians (the same nominal member: the same residual), each cell's into its own row of
-    ``store``.  A point whose stencil pass leaves the numbers starts again, once, from the flatness guess.  Returns
-    ``(y0, M, rows, residual, found)``, ``rows`` (C,) the cells' rows of ``store`` (the caller gives them back).
+    ``store``.  A point whose stencil pass leaves the numbers starts again, once, from the flatness guess; so does
+    (``retry``) a warm start whose Newton's method ends without an orbit.  Returns ``(y0, M, rows, residual,
+    found)``, ``rows`` (C,) the cells' rows of ``store`` (the caller gives them back).
     """
     C, N, P = idx.size, flat.guess.shape[1], flat.period
     y = np.array(y, dtype=float)
+    warm = np.any(y != flat.guess[idx], axis=1)  # not started from the flatness guess
     rows = store.take(C)
     M_out = np.full((C, N, N), np.nan)
     res = np.full(C, np.inf)
@@ -858,6 +860,12 @@ def _orbits_with_jacobians(flat: _Flat, idx: np.ndarray, ki: np.ndarray, y: np.n
                     y[g] -= newton_steps_of(M[go], phi[go] - y[g])
             if not live.any():
                 break
+    again = np.flatnonzero(~found & ~restarted & warm) if retry else np.empty(0, np.int64)
+    if again.size:  # a warm start (the cell's last Newton point, its K_i xi carried to this K_i: far from it where
+        # the K_i is far) may lie outside this K_i's basin, as where the pass overflowed: once more from the guess
+        store.give(rows[again])
+        y[again], M_out[again], rows[again], res[again], found[again] = _orbits_with_jacobians(
+            flat, idx[again], ki[again], flat.guess[idx[again]].copy(), None, steps, tol, differences, store, False)
     return y, M_out, rows, res, found
 
 

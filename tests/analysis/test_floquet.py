@@ -392,3 +392,24 @@ def test_a_warm_start_outside_the_orbits_basin_is_not_called_no_stable_ki(stride
     sigma = growth_rates(s, ref, "el", kp, kd, kpp, kdp, b.ki[0] * np.array([0.95, 1.05]))
     assert sigma[0] < 0 < sigma[1], sigma
     assert periodic_boundary(s, ref, "el", kp, kd, kpp, kdp)["status"] == "ok"
+
+
+def test_a_warm_start_whose_newton_fails_is_retried_from_the_flatness_guess():
+    """x500 with its motors, the 1 m figure-eight at 10 deg, E-L at K_p = 417.8, K_d = 13.72 (a cell of the default
+    16 x 16 grid): the first exact evaluation is at the floor, from the first model's Newton point at K_0 = 3 583
+    with K_i xi kept, so xi scaled by about 6 000; Newton's method from there ended without an orbit (residual 128),
+    which counts as unstable, and the cell was called "no stable K_i" (stop 38, once the model's rounding had
+    changed the search's path).  Retried from the flatness guess the floor's orbit is found and the cell's boundary
+    is 670.4, which the orbit solved afresh confirms: it decays 5 % below and grows 5 % above."""
+    from fbl.analysis.floquet import growth_rates, period_ticks
+    from fbl.control.controller import Gains
+    from trajectories.registry import TrajectorySpec
+
+    s = LoopSettings.of(preset("x500"), plant_name="analytic-rotors")
+    ref = TrajectorySpec(name="lissajous", radius=1.0, peak_tilt=10.0).build()
+    P = period_ticks(ref, s.rate)
+    kp, kd, kpp, kdp = 417.76996794068344, 13.723134377454306, float(Gains.kp_pos), float(Gains.kd_pos)
+    b = floquet_boundaries(s, [Group(ref, "el", np.array([kp]), np.array([kd]), kpp, kdp)], P)
+    assert b.status[0] == "ok", b.status
+    sigma = growth_rates(s, ref, "el", kp, kd, kpp, kdp, b.ki[0] * np.array([0.95, 1.05]))
+    assert sigma[0] < 0 < sigma[1], sigma

@@ -908,8 +908,10 @@ def _search_relinearized(flat: _Flat, idx: np.ndarray, out: _Out, rtol: float, l
         out.linear += cell.size
         y0 = st.y_last[cell].copy()
         y0[:, XI] *= (st.K_last[cell] / pts)[:, None]
-        y_o, M, rows, res, found = _orbits_with_jacobians(flat, idx[cell], pts, y0, Mn * np.exp(sc)[:, None, None],
-                                                          newton_steps, orbit_tol, differences, store)
+        with np.errstate(over="ignore"):  # a far unstable point's chord overflows: Newton's own Jacobian there
+            M_chord = Mn * np.exp(sc)[:, None, None]
+        y_o, M, rows, res, found = _orbits_with_jacobians(flat, idx[cell], pts, y0, M_chord, newton_steps,
+                                                          orbit_tol, differences, store)
         out.orbits += cell.size
         np.add.at(out.lost, idx[cell[~found]], 1)
         np.maximum.at(out.worst, idx[cell[found]], res[found])

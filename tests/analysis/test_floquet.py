@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _periodic_paths import figure_eight
 from scipy.linalg import expm
 
 from fbl.analysis.boundary import simulated_boundary
@@ -18,7 +19,7 @@ from fbl.analysis.floquet import floquet_boundaries, monodromy_pass, periodic_or
 from fbl.analysis.linear_engine import Group, LoopSettings, ki_boundaries, linearize_groups
 from fbl.dynamics.presets import preset
 from fbl.sim.setup import FlightSetup
-from trajectories.shapes import Helix, Hover, Lissajous, helix_rate_for_tilt
+from trajectories.shapes import Helix, Hover, helix_rate_for_tilt
 
 H = 1e-3
 
@@ -97,11 +98,6 @@ def test_a_helix_is_a_periodic_orbit_whose_monodromy_is_the_relative_equilibrium
     assert np.all(got.residual < 1e-10)
 
 
-def _figure_eight(period_ticks: int, amplitude: float) -> Lissajous:
-    w = 2 * np.pi / (period_ticks * H)
-    return Lissajous(amplitude=(amplitude, amplitude / 2, 0.0), rate=(w, 2 * w, w))
-
-
 def test_on_a_figure_eight_the_floquet_boundary_is_the_simulated_one():
     """paper-x, 400/40, a 1 s figure-eight of 10 deg peak tilt: E-L and c-E-L, each within the two searches'
     tolerances (1e-3 each) of the simulated bisection on the same plant.  (At 20 deg this short a figure-eight
@@ -109,7 +105,7 @@ def test_on_a_figure_eight_the_floquet_boundary_is_the_simulated_one():
     0.00 %, at four times the cost.)"""
     v = preset("paper-x")
     P = 1000
-    tr = _figure_eight(P, 0.021)
+    tr = figure_eight(P, 0.021)
     tab = tr.tabulate(np.arange(P + 1) * H)[:, 0]
     a = tab[:, 6:9]
     peak = np.degrees(np.max(np.arctan2(np.hypot(a[:, 0], a[:, 1]), v.gravity + a[:, 2])))
@@ -134,7 +130,7 @@ def test_as_the_figure_eight_shrinks_el_penalty_goes_to_zero():
     P = 500
     pen = []
     for amp in (4e-3, 4e-4):
-        tr = _figure_eight(P, amp)
+        tr = figure_eight(P, amp)
         fb = floquet_boundaries(s, [Group(tr, "el", kp, kd), Group(tr, "cel", kp, kd)], P, rtol=1e-4)
         assert fb.ki[1] == pytest.approx(hover, rel=1e-3)
         pen.append(1 - fb.ki[0] / fb.ki[1])
@@ -152,7 +148,7 @@ def test_which_references_are_relative_equilibria_for_which_sequence():
     assert is_relative_equilibrium(helix, "ZYX") and is_relative_equilibrium(helix, "ZXY")
     assert not is_relative_equilibrium(helix, "XYZ") and not is_relative_equilibrium(helix, "YXZ")
     assert all(is_relative_equilibrium(Hover(), s) for s in ("ZYX", "XYZ", "YZX"))
-    for periodic in (_figure_eight(500, 0.1), CircleFixedHeading(2.0, 1.0), Lemniscate(0.8, 0.5)):
+    for periodic in (figure_eight(500, 0.1), CircleFixedHeading(2.0, 1.0), Lemniscate(0.8, 0.5)):
         assert not is_relative_equilibrium(periodic, "ZYX")
 
 
@@ -207,7 +203,7 @@ def test_on_a_figure_eight_the_orbit_moves_with_ki_and_the_affine_monodromy_is_a
     v = preset("paper-x")
     s = LoopSettings.of(v, plant_name="analytic")
     P = 1000
-    tr = _figure_eight(P, 0.021)
+    tr = figure_eight(P, 0.021)
     groups = [Group(tr, c, np.array([400.0]), np.array([40.0])) for c in ("el", "cel")]
     k_ref = np.full(2, 15000.0)
     orb_ref, J_ref = _orbit_jacobians(s, groups, P, k_ref)
@@ -239,7 +235,7 @@ def test_the_relinearized_search_finds_the_boundaries_of_the_orbit_per_ki_search
     (x500 flies a 2 s one, to keep the old search's cost down on its 23 coordinates.)"""
     v = preset(vehicle)
     s = LoopSettings.of(v, plant_name=plant, yaw_ratio=yaw_ratio)
-    tr = _figure_eight(P, amplitude)
+    tr = figure_eight(P, amplitude)
     KP, KD = (x.ravel() for x in np.meshgrid(np.array(kps), np.array(kds), indexing="ij"))
     groups = [Group(tr, c, KP, KD) for c in ("el", "cel")]
     fast = floquet_boundaries(s, groups, P, rtol=1e-3)
@@ -260,7 +256,7 @@ def test_forward_differences_give_the_central_differences_boundary_and_both_the_
     v = preset("paper-x")
     s = LoopSettings.of(v, plant_name="analytic")
     P = 1000
-    tr = _figure_eight(P, 0.021)
+    tr = figure_eight(P, 0.021)
     groups = [Group(tr, c, np.array([400.0]), np.array([40.0])) for c in ("el", "cel")]
     fwd = floquet_boundaries(s, groups, P, rtol=1e-6)
     cen = floquet_boundaries(s, groups, P, rtol=1e-6, differences="central")
@@ -325,7 +321,7 @@ def test_the_compiled_pass_over_a_period_is_the_tick_by_tick_composition_bit_for
     cv = v.replace(mass=1.2 * v.mass) if mismatch else None
     s = LoopSettings.of(v, controller_vehicle=cv, plant_name=plant, allocation=allocation, yaw_ratio=yaw_ratio)
     kp, kd = (400.0, 40.0) if vehicle == "paper-x" else (150.0, 25.0)
-    groups = [Group(_figure_eight(P, amplitude), c, np.array([kp, 0.7 * kp]), np.array([kd, 1.3 * kd]))
+    groups = [Group(figure_eight(P, amplitude), c, np.array([kp, 0.7 * kp]), np.array([kd, 1.3 * kd]))
               for c in ("el", "cel")]
     flat = fq._flat(s, groups, P)
     idx = np.arange(flat.kp.size)
@@ -362,7 +358,7 @@ def test_a_user_compensation_is_ticked_by_the_python_composition():
 
     s = LoopSettings.of(preset("paper-x"), plant_name="analytic")
     P = 1000
-    groups = [Group(_figure_eight(P, 0.021), c, np.array([400.0]), np.array([40.0])) for c in ("cel", my_cel)]
+    groups = [Group(figure_eight(P, 0.021), c, np.array([400.0]), np.array([40.0])) for c in ("cel", my_cel)]
     flat = fq._flat(s, groups, P)
     loop = flat.loop(np.arange(2), np.full(2, 8000.0))
     assert loop.restrict(np.array([1])).periodic_pass(flat.guess[1:], P) is None

@@ -10,20 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _periodic_paths import figure_eight
 
 from fbl.analysis import floquet as fq
 from fbl.analysis.linear_engine import Group, LoopSettings
 from fbl.dynamics.presets import preset
 from fbl.errors import ParameterError
 from fbl.kernels.tick_map import INTERPOLATION_RTOL, _interpolate_jacobian, _interpolation_errors, _sampled_ticks
-from trajectories.shapes import Lissajous
-
-H = 1e-3
-
-
-def _figure_eight(period_ticks: int, amplitude: float) -> Lissajous:
-    w = 2 * np.pi / (period_ticks * H)
-    return Lissajous(amplitude=(amplitude, amplitude / 2, 0.0), rate=(w, 2 * w, w))
 
 
 @pytest.mark.parametrize(("P", "stride"), [(1000, 16), (1001, 16), (97, 8), (3060, 16), (50, 32)])
@@ -86,7 +79,7 @@ CELLS = [("paper-x", "analytic", 2000, 0.042, 400.0, 40.0), ("x500", "analytic-r
 
 def _cells(vehicle, plant, P, amplitude, kp, kd, stride):
     s = LoopSettings.of(preset(vehicle), plant_name=plant)
-    groups = [Group(_figure_eight(P, amplitude), c, np.array([kp]), np.array([kd])) for c in ("el", "cel")]
+    groups = [Group(figure_eight(P, amplitude), c, np.array([kp]), np.array([kd])) for c in ("el", "cel")]
     flat = fq._flat(s, groups, P, stride)
     return flat, flat.loop(np.arange(2), 0.4 * flat.kp * flat.kd)
 
@@ -121,7 +114,7 @@ def test_the_search_with_stride_16_gives_every_ticks_statuses_and_boundaries_wit
     for vehicle, plant, P, amp, kps, kds in (("x500", "analytic-rotors", 2000, 0.084, [150.0, 600.0], [25.0, 40.0]),
                                              ("paper-x", "analytic", 2000, 0.042, [400.0, 2000.0], [40.0, 60.0])):
         s = LoopSettings.of(preset(vehicle), plant_name=plant)
-        groups = [Group(_figure_eight(P, amp), c, np.array(kps), np.array(kds)) for c in ("el", "cel")]
+        groups = [Group(figure_eight(P, amp), c, np.array(kps), np.array(kds)) for c in ("el", "cel")]
         a = fq.floquet_boundaries(s, groups, P, jacobian_stride=1)
         b = fq.floquet_boundaries(s, groups, P)
         np.testing.assert_array_equal(a.status, b.status)

@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _periodic_paths import figure_eight
 
 import fbl.analysis.floquet as fq
 from fbl.analysis.linear_engine import Group, LoopSettings
 from fbl.dynamics.presets import preset
-from trajectories.shapes import Lissajous
-
-H = 1e-3
 
 
 def _product(model: fq.OrbitLinearization, ki: np.ndarray, P: int) -> np.ndarray:
@@ -81,18 +79,13 @@ def test_a_pool_refuses_more_rows_than_it_has_free():
     assert pool.take(2).tolist() == [0, 2]  # the lowest free first
 
 
-def _figure_eight(P: int, amplitude: float) -> Lissajous:
-    w = 2 * np.pi / (P * H)
-    return Lissajous(amplitude=(amplitude, amplitude / 2, 0.0), rate=(w, 2 * w, w))
-
-
 def test_the_boundaries_do_not_depend_on_the_chunk_nor_on_what_the_rows_held():
     """Eight cells (E-L and c-E-L, four gain pairs) on a figure-eight: searched one at a time, three and sixteen
     together, and again on the pool the last search left: the same boundaries, brackets and statuses bit for bit;
     every row given back after each search."""
     s = LoopSettings.of(preset("paper-x"), plant_name="analytic")
     P = 1000
-    tr = _figure_eight(P, 0.021)
+    tr = figure_eight(P, 0.021)
     kp, kd = np.array([300.0, 400.0, 900.0, 2000.0]), np.array([30.0, 40.0, 15.0, 60.0])
     groups = [Group(tr, c, kp, kd) for c in ("el", "cel")]
     fq._POOLS.pool = None

@@ -28,8 +28,10 @@ def _product(model: fq.OrbitLinearization, ki: np.ndarray, P: int) -> np.ndarray
 @pytest.mark.parametrize("secant", [False, True])
 def test_the_models_compiled_monodromy_is_the_product_of_its_tick_jacobians(secant):
     """Random tick Jacobians of 3 cells over 70 ticks (N = 23, the rotor plant's; the product rescaled twice):
-    the kernel against numpy's product of :meth:`OrbitLinearization.jacobian`, to 1e-12 of the largest entry, at
-    K_i below, at and above the reference (the affine part r Z X; with a secant, t (J' - J))."""
+    the kernel against numpy's product of :meth:`OrbitLinearization.jacobian`, at K_i below, at and above the
+    reference (the affine part r Z X; with a secant, t (J' - J)).  Both sides round 70 products of 23-term sums: at
+    most about 70 x 23 x 1.1e-16 = 1.8e-13 of the largest entry each (the factors' norms near 1), so 1e-12 with the
+    rescaling's rounding (measured 2.0e-15 affine, 2.5e-15 secant)."""
     rng = np.random.default_rng(7)
     C, P, N = 3, 70, 23
     J = np.eye(N) + 0.05 * rng.standard_normal((C, P, N, N))
